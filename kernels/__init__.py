@@ -1,0 +1,35 @@
+"""Device code of warpworm: Warp kernels and ``@wp.func`` helpers only.
+
+Nothing here allocates memory or decides launch order; that is the host side's job
+(:mod:`warpworm.solver`). Every kernel exists once per floating-point precision and is
+built by a cached factory, e.g. ``rod_kernels(wp.float64)``, so float32 and float64 share
+one code path and compile into one Warp module per precision.
+
+Files (one room each):
+
+- :mod:`.linalg`     -- vector/matrix types and the rotation maps (PyElastica's conventions)
+- :mod:`.rod`        -- Cosserat-rod geometry, strains, internal forces and couples
+- :mod:`.integrate`  -- position-Verlet half steps, boundary conditions, analytic damping
+- :mod:`.observe`    -- per-world reductions (the finite-state check)
+
+Installed from a wheel this package is ``warpworm.kernels``; in a source checkout the
+top-level ``kernels/`` folder is attached under that name by ``warpworm/__init__.py``.
+"""
+
+from types import SimpleNamespace
+
+from .integrate import integrate_kernels
+from .linalg import linalg_funcs, wp_dtype
+from .observe import observe_kernels
+from .rod import rod_kernels
+
+
+def all_kernels(dtype) -> SimpleNamespace:
+    """Define every kernel of one precision before any is launched, so that precision's Warp
+    module is hashed and compiled once (defining a kernel later would force a rebuild)."""
+    return SimpleNamespace(
+        rod=rod_kernels(dtype), integrate=integrate_kernels(dtype), observe=observe_kernels(dtype)
+    )
+
+
+__all__ = ["all_kernels", "integrate_kernels", "linalg_funcs", "observe_kernels", "rod_kernels", "wp_dtype"]

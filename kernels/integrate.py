@@ -1,0 +1,154 @@
+"""Position-Verlet time stepping with boundary conditions and analytic damping.
+
+One substep of size ``dt`` is PyElastica's ``PositionVerlet`` with ``h = dt / 2``:
+
+1. ``kinematic_half_step``:  x += h v;  Q <- exp(-h [omega]x) Q;  clamped values restored.
+2. internal loads at the midpoint (:mod:`.rod`), external loads from the control.
+3. ``dynamic_step``:  v += dt f / m;  omega += dt e J^-1 c;  clamped rates zeroed;
+   analytic damping  v *= exp(-gamma_t dt / m),  omega *= exp(-gamma_r dt e J^-1)  (per axis,
+   PyElastica's ``AnalyticalLinearDamper``); then the closing kinematic half step of 1.
+
+Both kernels are launched over elements, ``dim=(num_worlds, elements_per_world)``; element
+``e`` owns its start node and, if it is the last element of its rod, the end node too, so
+every node and element is written by exactly one thread (no atomics, no races).
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from .linalg import linalg_funcs
+
+
+@functools.cache
+def integrate_kernels(dtype) -> SimpleNamespace:
+    """The integrator kernels for one precision (``wp.float32`` or ``wp.float64``)."""
+    la = linalg_funcs(dtype)
+    scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
+    rotate = la.rotate
+
+    @wp.func
+    def drift_node(x: vec3, v: vec3, h: scalar, clamped: wp.int32, x_fixed: vec3):
+        if clamped != 0:
+            return x_fixed
+        return x + h * v
+
+    @wp.func
+    def drift_element(Q: mat33, om: vec3, h: scalar, clamped: wp.int32, Q_fixed: mat33):
+        if clamped != 0:
+            return Q_fixed
+        return rotate(Q, om, h)
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def kinematic_half_step(
+        h: scalar,
+        elem_node0: wp.array(dtype=wp.int32),
+        elem_vor_next: wp.array(dtype=wp.int32),
+        node_clamped: wp.array(dtype=wp.int32),
+        elem_clamped: wp.array(dtype=wp.int32),
+        x_rest: wp.array(dtype=vec3),
+        Q_rest: wp.array(dtype=mat33),
+        x: wp.array2d(dtype=vec3),
+        v: wp.array2d(dtype=vec3),
+        Q: wp.array2d(dtype=mat33),
+        omega: wp.array2d(dtype=vec3),
+    ):
+        """x += h v and Q <- exp(-h [omega]x) Q, then clamped nodes/elements restored."""
+        w, j = wp.tid()
+        n = elem_node0[j]
+        x[w, n] = drift_node(x[w, n], v[w, n], h, node_clamped[n], x_rest[n])
+        if elem_vor_next[j] < 0:
+            x[w, n + 1] = drift_node(x[w, n + 1], v[w, n + 1], h, node_clamped[n + 1], x_rest[n + 1])
+        Q[w, j] = drift_element(Q[w, j], omega[w, j], h, elem_clamped[j], Q_rest[j])
+
+    @wp.func
+    def kick_node(
+        f: vec3, v: vec3, x: vec3, mass: scalar, damp: scalar, dt: scalar, h: scalar,
+        clamped: wp.int32, x_fixed: vec3,
+    ):
+        """Return the new (v, x) of one node: kick, clamp, damp, drift, clamp."""
+        v_new = v + dt * (f / mass)
+        if clamped != 0:
+            v_new = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        v_new = v_new * damp
+        return v_new, drift_node(x, v_new, h, clamped, x_fixed)
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def dynamic_step(
+        dt: scalar,
+        h: scalar,
+        elem_node0: wp.array(dtype=wp.int32),
+        elem_vor_prev: wp.array(dtype=wp.int32),
+        elem_vor_next: wp.array(dtype=wp.int32),
+        node_mass: wp.array(dtype=scalar),
+        node_damp_factor: wp.array(dtype=scalar),
+        node_clamped: wp.array(dtype=wp.int32),
+        x_rest: wp.array(dtype=vec3),
+        inv_inertia_diag: wp.array(dtype=vec3),
+        elem_damp_rate: wp.array(dtype=vec3),
+        elem_clamped: wp.array(dtype=wp.int32),
+        Q_rest: wp.array(dtype=mat33),
+        node_force_ext: wp.array2d(dtype=vec3),
+        elem_couple_ext: wp.array2d(dtype=vec3),
+        elem_stress: wp.array2d(dtype=vec3),
+        elem_couple: wp.array2d(dtype=vec3),
+        elem_dilatation: wp.array2d(dtype=scalar),
+        vor_bend: wp.array2d(dtype=vec3),
+        vor_twist: wp.array2d(dtype=vec3),
+        x: wp.array2d(dtype=vec3),
+        v: wp.array2d(dtype=vec3),
+        Q: wp.array2d(dtype=mat33),
+        omega: wp.array2d(dtype=vec3),
+    ):
+        """Kick (v, omega) by the loads, clamp rates, damp, then the closing half drift.
+
+        ``node_damp_factor`` is exp(-gamma_t dt / m) per node; ``elem_damp_rate`` is
+        -gamma_r dt J^-1 per element axis (the factor is exp(e * rate)).
+        """
+        w, j = wp.tid()
+        vp = elem_vor_prev[j]
+        vn = elem_vor_next[j]
+        n = elem_node0[j]
+        zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+
+        # nodes: f = Delta[Q^T n / e] + external
+        stress = elem_stress[w, j]
+        f = stress + node_force_ext[w, n]
+        if vp >= 0:
+            f = f - elem_stress[w, j - 1]
+        vn_new, xn_new = kick_node(
+            f, v[w, n], x[w, n], node_mass[n], node_damp_factor[n], dt, h, node_clamped[n], x_rest[n]
+        )
+        v[w, n] = vn_new
+        x[w, n] = xn_new
+        if vn < 0:
+            m = n + 1
+            v_end, x_end = kick_node(
+                node_force_ext[w, m] - stress, v[w, m], x[w, m], node_mass[m], node_damp_factor[m],
+                dt, h, node_clamped[m], x_rest[m],
+            )
+            v[w, m] = v_end
+            x[w, m] = x_end
+
+        # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
+        bend = zero
+        twist = zero
+        if vn >= 0:
+            bend = vor_bend[w, vn]
+            twist = vor_twist[w, vn]
+        if vp >= 0:
+            bend = bend - vor_bend[w, vp]
+            twist = twist + vor_twist[w, vp]
+        c = bend + scalar(0.5) * twist + elem_couple[w, j] + elem_couple_ext[w, j]
+        e = elem_dilatation[w, j]
+        om = omega[w, j] + dt * (wp.cw_mul(inv_inertia_diag[j], c) * e)
+        if elem_clamped[j] != 0:
+            om = zero
+        rate = elem_damp_rate[j] * e
+        om = wp.cw_mul(om, vec3(wp.exp(rate[0]), wp.exp(rate[1]), wp.exp(rate[2])))
+        omega[w, j] = om
+        Q[w, j] = drift_element(Q[w, j], om, h, elem_clamped[j], Q_rest[j])
+
+    return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_step=dynamic_step)

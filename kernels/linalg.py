@@ -1,0 +1,99 @@
+"""Types and rotation maps shared by all kernels, built per precision.
+
+Conventions (identical to PyElastica 1.0):
+
+- A director matrix ``Q`` has the directors d1, d2, d3 as its *rows*; ``Q @ v_lab`` gives a
+  vector's components in the local frame.
+- ``rotate(Q, omega, s)`` returns ``exp(-s [omega]x) Q``: the frame turned by the angle
+  ``s |omega|`` about the local axis ``omega`` (PyElastica's ``_rotate``).
+- ``inv_rotate(Qa, Qb)`` returns the rotation vector that ``_inv_rotate`` gives for the pair
+  (Qa, Qb): ``-theta * u`` where ``theta * u`` is the axis-angle of ``Qb @ Qa.T``. With that
+  sign, curvature ``kappa = inv_rotate(Q_k, Q_k+1) / D_hat`` is positive for a frame that
+  turns right-handedly about d_i along the rod.
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import numpy as np
+import warp as wp
+
+_DTYPES = {"float32": wp.float32, "float64": wp.float64}
+
+
+def wp_dtype(dtype) -> type:
+    """Map ``"float32"``/``"float64"``/NumPy dtypes/Warp scalar types to a Warp scalar type."""
+    if dtype in (wp.float32, wp.float64):
+        return dtype
+    try:
+        name = np.dtype(dtype).name
+    except TypeError as exc:
+        raise ValueError(f"dtype must be float32 or float64, got {dtype!r}") from exc
+    if name not in _DTYPES:
+        raise ValueError(f"dtype must be float32 or float64, got {dtype!r}")
+    return _DTYPES[name]
+
+
+@functools.cache
+def linalg_funcs(dtype) -> SimpleNamespace:
+    """Vector/matrix types and rotation helpers for one Warp scalar type."""
+    scalar = wp_dtype(dtype)
+    vec3 = wp.types.vector(3, scalar)
+    mat33 = wp.types.matrix((3, 3), scalar)
+    module = f"warpworm_kernels_{scalar.__name__}"
+
+    @wp.func
+    def rotation_matrix(omega: vec3, scale: scalar):
+        """exp(-scale [omega]x), PyElastica's ``_get_rotation_matrix`` (Rodrigues)."""
+        theta = wp.length(omega)
+        u = omega / (theta + scalar(1.0e-14))
+        theta = theta * scale
+        s = wp.sin(theta)
+        half = wp.sin(scalar(0.5) * theta)
+        c1 = scalar(2.0) * half * half  # = 1 - cos(theta), without the cancellation
+        u0 = u[0]
+        u1 = u[1]
+        u2 = u[2]
+        one = scalar(1.0)
+        return mat33(
+            one - c1 * (u1 * u1 + u2 * u2), s * u2 + c1 * u0 * u1, -s * u1 + c1 * u0 * u2,
+            -s * u2 + c1 * u0 * u1, one - c1 * (u0 * u0 + u2 * u2), s * u0 + c1 * u1 * u2,
+            s * u1 + c1 * u0 * u2, -s * u0 + c1 * u1 * u2, one - c1 * (u0 * u0 + u1 * u1),
+        )
+
+    @wp.func
+    def rotate(Q: mat33, omega: vec3, scale: scalar):
+        """Advance a director matrix by the local angular velocity ``omega`` over ``scale``."""
+        return rotation_matrix(omega, scale) * Q
+
+    @wp.func
+    def inv_rotate(Qa: mat33, Qb: mat33):
+        """Rotation vector between two frames in PyElastica's sign (see module docstring).
+
+        Uses the antisymmetric part of R = Qb Qa^T away from theta = pi, and the symmetric
+        part near pi where the antisymmetric part vanishes (theta = pi +- 1e-2 or closer).
+        """
+        R = Qb * wp.transpose(Qa)
+        v = vec3(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
+        tr = wp.clamp(R[0, 0] + R[1, 1] + R[2, 2], scalar(-1.0), scalar(3.0))
+        theta = wp.acos(scalar(0.5) * tr - scalar(0.5)) + scalar(1.0e-14)
+        result = v * (scalar(-0.5) * theta / wp.sin(theta))
+        if theta > scalar(3.1315926535897933):
+            # near pi: sym(R) = cos(theta) I + (1 - cos(theta)) u u^T; take its best column
+            ct = wp.cos(theta)
+            col = vec3(R[0, 0] - ct, scalar(0.5) * (R[1, 0] + R[0, 1]), scalar(0.5) * (R[2, 0] + R[0, 2]))
+            if R[1, 1] > R[0, 0] and R[1, 1] >= R[2, 2]:
+                col = vec3(scalar(0.5) * (R[0, 1] + R[1, 0]), R[1, 1] - ct, scalar(0.5) * (R[2, 1] + R[1, 2]))
+            elif R[2, 2] > R[0, 0] and R[2, 2] > R[1, 1]:
+                col = vec3(scalar(0.5) * (R[0, 2] + R[2, 0]), scalar(0.5) * (R[1, 2] + R[2, 1]), R[2, 2] - ct)
+            u = wp.normalize(col)
+            if wp.dot(u, v) < scalar(0.0):
+                u = -u
+            result = -theta * u
+        return result
+
+    return SimpleNamespace(
+        scalar=scalar, vec3=vec3, mat33=mat33, module=module,
+        rotation_matrix=rotation_matrix, rotate=rotate, inv_rotate=inv_rotate,
+    )

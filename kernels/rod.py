@@ -1,0 +1,149 @@
+"""Cosserat-rod internal loads: PyElastica 1.0's discretisation, batched over worlds.
+
+Index spaces (per world; the static model arrays are shared by all worlds):
+
+- nodes      ``n``: positions x and velocities v                    (state, [m], [m/s])
+- elements   ``e``: directors Q and local angular velocities omega  (state, [-], [rad/s])
+- Voronoi    ``k``: interior nodes, between elements ``vor_elem[k]`` and ``vor_elem[k] + 1``
+
+All rods of a world are packed back to back: element ``e`` spans nodes ``elem_node0[e]``
+and ``elem_node0[e] + 1``. Kernels are launched with ``dim=(num_worlds, count)``.
+
+Formulas (hats are rest values; SPEC section 1):
+
+    l = |x_{j+1} - x_j| + 1e-14,  t = (x_{j+1} - x_j) / l,  e = l / l_hat
+    sigma = e Q t - (0, 0, 1),    n = S (sigma - sigma_hat)              [N, local]
+    element stress (lab frame, per unit dilatation)  Q^T n / e           [N]
+    e_dot = (x_{j+1} - x_j).(v_{j+1} - v_j) / (l l_hat)                 [1/s]
+    element couple (local) = (Q t x n) l_hat + (J w / e) x w + (J w / e^2) e_dot   [N m]
+    kappa = inv_rotate(Q_k, Q_{k+1}) / D_hat,  eps = (l_k + l_{k+1}) / (2 D_hat)
+    tau = B (kappa - kappa_hat)                                          [N m, local]
+    Voronoi bend couple  tau / eps^3,  Voronoi twist couple  (kappa x tau) D_hat / eps^3
+
+The node force is the two-point difference of the element stress and the element couple adds
+the two-point difference of the bend couple and the trapezoidal average of the twist couple;
+both are gathered per node/element in :mod:`.integrate` (no atomics).
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from .linalg import linalg_funcs
+
+#: PyElastica adds this to every element length [m] so that a zero-length element divides
+#: safely; kept for bit-level agreement in float64 (it is below float32 resolution).
+LENGTH_EPS = 1.0e-14
+
+
+@functools.cache
+def rod_kernels(dtype) -> SimpleNamespace:
+    """The rod kernels for one precision (``wp.float32`` or ``wp.float64``)."""
+    la = linalg_funcs(dtype)
+    scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
+    inv_rotate = la.inv_rotate
+
+    @wp.func
+    def element_geometry(xa: vec3, xb: vec3, Q: mat33, rest_len: scalar):
+        """Return (l, t, e, sigma) of one element."""
+        dx = xb - xa
+        l = wp.length(dx) + scalar(LENGTH_EPS)
+        t = dx / l
+        e = l / rest_len
+        sigma = e * (Q * t) - vec3(scalar(0.0), scalar(0.0), scalar(1.0))
+        return l, t, e, sigma
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def element_loads(
+        elem_node0: wp.array(dtype=wp.int32),
+        rest_len: wp.array(dtype=scalar),
+        shear_diag: wp.array(dtype=vec3),
+        rest_sigma: wp.array(dtype=vec3),
+        inertia_diag: wp.array(dtype=vec3),
+        x: wp.array2d(dtype=vec3),
+        v: wp.array2d(dtype=vec3),
+        Q: wp.array2d(dtype=mat33),
+        omega: wp.array2d(dtype=vec3),
+        # outputs
+        elem_stress: wp.array2d(dtype=vec3),
+        elem_couple: wp.array2d(dtype=vec3),
+        elem_dilatation: wp.array2d(dtype=scalar),
+        elem_length: wp.array2d(dtype=scalar),
+    ):
+        """Per element: stress Q^T n / e (lab), the element-local couples, e and l."""
+        w, j = wp.tid()
+        n0 = elem_node0[j]
+        lh = rest_len[j]
+        Qj = Q[w, j]
+        xa = x[w, n0]
+        xb = x[w, n0 + 1]
+        l, t, e, sigma = element_geometry(xa, xb, Qj, lh)
+        n = wp.cw_mul(shear_diag[j], sigma - rest_sigma[j])
+        e_dot = wp.dot(xb - xa, v[w, n0 + 1] - v[w, n0]) / l / lh
+        om = omega[w, j]
+        J_om_e = wp.cw_mul(inertia_diag[j], om) / e
+        couple = wp.cross(Qj * t, n) * lh + wp.cross(J_om_e, om) + J_om_e * (e_dot / e)
+        elem_stress[w, j] = wp.transpose(Qj) * n / e
+        elem_couple[w, j] = couple
+        elem_dilatation[w, j] = e
+        elem_length[w, j] = l
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def voronoi_loads(
+        vor_elem: wp.array(dtype=wp.int32),
+        rest_vor_len: wp.array(dtype=scalar),
+        bend_diag: wp.array(dtype=vec3),
+        rest_kappa: wp.array(dtype=vec3),
+        Q: wp.array2d(dtype=mat33),
+        elem_length: wp.array2d(dtype=scalar),
+        # outputs
+        vor_bend: wp.array2d(dtype=vec3),
+        vor_twist: wp.array2d(dtype=vec3),
+    ):
+        """Per Voronoi point: tau / eps^3 and (kappa x tau) D_hat / eps^3 (local frame)."""
+        w, k = wp.tid()
+        j = vor_elem[k]
+        dh = rest_vor_len[k]
+        kappa = inv_rotate(Q[w, j], Q[w, j + 1]) / dh
+        eps = scalar(0.5) * (elem_length[w, j] + elem_length[w, j + 1]) / dh
+        tau = wp.cw_mul(bend_diag[k], kappa - rest_kappa[k])
+        inv_eps3 = scalar(1.0) / (eps * eps * eps)
+        vor_bend[w, k] = tau * inv_eps3
+        vor_twist[w, k] = wp.cross(kappa, tau) * (dh * inv_eps3)
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def element_strains(
+        elem_node0: wp.array(dtype=wp.int32),
+        rest_len: wp.array(dtype=scalar),
+        x: wp.array2d(dtype=vec3),
+        Q: wp.array2d(dtype=mat33),
+        sigma_out: wp.array2d(dtype=vec3),
+        length_out: wp.array2d(dtype=scalar),
+    ):
+        """Shear/stretch strain sigma = e Q t - d3 and length l of every element."""
+        w, j = wp.tid()
+        n0 = elem_node0[j]
+        l, t, e, sigma = element_geometry(x[w, n0], x[w, n0 + 1], Q[w, j], rest_len[j])
+        sigma_out[w, j] = sigma
+        length_out[w, j] = l
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def voronoi_strains(
+        vor_elem: wp.array(dtype=wp.int32),
+        rest_vor_len: wp.array(dtype=scalar),
+        Q: wp.array2d(dtype=mat33),
+        kappa_out: wp.array2d(dtype=vec3),
+    ):
+        """Curvature/twist kappa [1/m] at every Voronoi point."""
+        w, k = wp.tid()
+        j = vor_elem[k]
+        kappa_out[w, k] = inv_rotate(Q[w, j], Q[w, j + 1]) / rest_vor_len[k]
+
+    return SimpleNamespace(
+        element_loads=element_loads,
+        voronoi_loads=voronoi_loads,
+        element_strains=element_strains,
+        voronoi_strains=voronoi_strains,
+    )

@@ -1,0 +1,362 @@
+"""Host-side builder for assemblies of Cosserat rods.
+
+Describe rods, clamps and constant loads once, then :meth:`RodAssemblyBuilder.finalize` packs
+everything into a :class:`~warpworm.model.Model` replicated over ``num_worlds`` worlds.
+All quantities are SI: metres, kilograms, seconds, newtons, pascals.
+
+Material model per rod (PyElastica's, SPEC section 1):
+
+- cross-section area A = pi r^2, second moments I1 = I2 = pi r^4 / 4, I3 = 2 I1;
+- shear/stretch stiffness S = diag(alpha_c G A, alpha_c G A, E A) with alpha_c = 27/28;
+- bend/twist stiffness B = diag(E I1, E I2, G I3), rest-length-weighted onto Voronoi points;
+- node mass: half of each adjacent element's rho A l_hat; element inertia J = rho l_hat diag(I1, I2, I3);
+- rest strains sigma_hat and curvatures kappa_hat are those of the initial configuration,
+  so any initial shape (e.g. a helix) is stress-free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import numpy as np
+import warp as wp
+
+from .geometry import directors_from_tangents
+from .kernels import linalg_funcs, wp_dtype
+from .model import Model, RodInfo, compute_strains
+
+#: Timoshenko shear correction factor of a circular cross-section (PyElastica's alpha_c).
+ALPHA_C = 27.0 / 28.0
+#: Poisson's ratio assumed when no shear modulus is given (incompressible soft material).
+DEFAULT_POISSON_RATIO = 0.5
+
+
+@dataclass
+class _RodSpec:
+    name: str
+    nodes: np.ndarray  # (N+1, 3)
+    directors: np.ndarray  # (N, 3, 3)
+    radius: np.ndarray  # (N,)
+    density: float
+    youngs_modulus: float
+    shear_modulus: float
+    damping: float
+    rotational_damping: np.ndarray  # (N,)
+    clamped_nodes: set = field(default_factory=set)
+    clamped_elements: set = field(default_factory=set)
+    node_forces: dict = field(default_factory=dict)
+    element_couples: dict = field(default_factory=dict)
+
+    @property
+    def elements(self) -> int:
+        return self.directors.shape[0]
+
+
+def _positive(value, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from exc
+    if not (np.isfinite(v) and v > 0.0):
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return v
+
+
+def _non_negative(value, name: str) -> float:
+    v = float(value)
+    if not (np.isfinite(v) and v >= 0.0):
+        raise ValueError(f"{name} must be >= 0 and finite, got {value!r}")
+    return v
+
+
+def _vector3(value, name: str) -> np.ndarray:
+    v = np.asarray(value, dtype=np.float64)
+    if v.shape != (3,):
+        raise ValueError(f"{name} must be a 3-vector, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+def _check_directors(directors, elements: int) -> np.ndarray:
+    d = np.asarray(directors, dtype=np.float64)
+    if d.shape != (elements, 3, 3):
+        raise ValueError(f"directors must have shape ({elements}, 3, 3), got {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise ValueError("directors must be finite")
+    gram = np.einsum("eij,ekj->eik", d, d)
+    if not np.allclose(gram, np.eye(3)[None], atol=1e-8):
+        raise ValueError("directors must be orthonormal (rows d1, d2, d3 of unit length, mutually perpendicular)")
+    if not np.all(np.linalg.det(d) > 0):
+        raise ValueError("directors must be right-handed (d3 = d1 x d2)")
+    return d
+
+
+class RodAssemblyBuilder:
+    """Collects rods, boundary conditions and constant loads; ``finalize()`` makes a Model.
+
+    Example::
+
+        b = RodAssemblyBuilder()
+        rod = b.add_rod(straight_rod_nodes(0.2, 40), radius=5e-3, density=1e3, youngs_modulus=1e6)
+        b.clamp_end(rod)                          # node 0 and element 0
+        b.add_node_force(rod, -1, [0, 1e-4, 0])   # tip force [N]
+        model = b.finalize(num_worlds=16)
+    """
+
+    def __init__(self) -> None:
+        self._rods: list[_RodSpec] = []
+
+    # ------------------------------------------------------------------ rods
+    @property
+    def rod_count(self) -> int:
+        """Number of rods added so far."""
+        return len(self._rods)
+
+    def add_rod(
+        self,
+        nodes,
+        *,
+        radius,
+        density: float,
+        youngs_modulus: float,
+        shear_modulus: float | None = None,
+        poisson_ratio: float = DEFAULT_POISSON_RATIO,
+        directors=None,
+        normal=None,
+        damping: float = 0.0,
+        rotational_damping=None,
+        name: str | None = None,
+    ) -> int:
+        """Add one open rod and return its index.
+
+        Args:
+            nodes: ``(N + 1, 3)`` node positions [m], N >= 1 elements; straight or curved.
+            radius: cross-section radius [m], a number or ``(N,)`` per element.
+            density: mass density rho [kg/m^3].
+            youngs_modulus: E [Pa].
+            shear_modulus: G [Pa]; default ``E / (2 (1 + poisson_ratio))`` (E/3 for 0.5).
+            poisson_ratio: used only when ``shear_modulus`` is None.
+            directors: ``(N, 3, 3)`` orthonormal right-handed frames, rows d1, d2, d3 (lab ->
+                local); default from the tangents (see :func:`directors_from_tangents`).
+            normal: d1 direction for the default directors (projected per element); default
+                is a parallel-transported (twist-free) frame.
+            damping: translational damping gamma_t [N s/m] (PyElastica's
+                ``AnalyticalLinearDamper``, ``translational_damping_constant``); 0 = none.
+            rotational_damping: gamma_r [N m s], a number or ``(N,)``; default
+                ``damping * r^2 / 4`` per element, which damps bending rotation at the
+                translational rate (SPEC section 1, our choice).
+            name: label for the rod (default ``rod<index>``).
+        """
+        x = np.asarray(nodes, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != 3:
+            raise ValueError(f"nodes must have shape (N + 1, 3), got {x.shape}")
+        if x.shape[0] < 2:
+            raise ValueError(f"nodes must describe at least one element (>= 2 nodes), got {x.shape[0]}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("nodes must be finite (found NaN or inf)")
+        seg = np.linalg.norm(np.diff(x, axis=0), axis=1)
+        if np.any(seg <= 0.0):
+            raise ValueError(f"nodes: element {int(np.argmin(seg))} has zero length (repeated node)")
+        n_el = x.shape[0] - 1
+        r = np.asarray(radius, dtype=np.float64)
+        if r.ndim == 0:
+            r = np.full(n_el, float(r))
+        if r.shape != (n_el,):
+            raise ValueError(f"radius must be a number or have shape ({n_el},), got {r.shape}")
+        if not np.all(np.isfinite(r) & (r > 0.0)):
+            raise ValueError(f"radius must be positive and finite, got {radius!r}")
+        rho = _positive(density, "density")
+        E = _positive(youngs_modulus, "youngs_modulus")
+        if shear_modulus is None:
+            nu = float(poisson_ratio)
+            if not (-1.0 < nu <= 0.5):
+                raise ValueError(f"poisson_ratio must be in (-1, 0.5], got {poisson_ratio!r}")
+            G = E / (2.0 * (1.0 + nu))
+        else:
+            G = _positive(shear_modulus, "shear_modulus")
+        gamma_t = _non_negative(damping, "damping")
+        if rotational_damping is None:
+            gamma_r = gamma_t * r**2 / 4.0
+        else:
+            gamma_r = np.broadcast_to(np.asarray(rotational_damping, dtype=np.float64), (n_el,)).copy()
+            if not np.all(np.isfinite(gamma_r) & (gamma_r >= 0.0)):
+                raise ValueError(f"rotational_damping must be >= 0 and finite, got {rotational_damping!r}")
+        if directors is None:
+            Q = directors_from_tangents(x, normal)
+        else:
+            Q = _check_directors(directors, n_el)
+        index = len(self._rods)
+        self._rods.append(
+            _RodSpec(
+                name=name or f"rod{index}", nodes=x, directors=Q, radius=r, density=rho,
+                youngs_modulus=E, shear_modulus=G, damping=gamma_t, rotational_damping=gamma_r,
+            )
+        )
+        return index
+
+    def _rod(self, rod: int) -> _RodSpec:
+        if not isinstance(rod, (int, np.integer)) or not 0 <= rod < len(self._rods):
+            raise ValueError(f"rod: no rod with index {rod!r} (have {len(self._rods)})")
+        return self._rods[rod]
+
+    @staticmethod
+    def _index(i, count: int, what: str) -> int:
+        if not isinstance(i, (int, np.integer)) or not -count <= i < count:
+            raise ValueError(f"{what}: index {i!r} does not exist (valid: 0..{count - 1} or negative)")
+        return int(i) % count
+
+    # ------------------------------------------------------------ boundaries
+    def clamp_node(self, rod: int, node: int) -> None:
+        """Fix the position of ``node`` (negative counts from the end) at its initial value."""
+        spec = self._rod(rod)
+        spec.clamped_nodes.add(self._index(node, spec.elements + 1, "node"))
+
+    def clamp_element(self, rod: int, element: int) -> None:
+        """Fix the director frame of ``element`` at its initial orientation."""
+        spec = self._rod(rod)
+        spec.clamped_elements.add(self._index(element, spec.elements, "element"))
+
+    def clamp_end(self, rod: int, end: int = 0) -> None:
+        """Clamp one end (``0`` first, ``-1`` last): its node's position and element's frame
+        (PyElastica's ``OneEndFixedBC``)."""
+        if end not in (0, -1):
+            raise ValueError(f"end must be 0 or -1, got {end!r}")
+        self.clamp_node(rod, end)
+        self.clamp_element(rod, end)
+
+    # ----------------------------------------------------------------- loads
+    def add_node_force(self, rod: int, node: int, force) -> None:
+        """Add a constant point force [N] (lab frame) on ``node``; repeated calls add up."""
+        spec = self._rod(rod)
+        i = self._index(node, spec.elements + 1, "node")
+        spec.node_forces[i] = spec.node_forces.get(i, 0.0) + _vector3(force, "force")
+
+    def add_element_couple(self, rod: int, element: int, couple) -> None:
+        """Add a constant couple [N m] on ``element``, in its local (director) frame; e.g.
+        ``[0, 0, T]`` twists about d3."""
+        spec = self._rod(rod)
+        j = self._index(element, spec.elements, "element")
+        spec.element_couples[j] = spec.element_couples.get(j, 0.0) + _vector3(couple, "couple")
+
+    # -------------------------------------------------------------- finalize
+    def finalize(self, *, num_worlds: int = 1, device: str = "cpu", dtype="float64") -> Model:
+        """Pack all rods into a :class:`Model` replicated over ``num_worlds`` worlds.
+
+        Args:
+            num_worlds: number of identical, independent copies (>= 1).
+            device: Warp device, e.g. ``"cpu"`` or ``"cuda:0"``.
+            dtype: ``"float32"`` (GPU default) or ``"float64"`` (validation).
+        """
+        if not self._rods:
+            raise ValueError("finalize: add at least one rod first")
+        if not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
+            raise ValueError(f"num_worlds must be an integer >= 1, got {num_worlds!r}")
+        scalar = wp_dtype(dtype)
+        device = str(wp.get_device(device))
+        host = self._pack()
+        arrays = _upload(host, scalar, device)
+        rods, node0, el0, vor0 = [], 0, 0, 0
+        for spec in self._rods:
+            rods.append(RodInfo(spec.name, node0, el0, vor0, spec.elements))
+            node0, el0, vor0 = node0 + spec.elements + 1, el0 + spec.elements, vor0 + spec.elements - 1
+        model = Model(
+            num_worlds=int(num_worlds), device=device, dtype=scalar, rods=rods,
+            node_count=node0, element_count=el0, voronoi_count=vor0, host=host, arrays=arrays,
+            default_node_forces=host.node_force, default_element_couples=host.elem_couple,
+        )
+        _set_rest_strains(model)
+        return model
+
+    def _pack(self) -> SimpleNamespace:
+        """Concatenate all rods into float64/int32 NumPy arrays (per world)."""
+        cols: dict[str, list] = {k: [] for k in (
+            "elem_node0", "elem_vor_prev", "elem_vor_next", "vor_elem", "rest_len", "rest_vor_len",
+            "shear_diag", "bend_diag", "inertia_diag", "node_mass", "node_damping", "elem_rot_damping",
+            "node_clamped", "elem_clamped", "x_rest", "Q_rest", "node_force", "elem_couple", "elem_radius",
+        )}
+        node0 = el0 = vor0 = 0
+        for spec in self._rods:
+            n = spec.elements
+            lh = np.linalg.norm(np.diff(spec.nodes, axis=0), axis=1)
+            r = spec.radius
+            A = np.pi * r**2
+            I1 = A * A / (4.0 * np.pi)
+            cols["elem_node0"].append(node0 + np.arange(n))
+            cols["elem_vor_prev"].append(np.where(np.arange(n) > 0, vor0 + np.arange(n) - 1, -1))
+            cols["elem_vor_next"].append(np.where(np.arange(n) < n - 1, vor0 + np.arange(n), -1))
+            cols["vor_elem"].append(el0 + np.arange(n - 1))
+            cols["rest_len"].append(lh)
+            cols["rest_vor_len"].append(0.5 * (lh[1:] + lh[:-1]))
+            cols["shear_diag"].append(np.stack([ALPHA_C * spec.shear_modulus * A] * 2 + [spec.youngs_modulus * A], 1))
+            B = np.stack([spec.youngs_modulus * I1, spec.youngs_modulus * I1, spec.shear_modulus * 2.0 * I1], 1)
+            cols["bend_diag"].append((B[1:] * lh[1:, None] + B[:-1] * lh[:-1, None]) / (lh[1:] + lh[:-1])[:, None])
+            cols["inertia_diag"].append(spec.density * lh[:, None] * np.stack([I1, I1, 2.0 * I1], 1))
+            mass = np.zeros(n + 1)
+            half = 0.5 * spec.density * A * lh
+            mass[:-1] += half
+            mass[1:] += half
+            cols["node_mass"].append(mass)
+            cols["node_damping"].append(np.full(n + 1, spec.damping))
+            cols["elem_rot_damping"].append(spec.rotational_damping)
+            cols["node_clamped"].append(np.isin(np.arange(n + 1), list(spec.clamped_nodes)).astype(np.int32))
+            cols["elem_clamped"].append(np.isin(np.arange(n), list(spec.clamped_elements)).astype(np.int32))
+            cols["x_rest"].append(spec.nodes)
+            cols["Q_rest"].append(spec.directors)
+            f = np.zeros((n + 1, 3))
+            for i, val in spec.node_forces.items():
+                f[i] = val
+            c = np.zeros((n, 3))
+            for j, val in spec.element_couples.items():
+                c[j] = val
+            cols["node_force"].append(f)
+            cols["elem_couple"].append(c)
+            cols["elem_radius"].append(r)
+            node0, el0, vor0 = node0 + n + 1, el0 + n, vor0 + n - 1
+        out = {}
+        for k, parts in cols.items():
+            arr = np.concatenate([np.asarray(p) for p in parts], axis=0)
+            if k in ("elem_node0", "elem_vor_prev", "elem_vor_next", "vor_elem", "node_clamped", "elem_clamped"):
+                arr = arr.astype(np.int32)
+            out[k] = arr
+        # Voronoi-less assemblies still need non-empty device arrays for the kernels' inputs
+        for k, shape in (("vor_elem", ()), ("rest_vor_len", ()), ("bend_diag", (3,))):
+            if out[k].shape[0] == 0:
+                out[k] = np.zeros((0, *shape), dtype=out[k].dtype)
+        return SimpleNamespace(**out)
+
+
+def _upload(host: SimpleNamespace, scalar, device: str) -> SimpleNamespace:
+    """Device copies of the packed arrays in the model precision (rest strains added later)."""
+    t = linalg_funcs(scalar)
+    np_scalar = np.float64 if scalar == wp.float64 else np.float32
+    kinds = {
+        "vec3": ("shear_diag", "bend_diag", "inertia_diag", "x_rest"),
+        "mat33": ("Q_rest",),
+        "int32": ("elem_node0", "elem_vor_prev", "elem_vor_next", "vor_elem", "node_clamped", "elem_clamped"),
+        "scalar": ("rest_len", "rest_vor_len", "node_mass", "elem_radius"),
+    }
+    wp_types = {"vec3": t.vec3, "mat33": t.mat33, "int32": wp.int32, "scalar": t.scalar}
+    out = {}
+    for kind, names in kinds.items():
+        for name in names:
+            values = getattr(host, name)
+            values = values if kind == "int32" else values.astype(np_scalar)
+            out[name] = wp.array(np.ascontiguousarray(values), dtype=wp_types[kind], device=device)
+    out["inv_inertia_diag"] = wp.array((1.0 / host.inertia_diag).astype(np_scalar), dtype=t.vec3, device=device)
+    return SimpleNamespace(**out)
+
+
+def _set_rest_strains(model: Model) -> None:
+    """sigma_hat, kappa_hat := strains of the initial configuration, computed by the same
+    device functions (and precision) as the solver, so the initial shape is exactly stress-free."""
+    t = model.types
+    x = wp.array(model.host.x_rest[None].astype(model.np_dtype), dtype=t.vec3, device=model.device)
+    Q = wp.array(model.host.Q_rest[None].astype(model.np_dtype), dtype=t.mat33, device=model.device)
+    sigma, kappa, _ = compute_strains(model, x, Q)
+    model.host.rest_sigma = sigma[0].astype(np.float64)
+    model.host.rest_kappa = kappa[0].astype(np.float64)
+    model.arrays.rest_sigma = wp.array(sigma[0], dtype=t.vec3, device=model.device)
+    kappa0 = kappa[0] if model.voronoi_count else np.zeros((0, 3), dtype=model.np_dtype)
+    model.arrays.rest_kappa = wp.array(kappa0, dtype=t.vec3, device=model.device)

@@ -1,0 +1,218 @@
+"""Model (static, shared by all worlds), State (per world, changes every substep) and
+Control (per world, set by the user or the task).
+
+A :class:`Model` comes from :meth:`warpworm.RodAssemblyBuilder.finalize`. Its device arrays
+are indexed by the *per-world* node/element/Voronoi index and shared by every world (the
+worlds are identical copies); state and control arrays are 2-D, ``[world, index]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import numpy as np
+import warp as wp
+
+from .kernels import all_kernels, linalg_funcs
+
+
+@dataclass(frozen=True)
+class RodInfo:
+    """Where one rod sits in the packed per-world arrays."""
+
+    name: str
+    node_start: int
+    element_start: int
+    voronoi_start: int
+    elements: int
+
+    @property
+    def nodes(self) -> slice:
+        """Slice of this rod's nodes in a world's node arrays."""
+        return slice(self.node_start, self.node_start + self.elements + 1)
+
+    @property
+    def element_slice(self) -> slice:
+        """Slice of this rod's elements in a world's element arrays."""
+        return slice(self.element_start, self.element_start + self.elements)
+
+    @property
+    def voronoi(self) -> slice:
+        """Slice of this rod's Voronoi points (interior nodes)."""
+        return slice(self.voronoi_start, self.voronoi_start + self.elements - 1)
+
+
+def _to_numpy(array: wp.array) -> np.ndarray:
+    return array.numpy()
+
+
+@dataclass
+class State:
+    """Per-world dynamic state. Arrays are ``[world, index]`` Warp arrays on the model's device.
+
+    Attributes:
+        x: node positions [m], ``(W, nodes)`` vec3.
+        v: node velocities [m/s], ``(W, nodes)`` vec3.
+        Q: element director matrices (rows d1, d2, d3; lab -> local), ``(W, elements)`` mat33.
+        omega: element angular velocities in the local frame [rad/s], ``(W, elements)`` vec3.
+        nonfinite: 1 for every world in which a NaN/inf has appeared, ``(W,)`` int32. Set by
+            :meth:`warpworm.RodSolver.step`; cleared only by :meth:`clear_nonfinite`.
+    """
+
+    x: wp.array
+    v: wp.array
+    Q: wp.array
+    omega: wp.array
+    nonfinite: wp.array
+
+    def positions(self) -> np.ndarray:
+        """Node positions as NumPy, ``(W, nodes, 3)`` [m] (a view on CPU, a copy from CUDA)."""
+        return _to_numpy(self.x)
+
+    def velocities(self) -> np.ndarray:
+        """Node velocities as NumPy, ``(W, nodes, 3)`` [m/s]."""
+        return _to_numpy(self.v)
+
+    def directors(self) -> np.ndarray:
+        """Director matrices as NumPy, ``(W, elements, 3, 3)``."""
+        return _to_numpy(self.Q)
+
+    def angular_velocities(self) -> np.ndarray:
+        """Local-frame angular velocities as NumPy, ``(W, elements, 3)`` [rad/s]."""
+        return _to_numpy(self.omega)
+
+    def nonfinite_worlds(self) -> np.ndarray:
+        """Boolean mask ``(W,)`` of worlds whose state has had a NaN/inf."""
+        return _to_numpy(self.nonfinite).astype(bool)
+
+    def clear_nonfinite(self) -> None:
+        """Reset the non-finite flags of all worlds to 0."""
+        self.nonfinite.zero_()
+
+    def torch(self, name: str):
+        """Zero-copy ``torch.Tensor`` view of ``x``, ``v``, ``Q``, ``omega`` or ``nonfinite``."""
+        if name not in ("x", "v", "Q", "omega", "nonfinite"):
+            raise ValueError(f"name must be one of x, v, Q, omega, nonfinite; got {name!r}")
+        return wp.to_torch(getattr(self, name))
+
+    def assign(self, other: "State") -> None:
+        """Copy every array of ``other`` (same model) into this state."""
+        for name in ("x", "v", "Q", "omega", "nonfinite"):
+            wp.copy(getattr(self, name), getattr(other, name))
+
+
+@dataclass
+class Control:
+    """Per-world external loads, constant over a :meth:`RodSolver.step` call.
+
+    Attributes:
+        node_forces: point force on each node, lab frame [N], ``(W, nodes)`` vec3.
+        element_couples: couple on each element, local (director) frame [N m],
+            ``(W, elements)`` vec3.
+    """
+
+    node_forces: wp.array
+    element_couples: wp.array
+
+    def set_node_forces(self, forces) -> None:
+        """Overwrite all node forces from an array ``(W, nodes, 3)`` [N]."""
+        _assign_checked(self.node_forces, forces, "forces")
+
+    def set_element_couples(self, couples) -> None:
+        """Overwrite all element couples from an array ``(W, elements, 3)`` [N m]."""
+        _assign_checked(self.element_couples, couples, "couples")
+
+
+def _assign_checked(dst: wp.array, values, name: str) -> None:
+    arr = np.asarray(values, dtype=np.float64)
+    expected = (*dst.shape, 3)
+    if arr.shape != expected:
+        raise ValueError(f"{name}: expected shape {expected}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: must be finite")
+    np_scalar = wp.types.warp_type_to_np_dtype[wp.types.type_scalar_type(dst.dtype)]
+    dst.assign(wp.array(arr.astype(np_scalar), dtype=dst.dtype, device=dst.device))
+
+
+@dataclass
+class Model:
+    """Static description of ``num_worlds`` identical rod assemblies, packed for the device.
+
+    Attributes:
+        num_worlds: number of independent copies simulated together.
+        device: Warp device string (``"cpu"``, ``"cuda:0"``...).
+        dtype: Warp scalar type, ``wp.float32`` or ``wp.float64``.
+        rods: where each rod sits in the per-world arrays (:class:`RodInfo`).
+        node_count, element_count, voronoi_count: sizes per world.
+        host: float64 NumPy copies of the packed model arrays (names as in ``arrays``).
+        arrays: device arrays of the packed model (see :mod:`warpworm.kernels.rod`).
+    """
+
+    num_worlds: int
+    device: str
+    dtype: type
+    rods: list[RodInfo]
+    node_count: int
+    element_count: int
+    voronoi_count: int
+    host: SimpleNamespace
+    arrays: SimpleNamespace
+    default_node_forces: np.ndarray = field(repr=False)
+    default_element_couples: np.ndarray = field(repr=False)
+
+    @property
+    def np_dtype(self) -> type:
+        """NumPy dtype matching :attr:`dtype`."""
+        return np.float64 if self.dtype == wp.float64 else np.float32
+
+    @property
+    def types(self) -> SimpleNamespace:
+        """The Warp scalar/vec3/mat33 types of this model's precision."""
+        return linalg_funcs(self.dtype)
+
+    def _tile(self, values: np.ndarray, dtype) -> wp.array:
+        tiled = np.broadcast_to(values, (self.num_worlds, *values.shape)).astype(self.np_dtype)
+        return wp.array(np.ascontiguousarray(tiled), dtype=dtype, device=self.device)
+
+    def state(self) -> State:
+        """A new state at rest in the initial configuration, in every world."""
+        t = self.types
+        return State(
+            x=self._tile(self.host.x_rest, t.vec3),
+            v=wp.zeros((self.num_worlds, self.node_count), dtype=t.vec3, device=self.device),
+            Q=self._tile(self.host.Q_rest, t.mat33),
+            omega=wp.zeros((self.num_worlds, self.element_count), dtype=t.vec3, device=self.device),
+            nonfinite=wp.zeros(self.num_worlds, dtype=wp.int32, device=self.device),
+        )
+
+    def control(self) -> Control:
+        """A new control holding the builder's constant loads in every world."""
+        t = self.types
+        return Control(
+            node_forces=self._tile(self.default_node_forces, t.vec3),
+            element_couples=self._tile(self.default_element_couples, t.vec3),
+        )
+
+    def strains(self, state: State) -> tuple[np.ndarray, np.ndarray]:
+        """Shear/stretch strains ``sigma (W, elements, 3)`` and curvatures ``kappa (W, voronoi, 3)``
+        [1/m] of ``state``, computed on the device (the same functions the solver uses)."""
+        return compute_strains(self, state.x, state.Q)[:2]
+
+
+def compute_strains(model: Model, x: wp.array, Q: wp.array) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """sigma ``(W, E, 3)``, kappa ``(W, V, 3)`` and element lengths ``(W, E)`` for positions
+    ``x`` and directors ``Q`` of shape ``(W, ...)`` (Warp arrays on the model's device)."""
+    t = model.types
+    k = all_kernels(model.dtype).rod
+    a = model.arrays
+    worlds = x.shape[0]
+    sigma = wp.zeros((worlds, model.element_count), dtype=t.vec3, device=model.device)
+    length = wp.zeros((worlds, model.element_count), dtype=t.scalar, device=model.device)
+    kappa = wp.zeros((worlds, max(model.voronoi_count, 1)), dtype=t.vec3, device=model.device)
+    wp.launch(k.element_strains, dim=(worlds, model.element_count),
+              inputs=[a.elem_node0, a.rest_len, x, Q, sigma, length], device=model.device)
+    if model.voronoi_count:
+        wp.launch(k.voronoi_strains, dim=(worlds, model.voronoi_count),
+                  inputs=[a.vor_elem, a.rest_vor_len, Q, kappa], device=model.device)
+    return sigma.numpy(), kappa.numpy()[:, : model.voronoi_count], length.numpy()

@@ -1,0 +1,179 @@
+"""RodSolver: advances every world of a Model by position-Verlet substeps.
+
+Launch order of one substep (SPEC section 1; PyElastica's ``PositionVerlet``):
+
+    kinematic_half_step -> element_loads -> voronoi_loads -> dynamic_step
+
+each kernel launched once over ``(num_worlds, elements)`` or ``(num_worlds, voronoi)``; no
+Python loop over worlds or rods. After the substeps one ``flag_nonfinite`` launch marks the
+worlds whose state holds a NaN/inf.
+
+On devices that support it (CUDA always; CPU with Warp >= 1.19) a whole ``step(k)`` call is
+captured once as a graph and replayed on later calls with the same state, control and k.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from .kernels import all_kernels
+from .model import Control, Model, State
+
+
+def stable_dt_estimate(model: Model) -> float:
+    """A conservative estimate of the largest stable substep dt [s] for position Verlet.
+
+    Per element the fastest local modes are axial/shear waves across one element,
+    omega ~ 2 c / l_hat, and the shear-rotation mode of a thick element,
+    omega ~ 2 sqrt(alpha_c G / rho) / r. Verlet is stable for omega dt < 2, so
+    dt_max ~ min over elements of 1 / sqrt((c / l_hat)^2 + alpha_c G / (rho r^2)), with
+    c = sqrt(E / rho) (elements are never stiffer axially than E).
+    """
+    h = model.host
+    rho = h.inertia_diag[:, 0] / (h.rest_len * math.pi * h.elem_radius**4 / 4.0)
+    E = h.shear_diag[:, 2] / (math.pi * h.elem_radius**2)
+    aG = h.shear_diag[:, 0] / (math.pi * h.elem_radius**2)
+    rate2 = np.maximum(E, aG) / rho / h.rest_len**2 + aG / (rho * h.elem_radius**2)
+    return float(np.min(1.0 / np.sqrt(rate2)))
+
+
+class RodSolver:
+    """Position-Verlet integrator for all worlds of a :class:`Model`.
+
+    Args:
+        model: the packed assembly.
+        dt: substep [s]. Checked against :func:`stable_dt_estimate`: above it a
+            ``ValueError`` is raised unless ``check_stability=False``.
+        use_graph: capture and replay ``step`` calls as graphs (default: on where Warp
+            supports it, i.e. CUDA and CPU).
+        check_stability: raise for a dt beyond the stability estimate.
+    """
+
+    def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True):
+        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        self.model = model
+        self.dt = float(dt)
+        self.dt_estimate = stable_dt_estimate(model)
+        if check_stability and self.dt > self.dt_estimate:
+            raise ValueError(
+                f"dt = {self.dt:.3g} s exceeds the stability estimate {self.dt_estimate:.3g} s of this "
+                "model (see warpworm.solver.stable_dt_estimate); lower dt or pass check_stability=False"
+            )
+        self.use_graph = True if use_graph is None else bool(use_graph)
+        t = model.types
+        kernels = all_kernels(model.dtype)
+        self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
+        W, E, V, dev = model.num_worlds, model.element_count, model.voronoi_count, model.device
+        self.elem_stress = wp.zeros((W, E), dtype=t.vec3, device=dev)
+        self.elem_couple = wp.zeros((W, E), dtype=t.vec3, device=dev)
+        self.elem_dilatation = wp.ones((W, E), dtype=t.scalar, device=dev)
+        self.elem_length = wp.zeros((W, E), dtype=t.scalar, device=dev)
+        self.vor_bend = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
+        self.vor_twist = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
+        h = model.host
+        np_t = model.np_dtype
+        self.node_damp_factor = wp.array(np.exp(-h.node_damping * self.dt / h.node_mass).astype(np_t),
+                                         dtype=t.scalar, device=dev)
+        damp_rate = -h.elem_rot_damping[:, None] * self.dt / h.inertia_diag
+        self.elem_damp_rate = wp.array(damp_rate.astype(np_t), dtype=t.vec3, device=dev)
+        self._graphs: dict = {}
+
+    # ---------------------------------------------------------------- stepping
+    def _check(self, state: State, control: Control) -> None:
+        m = self.model
+        if state.x.shape != (m.num_worlds, m.node_count) or state.Q.shape != (m.num_worlds, m.element_count):
+            raise ValueError("state: shapes do not match this solver's model (use model.state())")
+        if control.node_forces.shape != (m.num_worlds, m.node_count) or control.element_couples.shape != (
+            m.num_worlds, m.element_count
+        ):
+            raise ValueError("control: shapes do not match this solver's model (use model.control())")
+        if state.x.device != wp.get_device(m.device) or control.node_forces.device != wp.get_device(m.device):
+            raise ValueError(f"state/control must live on the model's device {m.device}")
+
+    def substep(self, state: State, control: Control) -> None:
+        """Launch one substep (uncaptured)."""
+        m, a, dt = self.model, self.model.arrays, self.model.types.scalar(self.dt)
+        h = self.model.types.scalar(0.5 * self.dt)
+        W, E, V, dev = m.num_worlds, m.element_count, m.voronoi_count, m.device
+        wp.launch(self._int.kinematic_half_step, dim=(W, E), device=dev, inputs=[
+            h, a.elem_node0, a.elem_vor_next, a.node_clamped, a.elem_clamped, a.x_rest, a.Q_rest,
+            state.x, state.v, state.Q, state.omega])
+        wp.launch(self._rod.element_loads, dim=(W, E), device=dev, inputs=[
+            a.elem_node0, a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag,
+            state.x, state.v, state.Q, state.omega,
+            self.elem_stress, self.elem_couple, self.elem_dilatation, self.elem_length])
+        if V:
+            wp.launch(self._rod.voronoi_loads, dim=(W, V), device=dev, inputs=[
+                a.vor_elem, a.rest_vor_len, a.bend_diag, a.rest_kappa, state.Q, self.elem_length,
+                self.vor_bend, self.vor_twist])
+        wp.launch(self._int.dynamic_step, dim=(W, E), device=dev, inputs=[
+            dt, h, a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.node_mass, self.node_damp_factor,
+            a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate, a.elem_clamped, a.Q_rest,
+            control.node_forces, control.element_couples,
+            self.elem_stress, self.elem_couple, self.elem_dilatation, self.vor_bend, self.vor_twist,
+            state.x, state.v, state.Q, state.omega])
+
+    def _flag_nonfinite(self, state: State) -> None:
+        m, a = self.model, self.model.arrays
+        wp.launch(self._obs.flag_nonfinite, dim=(m.num_worlds, m.element_count), device=m.device, inputs=[
+            a.elem_node0, a.elem_vor_next, state.x, state.v, state.Q, state.omega, state.nonfinite])
+
+    def _run(self, state: State, control: Control, num_substeps: int) -> None:
+        for _ in range(num_substeps):
+            self.substep(state, control)
+        self._flag_nonfinite(state)
+
+    def step(self, state: State, control: Control, num_substeps: int = 1) -> None:
+        """Advance ``state`` in place by ``num_substeps`` substeps of ``dt`` under ``control``,
+        then update ``state.nonfinite``.
+
+        With graphs on, the first call for a given (state, control, num_substeps) records a
+        graph, later calls replay it (no per-kernel launch cost). Arrays are updated in place,
+        so a recorded graph stays valid while the same State/Control objects are used.
+        """
+        if not isinstance(num_substeps, (int, np.integer)) or num_substeps < 1:
+            raise ValueError(f"num_substeps must be an integer >= 1, got {num_substeps!r}")
+        self._check(state, control)
+        if not self.use_graph:
+            self._run(state, control, int(num_substeps))
+            return
+        key = (id(state), id(control), int(num_substeps))
+        entry = self._graphs.get(key)
+        if entry is None:
+            if len(self._graphs) >= 8:
+                self._graphs.clear()
+            # recording does not execute the launches (CPU and CUDA): record, then replay
+            with wp.ScopedCapture(device=self.model.device, force_module_load=True) as capture:
+                self._run(state, control, int(num_substeps))
+            # keep state/control alive with the graph so their ids cannot be reused
+            entry = self._graphs[key] = (capture.graph, state, control)
+        wp.capture_launch(entry[0])
+
+    def advance(self, state: State, control: Control, duration: float, *, substeps_per_call: int = 1000,
+                progress: bool = False) -> int:
+        """Advance by ``duration`` seconds (rounded to whole substeps); returns the substeps run."""
+        total = int(round(duration / self.dt))
+        if total < 0:
+            raise ValueError(f"duration must be >= 0 s, got {duration!r}")
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=total, unit="substep", desc="simulating")
+        done = 0
+        while done < total:
+            k = min(substeps_per_call, total - done)
+            self.step(state, control, k)
+            done += k
+            if bar is not None:
+                bar.update(k)
+        if bar is not None:
+            bar.close()
+        return done
+
+
+__all__ = ["RodSolver", "stable_dt_estimate"]
