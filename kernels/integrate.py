@@ -6,7 +6,8 @@ One substep of size ``dt`` is PyElastica's ``PositionVerlet`` with ``h = dt / 2`
 2. internal loads at the midpoint (:mod:`.rod`), external loads from the control.
 3. ``dynamic_step``:  v += dt f / m;  omega += dt e J^-1 c;  clamped rates zeroed;
    analytic damping  v *= exp(-gamma_t dt / m),  omega *= exp(-gamma_r dt e J^-1)  (per axis,
-   PyElastica's ``AnalyticalLinearDamper``); then the closing kinematic half step of 1.
+   PyElastica's ``AnalyticalLinearDamper``); then a drift as in 1 by ``h`` -- the closing half
+   step (h = dt/2), or the closing and next opening half steps merged (h = dt).
 
 Both kernels are launched over elements, ``dim=(num_worlds, elements_per_world)``; element
 ``e`` owns its start node and, if it is the last element of its rod, the end node too, so
@@ -30,15 +31,17 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     rotate = la.rotate
 
     @wp.func
-    def drift_node(x: vec3, v: vec3, h: scalar, clamped: wp.int32, x_fixed: vec3):
+    def drift_node(x_rest: wp.array(dtype=vec3), n: wp.int32, x: vec3, v: vec3, h: scalar, clamped: wp.int32):
+        """x + h v, or the clamped rest position (read only for clamped nodes)."""
         if clamped != 0:
-            return x_fixed
+            return x_rest[n]
         return x + h * v
 
     @wp.func
-    def drift_element(Q: mat33, om: vec3, h: scalar, clamped: wp.int32, Q_fixed: mat33):
+    def drift_element(Q_rest: wp.array(dtype=mat33), j: wp.int32, Q: mat33, om: vec3, h: scalar, clamped: wp.int32):
+        """exp(-h [om]x) Q, or the clamped rest frame (read only for clamped elements)."""
         if clamped != 0:
-            return Q_fixed
+            return Q_rest[j]
         return rotate(Q, om, h)
 
     @wp.kernel(enable_backward=False, module=la.module)
@@ -58,22 +61,22 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         """x += h v and Q <- exp(-h [omega]x) Q, then clamped nodes/elements restored."""
         w, j = wp.tid()
         n = elem_node0[j]
-        x[w, n] = drift_node(x[w, n], v[w, n], h, node_clamped[n], x_rest[n])
+        x[w, n] = drift_node(x_rest, n, x[w, n], v[w, n], h, node_clamped[n])
         if elem_vor_next[j] < 0:
-            x[w, n + 1] = drift_node(x[w, n + 1], v[w, n + 1], h, node_clamped[n + 1], x_rest[n + 1])
-        Q[w, j] = drift_element(Q[w, j], omega[w, j], h, elem_clamped[j], Q_rest[j])
+            x[w, n + 1] = drift_node(x_rest, n + 1, x[w, n + 1], v[w, n + 1], h, node_clamped[n + 1])
+        Q[w, j] = drift_element(Q_rest, j, Q[w, j], omega[w, j], h, elem_clamped[j])
 
     @wp.func
     def kick_node(
         f: vec3, v: vec3, x: vec3, mass: scalar, damp: scalar, dt: scalar, h: scalar,
-        clamped: wp.int32, x_fixed: vec3,
+        clamped: wp.int32, x_rest: wp.array(dtype=vec3), n: wp.int32,
     ):
         """Return the new (v, x) of one node: kick, clamp, damp, drift, clamp."""
         v_new = v + dt * (f / mass)
         if clamped != 0:
             v_new = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         v_new = v_new * damp
-        return v_new, drift_node(x, v_new, h, clamped, x_fixed)
+        return v_new, drift_node(x_rest, n, x, v_new, h, clamped)
 
     @wp.kernel(enable_backward=False, module=la.module)
     def dynamic_step(
@@ -119,7 +122,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         if vp >= 0:
             f = f - elem_stress[w, j - 1]
         vn_new, xn_new = kick_node(
-            f, v[w, n], x[w, n], node_mass[n], node_damp_factor[n], dt, h, node_clamped[n], x_rest[n]
+            f, v[w, n], x[w, n], node_mass[n], node_damp_factor[n], dt, h, node_clamped[n], x_rest, n
         )
         v[w, n] = vn_new
         x[w, n] = xn_new
@@ -127,7 +130,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             m = n + 1
             v_end, x_end = kick_node(
                 node_force_ext[w, m] - stress, v[w, m], x[w, m], node_mass[m], node_damp_factor[m],
-                dt, h, node_clamped[m], x_rest[m],
+                dt, h, node_clamped[m], x_rest, m,
             )
             v[w, m] = v_end
             x[w, m] = x_end
@@ -149,6 +152,6 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         rate = elem_damp_rate[j] * e
         om = wp.cw_mul(om, vec3(wp.exp(rate[0]), wp.exp(rate[1]), wp.exp(rate[2])))
         omega[w, j] = om
-        Q[w, j] = drift_element(Q[w, j], om, h, elem_clamped[j], Q_rest[j])
+        Q[w, j] = drift_element(Q_rest, j, Q[w, j], om, h, elem_clamped[j])
 
     return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_step=dynamic_step)

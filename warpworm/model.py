@@ -131,7 +131,7 @@ def _assign_checked(dst: wp.array, values, name: str) -> None:
         raise ValueError(f"{name}: expected shape {expected}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: must be finite")
-    np_scalar = wp.types.warp_type_to_np_dtype[wp.types.type_scalar_type(dst.dtype)]
+    np_scalar = np.float64 if dst.dtype._wp_scalar_type_ == wp.float64 else np.float32
     dst.assign(wp.array(arr.astype(np_scalar), dtype=dst.dtype, device=dst.device))
 
 

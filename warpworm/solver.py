@@ -1,11 +1,12 @@
 """RodSolver: advances every world of a Model by position-Verlet substeps.
 
-Launch order of one substep (SPEC section 1; PyElastica's ``PositionVerlet``):
+Launch order (SPEC section 1; PyElastica's ``PositionVerlet``) for ``step(k)``:
 
-    kinematic_half_step -> element_loads -> voronoi_loads -> dynamic_step
+    kinematic_half_step, then k times: element_loads -> voronoi_loads -> dynamic_step
 
-each kernel launched once over ``(num_worlds, elements)`` or ``(num_worlds, voronoi)``; no
-Python loop over worlds or rods. After the substeps one ``flag_nonfinite`` launch marks the
+``dynamic_step`` ends with the drift that closes one substep and opens the next (dt), or the
+closing half drift (dt/2) on the last substep. Each kernel is launched once over
+``(num_worlds, elements)`` or ``(num_worlds, voronoi)``; no Python loop over worlds or rods. After the substeps one ``flag_nonfinite`` launch marks the
 worlds whose state holds a NaN/inf.
 
 On devices that support it (CUDA always; CPU with Warp >= 1.19) a whole ``step(k)`` call is
@@ -15,6 +16,7 @@ captured once as a graph and replayed on later calls with the same state, contro
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import warp as wp
@@ -23,14 +25,23 @@ from .kernels import all_kernels
 from .model import Control, Model, State
 
 
+#: dt above this fraction of :func:`stable_dt_estimate` is rejected (measured: a clamped
+#: cantilever and a worm helix both ran 20,000 substeps at 0.9x and blew up at 1.0x).
+STABILITY_LIMIT_FRACTION = 0.9
+#: dt above this fraction warns: less than the 2x stability margin we recommend.
+STABILITY_MARGIN_FRACTION = 0.5
+
+
 def stable_dt_estimate(model: Model) -> float:
-    """A conservative estimate of the largest stable substep dt [s] for position Verlet.
+    """Estimate of the largest stable substep dt [s] of position Verlet for the model's rods.
 
     Per element the fastest local modes are axial/shear waves across one element,
     omega ~ 2 c / l_hat, and the shear-rotation mode of a thick element,
     omega ~ 2 sqrt(alpha_c G / rho) / r. Verlet is stable for omega dt < 2, so
     dt_max ~ min over elements of 1 / sqrt((c / l_hat)^2 + alpha_c G / (rho r^2)), with
-    c = sqrt(E / rho) (elements are never stiffer axially than E).
+    c = sqrt(E / rho) (elements are never stiffer axially than E). Measured against real
+    blow-ups (see :data:`STABILITY_LIMIT_FRACTION`) it is the limit to within 10%, not a
+    conservative bound; joints and muscles (stiff springs) are not included.
     """
     h = model.host
     rho = h.inertia_diag[:, 0] / (h.rest_len * math.pi * h.elem_radius**4 / 4.0)
@@ -45,8 +56,9 @@ class RodSolver:
 
     Args:
         model: the packed assembly.
-        dt: substep [s]. Checked against :func:`stable_dt_estimate`: above it a
-            ``ValueError`` is raised unless ``check_stability=False``.
+        dt: substep [s]. Checked against :func:`stable_dt_estimate`: above 0.9x of it a
+            ``ValueError`` is raised (unless ``check_stability=False``), above 0.5x (less than
+            a 2x margin) a ``UserWarning`` is issued.
         use_graph: capture and replay ``step`` calls as graphs (default: on where Warp
             supports it, i.e. CUDA and CPU).
         check_stability: raise for a dt beyond the stability estimate.
@@ -58,10 +70,15 @@ class RodSolver:
         self.model = model
         self.dt = float(dt)
         self.dt_estimate = stable_dt_estimate(model)
-        if check_stability and self.dt > self.dt_estimate:
+        if check_stability and self.dt > STABILITY_LIMIT_FRACTION * self.dt_estimate:
             raise ValueError(
-                f"dt = {self.dt:.3g} s exceeds the stability estimate {self.dt_estimate:.3g} s of this "
-                "model (see warpworm.solver.stable_dt_estimate); lower dt or pass check_stability=False"
+                f"dt = {self.dt:.3g} s is beyond the stability limit of this model (~{self.dt_estimate:.3g} s, "
+                "see warpworm.solver.stable_dt_estimate); lower dt or pass check_stability=False"
+            )
+        if check_stability and self.dt > STABILITY_MARGIN_FRACTION * self.dt_estimate:
+            warnings.warn(
+                f"dt = {self.dt:.3g} s leaves less than a 2x margin to the stability limit "
+                f"~{self.dt_estimate:.3g} s of this model", UserWarning, stacklevel=2,
             )
         self.use_graph = True if use_graph is None else bool(use_graph)
         t = model.types
@@ -94,14 +111,17 @@ class RodSolver:
         if state.x.device != wp.get_device(m.device) or control.node_forces.device != wp.get_device(m.device):
             raise ValueError(f"state/control must live on the model's device {m.device}")
 
-    def substep(self, state: State, control: Control) -> None:
-        """Launch one substep (uncaptured)."""
-        m, a, dt = self.model, self.model.arrays, self.model.types.scalar(self.dt)
-        h = self.model.types.scalar(0.5 * self.dt)
+    def _kinematic_half_step(self, state: State) -> None:
+        m, a = self.model, self.model.arrays
+        wp.launch(self._int.kinematic_half_step, dim=(m.num_worlds, m.element_count), device=m.device, inputs=[
+            m.types.scalar(0.5 * self.dt), a.elem_node0, a.elem_vor_next, a.node_clamped, a.elem_clamped,
+            a.x_rest, a.Q_rest, state.x, state.v, state.Q, state.omega])
+
+    def _loads_and_kick(self, state: State, control: Control, drift: float) -> None:
+        """Internal loads at the midpoint, then kick + damping + a drift of ``drift`` seconds."""
+        m, a = self.model, self.model.arrays
+        scalar = m.types.scalar
         W, E, V, dev = m.num_worlds, m.element_count, m.voronoi_count, m.device
-        wp.launch(self._int.kinematic_half_step, dim=(W, E), device=dev, inputs=[
-            h, a.elem_node0, a.elem_vor_next, a.node_clamped, a.elem_clamped, a.x_rest, a.Q_rest,
-            state.x, state.v, state.Q, state.omega])
         wp.launch(self._rod.element_loads, dim=(W, E), device=dev, inputs=[
             a.elem_node0, a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag,
             state.x, state.v, state.Q, state.omega,
@@ -111,9 +131,9 @@ class RodSolver:
                 a.vor_elem, a.rest_vor_len, a.bend_diag, a.rest_kappa, state.Q, self.elem_length,
                 self.vor_bend, self.vor_twist])
         wp.launch(self._int.dynamic_step, dim=(W, E), device=dev, inputs=[
-            dt, h, a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.node_mass, self.node_damp_factor,
-            a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate, a.elem_clamped, a.Q_rest,
-            control.node_forces, control.element_couples,
+            scalar(self.dt), scalar(drift), a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.node_mass,
+            self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,
+            a.elem_clamped, a.Q_rest, control.node_forces, control.element_couples,
             self.elem_stress, self.elem_couple, self.elem_dilatation, self.vor_bend, self.vor_twist,
             state.x, state.v, state.Q, state.omega])
 
@@ -123,8 +143,13 @@ class RodSolver:
             a.elem_node0, a.elem_vor_next, state.x, state.v, state.Q, state.omega, state.nonfinite])
 
     def _run(self, state: State, control: Control, num_substeps: int) -> None:
-        for _ in range(num_substeps):
-            self.substep(state, control)
+        # PyElastica's substep is drift(dt/2) kick drift(dt/2); the closing drift of one substep
+        # and the opening drift of the next are merged into one drift(dt) (the same rotation
+        # axis, so exp(-dt/2 W) exp(-dt/2 W) = exp(-dt W) exactly; only rounding differs),
+        # leaving dt/2 drifts at the ends of the call so the state is at whole substeps.
+        self._kinematic_half_step(state)
+        for i in range(num_substeps):
+            self._loads_and_kick(state, control, self.dt if i < num_substeps - 1 else 0.5 * self.dt)
         self._flag_nonfinite(state)
 
     def step(self, state: State, control: Control, num_substeps: int = 1) -> None:

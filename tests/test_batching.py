@@ -1,0 +1,49 @@
+"""Worlds are independent: a batch equals single-world runs, and a blow-up stays in its world."""
+
+import numpy as np
+
+from warpworm.reference import build_warpworm, helix_case
+
+LOADS = [(1e-3, 0.0, -1e-3), (0.0, 2e-3, 0.0), (-1e-3, -1e-3, 1e-3), (0.0, 0.0, 0.0)]
+STEPS = 2000
+
+
+def run_single(load, device, dtype):
+    model, solver, state, control = build_warpworm(helix_case(), dtype=dtype, device=device)
+    forces = control.node_forces.numpy().astype(np.float64)
+    forces[0, -1] = load
+    control.set_node_forces(forces)
+    solver.step(state, control, STEPS)
+    return state.positions().copy(), state.directors().copy()
+
+
+def run_batch(loads, device, dtype):
+    model, solver, state, control = build_warpworm(helix_case(), num_worlds=len(loads), dtype=dtype, device=device)
+    forces = control.node_forces.numpy().astype(np.float64)
+    forces[:, -1] = np.asarray(loads)
+    control.set_node_forces(forces)
+    solver.step(state, control, STEPS)
+    return state
+
+
+def test_batch_equals_single_world_runs(device, dtype):
+    state = run_batch(LOADS, device, dtype)
+    x, Q = state.positions(), state.directors()
+    for w, load in enumerate(LOADS):
+        x1, Q1 = run_single(load, device, dtype)
+        # identical arithmetic per world: equal to the last bit (the issue asks <= 1e-12)
+        np.testing.assert_array_equal(x[w], x1[0])
+        np.testing.assert_array_equal(Q[w], Q1[0])
+    assert not state.nonfinite_worlds().any()
+
+
+def test_unstable_world_is_flagged_and_isolated(device, dtype):
+    loads = list(LOADS)
+    loads[1] = (1e6, 0.0, 0.0)  # absurd (1 MN on a 3 mm rod): overflows to inf/NaN within 2,000 substeps
+    state = run_batch(loads, device, dtype)
+    flags = state.nonfinite_worlds()
+    assert flags.tolist() == [False, True, False, False]
+    assert not np.all(np.isfinite(state.positions()[1]))
+    x = state.positions()
+    for w in (0, 2, 3):
+        np.testing.assert_array_equal(x[w], run_single(LOADS[w], device, dtype)[0][0])

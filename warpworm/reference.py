@@ -1,0 +1,164 @@
+"""Rod validation cases built identically in warpworm and in PyElastica 1.0 (the reference).
+
+One :class:`RodCase` describes a single rod (geometry, material, clamp, constant end loads,
+damping, dt); :func:`build_warpworm` and :func:`run_pyelastica` turn it into either simulator.
+Used by the cross-check tests and ``scripts/bench_rods.py``. PyElastica is an optional
+dependency (``pip install -e .[test]``).
+
+How a case maps onto PyElastica's API:
+
+- rod: ``CosseratRod.straight_rod(n, start=nodes[0], direction, normal, base_length,
+  base_radius, density, youngs_modulus=E, shear_modulus=G, position=nodes.T,
+  directors=Q.transpose(1, 2, 0))`` -- the shear modulus is passed explicitly (PyElastica
+  would otherwise assume nu = 0.5, and older releases took a Poisson ratio instead);
+- rest state: PyElastica 1.0 leaves ``rest_sigma``/``rest_kappa`` of an open rod at zero even
+  for curved positions/directors, so we copy the computed ``sigma``/``kappa`` into them before
+  ``finalize`` (warpworm takes them from the initial configuration) -- otherwise a helix unwinds;
+- clamp: ``OneEndFixedBC`` on node 0 and element 0 = ``builder.clamp_end(rod, 0)``;
+- loads: a small ``NoForces`` subclass adding constant arrays to ``external_forces`` (lab frame)
+  and ``external_torques`` (local frame), as warpworm's control does;
+- damping: ``AnalyticalLinearDamper(translational_damping_constant=gamma_t,
+  rotational_damping_constant=gamma_r, time_step=dt)``;
+- time stepping: ``PositionVerlet`` with the same dt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .builder import RodAssemblyBuilder
+from .geometry import directors_from_tangents, helix_nodes, straight_rod_nodes
+from .solver import RodSolver
+
+
+@dataclass
+class RodCase:
+    """A single-rod validation case (SI units)."""
+
+    name: str
+    nodes: np.ndarray
+    radius: float
+    density: float
+    youngs_modulus: float
+    shear_modulus: float
+    dt: float
+    damping: float = 0.0
+    """Translational damping gamma_t [N s/m]."""
+    rotational_damping: float = 0.0
+    """Rotational damping gamma_r [N m s]."""
+    clamp_base: bool = True
+    tip_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    """Force on the last node [N], lab frame."""
+    tip_couple: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    """Couple on the last element [N m], local frame."""
+
+    @property
+    def elements(self) -> int:
+        return self.nodes.shape[0] - 1
+
+    @property
+    def directors(self) -> np.ndarray:
+        return directors_from_tangents(self.nodes)
+
+
+def cantilever_case(*, elements: int = 40, dt: float = 2.0e-5, tip_force=(0.0, 2.0e-3, 0.0), damping: float = 2.0e-3) -> RodCase:
+    """A straight, clamped rod along +z with a lateral tip force (large deflection)."""
+    return RodCase(
+        name="straight cantilever", nodes=straight_rod_nodes(0.2, elements), radius=5.0e-3, density=1000.0,
+        youngs_modulus=1.0e6, shear_modulus=1.0e6 / 3.0, dt=dt, damping=damping,
+        rotational_damping=damping * (5.0e-3) ** 2 / 4.0, tip_force=np.asarray(tip_force, float),
+        tip_couple=np.array([0.0, 0.0, 2.0e-5]),
+    )
+
+
+def helix_case(*, elements: int = 40, dt: float = 1.0e-5, damping: float = 1.0e-3) -> RodCase:
+    """A one-turn helix (radius 20 mm, rise 100 mm), clamped at its base, loaded at its end."""
+    return RodCase(
+        name="helical rod", nodes=helix_nodes(0.02, 0.1, 1.0, elements), radius=3.0e-3, density=1000.0,
+        youngs_modulus=1.0e6, shear_modulus=1.0e6 / 3.0, dt=dt, damping=damping,
+        rotational_damping=damping * (3.0e-3) ** 2 / 4.0, tip_force=np.array([1.0e-3, 0.0, -1.0e-3]),
+        tip_couple=np.array([1.0e-5, 0.0, 1.0e-5]),
+    )
+
+
+def add_case_rod(builder: RodAssemblyBuilder, case: RodCase) -> int:
+    """Add ``case``'s rod, clamp and loads to ``builder``; returns the rod index."""
+    rod = builder.add_rod(
+        case.nodes, radius=case.radius, density=case.density, youngs_modulus=case.youngs_modulus,
+        shear_modulus=case.shear_modulus, damping=case.damping, rotational_damping=case.rotational_damping,
+        name=case.name,
+    )
+    if case.clamp_base:
+        builder.clamp_end(rod, 0)
+    builder.add_node_force(rod, -1, case.tip_force)
+    builder.add_element_couple(rod, -1, case.tip_couple)
+    return rod
+
+
+def build_warpworm(case: RodCase, *, num_worlds: int = 1, dtype="float64", device="cpu", rods: int = 1, use_graph=None):
+    """(model, solver, state, control) for ``rods`` copies of ``case`` in each world."""
+    b = RodAssemblyBuilder()
+    for _ in range(rods):
+        add_case_rod(b, case)
+    model = b.finalize(num_worlds=num_worlds, dtype=dtype, device=device)
+    solver = RodSolver(model, dt=case.dt, use_graph=use_graph)
+    return model, solver, model.state(), model.control()
+
+
+def pyelastica_simulator(case: RodCase, *, rods: int = 1):
+    """A finalized PyElastica simulator of ``rods`` copies of ``case``; returns (sim, rods, stepper)."""
+    import elastica as ea
+
+    class _Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
+        pass
+
+    class _ConstantLoads(ea.NoForces):
+        def __init__(self, forces: np.ndarray, torques: np.ndarray):
+            super().__init__()
+            self.forces, self.torques = forces, torques
+
+        def apply_forces(self, system, time=np.float64(0.0)):
+            system.external_forces += self.forces
+
+        def apply_torques(self, system, time=np.float64(0.0)):
+            system.external_torques += self.torques
+
+    sim = _Sim()
+    n = case.elements
+    Q = case.directors
+    forces = np.zeros((3, n + 1))
+    forces[:, -1] = case.tip_force
+    torques = np.zeros((3, n))
+    torques[:, -1] = case.tip_couple
+    out = []
+    for _ in range(rods):
+        rod = ea.CosseratRod.straight_rod(
+            n, case.nodes[0], Q[0, 2], Q[0, 0], float(np.linalg.norm(case.nodes[-1] - case.nodes[0])),
+            case.radius, case.density, youngs_modulus=case.youngs_modulus, shear_modulus=case.shear_modulus,
+            position=case.nodes.T.copy(), directors=Q.transpose(1, 2, 0).copy(),
+        )
+        rod.rest_sigma[:] = rod.sigma  # PyElastica 1.0 leaves these at 0 (see module docstring)
+        rod.rest_kappa[:] = rod.kappa
+        sim.append(rod)
+        if case.clamp_base:
+            sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+        sim.add_forcing_to(rod).using(_ConstantLoads, forces=forces, torques=torques)
+        if case.damping > 0 or case.rotational_damping > 0:
+            sim.dampen(rod).using(
+                ea.AnalyticalLinearDamper, translational_damping_constant=case.damping,
+                rotational_damping_constant=case.rotational_damping, time_step=case.dt,
+            )
+        out.append(rod)
+    sim.finalize()
+    return sim, out, ea.PositionVerlet()
+
+
+def run_pyelastica(case: RodCase, steps: int) -> np.ndarray:
+    """Node positions ``(N + 1, 3)`` [m] after ``steps`` PyElastica steps of ``case.dt``."""
+    sim, rods, stepper = pyelastica_simulator(case)
+    time = np.float64(0.0)
+    for _ in range(steps):
+        time = stepper.step(sim, time, case.dt)
+    return rods[0].position_collection.T.copy()
