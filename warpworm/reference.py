@@ -107,8 +107,11 @@ def build_warpworm(case: RodCase, *, num_worlds: int = 1, dtype="float64", devic
     return model, solver, model.state(), model.control()
 
 
-def pyelastica_simulator(case: RodCase, *, rods: int = 1):
-    """A finalized PyElastica simulator of ``rods`` copies of ``case``; returns (sim, rods, stepper)."""
+def pyelastica_simulator(cases: RodCase | list[RodCase]):
+    """A finalized PyElastica simulator of one rod per case; returns (sim, rods, stepper).
+
+    All cases must share one dt (the damper is built for it).
+    """
     import elastica as ea
 
     class _Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
@@ -125,15 +128,18 @@ def pyelastica_simulator(case: RodCase, *, rods: int = 1):
         def apply_torques(self, system, time=np.float64(0.0)):
             system.external_torques += self.torques
 
+    cases = [cases] if isinstance(cases, RodCase) else list(cases)
+    if len({c.dt for c in cases}) != 1:
+        raise ValueError("cases: all cases of one PyElastica simulator need the same dt")
     sim = _Sim()
-    n = case.elements
-    Q = case.directors
-    forces = np.zeros((3, n + 1))
-    forces[:, -1] = case.tip_force
-    torques = np.zeros((3, n))
-    torques[:, -1] = case.tip_couple
     out = []
-    for _ in range(rods):
+    for case in cases:
+        n = case.elements
+        Q = case.directors
+        forces = np.zeros((3, n + 1))
+        forces[:, -1] = case.tip_force
+        torques = np.zeros((3, n))
+        torques[:, -1] = case.tip_couple
         rod = ea.CosseratRod.straight_rod(
             n, case.nodes[0], Q[0, 2], Q[0, 0], float(np.linalg.norm(case.nodes[-1] - case.nodes[0])),
             case.radius, case.density, youngs_modulus=case.youngs_modulus, shear_modulus=case.shear_modulus,
