@@ -79,6 +79,10 @@ def test_bad_finalize_solver_and_control():
         solver.step(state, control, 0)
     with pytest.raises(ValueError, match="forces"):
         control.set_node_forces(np.zeros((1, 11, 3)))
+    f32 = ww.RodAssemblyBuilder()
+    f32.add_rod(NODES, **GOOD)
+    with pytest.raises(ValueError, match="forces"):
+        f32.finalize(dtype="float32").control().set_node_forces(np.full((1, 11, 3), 1e300))  # inf in float32
     other = ww.RodAssemblyBuilder()
     other.add_rod(NODES, **GOOD)
     with pytest.raises(ValueError, match="state"):

@@ -39,7 +39,10 @@ def test_batch_equals_single_world_runs(device, dtype):
 
 def test_unstable_world_is_flagged_and_isolated(device, dtype):
     loads = list(LOADS)
-    loads[1] = (1e6, 0.0, 0.0)  # absurd (1 MN on a 3 mm rod): overflows to inf/NaN within 2,000 substeps
+    # absurd: the first substeps fling the tip ~1e25 m (float32) / ~1e195 m (float64), and the
+    # squared element length overflows to inf -> NaN. (A merely huge load, say 1 MN, need not
+    # blow up: the tip can fly off while every value stays finite.)
+    loads[1] = (1e30 if dtype == "float32" else 1e200, 0.0, 0.0)
     state = run_batch(loads, device, dtype)
     flags = state.nonfinite_worlds()
     assert flags.tolist() == [False, True, False, False]

@@ -129,10 +129,12 @@ def _assign_checked(dst: wp.array, values, name: str) -> None:
     expected = (*dst.shape, 3)
     if arr.shape != expected:
         raise ValueError(f"{name}: expected shape {expected}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: must be finite")
     np_scalar = np.float64 if dst.dtype._wp_scalar_type_ == wp.float64 else np.float32
-    dst.assign(wp.array(arr.astype(np_scalar), dtype=dst.dtype, device=dst.device))
+    with np.errstate(over="ignore"):
+        cast = arr.astype(np_scalar)
+    if not np.all(np.isfinite(cast)):
+        raise ValueError(f"{name}: must be finite in the model's precision ({np.dtype(np_scalar).name})")
+    dst.assign(wp.array(cast, dtype=dst.dtype, device=dst.device))
 
 
 @dataclass
