@@ -50,3 +50,26 @@ def test_unstable_world_is_flagged_and_isolated(device, dtype):
     x = state.positions()
     for w in (0, 2, 3):
         np.testing.assert_array_equal(x[w], run_single(LOADS[w], device, dtype)[0][0])
+
+
+def test_graph_replay_equals_plain_launches(device, dtype):
+    """step() records a graph on first use and replays it; results equal uncaptured launches."""
+    runs = []
+    for use_graph in (True, False):
+        model, solver, state, control = build_warpworm(helix_case(), num_worlds=2, dtype=dtype, device=device,
+                                                       use_graph=use_graph)
+        for _ in range(3):  # the first call records, later calls replay
+            solver.step(state, control, 200)
+        runs.append(state.positions().copy())
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_readback_numpy_and_torch(device):
+    model, solver, state, control = build_warpworm(helix_case(), num_worlds=3, device=device)
+    solver.step(state, control, 10)
+    x = state.positions()
+    assert x.shape == (3, model.node_count, 3) and x.dtype == np.float64
+    tx = state.torch("x")  # zero-copy view of the device array
+    assert tuple(tx.shape) == (3, model.node_count, 3) and str(tx.device).startswith(device.split(":")[0])
+    tx[0, 0, 0] = 123.0
+    assert state.positions()[0, 0, 0] == 123.0
