@@ -30,7 +30,8 @@ ELEMENTS = 40
 DT = 2.0e-4  # s; the stability estimate for these rods is ~4.7e-4 s
 
 
-def helix_case(i: int, force) -> RodCase:
+def worm_helix_case(i: int, force) -> RodCase:
+    """Structural helix ``i`` of the lattice worm (0-5 right-, 6-11 left-handed) as a clamped rod."""
     r, E, rho, gamma = 0.01, 7.0e4, 1070.0, 0.035
     nodes = helix_nodes(0.0375, 0.1, 0.5, ELEMENTS, right_handed=i < 6, phase=2 * np.pi * (i % 6) / 6)
     return RodCase(name=f"helix{i}", nodes=nodes, radius=r, density=rho, youngs_modulus=E, shear_modulus=E / 3,
@@ -41,7 +42,7 @@ def time_warpworm(worlds: int, rods: int, substeps: int, device: str, dtype: str
     """Seconds per substep of warpworm for worlds x rods rods (graph replay after warm-up)."""
     b = RodAssemblyBuilder()
     for i in range(rods):
-        add_case_rod(b, helix_case(i, (0.0, 0.0, 0.0)))
+        add_case_rod(b, worm_helix_case(i, (0.0, 0.0, 0.0)))
     model = b.finalize(num_worlds=worlds, device=device, dtype=dtype)
     solver = RodSolver(model, dt=DT)
     state, control = model.state(), model.control()
@@ -64,7 +65,7 @@ def time_warpworm(worlds: int, rods: int, substeps: int, device: str, dtype: str
 
 def time_pyelastica(worlds: int, rods: int, steps: int, rng) -> float:
     """Seconds per step of one PyElastica simulator holding worlds x rods rods."""
-    cases = [helix_case(i, rng.uniform(-1e-3, 1e-3, size=3)) for _ in range(worlds) for i in range(rods)]
+    cases = [worm_helix_case(i, rng.uniform(-1e-3, 1e-3, size=3)) for _ in range(worlds) for i in range(rods)]
     sim, _, stepper = pyelastica_simulator(cases)
     t = np.float64(0.0)
     for _ in range(3):

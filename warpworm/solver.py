@@ -6,8 +6,8 @@ Launch order (SPEC section 1; PyElastica's ``PositionVerlet``) for ``step(k)``:
 
 ``dynamic_step`` ends with the drift that closes one substep and opens the next (dt), or the
 closing half drift (dt/2) on the last substep. Each kernel is launched once over
-``(num_worlds, elements)`` or ``(num_worlds, voronoi)``; no Python loop over worlds or rods. After the substeps one ``flag_nonfinite`` launch marks the
-worlds whose state holds a NaN/inf.
+``(num_worlds, elements)`` or ``(num_worlds, voronoi)``; no Python loop over worlds or rods.
+After the substeps one ``flag_nonfinite`` launch marks the worlds whose state holds a NaN/inf.
 
 On devices that support it (CUDA always; CPU with Warp >= 1.19) a whole ``step(k)`` call is
 captured once as a graph and replayed on later calls with the same state, control and k.
