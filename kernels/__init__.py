@@ -9,6 +9,7 @@ Files (one room each):
 
 - :mod:`.linalg`     -- vector/matrix types and the rotation maps (PyElastica's conventions)
 - :mod:`.rod`        -- Cosserat-rod geometry, strains, internal forces and couples
+- :mod:`.joints`     -- node-pair forces (spring-damper joints, muscles), rotational springs
 - :mod:`.integrate`  -- position-Verlet half steps, boundary conditions, analytic damping
 - :mod:`.observe`    -- per-world reductions (the finite-state check)
 
@@ -19,6 +20,7 @@ top-level ``kernels/`` folder is attached under that name by ``warpworm/__init__
 from types import SimpleNamespace
 
 from .integrate import integrate_kernels
+from .joints import joint_kernels
 from .linalg import linalg_funcs, wp_dtype
 from .observe import observe_kernels
 from .rod import rod_kernels
@@ -28,8 +30,9 @@ def all_kernels(dtype) -> SimpleNamespace:
     """Define every kernel of one precision before any is launched, so that precision's Warp
     module is hashed and compiled once (defining a kernel later would force a rebuild)."""
     return SimpleNamespace(
-        rod=rod_kernels(dtype), integrate=integrate_kernels(dtype), observe=observe_kernels(dtype)
+        rod=rod_kernels(dtype), joints=joint_kernels(dtype), integrate=integrate_kernels(dtype),
+        observe=observe_kernels(dtype),
     )
 
 
-__all__ = ["all_kernels", "integrate_kernels", "linalg_funcs", "observe_kernels", "rod_kernels", "wp_dtype"]
+__all__ = ["all_kernels", "integrate_kernels", "joint_kernels", "linalg_funcs", "observe_kernels", "rod_kernels", "wp_dtype"]

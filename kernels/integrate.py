@@ -3,7 +3,8 @@
 One substep of size ``dt`` is PyElastica's ``PositionVerlet`` with ``h = dt / 2``:
 
 1. ``kinematic_half_step``:  x += h v;  Q <- exp(-h [omega]x) Q;  clamped values restored.
-2. internal loads at the midpoint (:mod:`.rod`), external loads from the control.
+2. internal loads at the midpoint (:mod:`.rod`), joint and muscle forces (:mod:`.joints`,
+   gathered per node/element here), external loads from the control.
 3. ``dynamic_step``:  v += dt f / m;  omega += dt e J^-1 c;  clamped rates zeroed;
    analytic damping  v *= exp(-gamma_t dt / m),  omega *= exp(-gamma_r dt e J^-1)  (per axis,
    PyElastica's ``AnalyticalLinearDamper``); then a drift as in 1 by ``h`` -- the closing half
@@ -67,6 +68,33 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         Q[w, j] = drift_element(Q_rest, j, Q[w, j], omega[w, j], h, elem_clamped[j])
 
     @wp.func
+    def gathered_pair_force(offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
+                            pair_force: wp.array2d(dtype=vec3), w: wp.int32, n: wp.int32):
+        """Sum of the pair forces on node ``n``: +F for items ``2p`` (node a), -F for ``2p + 1``."""
+        f = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        for i in range(offsets[n], offsets[n + 1]):
+            item = items[i]
+            if item % 2 == 0:
+                f = f + pair_force[w, item // 2]
+            else:
+                f = f - pair_force[w, item // 2]
+        return f
+
+    @wp.func
+    def gathered_couple(offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
+                        couple_a: wp.array2d(dtype=vec3), couple_b: wp.array2d(dtype=vec3),
+                        w: wp.int32, j: wp.int32):
+        """Sum of the element-pair couples on element ``j`` (items ``2s`` side a, ``2s + 1`` side b)."""
+        c = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        for i in range(offsets[j], offsets[j + 1]):
+            item = items[i]
+            if item % 2 == 0:
+                c = c + couple_a[w, item // 2]
+            else:
+                c = c + couple_b[w, item // 2]
+        return c
+
+    @wp.func
     def kick_node(
         f: vec3, v: vec3, x: vec3, mass: scalar, damp: scalar, dt: scalar, h: scalar,
         clamped: wp.int32, x_rest: wp.array(dtype=vec3), n: wp.int32,
@@ -95,6 +123,13 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         Q_rest: wp.array(dtype=mat33),
         node_force_ext: wp.array2d(dtype=vec3),
         elem_couple_ext: wp.array2d(dtype=vec3),
+        node_pair_offsets: wp.array(dtype=wp.int32),
+        node_pair_items: wp.array(dtype=wp.int32),
+        pair_force: wp.array2d(dtype=vec3),
+        elem_spring_offsets: wp.array(dtype=wp.int32),
+        elem_spring_items: wp.array(dtype=wp.int32),
+        spring_couple_a: wp.array2d(dtype=vec3),
+        spring_couple_b: wp.array2d(dtype=vec3),
         elem_stress: wp.array2d(dtype=vec3),
         elem_couple: wp.array2d(dtype=vec3),
         elem_dilatation: wp.array2d(dtype=scalar),
@@ -116,9 +151,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         n = elem_node0[j]
         zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
 
-        # nodes: f = Delta[Q^T n / e] + external
+        # nodes: f = Delta[Q^T n / e] + external + joints/muscles
         stress = elem_stress[w, j]
-        f = stress + node_force_ext[w, n]
+        f = stress + node_force_ext[w, n] + gathered_pair_force(node_pair_offsets, node_pair_items, pair_force, w, n)
         if vp >= 0:
             f = f - elem_stress[w, j - 1]
         vn_new, xn_new = kick_node(
@@ -129,7 +164,8 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         if vn < 0:
             m = n + 1
             v_end, x_end = kick_node(
-                node_force_ext[w, m] - stress, v[w, m], x[w, m], node_mass[m], node_damp_factor[m],
+                node_force_ext[w, m] - stress + gathered_pair_force(node_pair_offsets, node_pair_items, pair_force, w, m),
+                v[w, m], x[w, m], node_mass[m], node_damp_factor[m],
                 dt, h, node_clamped[m], x_rest, m,
             )
             v[w, m] = v_end
@@ -145,6 +181,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             bend = bend - vor_bend[w, vp]
             twist = twist + vor_twist[w, vp]
         c = bend + scalar(0.5) * twist + elem_couple[w, j] + elem_couple_ext[w, j]
+        c = c + gathered_couple(elem_spring_offsets, elem_spring_items, spring_couple_a, spring_couple_b, w, j)
         e = elem_dilatation[w, j]
         om = omega[w, j] + dt * (wp.cw_mul(inv_inertia_diag[j], c) * e)
         if elem_clamped[j] != 0:

@@ -12,6 +12,12 @@ Material model per rod (PyElastica's, SPEC section 1):
 - node mass: half of each adjacent element's rho A l_hat; element inertia J = rho l_hat diag(I1, I2, I3);
 - rest strains sigma_hat and curvatures kappa_hat are those of the initial configuration,
   so any initial shape (e.g. a helix) is stress-free.
+
+Connections (:mod:`warpworm.connections`): spring-damper joints between any two nodes and
+rotational springs between any two elements, both with rest values taken from the initial
+geometry (an assembled structure is stress-free); muscles are rods that contract between
+their end nodes with ``F = A lambda pi r^2`` (activation A and ceiling lambda per world in the
+:class:`~warpworm.model.Control`).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from types import SimpleNamespace
 import numpy as np
 import warp as wp
 
+from .connections import JointSpec, MuscleSpec, RotationalSpringSpec, pack_connections
 from .geometry import directors_from_tangents
 from .kernels import linalg_funcs, wp_dtype
 from .model import Model, RodInfo, compute_strains
@@ -107,6 +114,9 @@ class RodAssemblyBuilder:
 
     def __init__(self) -> None:
         self._rods: list[_RodSpec] = []
+        self._joints: list[JointSpec] = []
+        self._springs: list[RotationalSpringSpec] = []
+        self._muscles: list[MuscleSpec] = []
 
     # ------------------------------------------------------------------ rods
     @property
@@ -240,6 +250,77 @@ class RodAssemblyBuilder:
         j = self._index(element, spec.elements, "element")
         spec.element_couples[j] = spec.element_couples.get(j, 0.0) + _vector3(couple, "couple")
 
+    # ----------------------------------------------------------- connections
+    @property
+    def joint_count(self) -> int:
+        """Number of node-to-node joints added so far."""
+        return len(self._joints)
+
+    @property
+    def muscle_count(self) -> int:
+        """Number of muscles added so far."""
+        return len(self._muscles)
+
+    def add_joint(self, rod_a: int, node_a: int, rod_b: int, node_b: int, *, stiffness: float,
+                  damping: float = 0.0, rest_offset=None) -> int:
+        """Join two nodes (same or different rods) by a penalty spring-damper; returns its index.
+
+        The force on node a is ``k (d - d_hat) + nu (v_b - v_a)`` with ``d = x_b - x_a`` (lab
+        frame), node b gets the opposite (PyElastica's ``FreeJoint`` when ``d_hat = 0``).
+
+        Args:
+            stiffness: k [N/m], > 0.
+            damping: nu [N s/m], >= 0.
+            rest_offset: d_hat [m]; default: ``x_b - x_a`` of the initial geometry, so the
+                assembled structure is stress-free.
+        """
+        sa, sb = self._rod(rod_a), self._rod(rod_b)
+        ia = self._index(node_a, sa.elements + 1, "node_a")
+        ib = self._index(node_b, sb.elements + 1, "node_b")
+        if rod_a == rod_b and ia == ib:
+            raise ValueError("add_joint: node_a and node_b are the same node")
+        k = _positive(stiffness, "stiffness")
+        nu = _non_negative(damping, "damping")
+        offset = sb.nodes[ib] - sa.nodes[ia] if rest_offset is None else _vector3(rest_offset, "rest_offset")
+        self._joints.append(JointSpec(int(rod_a), ia, int(rod_b), ib, k, nu, np.asarray(offset, np.float64)))
+        return len(self._joints) - 1
+
+    def add_rotational_spring(self, rod_a: int, element_a: int, rod_b: int, element_b: int, *,
+                              stiffness: float, damping: float = 0.0) -> int:
+        """Couple the frames of two elements by a rotational spring-damper; returns its index.
+
+        PyElastica's ``FixedJoint`` torque with ``kt = stiffness`` [N m/rad] and ``nut =
+        damping`` [N m s/rad]; the rest relative rotation ``Q_a Q_b^T`` is the initial one.
+        """
+        sa, sb = self._rod(rod_a), self._rod(rod_b)
+        ja = self._index(element_a, sa.elements, "element_a")
+        jb = self._index(element_b, sb.elements, "element_b")
+        if rod_a == rod_b and ja == jb:
+            raise ValueError("add_rotational_spring: element_a and element_b are the same element")
+        kt = _positive(stiffness, "stiffness")
+        nut = _non_negative(damping, "damping")
+        rest = sa.directors[ja] @ sb.directors[jb].T
+        self._springs.append(RotationalSpringSpec(int(rod_a), ja, int(rod_b), jb, kt, nut, rest))
+        return len(self._springs) - 1
+
+    def add_muscle(self, rod: int, *, force_ceiling: float, name: str | None = None) -> int:
+        """Make ``rod`` a muscle and return its muscle index.
+
+        The muscle pulls its end nodes together along their chord with ``F = A lambda pi r^2``
+        [N] (node 0 toward the last node and back), r = the rod's mean radius. The activation
+        A in [0, 1] and the ceiling lambda [Pa] are per world in the Control; ``force_ceiling``
+        is the default lambda [Pa], >= 0. The solver tracks each muscle's largest |strain| of
+        the end-to-end chord since the last reset (State.muscle_strain_max).
+        """
+        spec = self._rod(rod)
+        if any(m.rod == rod for m in self._muscles):
+            raise ValueError(f"add_muscle: rod {rod} is already a muscle")
+        lam = _non_negative(force_ceiling, "force_ceiling")
+        r = float(np.mean(spec.radius))
+        chord = float(np.linalg.norm(spec.nodes[-1] - spec.nodes[0]))
+        self._muscles.append(MuscleSpec(int(rod), name or spec.name, np.pi * r * r, chord, lam))
+        return len(self._muscles) - 1
+
     # -------------------------------------------------------------- finalize
     def finalize(self, *, num_worlds: int = 1, device: str = "cpu", dtype="float64") -> Model:
         """Pack all rods into a :class:`Model` replicated over ``num_worlds`` worlds.
@@ -261,10 +342,19 @@ class RodAssemblyBuilder:
         for spec in self._rods:
             rods.append(RodInfo(spec.name, node0, el0, vor0, spec.elements))
             node0, el0, vor0 = node0 + spec.elements + 1, el0 + spec.elements, vor0 + spec.elements - 1
+        conn, muscles = pack_connections(
+            self._joints, self._springs, self._muscles, [r.node_start for r in rods],
+            [r.element_start for r in rods], [r.elements for r in rods], node0, el0,
+        )
+        for name, values in conn.items():
+            setattr(host, name, values)
+        _upload_connections(arrays, conn, scalar, device)
         model = Model(
             num_worlds=int(num_worlds), device=device, dtype=scalar, rods=rods,
             node_count=node0, element_count=el0, voronoi_count=vor0, host=host, arrays=arrays,
             default_node_forces=host.node_force, default_element_couples=host.elem_couple,
+            muscles=muscles, pair_count=len(conn["pair_node_a"]), spring_count=len(self._springs),
+            default_force_ceilings=np.asarray([m.force_ceiling for m in self._muscles], dtype=np.float64),
         )
         _set_rest_strains(model)
         return model
@@ -346,6 +436,24 @@ def _upload(host: SimpleNamespace, scalar, device: str) -> SimpleNamespace:
             out[name] = wp.array(np.ascontiguousarray(values), dtype=wp_types[kind], device=device)
     out["inv_inertia_diag"] = wp.array((1.0 / host.inertia_diag).astype(np_scalar), dtype=t.vec3, device=device)
     return SimpleNamespace(**out)
+
+
+def _upload_connections(arrays: SimpleNamespace, conn: dict, scalar, device: str) -> None:
+    """Device copies of the connection arrays (at least one entry each, for kernel inputs)."""
+    t = linalg_funcs(scalar)
+    np_scalar = np.float64 if scalar == wp.float64 else np.float32
+    for name, values in conn.items():
+        if values.dtype == np.int32:
+            dtype, values = wp.int32, values
+        elif values.ndim == 3:
+            dtype, values = t.mat33, values.astype(np_scalar)
+        elif values.ndim == 2:
+            dtype, values = t.vec3, values.astype(np_scalar)
+        else:
+            dtype, values = t.scalar, values.astype(np_scalar)
+        if values.shape[0] == 0:
+            values = np.zeros((1, *values.shape[1:]), dtype=values.dtype)
+        setattr(arrays, name, wp.array(np.ascontiguousarray(values), dtype=dtype, device=device))
 
 
 def _set_rest_strains(model: Model) -> None:

@@ -10,11 +10,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import warp as wp
 
 from .kernels import all_kernels, linalg_funcs
+
+if TYPE_CHECKING:
+    from .connections import MuscleInfo
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,8 @@ class State:
         omega: element angular velocities in the local frame [rad/s], ``(W, elements)`` vec3.
         nonfinite: 1 for every world in which a NaN/inf has appeared, ``(W,)`` int32. Set by
             :meth:`warpworm.RodSolver.step`; cleared only by :meth:`clear_nonfinite`.
+        muscle_strain_max: largest |strain| of each muscle's end-to-end chord seen at any
+            substep since the last :meth:`reset_muscle_strain`, ``(W, muscles)`` [-].
     """
 
     x: wp.array
@@ -65,6 +71,7 @@ class State:
     Q: wp.array
     omega: wp.array
     nonfinite: wp.array
+    muscle_strain_max: wp.array
 
     def positions(self) -> np.ndarray:
         """Node positions as NumPy, ``(W, nodes, 3)`` [m] (a view on CPU, a copy from CUDA)."""
@@ -86,20 +93,31 @@ class State:
         """Boolean mask ``(W,)`` of worlds whose state has had a NaN/inf."""
         return _to_numpy(self.nonfinite).astype(bool)
 
+    def muscle_strains(self) -> np.ndarray:
+        """Largest |strain| per world and muscle since the last reset, ``(W, muscles)``."""
+        return _to_numpy(self.muscle_strain_max)
+
+    def reset_muscle_strain(self) -> None:
+        """Start a new strain record (all muscles of all worlds back to 0)."""
+        self.muscle_strain_max.zero_()
+
     def clear_nonfinite(self) -> None:
         """Reset the non-finite flags of all worlds to 0."""
         self.nonfinite.zero_()
 
     def torch(self, name: str):
         """Zero-copy ``torch.Tensor`` view of ``x``, ``v``, ``Q``, ``omega`` or ``nonfinite``."""
-        if name not in ("x", "v", "Q", "omega", "nonfinite"):
-            raise ValueError(f"name must be one of x, v, Q, omega, nonfinite; got {name!r}")
+        if name not in _STATE_FIELDS:
+            raise ValueError(f"name must be one of {', '.join(_STATE_FIELDS)}; got {name!r}")
         return wp.to_torch(getattr(self, name))
 
     def assign(self, other: "State") -> None:
         """Copy every array of ``other`` (same model) into this state."""
-        for name in ("x", "v", "Q", "omega", "nonfinite"):
+        for name in _STATE_FIELDS:
             wp.copy(getattr(self, name), getattr(other, name))
+
+
+_STATE_FIELDS = ("x", "v", "Q", "omega", "nonfinite", "muscle_strain_max")
 
 
 @dataclass
@@ -110,10 +128,18 @@ class Control:
         node_forces: point force on each node, lab frame [N], ``(W, nodes)`` vec3.
         element_couples: couple on each element, local (director) frame [N m],
             ``(W, elements)`` vec3.
+        activation: muscle activation A in [0, 1], ``(W, muscles)``.
+        force_ceiling: muscle force ceiling lambda [Pa] (active stress; the force is
+            ``A lambda pi r^2``), ``(W, muscles)``, >= 0.
+
+    The setters check shapes and values; the arrays may also be written directly (e.g. from
+    torch on the GPU), in which case the caller keeps A in [0, 1] and lambda >= 0.
     """
 
     node_forces: wp.array
     element_couples: wp.array
+    activation: wp.array
+    force_ceiling: wp.array
 
     def set_node_forces(self, forces) -> None:
         """Overwrite all node forces from an array ``(W, nodes, 3)`` [N]."""
@@ -122,6 +148,31 @@ class Control:
     def set_element_couples(self, couples) -> None:
         """Overwrite all element couples from an array ``(W, elements, 3)`` [N m]."""
         _assign_checked(self.element_couples, couples, "couples")
+
+    def set_activations(self, activations) -> None:
+        """Overwrite all muscle activations from an array ``(W, muscles)`` of values in [0, 1]."""
+        arr = _checked_scalars(self.activation, activations, "activations")
+        if np.any(arr < 0.0) or np.any(arr > 1.0):
+            bad = arr[(arr < 0.0) | (arr > 1.0)]
+            raise ValueError(f"activations must lie in [0, 1]; got values such as {bad.flat[0]!r}")
+        self.activation.assign(wp.array(arr, dtype=self.activation.dtype, device=self.activation.device))
+
+    def set_force_ceilings(self, ceilings) -> None:
+        """Overwrite all muscle force ceilings lambda [Pa] from an array ``(W, muscles)``, >= 0."""
+        arr = _checked_scalars(self.force_ceiling, ceilings, "force_ceilings")
+        if np.any(arr < 0.0):
+            raise ValueError(f"force_ceilings must be >= 0 Pa; got {arr[arr < 0].flat[0]!r}")
+        self.force_ceiling.assign(wp.array(arr, dtype=self.force_ceiling.dtype, device=self.force_ceiling.device))
+
+
+def _checked_scalars(dst: wp.array, values, name: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.shape != tuple(dst.shape):
+        raise ValueError(f"{name}: expected shape {tuple(dst.shape)} (worlds, muscles), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: must be finite (found NaN or inf)")
+    np_scalar = np.float64 if dst.dtype == wp.float64 else np.float32
+    return arr.astype(np_scalar)
 
 
 def _assign_checked(dst: wp.array, values, name: str) -> None:
@@ -147,6 +198,8 @@ class Model:
         dtype: Warp scalar type, ``wp.float32`` or ``wp.float64``.
         rods: where each rod sits in the per-world arrays (:class:`RodInfo`).
         node_count, element_count, voronoi_count: sizes per world.
+        muscles: placement of each muscle (:class:`~warpworm.connections.MuscleInfo`).
+        pair_count: node pairs per world (joints + muscles); spring_count: rotational springs.
         host: float64 NumPy copies of the packed model arrays (names as in ``arrays``).
         arrays: device arrays of the packed model (see :mod:`warpworm.kernels.rod`).
     """
@@ -162,6 +215,15 @@ class Model:
     arrays: SimpleNamespace
     default_node_forces: np.ndarray = field(repr=False)
     default_element_couples: np.ndarray = field(repr=False)
+    muscles: list["MuscleInfo"] = field(default_factory=list)
+    pair_count: int = 0
+    spring_count: int = 0
+    default_force_ceilings: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    @property
+    def muscle_count(self) -> int:
+        """Number of muscles per world."""
+        return len(self.muscles)
 
     @property
     def np_dtype(self) -> type:
@@ -186,6 +248,8 @@ class Model:
             Q=self._tile(self.host.Q_rest, t.mat33),
             omega=wp.zeros((self.num_worlds, self.element_count), dtype=t.vec3, device=self.device),
             nonfinite=wp.zeros(self.num_worlds, dtype=wp.int32, device=self.device),
+            muscle_strain_max=wp.zeros((self.num_worlds, self.muscle_count), dtype=t.scalar,
+                                       device=self.device),
         )
 
     def control(self) -> Control:
@@ -194,6 +258,8 @@ class Model:
         return Control(
             node_forces=self._tile(self.default_node_forces, t.vec3),
             element_couples=self._tile(self.default_element_couples, t.vec3),
+            activation=wp.zeros((self.num_worlds, self.muscle_count), dtype=t.scalar, device=self.device),
+            force_ceiling=self._tile(self.default_force_ceilings, t.scalar),
         )
 
     def strains(self, state: State) -> tuple[np.ndarray, np.ndarray]:

@@ -2,11 +2,13 @@
 
 Launch order (SPEC section 1; PyElastica's ``PositionVerlet``) for ``step(k)``:
 
-    kinematic_half_step, then k times: element_loads -> voronoi_loads -> dynamic_step
+    kinematic_half_step, then k times:
+        element_loads -> voronoi_loads -> [pair_forces] -> [element_pair_couples] -> dynamic_step
 
 ``dynamic_step`` ends with the drift that closes one substep and opens the next (dt), or the
 closing half drift (dt/2) on the last substep. Each kernel is launched once over
-``(num_worlds, elements)`` or ``(num_worlds, voronoi)``; no Python loop over worlds or rods.
+``(num_worlds, elements)``, ``(num_worlds, voronoi)`` or ``(num_worlds, pairs)``; joints and
+muscles run only when the model has them. No Python loop over worlds, rods or joints.
 After the substeps one ``flag_nonfinite`` launch marks the worlds whose state holds a NaN/inf.
 
 On devices that support it (CUDA always; CPU with Warp >= 1.19) a whole ``step(k)`` call is
@@ -41,14 +43,24 @@ def stable_dt_estimate(model: Model) -> float:
     dt_max ~ min over elements of 1 / sqrt((c / l_hat)^2 + alpha_c G / (rho r^2)), with
     c = sqrt(E / rho) (elements are never stiffer axially than E). Measured against real
     blow-ups (see :data:`STABILITY_LIMIT_FRACTION`) it is the limit to within 10%, not a
-    conservative bound; joints and muscles (stiff springs) are not included.
+    conservative bound. A joint of stiffness k between nodes of mass m_a, m_b adds the
+    two-body spring limit dt < 2 / sqrt(k (1/m_a + 1/m_b)) (clamped nodes count as infinitely
+    heavy); muscle forces are loads, not stiffness, and are not included (their effect is
+    measured per model, see ``scripts/measure_worm_timing.py``).
     """
     h = model.host
     rho = h.inertia_diag[:, 0] / (h.rest_len * math.pi * h.elem_radius**4 / 4.0)
     E = h.shear_diag[:, 2] / (math.pi * h.elem_radius**2)
     aG = h.shear_diag[:, 0] / (math.pi * h.elem_radius**2)
     rate2 = np.maximum(E, aG) / rho / h.rest_len**2 + aG / (rho * h.elem_radius**2)
-    return float(np.min(1.0 / np.sqrt(rate2)))
+    dt = float(np.min(1.0 / np.sqrt(rate2)))
+    k = getattr(h, "pair_stiffness", np.zeros(0))
+    if np.any(k > 0):
+        inv_m = np.where(h.node_clamped != 0, 0.0, 1.0 / h.node_mass)
+        omega2 = k * (inv_m[h.pair_node_a] + inv_m[h.pair_node_b])
+        if np.any(omega2 > 0):
+            dt = min(dt, float(2.0 / np.sqrt(omega2.max())))
+    return dt
 
 
 class RodSolver:
@@ -84,6 +96,7 @@ class RodSolver:
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
+        self._joints = kernels.joints
         W, E, V, dev = model.num_worlds, model.element_count, model.voronoi_count, model.device
         self.elem_stress = wp.zeros((W, E), dtype=t.vec3, device=dev)
         self.elem_couple = wp.zeros((W, E), dtype=t.vec3, device=dev)
@@ -91,6 +104,9 @@ class RodSolver:
         self.elem_length = wp.zeros((W, E), dtype=t.scalar, device=dev)
         self.vor_bend = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
         self.vor_twist = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
+        self.pair_force = wp.zeros((W, max(model.pair_count, 1)), dtype=t.vec3, device=dev)
+        self.spring_couple_a = wp.zeros((W, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
+        self.spring_couple_b = wp.zeros((W, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
         h = model.host
         np_t = model.np_dtype
         self.node_damp_factor = wp.array(np.exp(-h.node_damping * self.dt / h.node_mass).astype(np_t),
@@ -108,6 +124,10 @@ class RodSolver:
             m.num_worlds, m.element_count
         ):
             raise ValueError("control: shapes do not match this solver's model (use model.control())")
+        if control.activation.shape != (m.num_worlds, m.muscle_count) or state.muscle_strain_max.shape != (
+            m.num_worlds, m.muscle_count
+        ):
+            raise ValueError("state/control: muscle arrays do not match this solver's model")
         if state.x.device != wp.get_device(m.device) or control.node_forces.device != wp.get_device(m.device):
             raise ValueError(f"state/control must live on the model's device {m.device}")
 
@@ -130,10 +150,21 @@ class RodSolver:
             wp.launch(self._rod.voronoi_loads, dim=(W, V), device=dev, inputs=[
                 a.vor_elem, a.rest_vor_len, a.bend_diag, a.rest_kappa, state.Q, self.elem_length,
                 self.vor_bend, self.vor_twist])
+        if m.pair_count:
+            wp.launch(self._joints.pair_forces, dim=(W, m.pair_count), device=dev, inputs=[
+                a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
+                a.muscle_area, a.muscle_rest_length, state.x, state.v, control.activation, control.force_ceiling,
+                self.pair_force, state.muscle_strain_max])
+        if m.spring_count:
+            wp.launch(self._joints.element_pair_couples, dim=(W, m.spring_count), device=dev, inputs=[
+                a.spring_elem_a, a.spring_elem_b, a.spring_stiffness, a.spring_damping, a.spring_rest_rotation,
+                state.Q, state.omega, self.spring_couple_a, self.spring_couple_b])
         wp.launch(self._int.dynamic_step, dim=(W, E), device=dev, inputs=[
             scalar(self.dt), scalar(drift), a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.node_mass,
             self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,
             a.elem_clamped, a.Q_rest, control.node_forces, control.element_couples,
+            a.node_pair_offsets, a.node_pair_items, self.pair_force,
+            a.elem_spring_offsets, a.elem_spring_items, self.spring_couple_a, self.spring_couple_b,
             self.elem_stress, self.elem_couple, self.elem_dilatation, self.vor_bend, self.vor_twist,
             state.x, state.v, state.Q, state.omega])
 

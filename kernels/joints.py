@@ -1,0 +1,105 @@
+"""Connections between rods: node-pair forces (spring-damper joints and muscle contraction)
+and element-pair couples (rotational springs), batched over worlds.
+
+Node pairs ``p`` join node ``a = pair_node_a[p]`` and node ``b = pair_node_b[p]`` of one world
+(of the same or different rods). Each pair carries
+
+- a penalty spring-damper (PyElastica's ``FreeJoint`` plus a rest offset; SPEC section 1):
+  ``F = k (d - d_hat) + nu (v_b - v_a)`` with ``d = x_b - x_a`` [N], lab frame;
+- optionally a muscle ``m = pair_muscle[p]`` (else -1): the contraction force
+  ``F_m = A lambda pi r^2`` [N] along the chord ``u = (x_b - x_a) / |x_b - x_a|`` between the
+  muscle rod's end nodes, so ``F += F_m u`` (node a pulled toward b, b back toward a).
+
+``F`` acts on node a, ``-F`` on node b: equal and opposite, so linear momentum is conserved.
+The pair force is stored per pair and gathered per node in :mod:`.integrate` through a
+compressed list (no atomics, so every device adds in the same order: results are bitwise
+reproducible). A muscle pair also records the largest ``|strain|`` of its chord,
+``| |x_b - x_a| / L_hat - 1 |``, seen at any substep midpoint since the last reset.
+
+Element pairs ``s`` (rotational springs, PyElastica's ``FixedJoint`` torque) couple element
+``a`` and ``b``: with the relative rotation ``C = Q_a Q_b^T`` and its rest value ``C_hat``,
+the rotation vector ``phi = inv_rotate(I, (C^T C_hat)^T)`` in b's frame is turned to the lab
+frame, ``T = kt Q_b^T phi - nut (Q_b^T w_b - Q_a^T w_a)``, and applied as ``-Q_a T`` on a and
+``+Q_b T`` on b (local frames).
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from .linalg import linalg_funcs
+
+
+@functools.cache
+def joint_kernels(dtype) -> SimpleNamespace:
+    """The connection kernels for one precision (``wp.float32`` or ``wp.float64``)."""
+    la = linalg_funcs(dtype)
+    scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
+    inv_rotate = la.inv_rotate
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def pair_forces(
+        pair_node_a: wp.array(dtype=wp.int32),
+        pair_node_b: wp.array(dtype=wp.int32),
+        pair_stiffness: wp.array(dtype=scalar),
+        pair_damping: wp.array(dtype=scalar),
+        pair_rest_offset: wp.array(dtype=vec3),
+        pair_muscle: wp.array(dtype=wp.int32),
+        muscle_area: wp.array(dtype=scalar),
+        muscle_rest_length: wp.array(dtype=scalar),
+        x: wp.array2d(dtype=vec3),
+        v: wp.array2d(dtype=vec3),
+        activation: wp.array2d(dtype=scalar),
+        force_ceiling: wp.array2d(dtype=scalar),
+        # outputs
+        pair_force: wp.array2d(dtype=vec3),
+        muscle_strain_max: wp.array2d(dtype=scalar),
+    ):
+        """Force on node a of every pair (node b gets its negative); muscle strain tracking."""
+        w, p = wp.tid()
+        a = pair_node_a[p]
+        b = pair_node_b[p]
+        d = x[w, b] - x[w, a]
+        f = pair_stiffness[p] * (d - pair_rest_offset[p]) + pair_damping[p] * (v[w, b] - v[w, a])
+        m = pair_muscle[p]
+        if m >= 0:
+            length = wp.length(d)
+            f = f + (activation[w, m] * force_ceiling[w, m] * muscle_area[m] / length) * d
+            strain = wp.abs(length / muscle_rest_length[m] - scalar(1.0))
+            muscle_strain_max[w, m] = wp.max(muscle_strain_max[w, m], strain)
+        pair_force[w, p] = f
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def element_pair_couples(
+        spring_elem_a: wp.array(dtype=wp.int32),
+        spring_elem_b: wp.array(dtype=wp.int32),
+        spring_stiffness: wp.array(dtype=scalar),
+        spring_damping: wp.array(dtype=scalar),
+        spring_rest_rotation: wp.array(dtype=mat33),
+        Q: wp.array2d(dtype=mat33),
+        omega: wp.array2d(dtype=vec3),
+        # outputs (local frames of a and b)
+        couple_a: wp.array2d(dtype=vec3),
+        couple_b: wp.array2d(dtype=vec3),
+    ):
+        """Rotational spring-damper couples on both elements of every element pair."""
+        w, s = wp.tid()
+        ja = spring_elem_a[s]
+        jb = spring_elem_b[s]
+        Qa = Q[w, ja]
+        Qb = Q[w, jb]
+        dev = wp.transpose(Qa * wp.transpose(Qb)) * spring_rest_rotation[s]
+        identity = mat33(
+            scalar(1.0), scalar(0.0), scalar(0.0),
+            scalar(0.0), scalar(1.0), scalar(0.0),
+            scalar(0.0), scalar(0.0), scalar(1.0),
+        )
+        phi = inv_rotate(identity, wp.transpose(dev))
+        dev_omega = wp.transpose(Qb) * omega[w, jb] - wp.transpose(Qa) * omega[w, ja]
+        torque = spring_stiffness[s] * (wp.transpose(Qb) * phi) - spring_damping[s] * dev_omega
+        couple_a[w, s] = -(Qa * torque)
+        couple_b[w, s] = Qb * torque
+
+    return SimpleNamespace(pair_forces=pair_forces, element_pair_couples=element_pair_couples)
