@@ -6,15 +6,20 @@ Node pairs ``p`` join node ``a = pair_node_a[p]`` and node ``b = pair_node_b[p]`
 
 - a penalty spring-damper (PyElastica's ``FreeJoint`` plus a rest offset; SPEC section 1):
   ``F = k (d - d_hat) + nu (v_b - v_a)`` with ``d = x_b - x_a`` [N], lab frame;
-- optionally a muscle ``m = pair_muscle[p]`` (else -1): the contraction force
-  ``F_m = A lambda pi r^2`` [N] along the chord ``u = (x_b - x_a) / |x_b - x_a|`` between the
-  muscle rod's end nodes, so ``F += F_m u`` (node a pulled toward b, b back toward a).
+- optionally a muscle ``m = pair_muscle[p]`` (else -1): one pair per element of the muscle
+  rod, carrying the active tension ``F_m = A lambda pi r^2`` [N] along that element,
+  ``F += F_m (x_b - x_a) / |x_b - x_a|`` (node a pulled toward b, b back toward a). Summed over
+  the muscle's elements, node 0 is pulled toward node 1 and the last node back toward the one
+  before it (SPEC section 2), and interior nodes feel the tension's resultant, which is zero
+  for a straight muscle and straightens a kinked one (the contraction is a stress inside the
+  fibre, so a muscle cannot buckle under its own pull).
 
 ``F`` acts on node a, ``-F`` on node b: equal and opposite, so linear momentum is conserved.
 The pair force is stored per pair and gathered per node in :mod:`.integrate` through a
 compressed list (no atomics, so every device adds in the same order: results are bitwise
-reproducible). A muscle pair also records the largest ``|strain|`` of its chord,
-``| |x_b - x_a| / L_hat - 1 |``, seen at any substep midpoint since the last reset.
+reproducible). The first pair of each muscle also records the largest ``|strain|`` of the
+muscle's end-to-end chord, ``| |x_last - x_first| / L_hat - 1 |``, seen at any substep midpoint
+since the last reset.
 
 Element pairs ``s`` (rotational springs, PyElastica's ``FixedJoint`` torque) couple element
 ``a`` and ``b``: with the relative rotation ``C = Q_a Q_b^T`` and its rest value ``C_hat``,
@@ -49,6 +54,9 @@ def joint_kernels(dtype) -> SimpleNamespace:
         pair_muscle: wp.array(dtype=wp.int32),
         muscle_area: wp.array(dtype=scalar),
         muscle_rest_length: wp.array(dtype=scalar),
+        muscle_first_pair: wp.array(dtype=wp.int32),
+        muscle_node_first: wp.array(dtype=wp.int32),
+        muscle_node_last: wp.array(dtype=wp.int32),
         x: wp.array2d(dtype=vec3),
         v: wp.array2d(dtype=vec3),
         activation: wp.array2d(dtype=scalar),
@@ -65,10 +73,11 @@ def joint_kernels(dtype) -> SimpleNamespace:
         f = pair_stiffness[p] * (d - pair_rest_offset[p]) + pair_damping[p] * (v[w, b] - v[w, a])
         m = pair_muscle[p]
         if m >= 0:
-            length = wp.length(d)
-            f = f + (activation[w, m] * force_ceiling[w, m] * muscle_area[m] / length) * d
-            strain = wp.abs(length / muscle_rest_length[m] - scalar(1.0))
-            muscle_strain_max[w, m] = wp.max(muscle_strain_max[w, m], strain)
+            f = f + (activation[w, m] * force_ceiling[w, m] * muscle_area[m] / wp.length(d)) * d
+            if muscle_first_pair[m] == p:
+                chord = wp.length(x[w, muscle_node_last[m]] - x[w, muscle_node_first[m]])
+                strain = wp.abs(chord / muscle_rest_length[m] - scalar(1.0))
+                muscle_strain_max[w, m] = wp.max(muscle_strain_max[w, m], strain)
         pair_force[w, p] = f
 
     @wp.kernel(enable_backward=False, module=la.module)

@@ -117,6 +117,12 @@ class RodAssemblyBuilder:
         self._joints: list[JointSpec] = []
         self._springs: list[RotationalSpringSpec] = []
         self._muscles: list[MuscleSpec] = []
+        self._gravity = np.zeros(3)
+
+    def set_gravity(self, gravity) -> None:
+        """Uniform gravitational acceleration [m/s^2] (default none); adds ``m g`` to every node's
+        constant force."""
+        self._gravity = _vector3(gravity, "gravity")
 
     # ------------------------------------------------------------------ rods
     @property
@@ -306,8 +312,9 @@ class RodAssemblyBuilder:
     def add_muscle(self, rod: int, *, force_ceiling: float, name: str | None = None) -> int:
         """Make ``rod`` a muscle and return its muscle index.
 
-        The muscle pulls its end nodes together along their chord with ``F = A lambda pi r^2``
-        [N] (node 0 toward the last node and back), r = the rod's mean radius. The activation
+        The muscle carries an active tension ``F = A lambda pi r^2`` [N] along each of its
+        elements (node 0 pulled toward node 1, the last node back; see
+        :mod:`warpworm.kernels.joints`), r = the rod's mean radius. The activation
         A in [0, 1] and the ceiling lambda [Pa] are per world in the Control; ``force_ceiling``
         is the default lambda [Pa], >= 0. The solver tracks each muscle's largest |strain| of
         the end-to-end chord since the last reset (State.muscle_strain_max).
@@ -400,6 +407,7 @@ class RodAssemblyBuilder:
             c = np.zeros((n, 3))
             for j, val in spec.element_couples.items():
                 c[j] = val
+            f = f + mass[:, None] * self._gravity[None, :]
             cols["node_force"].append(f)
             cols["elem_couple"].append(c)
             cols["elem_radius"].append(r)

@@ -3,10 +3,11 @@
 The builder (:class:`warpworm.RodAssemblyBuilder`) records connections by (rod, node) and
 (rod, element); :func:`pack_connections` turns them into flat per-world arrays:
 
-- node pairs (one per joint, then one per muscle; muscle pairs have no spring):
+- node pairs (one per joint, then one per muscle element; muscle pairs have no spring):
   ``pair_node_a/b``, ``pair_stiffness`` [N/m], ``pair_damping`` [N s/m], ``pair_rest_offset``
-  [m], ``pair_muscle`` (muscle index or -1); per muscle ``muscle_area`` [m^2] and
-  ``muscle_rest_length`` [m] (the end-to-end chord at rest);
+  [m], ``pair_muscle`` (muscle index or -1); per muscle ``muscle_area`` [m^2],
+  ``muscle_rest_length`` [m] (the end-to-end chord at rest), ``muscle_first_pair`` and its end
+  nodes ``muscle_node_first`` / ``muscle_node_last``;
 - element pairs (rotational springs): ``spring_elem_a/b``, ``spring_stiffness`` [N m/rad],
   ``spring_damping`` [N m s/rad], ``spring_rest_rotation`` (``Q_a Q_b^T`` at rest);
 - compressed per-node / per-element item lists for the gather in the dynamic step:
@@ -60,13 +61,13 @@ class MuscleSpec:
 
 @dataclass(frozen=True)
 class MuscleInfo:
-    """Where a muscle sits in a Model: its rod, end nodes (per-world node indices) and pair."""
+    """Where a muscle sits in a Model: its rod, end nodes (per-world node indices) and pairs."""
 
     name: str
     rod: int
     node_a: int
     node_b: int
-    pair: int
+    first_pair: int
     area: float
     rest_length: float
 
@@ -102,12 +103,13 @@ def pack_connections(
     for m, spec in enumerate(muscles):
         na, nb = node_start[spec.rod], node_start[spec.rod] + elements[spec.rod]
         infos.append(MuscleInfo(spec.name, spec.rod, na, nb, len(a), spec.area, spec.rest_length))
-        a.append(na)
-        b.append(nb)
-        k.append(0.0)
-        nu.append(0.0)
-        off.append(np.zeros(3))
-        mus.append(m)
+        for n in range(na, nb):  # one tension pair per muscle element
+            a.append(n)
+            b.append(n + 1)
+            k.append(0.0)
+            nu.append(0.0)
+            off.append(np.zeros(3))
+            mus.append(m)
     out = {
         "pair_node_a": np.asarray(a, dtype=np.int32).reshape(-1),
         "pair_node_b": np.asarray(b, dtype=np.int32).reshape(-1),
@@ -117,6 +119,9 @@ def pack_connections(
         "pair_muscle": np.asarray(mus, dtype=np.int32).reshape(-1),
         "muscle_area": np.asarray([s.area for s in muscles], dtype=np.float64).reshape(-1),
         "muscle_rest_length": np.asarray([s.rest_length for s in muscles], dtype=np.float64).reshape(-1),
+        "muscle_first_pair": np.asarray([i.first_pair for i in infos], dtype=np.int32).reshape(-1),
+        "muscle_node_first": np.asarray([i.node_a for i in infos], dtype=np.int32).reshape(-1),
+        "muscle_node_last": np.asarray([i.node_b for i in infos], dtype=np.int32).reshape(-1),
         "spring_elem_a": np.asarray([elem_start[s.rod_a] + s.element_a for s in springs], dtype=np.int32).reshape(-1),
         "spring_elem_b": np.asarray([elem_start[s.rod_b] + s.element_b for s in springs], dtype=np.int32).reshape(-1),
         "spring_stiffness": np.asarray([s.stiffness for s in springs], dtype=np.float64).reshape(-1),

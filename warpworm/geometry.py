@@ -38,8 +38,9 @@ def helix_nodes(
     right_handed: bool = True,
     phase: float = 0.0,
     z0: float = 0.0,
+    z=None,
 ) -> np.ndarray:
-    """Nodes of a circular helix about the z axis, uniformly spaced in height.
+    """Nodes of a circular helix about the z axis, uniformly spaced in height (or at ``z``).
 
     The angle of a node at height z is ``phase +- 2 pi turns z / height`` (+ right-handed).
 
@@ -51,6 +52,8 @@ def helix_nodes(
         right_handed: sense of the helix.
         phase: angle of the first node [rad].
         z0: height of the first node [m].
+        z: optional node heights above ``z0`` [m], ``elements + 1`` strictly increasing values
+            in [0, height] (e.g. to put nodes exactly on a lattice's crossings).
 
     Returns:
         ``(elements + 1, 3)`` float64 array [m].
@@ -59,7 +62,12 @@ def helix_nodes(
         raise ValueError(f"elements must be >= 1, got {elements}")
     if not radius > 0 or not height > 0:
         raise ValueError(f"radius and height must be > 0 m, got radius={radius}, height={height}")
-    z = np.linspace(0.0, float(height), int(elements) + 1)
+    if z is None:
+        z = np.linspace(0.0, float(height), int(elements) + 1)
+    else:
+        z = np.asarray(z, dtype=np.float64)
+        if z.shape != (int(elements) + 1,) or np.any(np.diff(z) <= 0):
+            raise ValueError(f"z must hold {int(elements) + 1} strictly increasing heights")
     sign = 1.0 if right_handed else -1.0
     theta = phase + sign * 2.0 * np.pi * float(turns) * z / float(height)
     return np.stack([radius * np.cos(theta), radius * np.sin(theta), z0 + z], axis=1)

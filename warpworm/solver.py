@@ -153,7 +153,8 @@ class RodSolver:
         if m.pair_count:
             wp.launch(self._joints.pair_forces, dim=(W, m.pair_count), device=dev, inputs=[
                 a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
-                a.muscle_area, a.muscle_rest_length, state.x, state.v, control.activation, control.force_ceiling,
+                a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first, a.muscle_node_last,
+                state.x, state.v, control.activation, control.force_ceiling,
                 self.pair_force, state.muscle_strain_max])
         if m.spring_count:
             wp.launch(self._joints.element_pair_couples, dim=(W, m.spring_count), device=dev, inputs=[

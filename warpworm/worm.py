@@ -1,0 +1,392 @@
+"""The parametric lattice worm (SPEC section 2): 2H helices, braided into a cylinder, with
+junction springs at every crossing and ring muscles between neighbouring junctions.
+
+Defaults come from ``assets/lattice_worm.toml`` (the paper's Table 1 plus our geometry); every
+value can be overridden::
+
+    worm = build_lattice_worm(num_worlds=16, device="cuda:0", dtype="float32", height=0.12)
+    state, control = worm.model.state(), worm.model.control()
+    control.set_activations(np.ones((16, worm.muscle_count)))
+    worm.solver().advance(state, control, worm.config.episode_duration)
+    print(worm.terminus(state) - worm.rest_terminus)
+
+Geometry (axis +z, base at z = 0; H = helices_per_hand, t = turns, h = height, R = diameter/2):
+
+- right helix i: theta = 2 pi i / H + 2 pi t z / h;  left helix i: theta = 2 pi i / H - 2 pi t z / h;
+- they cross at L = 2 t H + 1 levels z_m = m h / (L - 1); at level m right helix i meets left
+  helix (i + m) mod H at theta = 2 pi i / H + pi m / H: junction ``m H + i``. Helix nodes sit
+  exactly on the crossings (node index ceil(m N / (L - 1)) at level m, N elements per helix);
+- a junction is a spring joint between the right and the left helix node (k, nu);
+- ring muscle ``m H + i`` is a straight rod along the chord from junction (m, i) to junction
+  (m, i + 1 mod H); each end is spring-attached (k, nu) to that junction's right-helix node;
+- the base (level 0) node and element of every helix are clamped;
+- the terminus is the centroid of the top-level junctions (each the mean of its two nodes);
+- directors: d3 along each element, d1 the outward radial direction (projected), so rotating
+  the worm by 2 pi / H maps it onto itself, frames included.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .builder import RodAssemblyBuilder
+from .model import Model, State
+from .solver import RodSolver
+
+_ASSET = "lattice_worm.toml"
+
+
+def asset_path(name: str) -> Path:
+    """Path of a bundled asset: ``warpworm/assets`` in a wheel, ``assets/`` in a checkout."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "assets" / name, here.parent / "assets" / name):
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(f"asset {name!r} not found beside {here}")
+
+
+@dataclass(frozen=True)
+class LatticeWormConfig:
+    """All parameters of the lattice worm, SI units (see ``assets/lattice_worm.toml`` for the
+    default of each field, its unit and whether it is the paper's or ours)."""
+
+    helices_per_hand: int
+    turns: float
+    height: float
+    diameter: float
+    structure_elements: int
+    muscle_elements: int
+    structure_radius: float
+    structure_youngs_modulus: float
+    structure_poisson_ratio: float
+    structure_density: float
+    structure_damping: float
+    muscle_radius: float
+    muscle_youngs_modulus: float
+    muscle_poisson_ratio: float
+    muscle_density: float
+    muscle_damping: float
+    force_ceiling: float
+    connection_stiffness: float
+    connection_damping: float
+    force_ceiling_cap: float
+    strain_coefficient: float
+    force_coefficient: float
+    gravity: tuple[float, float, float]
+    target_half_width_x: float
+    target_half_width_y: float
+    target_z_near: float
+    target_z_far: float
+    dt: float
+    episode_duration: float
+    muscle_pairs: tuple[tuple[int, int], ...] | None = None
+    """Explicit muscle layout as (junction_a, junction_b) pairs; None = the ring layout."""
+    sources: dict = field(default_factory=dict, compare=False, repr=False)
+    """Per field: (unit, source, note) as read from the TOML file."""
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def from_toml(cls, path: str | Path | None = None) -> "LatticeWormConfig":
+        """Read a config file (default: the bundled ``lattice_worm.toml``)."""
+        path = Path(path) if path is not None else asset_path(_ASSET)
+        with open(path, "rb") as f:
+            raw = tomllib.load(f)
+        prefixes = {"structure": "structure_", "muscle": "muscle_", "targets": "target_", "connections": "connection_"}
+        renames = {"muscle_force_ceiling": "force_ceiling", "muscle_layout": "muscle_pairs"}
+        values, sources = {}, {}
+        for section, entries in raw.items():
+            for key, entry in entries.items():
+                name = prefixes.get(section, "") + key
+                name = renames.get(name, name)
+                if not isinstance(entry, dict) or "value" not in entry:
+                    raise ValueError(f"{path}: [{section}] {key} must be {{ value = ..., unit = ..., source = ... }}")
+                values[name] = entry["value"]
+                sources[name] = (entry.get("unit", ""), entry.get("source", ""), entry.get("note", ""))
+        if values.get("muscle_pairs") == "ring":
+            values["muscle_pairs"] = None
+        known = {f.name for f in dataclasses.fields(cls)} - {"sources"}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"{path}: unknown config fields {sorted(unknown)}")
+        missing = known - set(values) - {"muscle_pairs"}
+        if missing:
+            raise ValueError(f"{path}: missing config fields {sorted(missing)}")
+        return cls(**_normalise(values), sources=sources).validated()
+
+    def replace(self, **overrides) -> "LatticeWormConfig":
+        """A copy with some fields changed (validated); unknown names raise ValueError."""
+        known = {f.name for f in dataclasses.fields(self)} - {"sources"}
+        unknown = set(overrides) - known
+        if unknown:
+            raise ValueError(f"unknown LatticeWormConfig fields {sorted(unknown)}; known: {sorted(known)}")
+        return dataclasses.replace(self, **_normalise(overrides)).validated()
+
+    # -------------------------------------------------------------- derived
+    @property
+    def levels(self) -> int:
+        """Number of junction levels, 2 t H + 1 (7 for the paper's worm)."""
+        return int(round(2.0 * self.turns * self.helices_per_hand)) + 1
+
+    @property
+    def junction_count(self) -> int:
+        return self.levels * self.helices_per_hand
+
+    @property
+    def level_nodes(self) -> list[int]:
+        """Helix node index of each level: ceil(m N / (L - 1))."""
+        n, s = self.structure_elements, self.levels - 1
+        return [-(-m * n // s) for m in range(self.levels)]
+
+    def ring_pairs(self) -> tuple[tuple[int, int], ...]:
+        """The default layout: muscle m H + i from junction (m, i) to (m, i + 1 mod H)."""
+        H = self.helices_per_hand
+        return tuple((m * H + i, m * H + (i + 1) % H) for m in range(self.levels) for i in range(H))
+
+    def validated(self) -> "LatticeWormConfig":
+        """Raise ValueError naming the first non-physical field; return self."""
+        positive = (
+            "turns", "height", "diameter", "structure_radius", "structure_youngs_modulus", "structure_density",
+            "muscle_radius", "muscle_youngs_modulus", "muscle_density", "connection_stiffness", "dt",
+            "episode_duration", "force_ceiling_cap",
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+        non_negative = ("structure_damping", "muscle_damping", "force_ceiling", "connection_damping",
+                        "strain_coefficient", "force_coefficient", "target_half_width_x", "target_half_width_y",
+                        "target_z_near", "target_z_far")
+        for name in non_negative:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be >= 0 and finite, got {v!r}")
+        for name in ("structure_poisson_ratio", "muscle_poisson_ratio"):
+            v = getattr(self, name)
+            if not -1.0 < v <= 0.5:
+                raise ValueError(f"{name} must lie in (-1, 0.5], got {v!r}")
+        for name in ("helices_per_hand", "structure_elements", "muscle_elements"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if self.helices_per_hand < 2:
+            raise ValueError(f"helices_per_hand must be >= 2, got {self.helices_per_hand}")
+        crossings = 2.0 * self.turns * self.helices_per_hand
+        if abs(crossings - round(crossings)) > 1e-9:
+            raise ValueError(f"turns: 2 * turns * helices_per_hand must be an integer (crossings), got {crossings}")
+        if self.structure_elements < self.levels - 1:
+            raise ValueError(f"structure_elements must be >= {self.levels - 1} (one per segment between levels)")
+        if 2 * self.structure_radius >= self.diameter:
+            raise ValueError("structure_radius must be smaller than the worm's radius (diameter / 2)")
+        if len(self.gravity) != 3 or not all(math.isfinite(g) for g in self.gravity):
+            raise ValueError(f"gravity must be three finite numbers [m/s^2], got {self.gravity!r}")
+        if self.muscle_pairs is not None:
+            J = self.junction_count
+            for k, pair in enumerate(self.muscle_pairs):
+                if len(pair) != 2 or not all(isinstance(j, int) for j in pair):
+                    raise ValueError(f"muscle_pairs[{k}] must be two junction indices, got {pair!r}")
+                if not all(0 <= j < J for j in pair):
+                    raise ValueError(f"muscle_pairs[{k}] = {pair!r} names a missing junction (valid: 0..{J - 1})")
+                if pair[0] == pair[1]:
+                    raise ValueError(f"muscle_pairs[{k}] = {pair!r} joins a junction to itself")
+        return self
+
+
+def _normalise(values: dict) -> dict:
+    out = dict(values)
+    for name in ("helices_per_hand", "structure_elements", "muscle_elements"):
+        if name in out and isinstance(out[name], float) and out[name].is_integer():
+            out[name] = int(out[name])
+    if "gravity" in out:
+        out["gravity"] = tuple(float(g) for g in out["gravity"])
+    if out.get("muscle_pairs") is not None:
+        out["muscle_pairs"] = tuple(tuple(p) for p in out["muscle_pairs"])
+    for name, v in list(out.items()):
+        if isinstance(v, int) and not isinstance(v, bool) and name not in (
+                "helices_per_hand", "structure_elements", "muscle_elements"):
+            out[name] = float(v)
+    return out
+
+
+@dataclass(frozen=True)
+class Junction:
+    """A crossing of a right and a left helix, joined by a spring."""
+
+    index: int
+    level: int
+    position_index: int
+    """i: the right helix that passes through it."""
+    right_node: int
+    left_node: int
+    """Per-world node indices of the two helix nodes."""
+    rest_position: np.ndarray
+
+
+@dataclass(frozen=True)
+class Muscle:
+    """A muscle of the worm: its index, level, place in the ring and end junctions."""
+
+    index: int
+    level: int
+    position_index: int
+    junction_a: int
+    junction_b: int
+    rod: int
+
+
+@dataclass
+class LatticeWorm:
+    """A built lattice worm: its Model plus the structure's named parts."""
+
+    config: LatticeWormConfig
+    model: Model
+    junctions: list[Junction]
+    muscles: list[Muscle]
+    helix_rods: list[int]
+    terminus_junctions: list[int]
+    rest_terminus: np.ndarray
+    targets: np.ndarray
+    """The 8 target corners [m], ``(8, 3)``; row c - 1 is corner c."""
+
+    @property
+    def muscle_count(self) -> int:
+        return len(self.muscles)
+
+    def solver(self, dt: float | None = None, **kwargs) -> RodSolver:
+        """A solver with the config's dt (or ``dt`` [s])."""
+        return RodSolver(self.model, dt=self.config.dt if dt is None else dt, **kwargs)
+
+    def junction_positions(self, state: State) -> np.ndarray:
+        """Junction positions (mean of the two helix nodes), ``(W, junctions, 3)`` [m]."""
+        x = state.positions()
+        r = [j.right_node for j in self.junctions]
+        l_ = [j.left_node for j in self.junctions]
+        return 0.5 * (x[:, r].astype(np.float64) + x[:, l_].astype(np.float64))
+
+    def junction_velocities(self, state: State) -> np.ndarray:
+        """Junction velocities, ``(W, junctions, 3)`` [m/s]."""
+        v = state.velocities()
+        r = [j.right_node for j in self.junctions]
+        l_ = [j.left_node for j in self.junctions]
+        return 0.5 * (v[:, r].astype(np.float64) + v[:, l_].astype(np.float64))
+
+    def terminus(self, state: State) -> np.ndarray:
+        """Terminus (centroid of the top junctions) of every world, ``(W, 3)`` [m]."""
+        return self.junction_positions(state)[:, self.terminus_junctions].mean(axis=1)
+
+    def muscle_forces(self, activation: np.ndarray, force_ceiling: np.ndarray) -> np.ndarray:
+        """Contraction force A lambda pi r^2 [N] per world and muscle."""
+        area = np.array([m.area for m in self.model.muscles])
+        return np.asarray(activation) * np.asarray(force_ceiling) * area
+
+
+def _radial_directors(nodes: np.ndarray) -> np.ndarray:
+    """Rows d1 (outward radial, projected), d2 = d3 x d1, d3 (tangent) for each element."""
+    seg = np.diff(nodes, axis=0)
+    d3 = seg / np.linalg.norm(seg, axis=1, keepdims=True)
+    mid = 0.5 * (nodes[1:] + nodes[:-1])
+    radial = np.stack([mid[:, 0], mid[:, 1], np.zeros(len(mid))], axis=1)
+    d1 = radial - np.sum(radial * d3, axis=1, keepdims=True) * d3
+    d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
+    return np.stack([d1, np.cross(d3, d1), d3], axis=1)
+
+
+def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder, dict]:
+    """A builder holding the worm described by ``config``, and the parts' bookkeeping."""
+    c = config
+    H, L, N = c.helices_per_hand, c.levels, c.structure_elements
+    R, h = 0.5 * c.diameter, c.height
+    level_node = c.level_nodes
+    # node heights: uniform within each segment between levels, exactly on the crossings
+    z = np.concatenate([
+        np.linspace(m * h / (L - 1), (m + 1) * h / (L - 1), level_node[m + 1] - level_node[m] + 1)[:-1]
+        for m in range(L - 1)
+    ] + [np.array([h])])
+    b = RodAssemblyBuilder()
+    b.set_gravity(c.gravity)
+    structure = dict(radius=c.structure_radius, density=c.structure_density, youngs_modulus=c.structure_youngs_modulus,
+                     poisson_ratio=c.structure_poisson_ratio, damping=c.structure_damping)
+    right, left = [], []
+    for hand, rods in ((True, right), (False, left)):
+        for i in range(H):
+            x = _helix(R, h, c.turns, N, hand, 2.0 * np.pi * i / H, z)
+            rod = b.add_rod(x, directors=_radial_directors(x), name=f"{'right' if hand else 'left'}{i}", **structure)
+            b.clamp_end(rod, 0)
+            rods.append(rod)
+    junctions = []
+    for m in range(L):
+        n = level_node[m]
+        for i in range(H):
+            jr, jl = right[i], left[(i + m) % H]
+            b.add_joint(jr, n, jl, n, stiffness=c.connection_stiffness, damping=c.connection_damping)
+            pos = 0.5 * (_helix(R, h, c.turns, N, True, 2 * np.pi * i / H, z)[n]
+                         + _helix(R, h, c.turns, N, False, 2 * np.pi * ((i + m) % H) / H, z)[n])
+            junctions.append(dict(index=m * H + i, level=m, position_index=i, right_rod=jr, left_rod=jl, node=n,
+                                  rest_position=pos))
+    pairs = c.muscle_pairs if c.muscle_pairs is not None else c.ring_pairs()
+    muscles = []
+    for k, (ja, jb) in enumerate(pairs):
+        A, B = junctions[ja], junctions[jb]
+        xa, xb = A["rest_position"], B["rest_position"]
+        if np.linalg.norm(xb - xa) <= 2 * c.muscle_radius:
+            raise ValueError(f"muscle_pairs[{k}] = {(ja, jb)}: the junctions are too close for a muscle")
+        s = np.linspace(0.0, 1.0, c.muscle_elements + 1)[:, None]
+        x = xa[None, :] * (1.0 - s) + xb[None, :] * s
+        rod = b.add_rod(x, directors=_radial_directors(x), radius=c.muscle_radius, density=c.muscle_density,
+                        youngs_modulus=c.muscle_youngs_modulus, poisson_ratio=c.muscle_poisson_ratio,
+                        damping=c.muscle_damping, name=f"muscle{k}")
+        b.add_muscle(rod, force_ceiling=c.force_ceiling)
+        b.add_joint(rod, 0, A["right_rod"], A["node"], stiffness=c.connection_stiffness, damping=c.connection_damping)
+        b.add_joint(rod, -1, B["right_rod"], B["node"], stiffness=c.connection_stiffness, damping=c.connection_damping)
+        same_level = A["level"] if A["level"] == B["level"] else -1
+        muscles.append(dict(index=k, level=same_level, position_index=A["position_index"], junction_a=ja,
+                            junction_b=jb, rod=rod))
+    return b, dict(right=right, left=left, junctions=junctions, muscles=muscles)
+
+
+def _helix(R, h, turns, N, right_handed, phase, z):
+    from .geometry import helix_nodes
+
+    return helix_nodes(R, h, turns, N, right_handed=right_handed, phase=phase, z=z)
+
+
+def build_lattice_worm(config: LatticeWormConfig | None = None, *, num_worlds: int = 1, device: str = "cpu",
+                       dtype="float32", **overrides) -> LatticeWorm:
+    """Build the lattice worm (``config`` or the bundled default, with ``overrides`` applied)
+    replicated over ``num_worlds`` worlds on ``device`` in ``dtype``."""
+    config = (config or LatticeWormConfig.from_toml())
+    if overrides:
+        config = config.replace(**overrides)
+    b, parts = lattice_worm_builder(config)
+    model = b.finalize(num_worlds=num_worlds, device=device, dtype=dtype)
+    rods = model.rods
+    junctions = [
+        Junction(j["index"], j["level"], j["position_index"], rods[j["right_rod"]].node_start + j["node"],
+                 rods[j["left_rod"]].node_start + j["node"], j["rest_position"])
+        for j in parts["junctions"]
+    ]
+    muscles = [Muscle(**m) for m in parts["muscles"]]
+    top = [j.index for j in junctions if j.level == config.levels - 1]
+    rest_terminus = np.mean([junctions[j].rest_position for j in top], axis=0)
+    return LatticeWorm(config, model, junctions, muscles, parts["right"] + parts["left"], top, rest_terminus,
+                       target_corners(config, rest_terminus))
+
+
+def target_corners(config: LatticeWormConfig, rest_terminus: np.ndarray) -> np.ndarray:
+    """The 8 targets [m], ``(8, 3)``: corners of the box x, y in {-wx, +wx} x {-wy, +wy},
+    z in {z_near, z_far} above the rest terminus. Corners 1-4 lie on the far face (z_far),
+    5-8 on the near face; both faces are numbered counter-clockwise seen from above starting
+    at (+x, +y), so corner c + 4 lies straight below corner c."""
+    wx, wy = config.target_half_width_x, config.target_half_width_y
+    ring = [(wx, wy), (-wx, wy), (-wx, -wy), (wx, -wy)]
+    corners = [(x, y, config.target_z_far) for x, y in ring] + [(x, y, config.target_z_near) for x, y in ring]
+    return np.asarray(rest_terminus)[None, :] + np.asarray(corners)
+
+
+__all__ = ["Junction", "LatticeWorm", "LatticeWormConfig", "Muscle", "asset_path", "build_lattice_worm",
+           "lattice_worm_builder", "target_corners"]
