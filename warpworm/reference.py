@@ -168,3 +168,138 @@ def run_pyelastica(case: RodCase, steps: int) -> np.ndarray:
     for _ in range(steps):
         time = stepper.step(sim, time, case.dt)
     return rods[0].position_collection.T.copy()
+
+
+def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=None, force_ceiling=None):
+    """The same assembly as ``builder`` (one world) in PyElastica 1.0; returns (sim, rods, stepper).
+
+    Rods, clamps, constant loads, gravity, damping, joints, rotational springs and muscles all map
+    onto PyElastica objects: rods as in :func:`pyelastica_simulator` (rest strains copied), clamps
+    as ``FixedConstraint``, joints as ``FreeJoint`` (or a FreeJoint with our rest offset when it is
+    not zero), rotational springs as ``FixedJoint(k=0, nu=0, kt, nut, rest_rotation_matrix)``, and
+    each muscle as a forcing that adds the active tension ``A lambda pi r^2`` along each of its
+    elements (see :mod:`warpworm.kernels.joints`). ``activation`` / ``force_ceiling`` are per
+    muscle (default 0 / the builder's ceilings). This is the reference for the cross-check tests
+    and the baseline of ``scripts/bench_worm.py``.
+    """
+    import elastica as ea
+
+    class _Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.Connections):
+        pass
+
+    class _ConstantLoads(ea.NoForces):
+        def __init__(self, forces, torques):
+            super().__init__()
+            self.forces, self.torques = forces, torques
+
+        def apply_forces(self, system, time=np.float64(0.0)):
+            system.external_forces += self.forces
+
+        def apply_torques(self, system, time=np.float64(0.0)):
+            system.external_torques += self.torques
+
+    class _MuscleTension(ea.NoForces):
+        def __init__(self, force):
+            super().__init__()
+            self.force = np.float64(force)
+
+        def apply_forces(self, system, time=np.float64(0.0)):
+            d = np.diff(system.position_collection, axis=1)
+            pull = self.force * d / np.linalg.norm(d, axis=0)
+            system.external_forces[:, :-1] += pull
+            system.external_forces[:, 1:] -= pull
+
+    class _OffsetJoint(ea.FreeJoint):
+        def __init__(self, k, nu, rest_offset):
+            super().__init__(k, nu)
+            self.rest_offset = np.asarray(rest_offset, dtype=np.float64)
+
+        def apply_forces(self, system_one, index_one, system_two, index_two, time=np.float64(0.0)):
+            d = system_two.position_collection[..., index_two] - system_one.position_collection[..., index_one]
+            dv = system_two.velocity_collection[..., index_two] - system_one.velocity_collection[..., index_one]
+            force = self.k * (d - self.rest_offset) + self.nu * dv
+            system_one.external_forces[..., index_one] += force
+            system_two.external_forces[..., index_two] -= force
+
+    specs = builder._rods
+    muscles = builder._muscles
+    lam = np.array([m.force_ceiling for m in muscles]) if force_ceiling is None else np.asarray(force_ceiling, float)
+    act = np.zeros(len(muscles)) if activation is None else np.asarray(activation, float)
+    sim = _Sim()
+    rods = []
+    for spec in specs:
+        n = spec.elements
+        if np.ptp(spec.radius) > 0 or np.ptp(spec.rotational_damping) > 0:
+            raise ValueError("pyelastica_from_builder: rods need a uniform radius and rotational damping")
+        Q = spec.directors
+        rod = ea.CosseratRod.straight_rod(
+            n, spec.nodes[0], Q[0, 2], Q[0, 0], float(np.linalg.norm(spec.nodes[-1] - spec.nodes[0])),
+            float(spec.radius[0]), spec.density, youngs_modulus=spec.youngs_modulus,
+            shear_modulus=spec.shear_modulus, position=spec.nodes.T.copy(), directors=Q.transpose(1, 2, 0).copy(),
+        )
+        rod.rest_sigma[:] = rod.sigma
+        rod.rest_kappa[:] = rod.kappa
+        sim.append(rod)
+        rods.append(rod)
+        if spec.clamped_nodes or spec.clamped_elements:
+            sim.constrain(rod).using(ea.FixedConstraint, constrained_position_idx=tuple(sorted(spec.clamped_nodes)),
+                                     constrained_director_idx=tuple(sorted(spec.clamped_elements)))
+        forces = np.zeros((3, n + 1))
+        for i, f in spec.node_forces.items():
+            forces[:, i] += f
+        forces += rod.mass[None, :] * builder._gravity[:, None]
+        torques = np.zeros((3, n))
+        for j, c in spec.element_couples.items():
+            torques[:, j] += c
+        if np.any(forces) or np.any(torques):
+            sim.add_forcing_to(rod).using(_ConstantLoads, forces=forces, torques=torques)
+        if spec.damping > 0 or spec.rotational_damping[0] > 0:
+            sim.dampen(rod).using(ea.AnalyticalLinearDamper, translational_damping_constant=spec.damping,
+                                  rotational_damping_constant=float(spec.rotational_damping[0]), time_step=dt)
+    for jt in builder._joints:
+        connect = sim.connect(rods[jt.rod_a], rods[jt.rod_b], jt.node_a, jt.node_b)
+        if np.any(jt.rest_offset != 0.0):
+            connect.using(_OffsetJoint, k=jt.stiffness, nu=jt.damping, rest_offset=jt.rest_offset)
+        else:
+            connect.using(ea.FreeJoint, k=jt.stiffness, nu=jt.damping)
+    for sp in builder._springs:
+        sim.connect(rods[sp.rod_a], rods[sp.rod_b], sp.element_a, sp.element_b).using(
+            ea.FixedJoint, k=0.0, nu=0.0, kt=sp.stiffness, nut=sp.damping, rest_rotation_matrix=sp.rest_rotation)
+    for m, spec in enumerate(muscles):
+        sim.add_forcing_to(rods[spec.rod]).using(_MuscleTension, force=act[m] * lam[m] * spec.area)
+    sim.finalize()
+    return sim, rods, ea.PositionVerlet()
+
+
+def crossing_helices_builder(*, rotational_spring: bool = False) -> RodAssemblyBuilder:
+    """A small sub-assembly of the lattice worm for cross-checks: right helix 0 and left helix 1
+    (clamped at the base) joined at their level-1 crossing, and one muscle from that junction to
+    left helix 1's level-2 node, both ends spring-attached; optionally a rotational spring
+    between the two helices' elements at the junction. Worm materials (assets/lattice_worm.toml)."""
+    from .worm import LatticeWormConfig, lattice_worm_builder
+
+    cfg = LatticeWormConfig.from_toml()
+    full, parts = lattice_worm_builder(cfg)
+    right, left = full._rods[parts["right"][0]], full._rods[parts["left"][1]]
+    n1, n2 = cfg.level_nodes[1], cfg.level_nodes[2]
+    b = RodAssemblyBuilder()
+    structure = dict(radius=cfg.structure_radius, density=cfg.structure_density,
+                     youngs_modulus=cfg.structure_youngs_modulus, poisson_ratio=cfg.structure_poisson_ratio,
+                     damping=cfg.structure_damping)
+    r = b.add_rod(right.nodes, directors=right.directors, name="right0", **structure)
+    l_ = b.add_rod(left.nodes, directors=left.directors, name="left1", **structure)
+    for rod in (r, l_):
+        b.clamp_end(rod, 0)
+    k, nu = cfg.connection_stiffness, cfg.connection_damping
+    b.add_joint(r, n1, l_, n1, stiffness=k, damping=nu)
+    xa, xb = right.nodes[n1], left.nodes[n2]
+    s = np.linspace(0.0, 1.0, cfg.muscle_elements + 1)[:, None]
+    m = b.add_rod(xa * (1 - s) + xb * s, radius=cfg.muscle_radius, density=cfg.muscle_density,
+                  youngs_modulus=cfg.muscle_youngs_modulus, poisson_ratio=cfg.muscle_poisson_ratio,
+                  damping=cfg.muscle_damping, normal=np.cross(xb - xa, [0.0, 0.0, 1.0]), name="muscle")
+    b.add_muscle(m, force_ceiling=cfg.force_ceiling)
+    b.add_joint(m, 0, r, n1, stiffness=k, damping=nu)
+    b.add_joint(m, -1, l_, n2, stiffness=k, damping=nu)
+    if rotational_spring:
+        b.add_rotational_spring(r, n1 - 1, l_, n1, stiffness=1e-3, damping=1e-6)
+    return b
