@@ -87,6 +87,8 @@ class LatticeWormConfig:
     episode_duration: float
     muscle_pairs: tuple[tuple[int, int], ...] | None = None
     """Explicit muscle layout as (junction_a, junction_b) pairs; None = the ring layout."""
+    clamp_base: bool = True
+    """Clamp every helix's base node and element (False: a free-floating worm)."""
     sources: dict = field(default_factory=dict, compare=False, repr=False)
     """Per field: (unit, source, note) as read from the TOML file."""
 
@@ -114,7 +116,7 @@ class LatticeWormConfig:
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"{path}: unknown config fields {sorted(unknown)}")
-        missing = known - set(values) - {"muscle_pairs"}
+        missing = known - set(values) - {"muscle_pairs", "clamp_base"}
         if missing:
             raise ValueError(f"{path}: missing config fields {sorted(missing)}")
         return cls(**_normalise(values), sources=sources).validated()
@@ -292,6 +294,10 @@ def _radial_directors(nodes: np.ndarray) -> np.ndarray:
     mid = 0.5 * (nodes[1:] + nodes[:-1])
     radial = np.stack([mid[:, 0], mid[:, 1], np.zeros(len(mid))], axis=1)
     d1 = radial - np.sum(radial * d3, axis=1, keepdims=True) * d3
+    axial = np.linalg.norm(d1, axis=1) < 1e-9 * np.linalg.norm(nodes, axis=1).max()
+    if np.any(axial):  # an element on (or pointing at) the axis: take d1 from +z instead
+        up = np.array([0.0, 0.0, 1.0])
+        d1[axial] = up - (d3[axial] @ up)[:, None] * d3[axial]
     d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
     return np.stack([d1, np.cross(d3, d1), d3], axis=1)
 
@@ -316,7 +322,8 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
         for i in range(H):
             x = _helix(R, h, c.turns, N, hand, 2.0 * np.pi * i / H, z)
             rod = b.add_rod(x, directors=_radial_directors(x), name=f"{'right' if hand else 'left'}{i}", **structure)
-            b.clamp_end(rod, 0)
+            if c.clamp_base:
+                b.clamp_end(rod, 0)
             rods.append(rod)
     junctions = []
     for m in range(L):
