@@ -76,8 +76,8 @@ def test_rotating_the_pattern_rotates_the_response():
 
 def test_full_activation_lengthens_and_one_side_bends():
     """Braided lattice: shrinking the rings lengthens the worm. Muscles on one side lift the terminus
-    and push it away from that side. Measured (float64, 0.3 s): all muscles +5.1 mm in z; the +x
-    half about -1 mm in x."""
+    and push it away from that side. Measured (float64, 0.3 s, lambda_0): all 42 muscles +5.06 mm in z,
+    max strain 8.1%; the 17 muscles of the +x half -2.24 mm in x, +2.12 mm in z."""
     worm = build_lattice_worm()
     mid_x = np.array([0.5 * (worm.junctions[m.junction_a].rest_position[0] + worm.junctions[m.junction_b].rest_position[0])
                       for m in worm.muscles])

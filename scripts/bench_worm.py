@@ -1,0 +1,112 @@
+"""Benchmark: the lattice worm in warpworm vs the same worm in PyElastica 1.0, same dt.
+
+    python scripts/bench_worm.py --quick --json out/bench_worm.json   # ~2 minutes on CPU
+    python scripts/bench_worm.py --device cuda:0 --json out/bench_worm_gpu.json
+
+warpworm steps {1, 16, 256} worlds (``--worlds`` to change) of the default worm (42 muscles, 126
+joints; ``assets/lattice_worm.toml``) with random activations in [0, 1] at lambda_0, in one
+batched simulation, timed as wall seconds per substep after a warm-up (compilation, graph
+capture). PyElastica has no batching: its baseline is one worm per simulator
+(``scripts/pyelastica_worm.py``), timed per step at the same dt, and N worlds cost N times
+that (measured directly for 16 worms without --quick). The table is printed last; --json saves
+device, dt, cases[{num_worlds, warpworm_s_per_substep, pyelastica_s_per_substep, speedup,
+pyelastica_measured}].
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from pyelastica_worm import pyelastica_worm  # noqa: E402
+
+from warpworm.worm import build_lattice_worm  # noqa: E402
+
+
+def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng) -> float:
+    worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
+    solver = worm.solver()
+    state, control = worm.model.state(), worm.model.control()
+    control.set_activations(rng.uniform(0.0, 1.0, (worlds, worm.muscle_count)))
+    chunk = min(substeps, 250)
+    solver.step(state, control, chunk)  # warm-up: compile + capture
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    done = 0
+    while done < substeps:
+        solver.step(state, control, chunk)
+        done += chunk
+    wp.synchronize_device(device)
+    assert not state.nonfinite_worlds().any()
+    return (time.perf_counter() - t0) / done
+
+
+def time_pyelastica(worms: int, steps: int, dt: float, rng) -> float:
+    """Seconds per step of one PyElastica simulator holding ``worms`` worms."""
+    sims = [pyelastica_worm(rng.uniform(0.0, 1.0, 42), dt) for _ in range(worms)]
+    t = [np.float64(0.0)] * worms
+    for _ in range(3):  # numba warm-up
+        for i, (sim, _, stepper, _) in enumerate(sims):
+            t[i] = stepper.step(sim, t[i], dt)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for i, (sim, _, stepper, _) in enumerate(sims):
+            t[i] = stepper.step(sim, t[i], dt)
+    return (time.perf_counter() - t0) / steps
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="shorter timings (about two minutes on CPU)")
+    p.add_argument("--json", type=Path, help="write results here")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--dtype", default="float32", choices=["float32", "float64"])
+    p.add_argument("--worlds", default="1,16,256", help="comma-separated world counts")
+    p.add_argument("--no-pyelastica", action="store_true", help="skip the baseline (e.g. on a GPU host without it)")
+    args = p.parse_args()
+    wp.config.quiet = True
+    rng = np.random.default_rng(0)
+    dt = build_lattice_worm().config.dt
+    py_one = None
+    if not args.no_pyelastica:
+        py_one = time_pyelastica(1, 100 if args.quick else 1000, dt, rng)
+        print(f"  pyelastica, 1 worm: {py_one * 1e3:.3f} ms per step", flush=True)
+    py_16 = None if (args.quick or args.no_pyelastica) else time_pyelastica(16, 50, dt, rng)
+    cases = []
+    for worlds in [int(w) for w in args.worlds.split(",")]:
+        substeps = max(50, int((2000 if args.quick else 10000) / max(1.0, worlds / 8)))
+        tw = time_warpworm(worlds, substeps, args.device, args.dtype, rng)
+        measured = worlds == 1 or (worlds == 16 and py_16 is not None)
+        tp = None if py_one is None else (py_16 if worlds == 16 and py_16 is not None else worlds * py_one)
+        cases.append(dict(num_worlds=worlds, warpworm_s_per_substep=tw, pyelastica_s_per_substep=tp,
+                          speedup=None if tp is None else tp / tw, pyelastica_measured=measured if tp else False,
+                          worm_substeps_per_s=worlds / tw))
+        print(f"  {worlds:5d} worlds: warpworm {tw * 1e6:9.1f} us/substep", flush=True)
+    dev = wp.get_device(args.device)
+    result = dict(device=str(dev), device_name=dev.name, host=platform.processor() or platform.machine(),
+                  dtype=args.dtype, dt=dt, warp=wp.__version__, quick=args.quick, cases=cases)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+    print(f"\nlattice worm (42 muscles, 126 joints) vs pyelastica 1.0, device {result['device']} "
+          f"({dev.name}, {args.dtype}), dt = {dt} s")
+    print("| worlds | worm-substeps/s | warpworm us/substep | pyelastica us/step | speedup |")
+    print("|---:|---:|---:|---:|---:|")
+    for c in cases:
+        tp = c["pyelastica_s_per_substep"]
+        py = "-" if tp is None else f"{tp * 1e6:.0f}{'' if c['pyelastica_measured'] else ' (N x 1 worm)'}"
+        sp = "-" if c["speedup"] is None else f"{c['speedup']:.1f}x"
+        print(f"| {c['num_worlds']} | {c['worm_substeps_per_s']:.3g} | {c['warpworm_s_per_substep'] * 1e6:.1f} | "
+              f"{py} | {sp} |")
+
+
+if __name__ == "__main__":
+    main()
