@@ -54,13 +54,17 @@ from .builder import RodAssemblyBuilder  # noqa: E402
 from .geometry import helix_nodes, straight_rod_nodes  # noqa: E402
 from .model import Control, Model, State  # noqa: E402
 from .solver import RodSolver  # noqa: E402
+from .worm import LatticeWorm, LatticeWormConfig, build_lattice_worm  # noqa: E402
 
 __all__ = [
     "Control",
+    "LatticeWorm",
+    "LatticeWormConfig",
     "Model",
     "RodAssemblyBuilder",
     "RodSolver",
     "State",
+    "build_lattice_worm",
     "helix_nodes",
     "straight_rod_nodes",
 ]

@@ -1,0 +1,1 @@
+"""Bundled model configurations (see README.md); read through warpworm.worm.asset_path."""
