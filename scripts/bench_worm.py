@@ -28,7 +28,7 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from pyelastica_worm import pyelastica_worm  # noqa: E402
 
-from warpworm.worm import build_lattice_worm  # noqa: E402
+from warpworm.worm import LatticeWormConfig, build_lattice_worm  # noqa: E402
 
 
 def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng) -> float:
@@ -74,7 +74,7 @@ def main() -> None:
     args = p.parse_args()
     wp.config.quiet = True
     rng = np.random.default_rng(0)
-    dt = build_lattice_worm().config.dt
+    dt = LatticeWormConfig.from_toml().dt
     py_one = None
     if not args.no_pyelastica:
         py_one = time_pyelastica(1, 100 if args.quick else 1000, dt, rng)

@@ -287,6 +287,41 @@ class LatticeWorm:
         return np.asarray(activation) * np.asarray(force_ceiling) * area
 
 
+def named_activation(worm: LatticeWorm, name: str, rng=None) -> np.ndarray:
+    """An activation pattern ``(muscles,)`` by name: ``all`` (every muscle at 1), ``none``,
+    ``side`` (muscles whose midpoint has x > 0), ``level:M`` (the muscles of level M),
+    ``muscle:K`` (muscle K alone), ``random`` (uniform in [0, 1]), or a number in [0, 1] for all."""
+    M = worm.muscle_count
+    if name == "all":
+        return np.ones(M)
+    if name == "none":
+        return np.zeros(M)
+    if name == "side":
+        mid = np.array([worm.junctions[m.junction_a].rest_position[0] + worm.junctions[m.junction_b].rest_position[0]
+                        for m in worm.muscles])
+        return (mid > 1e-9).astype(float)
+    if name == "random":
+        return (rng or np.random.default_rng()).uniform(0.0, 1.0, M)
+    kind, _, arg = name.partition(":")
+    if kind in ("level", "muscle") and arg.isdigit():
+        k = int(arg)
+        if kind == "level":
+            if not 0 <= k < worm.config.levels:
+                raise ValueError(f"activation {name!r}: levels are 0..{worm.config.levels - 1}")
+            return np.array([float(m.level == k) for m in worm.muscles])
+        if not 0 <= k < M:
+            raise ValueError(f"activation {name!r}: muscles are 0..{M - 1}")
+        return np.eye(M)[k]
+    try:
+        value = float(name)
+    except ValueError:
+        raise ValueError(f"unknown activation pattern {name!r} (all, none, side, level:M, muscle:K, random, "
+                         "or a number in [0, 1])") from None
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"activation {name!r} must lie in [0, 1]")
+    return np.full(M, value)
+
+
 def _radial_directors(nodes: np.ndarray) -> np.ndarray:
     """Rows d1 (outward radial, projected), d2 = d3 x d1, d3 (tangent) for each element."""
     seg = np.diff(nodes, axis=0)
@@ -396,4 +431,4 @@ def target_corners(config: LatticeWormConfig, rest_terminus: np.ndarray) -> np.n
 
 
 __all__ = ["Junction", "LatticeWorm", "LatticeWormConfig", "Muscle", "asset_path", "build_lattice_worm",
-           "lattice_worm_builder", "target_corners"]
+           "lattice_worm_builder", "named_activation", "target_corners"]
