@@ -160,3 +160,16 @@ def test_custom_layout_and_smaller_worm():
     assert worm.muscles[1].level == 2
     worm2, state = _run(np.ones(3), helices_per_hand=4, structure_elements=16, muscle_pairs=[[4, 5], [8, 10], [12, 13]])
     assert not state.nonfinite_worlds().any()
+
+
+def test_every_muscle_lifts_and_pushes_away_from_its_side():
+    """One muscle at a time (42 worlds): levels 1-6 lift the terminus (measured >= 48 um) and push it
+    away from the muscle's side (measured >= 98 um); level-0 muscles do nothing."""
+    worm, state = _run(np.eye(42), duration=0.35)
+    d = worm.terminus(state) - worm.rest_terminus
+    mid = np.array([0.5 * (worm.junctions[m.junction_a].rest_position + worm.junctions[m.junction_b].rest_position)
+                    for m in worm.muscles])
+    side = mid[:, :2] / np.linalg.norm(mid[:, :2], axis=1, keepdims=True)
+    assert np.abs(d[:6]).max() < 1e-12
+    assert d[6:, 2].min() > 2e-5
+    assert np.sum(d[6:, :2] * side[6:], axis=1).max() < -5e-5
