@@ -12,6 +12,7 @@ Files (one room each):
 - :mod:`.joints`     -- node-pair forces (spring-damper joints, muscles), rotational springs
 - :mod:`.integrate`  -- position-Verlet half steps, boundary conditions, analytic damping
 - :mod:`.observe`    -- per-world reductions (the finite-state check)
+- :mod:`.episode`    -- masked per-world resets and the packed per-step readback of a task
 
 Installed from a wheel this package is ``warpworm.kernels``; in a source checkout the
 top-level ``kernels/`` folder is attached under that name by ``warpworm/__init__.py``.
@@ -19,6 +20,7 @@ top-level ``kernels/`` folder is attached under that name by ``warpworm/__init__
 
 from types import SimpleNamespace
 
+from .episode import episode_kernels
 from .integrate import integrate_kernels
 from .joints import joint_kernels
 from .linalg import linalg_funcs, wp_dtype
@@ -31,8 +33,8 @@ def all_kernels(dtype) -> SimpleNamespace:
     module is hashed and compiled once (defining a kernel later would force a rebuild)."""
     return SimpleNamespace(
         rod=rod_kernels(dtype), joints=joint_kernels(dtype), integrate=integrate_kernels(dtype),
-        observe=observe_kernels(dtype),
+        observe=observe_kernels(dtype), episode=episode_kernels(dtype),
     )
 
 
-__all__ = ["all_kernels", "integrate_kernels", "joint_kernels", "linalg_funcs", "observe_kernels", "rod_kernels", "wp_dtype"]
+__all__ = ["all_kernels", "episode_kernels", "integrate_kernels", "joint_kernels", "linalg_funcs", "observe_kernels", "rod_kernels", "wp_dtype"]

@@ -20,7 +20,56 @@ def main(argv: list[str] | None = None) -> int:
     worm.add_argument("--device", default="cpu", help='Warp device (default cpu)')
     worm.add_argument("--dtype", default="float32", choices=["float32", "float64"], help="precision (default float32)")
     worm.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    tr = sub.add_parser("train", help="train the paper's PPO agent on the reaching task")
+    tr.add_argument("--corner", type=int, default=8, help="target corner 1-8 (default 8)")
+    tr.add_argument("--adaptive", action=argparse.BooleanOptionalAction, default=True,
+                    help="muscle adaptation on/off (default on)")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--episodes", type=int, default=None, help="episodes in all (default 8,500, the paper's)")
+    tr.add_argument("--num-envs", type=int, default=1, help="worms stepped together for this agent (default 1)")
+    tr.add_argument("--device", default="cpu", help='simulation device, "cpu" or "cuda:0" (default cpu)')
+    tr.add_argument("--dtype", default="float32", choices=["float32", "float64"])
+    tr.add_argument("--control-steps", type=int, default=1, help="actions per episode (default 1, the paper's)")
+    tr.add_argument("--normalize", action="store_true", help="wrap the env in SB3's VecNormalize")
+    tr.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (default 500)")
+    tr.add_argument("--out", default=None, help="run directory (default runs/corner<C>-<adaptive|fixed>-seed<S>)")
+    tr.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    tr.add_argument("--no-progress", action="store_true")
+    ev = sub.add_parser("eval", help="evaluate a trained run")
+    ev.add_argument("run", help="run directory")
+    ev.add_argument("--episodes", type=int, default=20)
+    ev.add_argument("--device", default=None, help="simulation device (default: the run's)")
     args = parser.parse_args(argv)
+    if args.command in ("train", "eval"):
+        import warp as wp
+
+        wp.config.quiet = True
+        from . import training
+
+        if args.command == "eval":
+            res = training.evaluate(args.run, args.episodes, device=args.device)
+            print(f"{args.run}: {res['episodes']} episodes, reward {res['mean_reward']:.4f} +- {res['std_reward']:.4f}, "
+                  f"distance {res['mean_distance_mm']:.3f} mm, success {100 * res['success_rate']:.0f}%")
+            return 0
+        if args.resume:
+            if args.out is None:
+                parser.error("--resume needs --out RUN_DIR")
+            overrides = {} if args.episodes is None else {"episodes": args.episodes}
+            cfg = training.load_run_config(args.out, **overrides)
+        else:
+            cfg = training.RunConfig(corner=args.corner, adaptive=args.adaptive, seed=args.seed,
+                                     episodes=8500 if args.episodes is None else args.episodes,
+                                     num_envs=args.num_envs, device=args.device, dtype=args.dtype,
+                                     control_steps=args.control_steps, normalize=args.normalize,
+                                     checkpoint_every=args.checkpoint_every)
+        out = args.out or training.default_run_dir(cfg)
+        summary = training.train(cfg, out, resume=args.resume, progress=not args.no_progress)
+        print(f"run {out}: {summary['episodes']} episodes in {summary['wall_s']:.0f} s; mean reward first 100 "
+              f"{summary['first100_mean_reward']:.3f}, last 100 {summary['last100_mean_reward']:.3f}; best distance "
+              f"{summary['best_distance_mm']:.3f} mm")
+        print(f"outputs: {out}/episodes.csv (per episode), {out}/model.zip, {out}/ceilings.npy, {out}/tb "
+              f"(tensorboard --logdir {out}/tb), {out}/checkpoints/")
+        return 0
     if args.command == "worm":
         import warp as wp
 

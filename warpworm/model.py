@@ -262,6 +262,17 @@ class Model:
             force_ceiling=self._tile(self.default_force_ceilings, t.scalar),
         )
 
+    def reset_worlds(self, state: State, mask: wp.array) -> None:
+        """Put the worlds with ``mask[w] != 0`` (int32 device array ``(W,)``) back at rest in
+        the initial configuration, with a fresh muscle-strain record and a cleared non-finite
+        flag; the other worlds are not touched. No host round trip (graph-capturable)."""
+        k = all_kernels(self.dtype).episode
+        a = self.arrays
+        width = max(self.node_count, self.element_count, self.muscle_count)
+        wp.launch(k.reset_worlds, dim=(self.num_worlds, width), device=self.device, inputs=[
+            mask, a.x_rest, a.Q_rest, state.x, state.v, state.Q, state.omega, state.muscle_strain_max,
+            state.nonfinite])
+
     def strains(self, state: State) -> tuple[np.ndarray, np.ndarray]:
         """Shear/stretch strains ``sigma (W, elements, 3)`` and curvatures ``kappa (W, voronoi, 3)``
         [1/m] of ``state``, computed on the device (the same functions the solver uses)."""

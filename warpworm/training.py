@@ -1,0 +1,287 @@
+"""``warpworm train`` / ``warpworm eval``: the paper's PPO agent on the reaching task, resumable.
+
+A run directory holds:
+
+- ``run.json``       -- the run's settings (:class:`RunConfig`);
+- ``episodes.csv``   -- one row per finished episode: episode, env, reward, distance_m,
+  success_tier, unstable, then lambda_i [Pa], A_i, strain_i, force_i [Pa] for every muscle i;
+- ``tb/``            -- TensorBoard logs (SB3's, plus episode reward / distance / success);
+- ``checkpoints/``   -- ``ckpt_<episodes>.zip`` (PPO model, optimiser included) and
+  ``ckpt_<episodes>.npz`` (ceilings, previous action, episode count) [+ ``.vecnormalize.pkl``],
+  written at rollout boundaries, i.e. right after a PPO update, so every episode recorded
+  before a checkpoint has been learned from;
+- ``model.zip``, ``ceilings.npy`` (final, ``(num_envs, muscles)`` Pa), ``summary.json``.
+
+``--resume`` continues from the newest checkpoint: the CSV is cut back to that checkpoint's
+episode count and training goes on from there, so the record has every episode exactly once
+(the episodes between the checkpoint and the kill are simulated again, with the restored policy).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .task import WormReachVectorEnv
+from .task.sb3 import SB3WormVecEnv
+
+
+@dataclass
+class RunConfig:
+    """Settings of one training run (defaults: the paper's agent)."""
+
+    corner: int = 8
+    adaptive: bool = True
+    seed: int = 0
+    episodes: int = 8500
+    """Episodes in all (over all envs)."""
+    num_envs: int = 1
+    device: str = "cpu"
+    dtype: str = "float32"
+    control_steps: int = 1
+    episode_duration: float | None = None
+    normalize: bool = False
+    """Wrap the env in SB3's VecNormalize (observations and rewards); the paper did not."""
+    checkpoint_every: int = 500
+    """Episodes between checkpoints."""
+    policy_device: str = "cpu"
+    n_steps: int = 2
+
+    def validate(self) -> "RunConfig":
+        if not 1 <= self.corner <= 8:
+            raise ValueError(f"corner must be 1..8, got {self.corner}")
+        for name in ("episodes", "num_envs", "control_steps", "checkpoint_every", "n_steps"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        return self
+
+
+def load_run_config(run_dir: str | Path, **overrides) -> RunConfig:
+    """The settings stored in ``run_dir/run.json``, with ``overrides`` (e.g. more episodes)."""
+    path = Path(run_dir) / "run.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{run_dir}: no warpworm run here (run.json missing)")
+    return dataclasses.replace(RunConfig(**json.loads(path.read_text())), **overrides)
+
+
+def default_run_dir(cfg: RunConfig) -> Path:
+    return Path("runs") / f"corner{cfg.corner}-{'adaptive' if cfg.adaptive else 'fixed'}-seed{cfg.seed}"
+
+
+def _csv_header(muscles: int) -> list[str]:
+    cols = ["episode", "env", "reward", "distance_m", "success_tier", "unstable"]
+    for prefix in ("lambda", "A", "strain", "force"):
+        cols += [f"{prefix}_{i}" for i in range(muscles)]
+    return cols
+
+
+def _make_env(cfg: RunConfig):
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive, device=cfg.device,
+                             dtype=cfg.dtype, control_steps=cfg.control_steps,
+                             episode_duration=cfg.episode_duration, seed=cfg.seed)
+    venv = VecMonitor(SB3WormVecEnv(env))
+    if cfg.normalize:
+        venv = VecNormalize(venv)
+    return env, venv
+
+
+def _checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
+    found = []
+    for p in (run_dir / "checkpoints").glob("ckpt_*.npz"):
+        try:
+            found.append((int(p.stem.split("_")[1]), p))
+        except ValueError:
+            continue
+    return sorted(found)
+
+
+def _truncate_csv(path: Path, episodes: int) -> None:
+    """Keep the header and the rows of episodes < ``episodes``."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    kept = rows[:1] + [r for r in rows[1:] if r and int(r[0]) < episodes]
+    with open(path, "w", newline="") as f:
+        csv.writer(f).writerows(kept)
+
+
+def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = False, progress: bool = True) -> dict:
+    """Train (or resume) one PPO agent; returns the run summary (also in ``summary.json``)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run_dir = Path(run_dir) if run_dir is not None else default_run_dir(cfg)
+    if resume:
+        if not (run_dir / "run.json").exists():
+            raise FileNotFoundError(f"--resume: no run in {run_dir} (run.json missing)")
+    elif (run_dir / "run.json").exists():
+        raise FileExistsError(f"{run_dir} already holds a run; use --resume to continue it or another --out")
+    cfg.validate()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "checkpoints").mkdir(exist_ok=True)
+    (run_dir / "run.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+    env, venv = _make_env(cfg)
+    csv_path = run_dir / "episodes.csv"
+    start = 0
+    ckpts = _checkpoints(run_dir) if resume else []
+    if ckpts:
+        start, npz = ckpts[-1]
+        data = np.load(npz)
+        env.set_state(dict(ceilings=data["ceilings"], prev_action=data["prev_action"],
+                           episodes_done=data["episodes_done"]))
+        if cfg.normalize:
+            venv = VecNormalize.load(str(npz.with_suffix(".vecnormalize.pkl")), venv.venv)
+        model = PPO.load(str(npz.with_suffix(".zip")), env=venv, device=cfg.policy_device,
+                         tensorboard_log=str(run_dir / "tb"))
+        set_random_seed(cfg.seed + start)
+    else:
+        model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, seed=cfg.seed, device=cfg.policy_device,
+                    tensorboard_log=str(run_dir / "tb"), verbose=0)
+    _truncate_csv(csv_path, start)
+    new_file = not csv_path.exists() or start == 0
+    csv_file = open(csv_path, "w" if new_file else "a", newline="")
+    writer = csv.writer(csv_file)
+    if new_file:
+        writer.writerow(_csv_header(env.muscle_count))
+    state = dict(episodes=start, last_ckpt=start, rewards=[], t0=time.perf_counter())
+
+    def save_checkpoint() -> None:
+        n = state["episodes"]
+        stem = run_dir / "checkpoints" / f"ckpt_{n:07d}"
+        model.save(str(stem.with_suffix(".zip")))
+        if cfg.normalize:
+            model.get_env().save(str(stem.with_suffix(".vecnormalize.pkl")))
+        csv_file.flush()
+        np.savez(stem.with_suffix(".npz"), **env.get_state())  # written last: it marks the checkpoint complete
+        state["last_ckpt"] = n
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cfg.episodes, initial=start, unit="episode", desc=f"corner {cfg.corner}")
+
+    class _Recorder(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            if state["episodes"] - state["last_ckpt"] >= cfg.checkpoint_every:
+                save_checkpoint()
+
+        def _on_step(self) -> bool:
+            infos, dones = self.locals["infos"], self.locals["dones"]
+            for i in np.nonzero(dones)[0]:
+                if state["episodes"] >= cfg.episodes:
+                    break
+                info = infos[i]
+                row = [state["episodes"], int(i), f"{info['reward']:.9g}", f"{info['distance']:.9g}",
+                       int(info["success_tier"]), int(info["unstable"])]
+                for key in ("lambda", "activation", "strain", "force"):
+                    row += [f"{v:.9g}" for v in np.asarray(info[key])]
+                writer.writerow(row)
+                state["episodes"] += 1
+                state["rewards"].append(float(info["reward"]))
+                self.logger.record_mean("episode/reward", float(info["reward"]))
+                if np.isfinite(info["distance"]):
+                    self.logger.record_mean("episode/distance_mm", 1e3 * float(info["distance"]))
+                self.logger.record_mean("episode/success", float(info["success_tier"] == 2))
+                if bar is not None:
+                    bar.update(1)
+            if bar is not None and state["rewards"]:
+                bar.set_postfix(reward50=f"{np.mean(state['rewards'][-50:]):.3f}")
+            return state["episodes"] < cfg.episodes
+
+    import warnings
+
+    # SB3 warns that batch_size 64 > n_steps * n_envs: that is the paper's setting (SB3 defaults)
+    warnings.filterwarnings("ignore", message="You have specified a mini-batch size", category=UserWarning)
+    remaining = cfg.episodes - start
+    total = model.num_timesteps + (remaining + cfg.n_steps * cfg.num_envs) * cfg.control_steps
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=total, callback=_Recorder(), reset_num_timesteps=not ckpts,
+                        tb_log_name="ppo", progress_bar=False)
+    finally:
+        csv_file.close()
+        if bar is not None:
+            bar.close()
+    model.save(str(run_dir / "model.zip"))
+    if cfg.normalize:
+        model.get_env().save(str(run_dir / "vecnormalize.pkl"))
+    np.save(run_dir / "ceilings.npy", env.ceilings)
+    np.savez(run_dir / "final_state.npz", **env.get_state())
+    summary = summarize(run_dir)
+    summary["wall_s"] = time.perf_counter() - state["t0"]
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """The run's episode record as arrays: scalars ``(E,)`` and per-muscle ``(E, muscles)``."""
+    with open(Path(run_dir) / "episodes.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], np.array(rows[1:], dtype=np.float64).reshape(-1, len(rows[0]))
+    out = {k: body[:, header.index(k)] for k in ("episode", "env", "reward", "distance_m", "success_tier", "unstable")}
+    for prefix in ("lambda", "A", "strain", "force"):
+        cols = [i for i, h in enumerate(header) if h.startswith(prefix + "_")]
+        out[prefix] = body[:, cols]
+    return out
+
+
+def summarize(run_dir: str | Path) -> dict:
+    """First/last-100 mean rewards, success rates and the best distance of a run."""
+    ep = read_episodes(run_dir)
+    r, d = ep["reward"], ep["distance_m"]
+    k = min(100, len(r))
+    finite = np.isfinite(d)
+    return dict(episodes=int(len(r)), first100_mean_reward=float(r[:k].mean()) if k else None,
+                last100_mean_reward=float(r[-k:].mean()) if k else None,
+                last100_success_rate=float((ep["success_tier"][-k:] == 2).mean()) if k else None,
+                best_distance_mm=float(1e3 * d[finite].min()) if finite.any() else None,
+                unstable_fraction=float(ep["unstable"].mean()) if k else None)
+
+
+def evaluate(run_dir: str | Path, episodes: int = 20, *, device: str | None = None, deterministic: bool = True) -> dict:
+    """Evaluate a trained run: its final policy at its final ceilings, adaptation off."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "run.json").exists() or not (run_dir / "model.zip").exists():
+        raise FileNotFoundError(f"{run_dir}: not a finished warpworm run (run.json / model.zip missing)")
+    cfg = RunConfig(**json.loads((run_dir / "run.json").read_text()))
+    cfg = dataclasses.replace(cfg, device=device or cfg.device, adaptive=False, normalize=False)
+    env, venv = _make_env(cfg)
+    lam = np.load(run_dir / "ceilings.npy")
+    env.set_state(dict(ceilings=lam, prev_action=np.load(run_dir / "final_state.npz")["prev_action"]))
+    if (run_dir / "vecnormalize.pkl").exists():
+        venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
+        venv.training, venv.norm_reward = False, False
+    model = PPO.load(str(run_dir / "model.zip"), env=venv, device="cpu")
+    distances, tiers = [], []
+
+    def grab(local, _globals):
+        if local["done"]:
+            info = local["info"]
+            distances.append(info.get("distance", np.nan))
+            tiers.append(info.get("success_tier", 0))
+
+    rewards, _ = evaluate_policy(model, venv, n_eval_episodes=episodes, deterministic=deterministic,
+                                 return_episode_rewards=True, callback=grab)
+    d = np.asarray(distances, dtype=float)
+    return dict(episodes=len(rewards), mean_reward=float(np.mean(rewards)), std_reward=float(np.std(rewards)),
+                mean_distance_mm=float(1e3 * np.nanmean(d)), success_rate=float(np.mean(np.asarray(tiers) == 2)),
+                ceilings_mean=float(lam.mean()))
+
+
+__all__ = ["RunConfig", "default_run_dir", "evaluate", "load_run_config", "read_episodes", "summarize", "train"]
