@@ -30,6 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--device", default="cpu", help='simulation device, "cpu" or "cuda:0" (default cpu)')
     tr.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     tr.add_argument("--control-steps", type=int, default=1, help="actions per episode (default 1, the paper's)")
+    tr.add_argument("--episode-duration", type=float, default=None,
+                    help="T [s] an episode's activation is held (default: the worm config's, 0.35 s)")
     tr.add_argument("--normalize", action="store_true", help="wrap the env in SB3's VecNormalize")
     tr.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (default 500)")
     tr.add_argument("--out", default=None, help="run directory (default runs/corner<C>-<adaptive|fixed>-seed<S>)")
@@ -61,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
                                      episodes=8500 if args.episodes is None else args.episodes,
                                      num_envs=args.num_envs, device=args.device, dtype=args.dtype,
                                      control_steps=args.control_steps, normalize=args.normalize,
+                                     episode_duration=args.episode_duration,
                                      checkpoint_every=args.checkpoint_every)
         out = args.out or training.default_run_dir(cfg)
         summary = training.train(cfg, out, resume=args.resume, progress=not args.no_progress)
