@@ -22,10 +22,10 @@ def test_spaces_and_dtypes():
     np.testing.assert_allclose(obs[:, 6 * 42 + 42: 6 * 42 + 84], 1.0)  # lambda / lambda_0
 
 
-def test_seeding_is_deterministic():
+def test_seeding_is_deterministic(device):
     runs = []
     for _ in range(2):
-        env = WormReachVectorEnv(2, targets="random", **SHORT)
+        env = WormReachVectorEnv(2, targets="random", device=device, **SHORT)
         obs, _ = env.reset(seed=42)
         rng = np.random.default_rng(0)
         trace = [obs]
@@ -37,8 +37,8 @@ def test_seeding_is_deterministic():
         np.testing.assert_array_equal(a, b)
 
 
-def test_same_step_autoreset_and_final_info():
-    env = WormReachVectorEnv(2, targets=[8, 1], control_steps=2, **SHORT)
+def test_same_step_autoreset_and_final_info(device):
+    env = WormReachVectorEnv(2, targets=[8, 1], control_steps=2, device=device, **SHORT)
     obs0, _ = env.reset(seed=0)
     act = np.full((2, 42), 0.5)
     obs1, rew, term, trunc, info = env.step(act)
@@ -108,9 +108,9 @@ def test_ceilings_adapt_persist_and_restore():
         env.set_state(dict(ceilings=np.ones((3, 42))))
 
 
-def test_nan_in_one_env_leaves_the_others_bitwise_unchanged():
+def test_nan_in_one_env_leaves_the_others_bitwise_unchanged(device):
     def run(blow_up):
-        env = WormReachVectorEnv(3, targets=[8, 1, 5], control_steps=2, **SHORT)
+        env = WormReachVectorEnv(3, targets=[8, 1, 5], control_steps=2, device=device, **SHORT)
         env.reset(seed=0)
         if blow_up:
             env.ceilings[1] = 1e30  # env 1 is driven to NaN
