@@ -217,7 +217,7 @@ class WormReachVectorEnv(VectorEnv):
         self.control.set_activations(a)
         self._upload_ceilings()
         self._episode_force = np.maximum(self._episode_force, a * self.ceilings)
-        self.solver.step(self.state, self.control, self.substeps_per_action)
+        self._simulate_action()
         jx, jv, strain, unstable = self._read()
         self._step_in_episode += 1
         self.prev_action = a
@@ -250,6 +250,31 @@ class WormReachVectorEnv(VectorEnv):
         if ongoing.any():
             self._observe(ongoing, jx, jv)
         return self._obs.copy(), rewards, ended.copy(), np.zeros(self.num_envs, bool), infos
+
+    def _simulate_action(self) -> None:
+        hook = getattr(self, "_frame_hook", None)
+        if hook is None:
+            self.solver.step(self.state, self.control, self.substeps_per_action)
+            return
+        stride, on_frame = hook
+        done = 0
+        while done < self.substeps_per_action:
+            k = min(stride, self.substeps_per_action - done)
+            self.solver.step(self.state, self.control, k)
+            done += k
+            on_frame(self, done * self.solver.dt)
+
+    def step_recorded(self, actions, frame_stride: int, on_frame):
+        """:meth:`step`, calling ``on_frame(env, t)`` every ``frame_stride`` substeps during the
+        action (t [s] since the action began; ``env.state`` holds that moment). The physics is
+        the same as :meth:`step`'s up to rounding (the substeps run in shorter launches)."""
+        if not isinstance(frame_stride, (int, np.integer)) or frame_stride < 1:
+            raise ValueError(f"frame_stride must be an integer >= 1 substeps, got {frame_stride!r}")
+        self._frame_hook = (int(frame_stride), on_frame)
+        try:
+            return self.step(actions)
+        finally:
+            self._frame_hook = None
 
     # ------------------------------------------------------- save / restore
     def get_state(self) -> dict:

@@ -1,0 +1,132 @@
+"""Write a :class:`~warpworm.recording.rollout.Trajectory` to a Rerun recording (``.rrd``), headless.
+
+Entities (``w`` = worm index in the env), all sent in columnar form (one ``send_columns`` per
+entity and quantity) on two timelines, ``sim_time`` (simulated seconds since the recording began)
+and ``episode``:
+
+- ``world/worm<w>/structure``: the 12 helices as line strips with their true radius (purple);
+- ``world/worm<w>/muscles``: the muscles as line strips with their true radius, coloured from
+  white (A = 0) to red (A = 1); each strip's label gives the muscle, A and its ceiling lambda;
+- ``world/worm<w>/junctions``, ``.../terminus`` (points), ``.../trail`` (the terminus' path in
+  the current episode), ``.../target`` (a sphere of the success radius, green);
+- ``plots/worm<w>/distance_mm``, ``.../reward`` (at each episode's end), ``.../activation``,
+  ``.../lambda`` and ``.../strain`` (42 series each).
+
+The file opens with a default blueprint: the 3D view beside the distance, reward and muscle plots.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .rollout import Trajectory, atomic_output
+
+STRUCTURE_RGB = (123, 63, 160)
+JUNCTION_RGB = (20, 20, 20)
+TARGET_RGB = (44, 160, 44)
+TRAIL_RGB = (30, 110, 220)
+
+
+def activation_colors(a: np.ndarray) -> np.ndarray:
+    """RGB uint8 for activations in [0, 1]: white (0) to red (1)."""
+    a = np.clip(np.asarray(a, dtype=np.float64), 0, 1)[..., None]
+    white, red = np.array([235.0, 235.0, 235.0]), np.array([214.0, 39.0, 40.0])
+    return ((1 - a) * white + a * red).astype(np.uint8)
+
+
+def blueprint(worms: list[int]):
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="/world", name="lattice worms"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/distance_mm" for w in worms],
+                                   name="terminus - target [mm]"),
+                rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/reward" for w in worms], name="reward"),
+                rrb.TimeSeriesView(origin=f"/plots/worm{worms[0]}/activation", name=f"worm {worms[0]}: activation"),
+                rrb.TimeSeriesView(origin=f"/plots/worm{worms[0]}/lambda", name=f"worm {worms[0]}: lambda [Pa]"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warpworm") -> Path:
+    """Write ``traj`` to ``path`` (.rrd); returns the path. Written to a temporary file first."""
+    import rerun as rr
+
+    path = Path(path)
+    worm = traj.worm
+    F = traj.frame_count
+    times = rr.TimeColumn("sim_time", duration=traj.time)
+    episodes = rr.TimeColumn("episode", sequence=traj.episode)
+    idx = [times, episodes]
+    n_struct, n_musc = len(worm.helix_rods), worm.muscle_count
+    r_struct, r_musc = worm.config.structure_radius, worm.config.muscle_radius
+    ends = np.nonzero(np.r_[traj.episode[1:] != traj.episode[:-1], True])[0]  # last frame of each episode
+    with atomic_output(path) as tmp:
+        rec = rr.RecordingStream(application_id)
+        rec.save(str(tmp), default_blueprint=blueprint([int(w) for w in traj.worms]))
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log("info", rr.TextDocument("\n".join(f"{k}: {v}" for k, v in traj.metadata.items())), static=True)
+        for k, w in enumerate(traj.worms):
+            base = f"world/worm{w}"
+            strips = [s for f in range(F) for s in traj.structure_strips(f, k)]
+            rec.send_columns(f"{base}/structure", indexes=idx, columns=rr.LineStrips3D.columns(
+                strips=strips, radii=np.full(len(strips), r_struct, np.float32),
+                colors=np.tile(np.array(STRUCTURE_RGB, np.uint8), (len(strips), 1))).partition([n_struct] * F))
+            mstrips = [s for f in range(F) for s in traj.muscle_strips(f, k)]
+            labels = [f"muscle {i}: A={traj.activation[f, k, i]:.2f} lambda={traj.ceiling[f, k, i]:.0f} Pa"
+                      for f in range(F) for i in range(n_musc)]
+            rec.send_columns(f"{base}/muscles", indexes=idx, columns=rr.LineStrips3D.columns(
+                strips=mstrips, radii=np.full(len(mstrips), r_musc, np.float32),
+                colors=activation_colors(traj.activation[:, k].reshape(-1)), labels=labels).partition([n_musc] * F))
+            jp = np.concatenate([traj.junction_points(f, k) for f in range(F)])
+            nj = len(worm.junctions)
+            rec.send_columns(f"{base}/junctions", indexes=idx, columns=rr.Points3D.columns(
+                positions=jp, radii=np.full(len(jp), 1.5e-3, np.float32),
+                colors=np.tile(np.array(JUNCTION_RGB, np.uint8), (len(jp), 1))).partition([nj] * F))
+            rec.send_columns(f"{base}/terminus", indexes=idx, columns=rr.Points3D.columns(
+                positions=traj.terminus[:, k], radii=np.full(F, 1.2e-3, np.float32)))
+            trails, start = [], 0
+            for f in range(F):
+                if f and traj.episode[f] != traj.episode[f - 1]:
+                    start = f
+                trails.append(traj.terminus[max(start, f - 199): f + 1, k] if f > start else traj.terminus[f: f + 1, k])
+            rec.send_columns(f"{base}/trail", indexes=idx, columns=rr.LineStrips3D.columns(
+                strips=trails, radii=np.full(F, 3e-4, np.float32),
+                colors=np.tile(np.array(TRAIL_RGB, np.uint8), (F, 1))))
+            first = np.r_[0, ends[:-1] + 1]
+            ep_idx = [rr.TimeColumn("sim_time", duration=traj.time[first]),
+                      rr.TimeColumn("episode", sequence=traj.episode[first])]
+            rec.send_columns(f"{base}/target", indexes=ep_idx, columns=rr.Points3D.columns(
+                positions=traj.targets[:, k], radii=np.full(len(first), 1e-3, np.float32),
+                colors=np.tile(np.array(TARGET_RGB, np.uint8), (len(first), 1))))
+            plots = f"plots/worm{w}"
+            rec.send_columns(f"{plots}/distance_mm", indexes=idx,
+                             columns=rr.Scalars.columns(scalars=1e3 * traj.distance[:, k]))
+            end_idx = [rr.TimeColumn("sim_time", duration=traj.time[ends]),
+                       rr.TimeColumn("episode", sequence=traj.episode[ends])]
+            rewards = np.array([np.nan if r is None else r for r in traj.rewards[:, k]], dtype=np.float64)
+            rec.send_columns(f"{plots}/reward", indexes=end_idx, columns=rr.Scalars.columns(scalars=rewards))
+            for name, values in (("activation", traj.activation[:, k]), ("lambda", traj.ceiling[:, k]),
+                                 ("strain", traj.strain[:, k])):
+                rec.send_columns(f"{plots}/{name}", indexes=idx,
+                                 columns=rr.Scalars.columns(scalars=values.astype(np.float64).reshape(-1)).partition([n_musc] * F))
+        rec.flush()
+        rec.disconnect()
+    return path
+
+
+def read_rrd_entities(path: str | Path) -> dict[str, list]:
+    """Read an .rrd back with Rerun's own reader: entity path -> list of its chunks' Arrow batches."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = {}
+    for chunk in RrdReader(str(path)).store().stream():
+        out.setdefault(str(chunk.entity_path), []).append(chunk.to_record_batch())
+    return out

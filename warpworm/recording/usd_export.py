@@ -1,0 +1,128 @@
+"""Write a :class:`~warpworm.recording.rollout.Trajectory` to a USD stage (``.usdc``), headless.
+
+Stage: z-up, metres (``metersPerUnit = 1``), one time code per frame with ``timeCodesPerSecond =
+1 / frame_dt`` (so time codes play back in simulated seconds), ``customLayerData["warpworm"]``
+naming the run, seed, corner(s), dt and frame spacing. Prims (``w`` = worm index in the env):
+
+- ``/World/worm_<w>/structure``: ``BasisCurves`` (linear), one curve per helix, time-sampled
+  ``points`` and ``extent``, ``widths`` = the true diameter, purple ``displayColor``;
+- ``/World/worm_<w>/muscles``: ``BasisCurves``, one curve per muscle, time-sampled ``points``,
+  ``extent`` and per-curve ``displayColor`` (uniform primvar; white at A = 0 to red at A = 1),
+  ``primvars:ceiling`` (lambda [Pa], per curve, time-sampled);
+- ``/World/worm_<w>/junctions``: ``Points``; ``/World/worm_<w>/target_<e>``: a ``Sphere`` of
+  the success radius at episode e's target, visible during that episode.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .rerun_export import STRUCTURE_RGB, activation_colors
+from .rollout import Trajectory, atomic_output
+
+
+def _extent(points: np.ndarray, pad: float):
+    from pxr import Gf, Vt
+
+    lo, hi = points.min(axis=0) - pad, points.max(axis=0) + pad
+    return Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))])
+
+
+def write_usd(traj: Trajectory, path: str | Path) -> Path:
+    """Write ``traj`` to ``path`` (.usdc); returns the path. Written to a temporary file first."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+    path = Path(path)
+    worm = traj.worm
+    F = traj.frame_count
+    with atomic_output(path) as tmp:
+        stage = Usd.Stage.CreateNew(str(tmp))
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+        stage.SetTimeCodesPerSecond(1.0 / traj.frame_dt)
+        stage.SetFramesPerSecond(1.0 / traj.frame_dt)
+        stage.SetStartTimeCode(0)
+        stage.SetEndTimeCode(F - 1)
+        meta = {k: (json.dumps(v) if not isinstance(v, (str, int, float)) else v) for k, v in traj.metadata.items()}
+        meta.update(frame_dt_s=float(traj.frame_dt), frames=int(F), worms=json.dumps([int(w) for w in traj.worms]))
+        stage.SetMetadata("customLayerData", {"warpworm": meta})
+        stage.SetMetadata("comment", "warpworm rollout: " + ", ".join(f"{k}={v}" for k, v in meta.items()))
+        world = UsdGeom.Xform.Define(stage, "/World")
+        stage.SetDefaultPrim(world.GetPrim())
+        helix_counts = [worm.model.rods[r].elements + 1 for r in worm.helix_rods]
+        muscle_counts = [worm.model.rods[m.rod].elements + 1 for m in worm.muscles]
+        helix_nodes = np.concatenate([np.arange(worm.model.rods[r].nodes.start, worm.model.rods[r].nodes.stop)
+                                      for r in worm.helix_rods])
+        muscle_nodes = np.concatenate([np.arange(worm.model.rods[m.rod].nodes.start, worm.model.rods[m.rod].nodes.stop)
+                                       for m in worm.muscles])
+        ja = np.array([j.right_node for j in worm.junctions])
+        jb = np.array([j.left_node for j in worm.junctions])
+        r_s, r_m = worm.config.structure_radius, worm.config.muscle_radius
+        ends = np.r_[np.nonzero(traj.episode[1:] != traj.episode[:-1])[0], F - 1]
+        starts = np.r_[0, ends[:-1] + 1]
+        for k, w in enumerate(traj.worms):
+            base = f"/World/worm_{w}"
+            UsdGeom.Xform.Define(stage, base)
+            struct = UsdGeom.BasisCurves.Define(stage, f"{base}/structure")
+            struct.CreateTypeAttr(UsdGeom.Tokens.linear)
+            struct.CreateCurveVertexCountsAttr(Vt.IntArray(helix_counts))
+            struct.CreateWidthsAttr(Vt.FloatArray([2 * r_s] * len(helix_nodes)))
+            struct.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+            struct.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*(c / 255.0 for c in STRUCTURE_RGB))]))
+            musc = UsdGeom.BasisCurves.Define(stage, f"{base}/muscles")
+            musc.CreateTypeAttr(UsdGeom.Tokens.linear)
+            musc.CreateCurveVertexCountsAttr(Vt.IntArray(muscle_counts))
+            musc.CreateWidthsAttr(Vt.FloatArray([2 * r_m] * len(muscle_nodes)))
+            musc.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+            colors = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
+                                                              UsdGeom.Tokens.uniform)
+            ceiling = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("ceiling", Sdf.ValueTypeNames.FloatArray,
+                                                               UsdGeom.Tokens.uniform)
+            junc = UsdGeom.Points.Define(stage, f"{base}/junctions")
+            junc.CreateWidthsAttr(Vt.FloatArray([3e-3] * len(ja)))
+            s_pts, m_pts, j_pts = struct.CreatePointsAttr(), musc.CreatePointsAttr(), junc.CreatePointsAttr()
+            s_ext, m_ext, j_ext = struct.CreateExtentAttr(), musc.CreateExtentAttr(), junc.CreateExtentAttr()
+            for f in range(F):
+                x = traj.positions[f, k]
+                sp, mp = x[helix_nodes], x[muscle_nodes]
+                jp = 0.5 * (x[ja] + x[jb])
+                s_pts.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(sp, np.float32)), f)
+                m_pts.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(mp, np.float32)), f)
+                j_pts.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(jp, np.float32)), f)
+                s_ext.Set(_extent(sp, r_s), f)
+                m_ext.Set(_extent(mp, r_m), f)
+                j_ext.Set(_extent(jp, 1.5e-3), f)
+                rgb = activation_colors(traj.activation[f, k]).astype(np.float32) / 255.0
+                colors.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(rgb)), f)
+                ceiling.Set(Vt.FloatArray([float(v) for v in traj.ceiling[f, k]]), f)
+            for e, (s0, s1) in enumerate(zip(starts, ends)):
+                sphere = UsdGeom.Sphere.Define(stage, f"{base}/target_{e}")
+                sphere.CreateRadiusAttr(1e-3)
+                sphere.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-1e-3), Gf.Vec3f(1e-3)]))
+                sphere.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(44 / 255, 160 / 255, 44 / 255)]))
+                sphere.AddTranslateOp().Set(Gf.Vec3d(*map(float, traj.targets[e, k])))
+                vis = sphere.CreateVisibilityAttr()
+                vis.Set(UsdGeom.Tokens.invisible, 0) if s0 > 0 else vis.Set(UsdGeom.Tokens.inherited, 0)
+                vis.Set(UsdGeom.Tokens.inherited, int(s0))
+                if s1 < F - 1:
+                    vis.Set(UsdGeom.Tokens.invisible, int(s1) + 1)
+        stage.GetRootLayer().Save()
+        del stage
+    return path
+
+
+def validate_usd(path: str | Path) -> list[str]:
+    """Messages of USD's validation framework (all registered validators) for the stage at ``path``;
+    empty when the stage is clean."""
+    from pxr import Usd, UsdValidation
+
+    stage = Usd.Stage.Open(str(path))
+    registry = UsdValidation.ValidationRegistry()
+    validators = registry.GetOrLoadAllValidators()
+    ctx = UsdValidation.ValidationContext(validators)
+    errors = ctx.Validate(stage)
+    return [f"{e.GetName()}: {e.GetMessage()}" for e in errors
+            if e.GetType() in (UsdValidation.ValidationErrorType.Error,)]
