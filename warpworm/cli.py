@@ -34,6 +34,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="T [s] an episode's activation is held (default: the worm config's, 0.35 s)")
     tr.add_argument("--normalize", action="store_true", help="wrap the env in SB3's VecNormalize")
     tr.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (default 500)")
+    tr.add_argument("--record-every", type=int, default=0,
+                    help="record an evaluation rollout every N episodes into RUN/recordings (default off)")
+    tr.add_argument("--record-format", default="rrd", help="rrd, usd or rrd,usd (default rrd)")
     tr.add_argument("--out", default=None, help="run directory (default runs/corner<C>-<adaptive|fixed>-seed<S>)")
     tr.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     tr.add_argument("--no-progress", action="store_true")
@@ -41,7 +44,35 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("run", help="run directory")
     ev.add_argument("--episodes", type=int, default=20)
     ev.add_argument("--device", default=None, help="simulation device (default: the run's)")
+    rec = sub.add_parser("record", help="record rollouts to Rerun (.rrd) and/or USD (.usdc), headless")
+    src = rec.add_mutually_exclusive_group(required=True)
+    src.add_argument("--run", help="a trained run directory (its policy and final ceilings)")
+    src.add_argument("--activation", help="a pattern (all, side, level:M, muscle:K, random, 0.5) or a .npy/.csv file")
+    rec.add_argument("--rrd", help="write a Rerun recording here (.rrd)")
+    rec.add_argument("--usd", help="write a USD stage here (.usdc)")
+    rec.add_argument("--episodes", type=int, default=1)
+    rec.add_argument("--stride", type=int, default=10, help="substeps between frames (default 10 = 2 ms)")
+    rec.add_argument("--worms", type=int, default=1, help="worms for --activation (default 1)")
+    rec.add_argument("--include", default=None, help="comma-separated worm indices to record (default all)")
+    rec.add_argument("--corner", type=int, default=8, help="target corner for --activation (default 8)")
+    rec.add_argument("--device", default=None)
+    rec.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    if args.command == "record":
+        import warp as wp
+
+        wp.config.quiet = True
+        from .recording.record import record
+
+        include = None if args.include is None else [int(i) for i in args.include.split(",")]
+        res = record(args.run, args.activation, rrd=args.rrd, usd=args.usd, corner=args.corner, worms=args.worms,
+                     episodes=args.episodes, frame_stride=args.stride, include=include, device=args.device,
+                     progress=not args.no_progress)
+        print(f"recorded {res['frames']} frames x {res['worms']} worms in {res['simulate_s']:.1f} s")
+        for kind in ("rrd", "usd"):
+            if kind in res:
+                print(f"  {res[kind]}: {res[kind + '_bytes'] / 1e6:.1f} MB written in {res[kind + '_s']:.1f} s")
+        return 0
     if args.command in ("train", "eval"):
         import warp as wp
 
@@ -63,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
                                      episodes=8500 if args.episodes is None else args.episodes,
                                      num_envs=args.num_envs, device=args.device, dtype=args.dtype,
                                      control_steps=args.control_steps, normalize=args.normalize,
-                                     episode_duration=args.episode_duration,
+                                     episode_duration=args.episode_duration, record_every=args.record_every,
+                                     record_formats=args.record_format,
                                      checkpoint_every=args.checkpoint_every)
         out = args.out or training.default_run_dir(cfg)
         summary = training.train(cfg, out, resume=args.resume, progress=not args.no_progress)

@@ -85,3 +85,49 @@ def save_lattice_figure(worm, path: str | Path, *, with_target_inset: bool = Tru
     fig.savefig(path, dpi=150)
     plt.close(fig)
     return path
+
+
+def save_reaching_figure(traj, path: str | Path, *, worm_index: int = 0, episode: int = -1) -> Path:
+    """The paper's reaching figure: front (x-z), side (y-z) and top (y-x) views of one worm at the
+    start (top row) and the end (bottom row) of an episode, structural rods purple, muscles red
+    (shaded by activation), junctions black, the target green. Axes in mm."""
+    plt = _pyplot()
+    path = Path(path)
+    worm = traj.worm
+    eps = np.unique(traj.episode)
+    e = eps[episode]
+    frames = np.nonzero(traj.episode == e)[0]
+    f0, f1 = frames[0], frames[-1]
+    views = [("x", "z", 0, 2, "front (x-z)"), ("y", "z", 1, 2, "side (y-z)"), ("y", "x", 1, 0, "top (y-x)")]
+    fig, axes = plt.subplots(2, 3, figsize=(12, 8.5))
+    target = traj.targets[list(eps).index(e), worm_index] * 1e3
+    for row, (f, label) in enumerate(((f0, "t0"), (f1, "tf"))):
+        x = traj.positions[f, worm_index].astype(np.float64) * 1e3
+        act = traj.activation[f1, worm_index]
+        for col, (hx, hy, i, j, title) in enumerate(views):
+            ax = axes[row, col]
+            for r in worm.helix_rods:
+                p = x[worm.model.rods[r].nodes]
+                ax.plot(p[:, i], p[:, j], color=STRUCTURE_COLOUR, lw=1.0, alpha=0.8)
+            for m in worm.muscles:
+                p = x[worm.model.rods[m.rod].nodes]
+                a = float(act[m.index]) if row == 1 else 0.0
+                ax.plot(p[:, i], p[:, j], color=MUSCLE_COLOUR, lw=1.0 + 2.5 * a, alpha=0.35 + 0.65 * a)
+            jx = np.array([0.5 * (x[jj.right_node] + x[jj.left_node]) for jj in worm.junctions])
+            ax.scatter(jx[:, i], jx[:, j], color=JUNCTION_COLOUR, s=6, zorder=3)
+            ax.scatter([target[i]], [target[j]], color=TARGET_COLOUR, s=60, zorder=4, label="target")
+            term = traj.terminus[f, worm_index] * 1e3
+            ax.scatter([term[i]], [term[j]], color="white", edgecolor="black", s=30, zorder=5, label="terminus")
+            ax.set_aspect("equal")
+            ax.set_xlabel(f"{hx} [mm]")
+            ax.set_ylabel(f"{hy} [mm]")
+            ax.set_title(f"{title}, {label}" + (f" = {traj.time[f] - traj.time[f0]:.2f} s" if row else ""))
+    d = traj.distance[f1, worm_index] * 1e3
+    fig.suptitle(f"{traj.metadata.get('run', '')}: episode {e}, terminus-target distance {d:.2f} mm "
+                 f"(muscle line width and shade: activation)")
+    axes[0, 0].legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

@@ -10,6 +10,7 @@ A run directory holds:
   ``ckpt_<episodes>.npz`` (ceilings, previous action, episode count) [+ ``.vecnormalize.pkl``],
   written at rollout boundaries, i.e. right after a PPO update, so every episode recorded
   before a checkpoint has been learned from;
+- ``recordings/``     -- with ``--record-every N``: an evaluation rollout every N episodes;
 - ``model.zip``, ``ceilings.npy`` (final, ``(num_envs, muscles)`` Pa), ``summary.json``.
 
 ``--resume`` continues from the newest checkpoint: the CSV is cut back to that checkpoint's
@@ -50,6 +51,10 @@ class RunConfig:
     """Wrap the env in SB3's VecNormalize (observations and rewards); the paper did not."""
     checkpoint_every: int = 500
     """Episodes between checkpoints."""
+    record_every: int = 0
+    """Episodes between evaluation recordings (0 = none): one deterministic episode of worm 0 with
+    the current policy and ceilings, written to ``recordings/episode_<n>.rrd`` (and ``.usdc``)."""
+    record_formats: str = "rrd"
     policy_device: str = "cpu"
     n_steps: int = 2
 
@@ -172,10 +177,46 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
 
         bar = tqdm(total=cfg.episodes, initial=start, unit="episode", desc=f"corner {cfg.corner}")
 
+    recorder = dict(env=None, last=start)
+
+    def record_evaluation() -> None:
+        """One deterministic episode of worm 0 with the current policy, in a separate env (the
+        training env, its ceilings and its RNG are not touched)."""
+        from .recording import record_rollout
+
+        if recorder["env"] is None:
+            recorder["env"] = WormReachVectorEnv(1, targets=cfg.corner, adaptive=False, device=cfg.device,
+                                                 dtype=cfg.dtype, control_steps=cfg.control_steps,
+                                                 episode_duration=cfg.episode_duration)
+        rec_env = recorder["env"]
+        rec_env.set_state(dict(ceilings=env.ceilings[:1], prev_action=env.prev_action[:1]))
+        venv_now = model.get_env()
+
+        def policy(obs):
+            o = venv_now.normalize_obs(obs) if isinstance(venv_now, VecNormalize) else obs
+            return model.predict(o, deterministic=True)[0]
+
+        n = state["episodes"]
+        traj = record_rollout(rec_env, policy, episodes=1, frame_stride=10,
+                              metadata=dict(run=str(run_dir), seed=cfg.seed, corner=cfg.corner, episode=n))
+        (run_dir / "recordings").mkdir(exist_ok=True)
+        stem = run_dir / "recordings" / f"episode_{n:07d}"
+        if "rrd" in cfg.record_formats:
+            from .recording.rerun_export import write_rrd
+
+            write_rrd(traj, stem.with_suffix(".rrd"))
+        if "usd" in cfg.record_formats:
+            from .recording.usd_export import write_usd
+
+            write_usd(traj, stem.with_suffix(".usdc"))
+        recorder["last"] = n
+
     class _Recorder(BaseCallback):
         def _on_rollout_start(self) -> None:
             if state["episodes"] - state["last_ckpt"] >= cfg.checkpoint_every:
                 save_checkpoint()
+            if cfg.record_every and state["episodes"] - recorder["last"] >= cfg.record_every:
+                record_evaluation()
 
         def _on_step(self) -> bool:
             infos, dones = self.locals["infos"], self.locals["dones"]
@@ -250,6 +291,36 @@ def summarize(run_dir: str | Path) -> dict:
                 unstable_fraction=float(ep["unstable"].mean()) if k else None)
 
 
+def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: bool | None = None):
+    """(env, policy, cfg) of a finished run: a fresh vector env with the run's settings and final
+    ceilings / previous action, and ``policy(obs) -> actions`` (deterministic; observations
+    normalised with the run's VecNormalize statistics when it used them)."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "model.zip").exists():
+        raise FileNotFoundError(f"{run_dir}: no trained model (model.zip missing)")
+    cfg = load_run_config(run_dir)
+    env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive if adaptive is None else adaptive,
+                             device=device or cfg.device, dtype=cfg.dtype, control_steps=cfg.control_steps,
+                             episode_duration=cfg.episode_duration, seed=cfg.seed)
+    final = np.load(run_dir / "final_state.npz")
+    env.set_state(dict(ceilings=final["ceilings"], prev_action=final["prev_action"]))
+    model = PPO.load(str(run_dir / "model.zip"), device="cpu")
+    norm = None
+    if (run_dir / "vecnormalize.pkl").exists():
+        with open(run_dir / "vecnormalize.pkl", "rb") as f:
+            norm = pickle.load(f)
+
+    def policy(obs):
+        o = norm.normalize_obs(obs) if norm is not None else obs
+        return model.predict(o, deterministic=True)[0]
+
+    return env, policy, cfg
+
+
 def evaluate(run_dir: str | Path, episodes: int = 20, *, device: str | None = None, deterministic: bool = True) -> dict:
     """Evaluate a trained run: its final policy at its final ceilings, adaptation off."""
     from stable_baselines3 import PPO
@@ -284,4 +355,4 @@ def evaluate(run_dir: str | Path, episodes: int = 20, *, device: str | None = No
                 ceilings_mean=float(lam.mean()))
 
 
-__all__ = ["RunConfig", "default_run_dir", "evaluate", "load_run_config", "read_episodes", "summarize", "train"]
+__all__ = ["RunConfig", "default_run_dir", "evaluate", "load_policy", "load_run_config", "read_episodes", "summarize", "train"]
