@@ -10,6 +10,7 @@ Files (one room each):
 - :mod:`.linalg`     -- vector/matrix types and the rotation maps (PyElastica's conventions)
 - :mod:`.rod`        -- Cosserat-rod geometry, strains, internal forces and couples
 - :mod:`.joints`     -- node-pair forces (spring-damper joints, muscles), rotational springs
+- :mod:`.loads`      -- the fused per-substep load pass (elements + Voronoi points + pairs)
 - :mod:`.integrate`  -- position-Verlet half steps, boundary conditions, analytic damping
 - :mod:`.observe`    -- per-world reductions (the finite-state check)
 - :mod:`.episode`    -- masked per-world resets and the packed per-step readback of a task
@@ -23,6 +24,7 @@ from types import SimpleNamespace
 from .episode import episode_kernels
 from .integrate import integrate_kernels
 from .joints import joint_kernels
+from .loads import load_kernels
 from .linalg import linalg_funcs, wp_dtype
 from .observe import observe_kernels
 from .rod import rod_kernels
@@ -32,9 +34,10 @@ def all_kernels(dtype) -> SimpleNamespace:
     """Define every kernel of one precision before any is launched, so that precision's Warp
     module is hashed and compiled once (defining a kernel later would force a rebuild)."""
     return SimpleNamespace(
-        rod=rod_kernels(dtype), joints=joint_kernels(dtype), integrate=integrate_kernels(dtype),
+        rod=rod_kernels(dtype), joints=joint_kernels(dtype), loads=load_kernels(dtype),
+        integrate=integrate_kernels(dtype),
         observe=observe_kernels(dtype), episode=episode_kernels(dtype),
     )
 
 
-__all__ = ["all_kernels", "episode_kernels", "integrate_kernels", "joint_kernels", "linalg_funcs", "observe_kernels", "rod_kernels", "wp_dtype"]
+__all__ = ["all_kernels", "episode_kernels", "integrate_kernels", "joint_kernels", "linalg_funcs", "load_kernels", "observe_kernels", "rod_kernels", "wp_dtype"]

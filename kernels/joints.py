@@ -44,8 +44,10 @@ def joint_kernels(dtype) -> SimpleNamespace:
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     inv_rotate = la.inv_rotate
 
-    @wp.kernel(enable_backward=False, module=la.module)
-    def pair_forces(
+    @wp.func
+    def pair_force(
+        w: wp.int32,
+        p: wp.int32,
         pair_node_a: wp.array(dtype=wp.int32),
         pair_node_b: wp.array(dtype=wp.int32),
         pair_stiffness: wp.array(dtype=scalar),
@@ -61,12 +63,10 @@ def joint_kernels(dtype) -> SimpleNamespace:
         v: wp.array2d(dtype=vec3),
         activation: wp.array2d(dtype=scalar),
         force_ceiling: wp.array2d(dtype=scalar),
-        # outputs
-        pair_force: wp.array2d(dtype=vec3),
+        pair_force_out: wp.array2d(dtype=vec3),
         muscle_strain_max: wp.array2d(dtype=scalar),
     ):
-        """Force on node a of every pair (node b gets its negative); muscle strain tracking."""
-        w, p = wp.tid()
+        """Force on node a of pair p (node b gets its negative); muscle strain tracking."""
         a = pair_node_a[p]
         b = pair_node_b[p]
         d = x[w, b] - x[w, a]
@@ -78,7 +78,7 @@ def joint_kernels(dtype) -> SimpleNamespace:
                 chord = wp.length(x[w, muscle_node_last[m]] - x[w, muscle_node_first[m]])
                 strain = wp.abs(chord / muscle_rest_length[m] - scalar(1.0))
                 muscle_strain_max[w, m] = wp.max(muscle_strain_max[w, m], strain)
-        pair_force[w, p] = f
+        pair_force_out[w, p] = f
 
     @wp.kernel(enable_backward=False, module=la.module)
     def element_pair_couples(
@@ -111,4 +111,4 @@ def joint_kernels(dtype) -> SimpleNamespace:
         couple_a[w, s] = -(Qa * torque)
         couple_b[w, s] = Qb * torque
 
-    return SimpleNamespace(pair_forces=pair_forces, element_pair_couples=element_pair_couples)
+    return SimpleNamespace(pair_force=pair_force, element_pair_couples=element_pair_couples)

@@ -22,7 +22,8 @@ Formulas (hats are rest values; SPEC section 1):
 
 The node force is the two-point difference of the element stress and the element couple adds
 the two-point difference of the bend couple and the trapezoidal average of the twist couple;
-both are gathered per node/element in :mod:`.integrate` (no atomics).
+both are gathered per node/element in :mod:`.integrate` (no atomics). The per-element and
+per-Voronoi parts are ``@wp.func``s, launched together by :mod:`.loads`.
 """
 
 
@@ -55,8 +56,10 @@ def rod_kernels(dtype) -> SimpleNamespace:
         sigma = e * (Q * t) - vec3(scalar(0.0), scalar(0.0), scalar(1.0))
         return l, t, e, sigma
 
-    @wp.kernel(enable_backward=False, module=la.module)
-    def element_loads(
+    @wp.func
+    def element_load(
+        w: wp.int32,
+        j: wp.int32,
         elem_node0: wp.array(dtype=wp.int32),
         rest_len: wp.array(dtype=scalar),
         shear_diag: wp.array(dtype=vec3),
@@ -66,14 +69,11 @@ def rod_kernels(dtype) -> SimpleNamespace:
         v: wp.array2d(dtype=vec3),
         Q: wp.array2d(dtype=mat33),
         omega: wp.array2d(dtype=vec3),
-        # outputs
         elem_stress: wp.array2d(dtype=vec3),
         elem_couple: wp.array2d(dtype=vec3),
         elem_dilatation: wp.array2d(dtype=scalar),
-        elem_length: wp.array2d(dtype=scalar),
     ):
-        """Per element: stress Q^T n / e (lab), the element-local couples, e and l."""
-        w, j = wp.tid()
+        """Element j: stress Q^T n / e (lab) and the element-local couples; stores e; returns l."""
         n0 = elem_node0[j]
         lh = rest_len[j]
         Qj = Q[w, j]
@@ -88,30 +88,36 @@ def rod_kernels(dtype) -> SimpleNamespace:
         elem_stress[w, j] = wp.transpose(Qj) * n / e
         elem_couple[w, j] = couple
         elem_dilatation[w, j] = e
-        elem_length[w, j] = l
+        return l
 
-    @wp.kernel(enable_backward=False, module=la.module)
-    def voronoi_loads(
-        vor_elem: wp.array(dtype=wp.int32),
+    @wp.func
+    def voronoi_load(
+        w: wp.int32,
+        k: wp.int32,
+        j: wp.int32,
+        l_j: scalar,
+        l_next: scalar,
         rest_vor_len: wp.array(dtype=scalar),
         bend_diag: wp.array(dtype=vec3),
         rest_kappa: wp.array(dtype=vec3),
         Q: wp.array2d(dtype=mat33),
-        elem_length: wp.array2d(dtype=scalar),
-        # outputs
         vor_bend: wp.array2d(dtype=vec3),
         vor_twist: wp.array2d(dtype=vec3),
     ):
-        """Per Voronoi point: tau / eps^3 and (kappa x tau) D_hat / eps^3 (local frame)."""
-        w, k = wp.tid()
-        j = vor_elem[k]
+        """Voronoi point k between elements j and j + 1 (lengths l_j, l_next): tau / eps^3 and
+        (kappa x tau) D_hat / eps^3 (local frame)."""
         dh = rest_vor_len[k]
         kappa = inv_rotate(Q[w, j], Q[w, j + 1]) / dh
-        eps = scalar(0.5) * (elem_length[w, j] + elem_length[w, j + 1]) / dh
+        eps = scalar(0.5) * (l_j + l_next) / dh
         tau = wp.cw_mul(bend_diag[k], kappa - rest_kappa[k])
         inv_eps3 = scalar(1.0) / (eps * eps * eps)
         vor_bend[w, k] = tau * inv_eps3
         vor_twist[w, k] = wp.cross(kappa, tau) * (dh * inv_eps3)
+
+    @wp.func
+    def element_length(x: wp.array2d(dtype=vec3), w: wp.int32, n0: wp.int32):
+        """|x_{n0+1} - x_{n0}| + LENGTH_EPS, exactly as in ``element_geometry``."""
+        return wp.length(x[w, n0 + 1] - x[w, n0]) + scalar(LENGTH_EPS)
 
     @wp.kernel(enable_backward=False, module=la.module)
     def element_strains(
@@ -142,8 +148,9 @@ def rod_kernels(dtype) -> SimpleNamespace:
         kappa_out[w, k] = inv_rotate(Q[w, j], Q[w, j + 1]) / rest_vor_len[k]
 
     return SimpleNamespace(
-        element_loads=element_loads,
-        voronoi_loads=voronoi_loads,
+        element_load=element_load,
+        voronoi_load=voronoi_load,
+        element_length=element_length,
         element_strains=element_strains,
         voronoi_strains=voronoi_strains,
     )

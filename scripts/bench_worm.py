@@ -10,7 +10,8 @@ capture). PyElastica has no batching: its baseline is one worm per simulator
 (``scripts/pyelastica_worm.py``), timed per step at the same dt, and N worlds cost N times
 that (measured directly for 16 worms without --quick). The table is printed last; --json saves
 device, dt, cases[{num_worlds, warpworm_s_per_substep, pyelastica_s_per_substep, speedup,
-pyelastica_measured}].
+pyelastica_measured}], kernel_breakdown_s (``--breakdown 80,4096``: wall seconds per launch of each
+kernel). Episodes/s = worlds / (seconds per substep x substeps per episode), physics only.
 """
 
 from __future__ import annotations
@@ -49,6 +50,43 @@ def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng) -> f
     return (time.perf_counter() - t0) / done
 
 
+def kernel_breakdown(worlds: int, device: str, dtype: str, repeats: int = 200) -> dict:
+    """Wall us per launch of each kernel of a substep (and of the per-call / per-episode ones),
+    each timed as a captured graph of ``repeats`` launches replayed after a warm-up."""
+    worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
+    solver = worm.solver()
+    state, control = worm.model.state(), worm.model.control()
+    control.set_activations(np.random.default_rng(0).uniform(0.0, 1.0, (worlds, worm.muscle_count)))
+    solver.step(state, control, 10)
+    mask = wp.ones(worlds, dtype=wp.int32, device=device)
+    def loads(fused):
+        solver.fused_loads = fused
+        solver._launch_loads(state, control)
+
+    default = solver.fused_loads
+    calls = {
+        "loads, fused (1 launch)": lambda: loads(True),
+        "loads, unfused (3 launches)": lambda: loads(False),
+        "dynamic_step": lambda: solver._launch_dynamic(state, control, solver.dt),
+        "kinematic_half_step (per call)": lambda: solver._kinematic_half_step(state),
+        "flag_nonfinite (per call)": lambda: solver._flag_nonfinite(state),
+        "reset_worlds (per episode)": lambda: worm.model.reset_worlds(state, mask),
+    }
+    out = {}
+    for name, launch in calls.items():
+        with wp.ScopedCapture(device=device, force_module_load=True) as cap:
+            for _ in range(repeats):
+                launch()
+        wp.capture_launch(cap.graph)
+        wp.synchronize_device(device)
+        t0 = time.perf_counter()
+        wp.capture_launch(cap.graph)
+        wp.synchronize_device(device)
+        out[name] = (time.perf_counter() - t0) / repeats
+    solver.fused_loads = default
+    return out
+
+
 def time_pyelastica(worms: int, steps: int, dt: float, rng) -> float:
     """Seconds per step of one PyElastica simulator holding ``worms`` worms."""
     sims = [pyelastica_worm(rng.uniform(0.0, 1.0, 42), dt) for _ in range(worms)]
@@ -71,6 +109,7 @@ def main() -> None:
     p.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     p.add_argument("--worlds", default="1,16,256", help="comma-separated world counts")
     p.add_argument("--no-pyelastica", action="store_true", help="skip the baseline (e.g. on a GPU host without it)")
+    p.add_argument("--breakdown", default="", help="comma-separated world counts for a per-kernel breakdown")
     args = p.parse_args()
     wp.config.quiet = True
     rng = np.random.default_rng(0)
@@ -90,22 +129,30 @@ def main() -> None:
                           speedup=None if tp is None else tp / tw, pyelastica_measured=measured if tp else False,
                           worm_substeps_per_s=worlds / tw))
         print(f"  {worlds:5d} worlds: warpworm {tw * 1e6:9.1f} us/substep", flush=True)
+    breakdown = {int(w): kernel_breakdown(int(w), args.device, args.dtype) for w in args.breakdown.split(",") if w}
     dev = wp.get_device(args.device)
     result = dict(device=str(dev), device_name=dev.name, host=platform.processor() or platform.machine(),
-                  dtype=args.dtype, dt=dt, warp=wp.__version__, quick=args.quick, cases=cases)
+                  dtype=args.dtype, dt=dt, warp=wp.__version__, quick=args.quick, cases=cases,
+                  kernel_breakdown_s=breakdown, episode_substeps=int(round(LatticeWormConfig.from_toml().episode_duration / dt)))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
     print(f"\nlattice worm (42 muscles, 126 joints) vs pyelastica 1.0, device {result['device']} "
           f"({dev.name}, {args.dtype}), dt = {dt} s")
-    print("| worlds | worm-substeps/s | warpworm us/substep | pyelastica us/step | speedup |")
-    print("|---:|---:|---:|---:|---:|")
+    print("| worlds | worm-substeps/s | warpworm us/substep | pyelastica us/step | speedup | episodes/s |")
+    print("|---:|---:|---:|---:|---:|---:|")
     for c in cases:
         tp = c["pyelastica_s_per_substep"]
         py = "-" if tp is None else f"{tp * 1e6:.0f}{'' if c['pyelastica_measured'] else ' (N x 1 worm)'}"
         sp = "-" if c["speedup"] is None else f"{c['speedup']:.1f}x"
         print(f"| {c['num_worlds']} | {c['worm_substeps_per_s']:.3g} | {c['warpworm_s_per_substep'] * 1e6:.1f} | "
-              f"{py} | {sp} |")
+              f"{py} | {sp} | {c['num_worlds'] / (c['warpworm_s_per_substep'] * result['episode_substeps']):.3g} |")
+    for worlds, times in breakdown.items():
+        print(f"\nper-kernel wall time, {worlds} worlds (graph replay of 200 launches each):")
+        print("| kernel | us per launch |")
+        print("|---|---:|")
+        for name, t in times.items():
+            print(f"| {name} | {t * 1e6:.2f} |")
 
 
 if __name__ == "__main__":

@@ -173,3 +173,43 @@ def test_every_muscle_lifts_and_pushes_away_from_its_side():
     assert np.abs(d[:6]).max() < 1e-12
     assert d[6:, 2].min() > 2e-5
     assert np.sum(d[6:, :2] * side[6:], axis=1).max() < -5e-5
+
+
+def test_captured_graph_equals_plain_launches_for_the_worm(device):
+    rng = np.random.default_rng(2)
+    acts = rng.uniform(0, 1, (2, 42))
+    runs = []
+    for use_graph in (True, False):
+        worm = build_lattice_worm(num_worlds=2, dtype="float32", device=device)
+        state, control = worm.model.state(), worm.model.control()
+        control.set_activations(acts)
+        solver = worm.solver(use_graph=use_graph)
+        for _ in range(3):  # record, then replay
+            solver.step(state, control, 100)
+        runs.append((state.positions().copy(), state.muscle_strains().copy()))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+def test_float32_and_float64_termini_agree_after_an_episode(device):
+    """64 random activations, one episode (T): float32 within 0.1 mm of float64 (measured on CPU and
+    CUDA: 2.6e-7 m)."""
+    acts = np.random.default_rng(4).uniform(0, 1, (64, 42))
+    ends = []
+    for dtype in ("float32", "float64"):
+        worm, state = _run(acts, dtype=dtype, device=device, duration=build_lattice_worm().config.episode_duration)
+        ends.append(worm.terminus(state))
+    assert np.linalg.norm(ends[0] - ends[1], axis=1).max() < 1e-4
+
+
+def test_fused_and_unfused_load_passes_agree_bitwise(device):
+    acts = np.random.default_rng(6).uniform(0, 1, (3, 42))
+    out = []
+    for fused in (True, False):
+        worm = build_lattice_worm(num_worlds=3, dtype="float32", device=device)
+        state, control = worm.model.state(), worm.model.control()
+        control.set_activations(acts)
+        worm.solver(fused_loads=fused).step(state, control, 200)
+        out.append((state.positions(), state.muscle_strains()))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])

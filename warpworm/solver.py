@@ -3,12 +3,12 @@
 Launch order (SPEC section 1; PyElastica's ``PositionVerlet``) for ``step(k)``:
 
     kinematic_half_step, then k times:
-        element_loads -> voronoi_loads -> [pair_forces] -> [element_pair_couples] -> dynamic_step
+        substep_loads (elements + Voronoi points + joints/muscles) -> [element_pair_couples] -> dynamic_step
 
 ``dynamic_step`` ends with the drift that closes one substep and opens the next (dt), or the
 closing half drift (dt/2) on the last substep. Each kernel is launched once over
-``(num_worlds, elements)``, ``(num_worlds, voronoi)`` or ``(num_worlds, pairs)``; joints and
-muscles run only when the model has them. No Python loop over worlds, rods or joints.
+``(num_worlds, max(elements, pairs))`` or ``(num_worlds, elements)``: two launches per substep
+(three with rotational springs). No Python loop over worlds, rods or joints.
 After the substeps one ``flag_nonfinite`` launch marks the worlds whose state holds a NaN/inf.
 
 On devices that support it (CUDA always; CPU with Warp >= 1.19) a whole ``step(k)`` call is
@@ -74,9 +74,13 @@ class RodSolver:
         use_graph: capture and replay ``step`` calls as graphs (default: on where Warp
             supports it, i.e. CUDA and CPU).
         check_stability: raise for a dt beyond the stability estimate.
+        fused_loads: one fused load launch per substep (default: on for CUDA, where it saves
+            launches and a pass over the state; off for the CPU, where the three separate passes
+            measured faster -- see ``scripts/bench_worm.py --breakdown``). Bitwise the same results.
     """
 
-    def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True):
+    def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True,
+                 fused_loads: bool | None = None):
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         self.model = model
@@ -93,17 +97,18 @@ class RodSolver:
                 f"~{self.dt_estimate:.3g} s of this model", UserWarning, stacklevel=2,
             )
         self.use_graph = True if use_graph is None else bool(use_graph)
+        self.fused_loads = wp.get_device(model.device).is_cuda if fused_loads is None else bool(fused_loads)
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
-        self._joints = kernels.joints
+        self._joints, self._loads = kernels.joints, kernels.loads
         W, E, V, dev = model.num_worlds, model.element_count, model.voronoi_count, model.device
         self.elem_stress = wp.zeros((W, E), dtype=t.vec3, device=dev)
         self.elem_couple = wp.zeros((W, E), dtype=t.vec3, device=dev)
         self.elem_dilatation = wp.ones((W, E), dtype=t.scalar, device=dev)
-        self.elem_length = wp.zeros((W, E), dtype=t.scalar, device=dev)
         self.vor_bend = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
         self.vor_twist = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
+        self.elem_length = wp.zeros((W, E), dtype=t.scalar, device=dev)  # unfused passes only
         self.pair_force = wp.zeros((W, max(model.pair_count, 1)), dtype=t.vec3, device=dev)
         self.spring_couple_a = wp.zeros((W, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
         self.spring_couple_b = wp.zeros((W, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
@@ -139,27 +144,48 @@ class RodSolver:
 
     def _loads_and_kick(self, state: State, control: Control, drift: float) -> None:
         """Internal loads at the midpoint, then kick + damping + a drift of ``drift`` seconds."""
+        self._launch_loads(state, control)
+        self._launch_dynamic(state, control, drift)
+
+    def _launch_loads(self, state: State, control: Control) -> None:
+        """The fused load pass, plus the rotational springs where the model has them."""
         m, a = self.model, self.model.arrays
-        scalar = m.types.scalar
-        W, E, V, dev = m.num_worlds, m.element_count, m.voronoi_count, m.device
-        wp.launch(self._rod.element_loads, dim=(W, E), device=dev, inputs=[
-            a.elem_node0, a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag,
-            state.x, state.v, state.Q, state.omega,
-            self.elem_stress, self.elem_couple, self.elem_dilatation, self.elem_length])
-        if V:
-            wp.launch(self._rod.voronoi_loads, dim=(W, V), device=dev, inputs=[
-                a.vor_elem, a.rest_vor_len, a.bend_diag, a.rest_kappa, state.Q, self.elem_length,
-                self.vor_bend, self.vor_twist])
-        if m.pair_count:
-            wp.launch(self._joints.pair_forces, dim=(W, m.pair_count), device=dev, inputs=[
+        W, E, dev = m.num_worlds, m.element_count, m.device
+        if self.fused_loads:
+            wp.launch(self._loads.substep_loads, dim=(W, max(E, m.pair_count)), device=dev, inputs=[
+                wp.int32(E), wp.int32(m.pair_count), a.elem_node0, a.elem_vor_next, a.rest_len, a.shear_diag,
+                a.rest_sigma, a.inertia_diag, a.rest_vor_len, a.bend_diag, a.rest_kappa,
                 a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
                 a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first, a.muscle_node_last,
-                state.x, state.v, control.activation, control.force_ceiling,
+                state.x, state.v, state.Q, state.omega, control.activation, control.force_ceiling,
+                self.elem_stress, self.elem_couple, self.elem_dilatation, self.vor_bend, self.vor_twist,
                 self.pair_force, state.muscle_strain_max])
+        else:
+            L = self._loads
+            wp.launch(L.element_loads, dim=(W, E), device=dev, inputs=[
+                a.elem_node0, a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag,
+                state.x, state.v, state.Q, state.omega,
+                self.elem_stress, self.elem_couple, self.elem_dilatation, self.elem_length])
+            if m.voronoi_count:
+                wp.launch(L.voronoi_loads, dim=(W, m.voronoi_count), device=dev, inputs=[
+                    a.vor_elem, a.rest_vor_len, a.bend_diag, a.rest_kappa, state.Q, self.elem_length,
+                    self.vor_bend, self.vor_twist])
+            if m.pair_count:
+                wp.launch(L.pair_forces, dim=(W, m.pair_count), device=dev, inputs=[
+                    a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
+                    a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first,
+                    a.muscle_node_last, state.x, state.v, control.activation, control.force_ceiling,
+                    self.pair_force, state.muscle_strain_max])
         if m.spring_count:
             wp.launch(self._joints.element_pair_couples, dim=(W, m.spring_count), device=dev, inputs=[
                 a.spring_elem_a, a.spring_elem_b, a.spring_stiffness, a.spring_damping, a.spring_rest_rotation,
                 state.Q, state.omega, self.spring_couple_a, self.spring_couple_b])
+
+    def _launch_dynamic(self, state: State, control: Control, drift: float) -> None:
+        """Kick, clamp, damp and drift by ``drift`` seconds."""
+        m, a = self.model, self.model.arrays
+        scalar = m.types.scalar
+        W, E, dev = m.num_worlds, m.element_count, m.device
         wp.launch(self._int.dynamic_step, dim=(W, E), device=dev, inputs=[
             scalar(self.dt), scalar(drift), a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.node_mass,
             self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,

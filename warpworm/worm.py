@@ -260,7 +260,7 @@ class LatticeWorm:
         return len(self.muscles)
 
     def solver(self, dt: float | None = None, **kwargs) -> RodSolver:
-        """A solver with the config's dt (or ``dt`` [s])."""
+        """A solver with the config's dt (or ``dt`` [s]); ``kwargs`` go to :class:`RodSolver`."""
         return RodSolver(self.model, dt=self.config.dt if dt is None else dt, **kwargs)
 
     def junction_positions(self, state: State) -> np.ndarray:
