@@ -155,14 +155,14 @@ class Control:
         if np.any(arr < 0.0) or np.any(arr > 1.0):
             bad = arr[(arr < 0.0) | (arr > 1.0)]
             raise ValueError(f"activations must lie in [0, 1]; got values such as {bad.flat[0]!r}")
-        self.activation.assign(wp.array(arr, dtype=self.activation.dtype, device=self.activation.device))
+        upload(self.activation, arr)
 
     def set_force_ceilings(self, ceilings) -> None:
         """Overwrite all muscle force ceilings lambda [Pa] from an array ``(W, muscles)``, >= 0."""
         arr = _checked_scalars(self.force_ceiling, ceilings, "force_ceilings")
         if np.any(arr < 0.0):
             raise ValueError(f"force_ceilings must be >= 0 Pa; got {arr[arr < 0].flat[0]!r}")
-        self.force_ceiling.assign(wp.array(arr, dtype=self.force_ceiling.dtype, device=self.force_ceiling.device))
+        upload(self.force_ceiling, arr)
 
 
 def _checked_scalars(dst: wp.array, values, name: str) -> np.ndarray:
@@ -175,6 +175,26 @@ def _checked_scalars(dst: wp.array, values, name: str) -> np.ndarray:
     return arr.astype(np_scalar)
 
 
+_STAGING: dict = {}
+
+
+def upload(dst: wp.array, values: np.ndarray) -> None:
+    """Copy host ``values`` (already of ``dst``'s shape and scalar type) into the device array
+    ``dst`` in place, without allocating device memory: a direct write on the CPU device, a copy
+    from a reused pinned host buffer on CUDA (so captured graphs keep pointing at ``dst``)."""
+    if not dst.device.is_cuda:
+        dst.numpy()[...] = values.reshape(dst.numpy().shape)
+        return
+    key = (dst.ptr, dst.shape, dst.dtype)
+    host = _STAGING.get(key)
+    if host is None:
+        host = _STAGING[key] = wp.empty(dst.shape, dtype=dst.dtype, device="cpu", pinned=True)
+    else:  # the previous copy from this buffer may still be queued: let it finish first
+        wp.synchronize_stream(wp.get_stream(dst.device))
+    host.numpy()[...] = values.reshape(host.numpy().shape)
+    wp.copy(dst, host)
+
+
 def _assign_checked(dst: wp.array, values, name: str) -> None:
     arr = np.asarray(values, dtype=np.float64)
     expected = (*dst.shape, 3)
@@ -185,7 +205,7 @@ def _assign_checked(dst: wp.array, values, name: str) -> None:
         cast = arr.astype(np_scalar)
     if not np.all(np.isfinite(cast)):
         raise ValueError(f"{name}: must be finite in the model's precision ({np.dtype(np_scalar).name})")
-    dst.assign(wp.array(cast, dtype=dst.dtype, device=dst.device))
+    upload(dst, cast)
 
 
 @dataclass

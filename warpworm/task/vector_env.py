@@ -37,6 +37,7 @@ import warp as wp
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from ..kernels import all_kernels
+from ..model import upload
 from ..worm import LatticeWormConfig, build_lattice_worm
 from .adaptation import Adaptation
 from .reward import SUCCESS_RADIUS, reach_reward, success_tier
@@ -158,7 +159,7 @@ class WormReachVectorEnv(VectorEnv):
 
     def _reset_worlds(self, mask: np.ndarray) -> None:
         if mask.any():
-            self._reset_mask.assign(wp.array(mask.astype(np.int32), dtype=wp.int32, device=self.device))
+            upload(self._reset_mask, mask.astype(np.int32))
             self.worm.model.reset_worlds(self.state, self._reset_mask)
         self._step_in_episode[mask] = 0
         self._episode_force[mask] = 0.0
