@@ -87,6 +87,21 @@ def kernel_breakdown(worlds: int, device: str, dtype: str, repeats: int = 200) -
     return out
 
 
+def captured_equals_uncaptured(device: str, dtype: str, worlds: int = 8, substeps: int = 300) -> bool:
+    """One episode chunk with graph capture and one with plain launches: bitwise the same?"""
+    out = []
+    acts = np.random.default_rng(1).uniform(0.0, 1.0, (worlds, 42))
+    for use_graph in (True, False):
+        worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
+        state, control = worm.model.state(), worm.model.control()
+        control.set_activations(acts)
+        solver = worm.solver(use_graph=use_graph)
+        for _ in range(2):
+            solver.step(state, control, substeps)
+        out.append(state.positions())
+    return bool(np.array_equal(out[0], out[1]))
+
+
 def time_pyelastica(worms: int, steps: int, dt: float, rng) -> float:
     """Seconds per step of one PyElastica simulator holding ``worms`` worms."""
     sims = [pyelastica_worm(rng.uniform(0.0, 1.0, 42), dt) for _ in range(worms)]
@@ -110,12 +125,15 @@ def main() -> None:
     p.add_argument("--worlds", default="1,16,256", help="comma-separated world counts")
     p.add_argument("--no-pyelastica", action="store_true", help="skip the baseline (e.g. on a GPU host without it)")
     p.add_argument("--breakdown", default="", help="comma-separated world counts for a per-kernel breakdown")
+    p.add_argument("--pyelastica-s-per-step", type=float, default=None,
+                   help="use this measured PyElastica time per step [s] of one worm (e.g. from the CPU host) "
+                        "instead of timing it here")
     args = p.parse_args()
     wp.config.quiet = True
     rng = np.random.default_rng(0)
     dt = LatticeWormConfig.from_toml().dt
-    py_one = None
-    if not args.no_pyelastica:
+    py_one = args.pyelastica_s_per_step
+    if py_one is None and not args.no_pyelastica:
         py_one = time_pyelastica(1, 100 if args.quick else 1000, dt, rng)
         print(f"  pyelastica, 1 worm: {py_one * 1e3:.3f} ms per step", flush=True)
     py_16 = None if (args.quick or args.no_pyelastica) else time_pyelastica(16, 50, dt, rng)
@@ -123,17 +141,19 @@ def main() -> None:
     for worlds in [int(w) for w in args.worlds.split(",")]:
         substeps = max(50, int((2000 if args.quick else 10000) / max(1.0, worlds / 8)))
         tw = time_warpworm(worlds, substeps, args.device, args.dtype, rng)
-        measured = worlds == 1 or (worlds == 16 and py_16 is not None)
+        measured = args.pyelastica_s_per_step is None and (worlds == 1 or (worlds == 16 and py_16 is not None))
         tp = None if py_one is None else (py_16 if worlds == 16 and py_16 is not None else worlds * py_one)
         cases.append(dict(num_worlds=worlds, warpworm_s_per_substep=tw, pyelastica_s_per_substep=tp,
                           speedup=None if tp is None else tp / tw, pyelastica_measured=measured if tp else False,
                           worm_substeps_per_s=worlds / tw))
         print(f"  {worlds:5d} worlds: warpworm {tw * 1e6:9.1f} us/substep", flush=True)
+    same = captured_equals_uncaptured(args.device, args.dtype)
+    print(f"  captured graph == plain launches (8 worlds, 2 x 300 substeps): {same}", flush=True)
     breakdown = {int(w): kernel_breakdown(int(w), args.device, args.dtype) for w in args.breakdown.split(",") if w}
     dev = wp.get_device(args.device)
     result = dict(device=str(dev), device_name=dev.name, host=platform.processor() or platform.machine(),
                   dtype=args.dtype, dt=dt, warp=wp.__version__, quick=args.quick, cases=cases,
-                  kernel_breakdown_s=breakdown, episode_substeps=int(round(LatticeWormConfig.from_toml().episode_duration / dt)))
+                  kernel_breakdown_s=breakdown, captured_equals_uncaptured=same, episode_substeps=int(round(LatticeWormConfig.from_toml().episode_duration / dt)))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
@@ -143,7 +163,8 @@ def main() -> None:
     print("|---:|---:|---:|---:|---:|---:|")
     for c in cases:
         tp = c["pyelastica_s_per_substep"]
-        py = "-" if tp is None else f"{tp * 1e6:.0f}{'' if c['pyelastica_measured'] else ' (N x 1 worm)'}"
+        note = " (N x CPU host's 1 worm)" if args.pyelastica_s_per_step else " (N x 1 worm)"
+        py = "-" if tp is None else f"{tp * 1e6:.0f}{'' if c['pyelastica_measured'] else note}"
         sp = "-" if c["speedup"] is None else f"{c['speedup']:.1f}x"
         print(f"| {c['num_worlds']} | {c['worm_substeps_per_s']:.3g} | {c['warpworm_s_per_substep'] * 1e6:.1f} | "
               f"{py} | {sp} | {c['num_worlds'] / (c['warpworm_s_per_substep'] * result['episode_substeps']):.3g} |")
