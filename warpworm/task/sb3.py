@@ -21,8 +21,27 @@ from stable_baselines3.common.vec_env import VecEnv
 from .vector_env import WormReachVectorEnv
 
 
+def sb3_infos(infos: dict, terminated: np.ndarray, truncated: np.ndarray) -> list[dict[str, Any]]:
+    """Gymnasium vector infos -> SB3's list of per-env dicts: for finished envs only,
+    ``terminal_observation``, ``TimeLimit.truncated`` and the episode record."""
+    dones = terminated | truncated
+    out: list[dict[str, Any]] = [{} for _ in range(len(dones))]
+    final = infos.get("final_info", {})
+    for i in np.nonzero(dones)[0]:
+        info = out[i]
+        info["terminal_observation"] = infos["final_obs"][i]
+        info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        for key, values in final.items():
+            if not key.startswith("_"):
+                v = values[i]
+                info[key] = v.item() if np.ndim(v) == 0 else v
+    return out
+
+
 class SB3WormVecEnv(VecEnv):
     """The worms of one :class:`WormReachVectorEnv` as an SB3 ``VecEnv``."""
+
+    render_mode = None
 
     def __init__(self, env: WormReachVectorEnv):
         self.env = env
@@ -43,17 +62,7 @@ class SB3WormVecEnv(VecEnv):
     def step_wait(self):
         obs, rewards, terminated, truncated, infos = self.env.step(self._actions)
         dones = terminated | truncated
-        out: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        final = infos.get("final_info", {})
-        for i in np.nonzero(dones)[0]:
-            info = out[i]
-            info["terminal_observation"] = infos["final_obs"][i]
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            for key, values in final.items():
-                if not key.startswith("_"):
-                    v = values[i]
-                    info[key] = v.item() if np.ndim(v) == 0 else v
-        return obs, rewards.astype(np.float32), dones, out
+        return obs, rewards.astype(np.float32), dones, sb3_infos(infos, terminated, truncated)
 
     def close(self) -> None:
         self.env.close()
@@ -80,4 +89,4 @@ class SB3WormVecEnv(VecEnv):
         return list(indices)
 
 
-__all__ = ["SB3WormVecEnv"]
+__all__ = ["SB3WormVecEnv", "sb3_infos"]

@@ -1,0 +1,241 @@
+"""``warpworm study``: the paper's 80-agent experiment -- 8 corners x {adaptive, non-adaptive} x 5
+seeds, one SB3 PPO agent per worm -- with ALL worms in one batched simulation, in lockstep.
+
+Processes: this one (the hub) owns the simulation (:class:`~warpworm.task.WormReachVectorEnv`
+over every agent's worm); ``workers`` agent processes (:mod:`.agents`) own the PPO agents and run
+their updates in parallel. Each tick the hub gathers one action per agent, steps all worms at
+once and sends every agent its observation, reward and episode record.
+
+Run directory:
+
+- ``study.json``        -- settings and the agent table (agent, corner, adaptive, seed);
+- ``results/part-<a>-<b>.parquet`` -- episodes [a, b) of every agent, columnar (pyarrow):
+  episode, agent, corner, adaptive, seed, reward, distance_m, success_tier, unstable, and per
+  muscle A, lambda [Pa], force [Pa], strain (fixed-size lists of 42 float32);
+- ``agents/agent<id>_ep<n>.zip`` -- each agent's PPO (policy + optimiser) at checkpoint n,
+  ``agent<id>_final.zip``;
+- ``hub/state_<n>.npz`` -- ceilings and previous actions at checkpoint n; ``hub/complete_<n>``
+  marks a checkpoint whose every file is written;
+- ``summary.json``       -- counts and where the wall time went (simulation, agents, I/O).
+
+``--resume`` restarts from the newest complete checkpoint: result parts beyond it are dropped
+and every agent and worm continues from there, so each (agent, episode) appears exactly once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+MUSCLE_COLUMNS = ("A", "lambda", "force", "strain")
+
+
+@dataclass
+class StudyConfig:
+    """Settings of a study (defaults: the paper's)."""
+
+    corners: list[int] = field(default_factory=lambda: list(range(1, 9)))
+    adaptive: list[bool] = field(default_factory=lambda: [True, False])
+    seeds: int = 5
+    base_seed: int = 101
+    episodes: int = 8500
+    device: str = "cpu"
+    dtype: str = "float32"
+    workers: int = 0
+    """Agent processes (0: one per CPU core, at most one per agent)."""
+    checkpoint_every: int = 500
+    episode_duration: float | None = None
+    n_steps: int = 2
+    policy_device: str = "cpu"
+
+    def agents(self) -> list[dict]:
+        out = []
+        for corner in self.corners:
+            for adaptive in self.adaptive:
+                for s in range(self.seeds):
+                    out.append(dict(agent=len(out), corner=int(corner), adaptive=bool(adaptive),
+                                    seed=int(self.base_seed + s)))
+        return out
+
+    def validate(self) -> "StudyConfig":
+        if not self.corners or any(not 1 <= c <= 8 for c in self.corners):
+            raise ValueError(f"corners must be numbers 1..8, got {self.corners}")
+        if self.seeds < 1 or self.episodes < 1:
+            raise ValueError("seeds and episodes must be >= 1")
+        if self.checkpoint_every < 1 or self.checkpoint_every % self.n_steps:
+            raise ValueError(f"checkpoint_every must be a positive multiple of n_steps={self.n_steps} "
+                             f"(checkpoints fall on PPO update boundaries), got {self.checkpoint_every}")
+        return self
+
+
+def _complete_checkpoints(run_dir: Path) -> list[int]:
+    return sorted(int(p.name.split("_")[1]) for p in (run_dir / "hub").glob("complete_*"))
+
+
+def _write_part(run_dir: Path, rows: dict, start: int, end: int) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if not rows["episode"]:
+        return
+    cols = {}
+    for k, v in rows.items():
+        if k in MUSCLE_COLUMNS:
+            flat = np.asarray(v, dtype=np.float32)
+            cols[k] = pa.FixedSizeListArray.from_arrays(pa.array(flat.reshape(-1)), flat.shape[1])
+        else:
+            cols[k] = pa.array(v)
+    path = run_dir / "results" / f"part-{start:07d}-{end:07d}.parquet"
+    tmp = path.with_suffix(".partial")
+    pq.write_table(pa.table(cols), tmp)
+    os.replace(tmp, path)
+
+
+def read_results(run_dir: str | Path):
+    """All episodes of a study as one pyarrow Table, sorted by (agent, episode)."""
+    import pyarrow.parquet as pq
+    import pyarrow as pa
+
+    parts = sorted((Path(run_dir) / "results").glob("part-*.parquet"))
+    if not parts:
+        raise FileNotFoundError(f"{run_dir}: no results yet")
+    table = pa.concat_tables([pq.read_table(p) for p in parts])
+    return table.sort_by([("agent", "ascending"), ("episode", "ascending")])
+
+
+def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True) -> dict:
+    """Run (or resume) a study; returns its summary."""
+    from ..task import WormReachVectorEnv
+    from ..task.sb3 import sb3_infos
+    from .agents import worker_main
+
+    run_dir = Path(run_dir)
+    if resume:
+        if not (run_dir / "study.json").exists():
+            raise FileNotFoundError(f"--resume: no study in {run_dir} (study.json missing)")
+        stored = json.loads((run_dir / "study.json").read_text())["config"]
+        cfg = dataclasses.replace(StudyConfig(**stored), episodes=cfg.episodes if cfg.episodes else stored["episodes"])
+    elif (run_dir / "study.json").exists():
+        raise FileExistsError(f"{run_dir} already holds a study; use --resume or another --out")
+    cfg.validate()
+    agents = cfg.agents()
+    N = len(agents)
+    for sub in ("results", "agents", "hub"):
+        (run_dir / sub).mkdir(parents=True, exist_ok=True)
+    (run_dir / "study.json").write_text(json.dumps(dict(config=dataclasses.asdict(cfg), agents=agents), indent=2))
+    env = WormReachVectorEnv(N, targets=[a["corner"] for a in agents], adaptive=[a["adaptive"] for a in agents],
+                             device=cfg.device, dtype=cfg.dtype, episode_duration=cfg.episode_duration,
+                             seed=cfg.base_seed)
+    start = 0
+    done_ckpts = _complete_checkpoints(run_dir) if resume else []
+    if done_ckpts:
+        start = done_ckpts[-1]
+        st = np.load(run_dir / "hub" / f"state_{start:07d}.npz")
+        env.set_state(dict(ceilings=st["ceilings"], prev_action=st["prev_action"], episodes_done=st["episodes_done"]))
+    for part in (run_dir / "results").glob("part-*"):
+        if int(part.name.split("-")[1]) >= start:
+            part.unlink()  # episodes past the checkpoint are run again
+    obs, _ = env.reset(options={"keep_muscles": True})
+    workers = cfg.workers or max(1, min(os.cpu_count() or 1, N))
+    workers = min(workers, N)
+    groups = [list(range(w, N, workers)) for w in range(workers)]
+    ctx = mp.get_context("spawn")
+    conns, procs = [], []
+    for g in groups:
+        parent, child = ctx.Pipe()
+        p = ctx.Process(target=worker_main, daemon=True, args=(
+            child, [agents[i] for i in g], obs.shape[1], env.muscle_count, {i: obs[i] for i in g}, str(run_dir),
+            cfg.episodes, start, cfg.checkpoint_every, cfg.n_steps, cfg.policy_device))
+        p.start()
+        child.close()
+        conns.append(parent)
+        procs.append(p)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=N * cfg.episodes, initial=N * start, unit="episode", desc=f"study ({N} agents)",
+                   smoothing=0.05)
+    rows: dict[str, list] = {k: [] for k in ("episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m",
+                                             "success_tier", "unstable", *MUSCLE_COLUMNS)}
+    timing = dict(simulate_s=0.0, agents_s=0.0, io_s=0.0)
+    episode, part_start, pending = start, start, {}
+    corner = np.array([a["corner"] for a in agents])
+    adaptive = np.array([a["adaptive"] for a in agents])
+    seed = np.array([a["seed"] for a in agents])
+    t_start = time.perf_counter()
+    try:
+        while True:
+            t0 = time.perf_counter()
+            actions = np.zeros((N, env.muscle_count))
+            got, finished = 0, 0
+            saved_by: dict[int, int] = {}
+            for c in conns:
+                kind, acts, saved = c.recv()
+                saved_by.update(saved)
+                if kind == "error":
+                    raise RuntimeError(f"an agent worker failed: {acts}")
+                if kind == "done":
+                    finished += 1
+                    continue
+                for aid, a in acts.items():
+                    actions[aid] = a
+                    got += 1
+            timing["agents_s"] += time.perf_counter() - t0
+            for n in sorted(pending):
+                if len(saved_by) == N and min(saved_by.values()) >= n:
+                    (run_dir / "hub" / f"complete_{n:07d}").write_text(json.dumps(dict(episode=n)))
+                    del pending[n]
+            if finished == len(conns):
+                break
+            if got != N:
+                raise RuntimeError(f"lockstep broken: {got} of {N} agents acted this tick")
+            t0 = time.perf_counter()
+            obs, rew, term, trunc, infos = env.step(actions)
+            timing["simulate_s"] += time.perf_counter() - t0
+            per_agent = sb3_infos(infos, term, trunc)
+            for c, g in zip(conns, groups):
+                c.send(("results", {i: (obs[i], float(rew[i]), bool(term[i] or trunc[i]), per_agent[i]) for i in g}))
+            t0 = time.perf_counter()
+            fi = infos["final_info"]
+            rows["episode"] += [episode] * N
+            rows["agent"] += list(range(N))
+            rows["corner"] += corner.tolist()
+            rows["adaptive"] += adaptive.tolist()
+            rows["seed"] += seed.tolist()
+            rows["reward"] += rew.tolist()
+            rows["distance_m"] += fi["distance"].tolist()
+            rows["success_tier"] += fi["success_tier"].astype(int).tolist()
+            rows["unstable"] += fi["unstable"].tolist()
+            for k, src in zip(MUSCLE_COLUMNS, ("activation", "lambda", "force", "strain")):
+                rows[k] += list(np.asarray(fi[src], dtype=np.float32))
+            episode += 1
+            if bar is not None:
+                bar.update(N)
+            if episode % cfg.checkpoint_every == 0 or episode == cfg.episodes:
+                _write_part(run_dir, rows, part_start, episode)
+                rows = {k: [] for k in rows}
+                part_start = episode
+                if episode < cfg.episodes:
+                    np.savez(run_dir / "hub" / f"state_{episode:07d}.npz", **env.get_state())
+                    pending[episode] = True
+            timing["io_s"] += time.perf_counter() - t0
+    finally:
+        if bar is not None:
+            bar.close()
+        for p in procs:
+            p.join(timeout=30)
+            if p.is_alive():
+                p.terminate()
+    np.savez(run_dir / "hub" / "final_state.npz", **env.get_state())
+    summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, workers=workers,
+                   wall_s=time.perf_counter() - t_start, **timing, device=str(env.device))
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
