@@ -136,7 +136,7 @@ def main() -> None:
     if py_one is None and not args.no_pyelastica:
         py_one = time_pyelastica(1, 100 if args.quick else 1000, dt, rng)
         print(f"  pyelastica, 1 worm: {py_one * 1e3:.3f} ms per step", flush=True)
-    py_16 = None if (args.quick or args.no_pyelastica) else time_pyelastica(16, 50, dt, rng)
+    py_16 = None if (args.quick or args.no_pyelastica or args.pyelastica_s_per_step) else time_pyelastica(16, 50, dt, rng)
     cases = []
     for worlds in [int(w) for w in args.worlds.split(",")]:
         substeps = max(50, int((2000 if args.quick else 10000) / max(1.0, worlds / 8)))

@@ -197,7 +197,7 @@ def test_float32_and_float64_termini_agree_after_an_episode(device):
     acts = np.random.default_rng(4).uniform(0, 1, (64, 42))
     ends = []
     for dtype in ("float32", "float64"):
-        worm, state = _run(acts, dtype=dtype, device=device, duration=build_lattice_worm().config.episode_duration)
+        worm, state = _run(acts, dtype=dtype, device=device, duration=LatticeWormConfig.from_toml().episode_duration)
         ends.append(worm.terminus(state))
     assert np.linalg.norm(ends[0] - ends[1], axis=1).max() < 1e-4
 
