@@ -57,7 +57,47 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--corner", type=int, default=8, help="target corner for --activation (default 8)")
     rec.add_argument("--device", default=None)
     rec.add_argument("--no-progress", action="store_true")
+    st = sub.add_parser("study", help="the paper's study: corners x {adaptive, non-adaptive} x seeds PPO agents, "
+                                      "all worms in one batched simulation")
+    st.add_argument("--corners", default="1,2,3,4,5,6,7,8", help="comma-separated corners (default all 8)")
+    st.add_argument("--adaptive", default="both", choices=["both", "adaptive", "fixed"])
+    st.add_argument("--seeds", type=int, default=5, help="seeds per corner and mode (default 5: 101..105)")
+    st.add_argument("--episodes", type=int, default=None, help="episodes per agent (default 8,500)")
+    st.add_argument("--device", default="cpu")
+    st.add_argument("--dtype", default="float32", choices=["float32", "float64"])
+    st.add_argument("--workers", type=int, default=0, help="agent processes (default: one per core)")
+    st.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (even)")
+    st.add_argument("--episode-duration", type=float, default=None, help="T [s] (default 0.35)")
+    st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
+    st.add_argument("--resume", action="store_true", help="continue the study in --out from its last checkpoint")
+    st.add_argument("--no-progress", action="store_true")
+    fg = sub.add_parser("figures", help="regenerate a study's figures (PNG + PDF) and results.md")
+    fg.add_argument("run", help="study directory")
+    fg.add_argument("--agent", type=int, default=None, help="agent for the adaptation history")
     args = parser.parse_args(argv)
+    if args.command in ("study", "figures"):
+        import warp as wp
+
+        wp.config.quiet = True
+        if args.command == "figures":
+            from .study.figures import make_all
+
+            for path in make_all(args.run, agent=args.agent):
+                print(path)
+            return 0
+        from .study import StudyConfig, run_study
+
+        modes = {"both": [True, False], "adaptive": [True], "fixed": [False]}[args.adaptive]
+        cfg = StudyConfig(corners=[int(c) for c in args.corners.split(",")], adaptive=modes, seeds=args.seeds,
+                          episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
+                          workers=args.workers, checkpoint_every=args.checkpoint_every,
+                          episode_duration=args.episode_duration)
+        summary = run_study(cfg, args.out, resume=args.resume, progress=not args.no_progress)
+        print(f"study {args.out}: {summary['agents']} agents x {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
+              f"(simulation {summary['simulate_s']:.0f} s, waiting for agents {summary['agents_s']:.0f} s, "
+              f"I/O {summary['io_s']:.0f} s; {summary['workers']} agent processes)")
+        print(f"results: {args.out}/results/*.parquet; figures: warpworm figures {args.out}")
+        return 0
     if args.command == "record":
         import warp as wp
 

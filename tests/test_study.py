@@ -1,0 +1,87 @@
+"""The study: end to end on a tiny grid, schema, figures, kill + resume, and lockstep correctness."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from warpworm.study import StudyConfig, read_results, run_study
+from warpworm.study.figures import make_all
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = dict(corners=[2, 7], seeds=1, episodes=30, checkpoint_every=10, episode_duration=0.02, workers=2)
+SCHEMA = ["episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m", "success_tier", "unstable",
+          "A", "lambda", "force", "strain"]
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "run"
+    summary = run_study(StudyConfig(**TINY), out, progress=False)
+    return out, summary
+
+
+def test_tiny_study_runs_with_the_documented_schema(tiny_study):
+    out, summary = tiny_study
+    assert summary["agents"] == 4 and summary["episodes"] == 30
+    t = read_results(out)
+    assert t.column_names == SCHEMA and t.num_rows == 4 * 30
+    assert t.schema.field("A").type.list_size == 42
+    ep = t.column("episode").to_numpy().reshape(4, 30)
+    assert (ep == np.arange(30)).all()
+    agents = json.loads((out / "study.json").read_text())["agents"]
+    assert [(a["corner"], a["adaptive"]) for a in agents] == [(2, True), (2, False), (7, True), (7, False)]
+    lam = np.stack(t.column("lambda").to_numpy(zero_copy_only=False)).reshape(4, 30, 42)
+    assert np.all(lam[1] == 2000.0) and np.all(lam[0, -1] >= lam[0, 0])  # non-adaptive stays, adaptive grows
+    for a in range(4):
+        assert (out / "agents" / f"agent{a:03d}_final.zip").exists()
+
+
+def test_figures_render(tiny_study):
+    out, _ = tiny_study
+    paths = make_all(out)
+    names = {p.name for p in paths}
+    for stem in ("training_curves", "max_reward", "adaptation_history", "activation_heatmap"):
+        assert f"{stem}.png" in names and f"{stem}.pdf" in names
+    assert "| 2 |" in (out / "figures" / "results.md").read_text()
+
+
+def test_lockstep_agent_equals_the_same_agent_alone(tiny_study, tmp_path):
+    """Agent 2 (corner 7, adaptive, seed 101) inside the 4-agent batch vs alone: same transitions."""
+    out, _ = tiny_study
+    alone = run_study(StudyConfig(corners=[7], adaptive=[True], seeds=1, episodes=30, checkpoint_every=10,
+                                  episode_duration=0.02, workers=1), tmp_path / "alone", progress=False)
+    assert alone["agents"] == 1
+    batch, single = read_results(out), read_results(tmp_path / "alone")
+    rows = np.nonzero(batch.column("agent").to_numpy() == 2)[0]
+    for col in ("reward", "distance_m", "A", "lambda"):
+        b = np.asarray(batch.column(col).to_pylist(), dtype=float)[rows]
+        s = np.asarray(single.column(col).to_pylist(), dtype=float)
+        np.testing.assert_array_equal(b, s)
+
+
+def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "warpworm", "study", "--corners", "2,7", "--seeds", "1", "--episodes", "40",
+           "--checkpoint-every", "10", "--episode-duration", "0.02", "--workers", "2", "--out", str(out),
+           "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 180
+    while time.time() < deadline:  # kill once a checkpoint is complete and more episodes ran
+        if len(list((out / "hub").glob("complete_*"))) >= 1 and len(list((out / "results").glob("part-*"))) >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    time.sleep(1.0)  # the orphaned workers notice the closed pipe and exit
+    resumed = subprocess.run(cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True,
+                             timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    t = read_results(out)
+    pairs = sorted(zip(t.column("agent").to_pylist(), t.column("episode").to_pylist()))
+    assert pairs == [(a, e) for a in range(4) for e in range(40)]

@@ -1,0 +1,258 @@
+"""``warpworm figures RUN_DIR``: every figure of the paper's study (SPEC section 4), PNG + PDF, and
+``results.md``.
+
+- ``training_curves``: per corner, the rolling-50 mean reward (unstable episodes excluded) of each
+  agent, then mean +- 1 sd over seeds, adaptive vs non-adaptive;
+- ``max_reward``: per corner, each agent's largest rolling-50 mean reward, mean +- sd over seeds;
+- ``adaptation_history``: 42 panels, lambda (line) and the force produced A lambda (dots) per
+  episode for one agent (``--agent``; default the first adaptive agent of the highest corner);
+- ``activation_heatmap``: the unwrapped lattice (angle around the axis x height), structural rods
+  purple, each muscle red by its mean activation over the last 100 episodes of the adaptive
+  agents of a corner: which muscles a task needs (the co-design map);
+- ``results.md``: per corner, max reward adaptive vs non-adaptive (mean +- sd), episodes to the
+  first success (n < d), fraction of unstable episodes.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..plotting import MUSCLE_COLOUR, STRUCTURE_COLOUR, _pyplot
+from .runner import read_results
+
+WINDOW = 50
+
+
+def load(run_dir: str | Path) -> dict:
+    """The study's episodes as NumPy arrays ``[agent, episode, ...]`` plus its agent table."""
+    run_dir = Path(run_dir)
+    info = json.loads((run_dir / "study.json").read_text())
+    t = read_results(run_dir)
+    agents = info["agents"]
+    N = len(agents)
+    E = int(np.max(t.column("episode").to_numpy())) + 1
+    out = {"agents": agents, "config": info["config"]}
+    agent = t.column("agent").to_numpy()
+    episode = t.column("episode").to_numpy()
+    for k in ("reward", "distance_m", "success_tier", "unstable"):
+        arr = np.full((N, E), np.nan)
+        arr[agent, episode] = t.column(k).to_numpy(zero_copy_only=False).astype(float)
+        out[k] = arr
+    for k in ("A", "lambda", "force", "strain"):
+        col = t.column(k).combine_chunks()
+        flat = col.values.to_numpy().reshape(len(col), -1)
+        arr = np.full((N, E, flat.shape[1]), np.nan)
+        arr[agent, episode] = flat
+        out[k] = arr
+    return out
+
+
+def rolling_mean(reward: np.ndarray, unstable: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """Trailing mean over the last ``window`` episodes of each row, unstable episodes left out."""
+    valid = (unstable == 0) & np.isfinite(reward)
+    r = np.where(valid, reward, 0.0)
+    cs = np.cumsum(np.pad(r, ((0, 0), (1, 0))), axis=1)
+    cn = np.cumsum(np.pad(valid.astype(float), ((0, 0), (1, 0))), axis=1)
+    E = reward.shape[1]
+    hi = np.arange(1, E + 1)
+    lo = np.maximum(0, hi - window)
+    s, n = cs[:, hi] - cs[:, lo], cn[:, hi] - cn[:, lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, s / n, np.nan)
+
+
+def _groups(data):
+    agents = data["agents"]
+    corners = sorted({a["corner"] for a in agents})
+    modes = sorted({a["adaptive"] for a in agents}, reverse=True)
+    return corners, modes, lambda c, m: [a["agent"] for a in agents if a["corner"] == c and a["adaptive"] == m]
+
+
+def _save(fig, out: Path, name: str) -> list[Path]:
+    paths = []
+    for ext in ("png", "pdf"):
+        p = out / f"{name}.{ext}"
+        fig.savefig(p, dpi=130)
+        paths.append(p)
+    return paths
+
+
+def training_curves(data, out: Path) -> list[Path]:
+    plt = _pyplot()
+    corners, modes, pick = _groups(data)
+    roll = rolling_mean(data["reward"], data["unstable"])
+    cols = min(4, len(corners))
+    rows = -(-len(corners) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), squeeze=False, sharey=True)
+    x = np.arange(roll.shape[1]) + 1
+    for k, c in enumerate(corners):
+        ax = axes[k // cols, k % cols]
+        for m in modes:
+            ids = pick(c, m)
+            mu, sd = np.nanmean(roll[ids], axis=0), np.nanstd(roll[ids], axis=0)
+            colour = "#d62728" if m else "#1f77b4"
+            ax.plot(x, mu, color=colour, lw=1.2, label="adaptive" if m else "non-adaptive")
+            ax.fill_between(x, mu - sd, mu + sd, color=colour, alpha=0.2, lw=0)
+        ax.set_title(f"corner {c}")
+        ax.set_xlabel("episode")
+        if k % cols == 0:
+            ax.set_ylabel(f"reward (rolling {WINDOW})")
+    for k in range(len(corners), rows * cols):
+        axes[k // cols, k % cols].axis("off")
+    axes[-1, -1 if len(corners) % cols == 0 else len(corners) % cols - 1].legend(loc="lower right", fontsize=8)
+    fig.suptitle(f"training curves: mean +- 1 sd over {data['config']['seeds']} seeds (unstable episodes excluded)")
+    fig.tight_layout()
+    paths = _save(fig, out, "training_curves")
+    plt.close(fig)
+    return paths
+
+
+def max_rewards(data) -> dict:
+    """Per (corner, adaptive): each agent's largest rolling mean reward."""
+    corners, modes, pick = _groups(data)
+    roll = rolling_mean(data["reward"], data["unstable"])
+    return {(c, m): np.nanmax(roll[pick(c, m)], axis=1) for c in corners for m in modes}
+
+
+def max_reward_figure(data, out: Path) -> list[Path]:
+    plt = _pyplot()
+    corners, modes, _ = _groups(data)
+    best = max_rewards(data)
+    fig, ax = plt.subplots(figsize=(1.2 * len(corners) + 2, 3.5))
+    width = 0.8 / len(modes)
+    for j, m in enumerate(modes):
+        mu = [np.mean(best[(c, m)]) for c in corners]
+        sd = [np.std(best[(c, m)]) for c in corners]
+        ax.bar(np.arange(len(corners)) + (j - (len(modes) - 1) / 2) * width, mu, width, yerr=sd, capsize=3,
+               color="#d62728" if m else "#1f77b4", label="adaptive" if m else "non-adaptive")
+    ax.set_xticks(np.arange(len(corners)), [f"corner {c}" for c in corners])
+    ax.set_ylabel(f"max rolling-{WINDOW} reward")
+    ax.legend(fontsize=8)
+    ax.set_title("maximum reward per corner (mean +- sd over seeds)")
+    fig.tight_layout()
+    paths = _save(fig, out, "max_reward")
+    plt.close(fig)
+    return paths
+
+
+def default_agent(data) -> int:
+    adaptive = [a for a in data["agents"] if a["adaptive"]] or data["agents"]
+    return max(adaptive, key=lambda a: (a["corner"], -a["seed"]))["agent"]
+
+
+def adaptation_history(data, out: Path, agent: int | None = None) -> list[Path]:
+    plt = _pyplot()
+    agent = default_agent(data) if agent is None else int(agent)
+    lam, force = data["lambda"][agent], data["force"][agent]
+    M = lam.shape[1]
+    cols = 6
+    rows = -(-M // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.2 * cols, 1.6 * rows), sharex=True, sharey=True, squeeze=False)
+    x = np.arange(lam.shape[0]) + 1
+    for i in range(M):
+        ax = axes[i // cols, i % cols]
+        ax.plot(x, lam[:, i], color="#1f77b4", lw=1.0)
+        ax.scatter(x, force[:, i], color="#d62728", s=0.5)
+        ax.set_title(f"muscle {i}", fontsize=7)
+        ax.tick_params(labelsize=6)
+    a = data["agents"][agent]
+    fig.suptitle(f"adaptation: ceiling lambda (blue) and force A lambda (red) [Pa] per episode -- agent {agent} "
+                 f"(corner {a['corner']}, {'adaptive' if a['adaptive'] else 'non-adaptive'}, seed {a['seed']})")
+    fig.tight_layout()
+    paths = _save(fig, out, "adaptation_history")
+    plt.close(fig)
+    return paths
+
+
+def activation_heatmap(data, out: Path, worm=None) -> list[Path]:
+    """Unwrapped lattice per corner: muscles shaded by mean activation (last 100 episodes, adaptive agents)."""
+    from ..worm import build_lattice_worm
+
+    plt = _pyplot()
+    worm = worm or build_lattice_worm()
+    corners, modes, pick = _groups(data)
+    A = data["A"]
+    tail = slice(max(0, A.shape[1] - 100), A.shape[1])
+    cols = min(4, len(corners))
+    rows = -(-len(corners) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    x0 = worm.model.host.x_rest
+    R = 0.5 * worm.config.diameter
+
+    def unwrap(p):
+        theta = np.unwrap(np.arctan2(p[:, 1], p[:, 0]))
+        return theta * R * 1e3, p[:, 2] * 1e3
+
+    for k, c in enumerate(corners):
+        ax = axes[k // cols, k % cols]
+        ids = pick(c, True) or pick(c, modes[0])
+        act = np.nanmean(A[ids][:, tail], axis=(0, 1))
+        for r in worm.helix_rods:
+            u, z = unwrap(x0[worm.model.rods[r].nodes])
+            for shift in (-2 * np.pi * R * 1e3, 0.0, 2 * np.pi * R * 1e3):
+                ax.plot(u + shift, z, color=STRUCTURE_COLOUR, lw=0.8, alpha=0.6)
+        for m in worm.muscles:
+            u, z = unwrap(x0[worm.model.rods[m.rod].nodes])
+            a = float(np.clip(act[m.index], 0, 1))
+            for shift in (-2 * np.pi * R * 1e3, 0.0, 2 * np.pi * R * 1e3):
+                ax.plot(u + shift, z, color=MUSCLE_COLOUR, lw=1 + 3 * a, alpha=0.1 + 0.9 * a)
+        ax.set_xlim(0, 2 * np.pi * R * 1e3)
+        ax.set_title(f"corner {c}")
+        ax.set_xlabel("around the worm [mm]")
+        ax.set_ylabel("height [mm]")
+    for k in range(len(corners), rows * cols):
+        axes[k // cols, k % cols].axis("off")
+    fig.suptitle("muscle activation on the unwrapped lattice (mean over the last 100 episodes of the adaptive agents)")
+    fig.tight_layout()
+    paths = _save(fig, out, "activation_heatmap")
+    plt.close(fig)
+    return paths
+
+
+def results_table(data) -> str:
+    corners, modes, pick = _groups(data)
+    best = max_rewards(data)
+    lines = ["# Study results", "",
+             f"{len(data['agents'])} agents, {data['reward'].shape[1]} episodes each; rolling window {WINDOW}.", "",
+             "| corner | max reward, adaptive | max reward, non-adaptive | first success, adaptive (episode) | "
+             "first success, non-adaptive (episode) | unstable, adaptive | unstable, non-adaptive |",
+             "|---:|---:|---:|---:|---:|---:|---:|"]
+
+    def first_success(ids):
+        firsts = []
+        for i in ids:
+            hit = np.nonzero(data["success_tier"][i] == 2)[0]
+            firsts.append(hit[0] + 1 if len(hit) else np.nan)
+        f = np.array(firsts, float)
+        return f"{np.nanmean(f):.0f} +- {np.nanstd(f):.0f}" if np.isfinite(f).any() else "never"
+
+    for c in corners:
+        cells = []
+        for m in (True, False):
+            cells.append(f"{np.mean(best[(c, m)]):.3f} +- {np.std(best[(c, m)]):.3f}" if (c, m) in best else "-")
+        for m in (True, False):
+            cells.append(first_success(pick(c, m)) if pick(c, m) else "-")
+        for m in (True, False):
+            ids = pick(c, m)
+            cells.append(f"{100 * np.nanmean(data['unstable'][ids]):.2f}%" if ids else "-")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def make_all(run_dir: str | Path, *, agent: int | None = None) -> list[Path]:
+    """Write every figure (PNG + PDF) and results.md into ``RUN_DIR/figures``; returns the paths."""
+    run_dir = Path(run_dir)
+    data = load(run_dir)
+    out = run_dir / "figures"
+    out.mkdir(exist_ok=True)
+    paths = []
+    paths += training_curves(data, out)
+    paths += max_reward_figure(data, out)
+    paths += adaptation_history(data, out, agent)
+    paths += activation_heatmap(data, out)
+    md = out / "results.md"
+    md.write_text(results_table(data))
+    return paths + [md]
