@@ -51,18 +51,21 @@ def test_figures_render(tiny_study):
     assert "| 2 |" in (out / "figures" / "results.md").read_text()
 
 
-def test_lockstep_agent_equals_the_same_agent_alone(tiny_study, tmp_path):
-    """Agent 2 (corner 7, adaptive, seed 101) inside the 4-agent batch vs alone: same transitions."""
-    out, _ = tiny_study
-    alone = run_study(StudyConfig(corners=[7], adaptive=[True], seeds=1, episodes=30, checkpoint_every=10,
-                                  episode_duration=0.02, workers=1), tmp_path / "alone", progress=False)
-    assert alone["agents"] == 1
-    batch, single = read_results(out), read_results(tmp_path / "alone")
+def test_lockstep_agent_equals_the_same_agent_trained_alone(tmp_path):
+    """Agent 2 (corner 7, adaptive, seed 101) inside a 4-agent float64 study vs the same agent trained
+    alone through ``warpworm train`` (same seed, float64): the same transitions, bitwise."""
+    from warpworm.training import RunConfig, read_episodes, train
+
+    run_study(StudyConfig(**{**TINY, "dtype": "float64"}), tmp_path / "study", progress=False)
+    train(RunConfig(corner=7, adaptive=True, seed=101, episodes=30, dtype="float64", episode_duration=0.02,
+                    checkpoint_every=10), tmp_path / "alone", progress=False)
+    batch, alone = read_results(tmp_path / "study"), read_episodes(tmp_path / "alone")
     rows = np.nonzero(batch.column("agent").to_numpy() == 2)[0]
-    for col in ("reward", "distance_m", "A", "lambda"):
-        b = np.asarray(batch.column(col).to_pylist(), dtype=float)[rows]
-        s = np.asarray(single.column(col).to_pylist(), dtype=float)
-        np.testing.assert_array_equal(b, s)
+    for col in ("reward", "distance_m"):  # float64 in both files (the CSV keeps 17 significant digits)
+        np.testing.assert_array_equal(np.asarray(batch.column(col).to_pylist())[rows], alone[col])
+    for col in ("A", "lambda"):  # per-muscle columns are stored as float32 in the study's parquet
+        b = np.asarray(batch.column(col).to_pylist(), dtype=np.float32)[rows]
+        np.testing.assert_array_equal(b, alone[col].astype(np.float32))
 
 
 def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):

@@ -57,6 +57,9 @@ class RunConfig:
     record_formats: str = "rrd"
     policy_device: str = "cpu"
     n_steps: int = 2
+    torch_threads: int = 1
+    """CPU threads for the policy (1: fastest for the paper's small MLP, and bitwise reproducible --
+    the same as a study's agent processes)."""
 
     def validate(self) -> "RunConfig":
         if not 1 <= self.corner <= 8:
@@ -126,6 +129,10 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
+    import torch
+
+    if cfg.torch_threads:
+        torch.set_num_threads(int(cfg.torch_threads))
     run_dir = Path(run_dir) if run_dir is not None else default_run_dir(cfg)
     if resume:
         if not (run_dir / "run.json").exists():
@@ -224,10 +231,10 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
                 if state["episodes"] >= cfg.episodes:
                     break
                 info = infos[i]
-                row = [state["episodes"], int(i), f"{info['reward']:.9g}", f"{info['distance']:.9g}",
+                row = [state["episodes"], int(i), f"{info['reward']:.17g}", f"{info['distance']:.17g}",
                        int(info["success_tier"]), int(info["unstable"])]
                 for key in ("lambda", "activation", "strain", "force"):
-                    row += [f"{v:.9g}" for v in np.asarray(info[key])]
+                    row += [f"{v:.17g}" for v in np.asarray(info[key])]
                 writer.writerow(row)
                 state["episodes"] += 1
                 state["rewards"].append(float(info["reward"]))
