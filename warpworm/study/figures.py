@@ -205,7 +205,7 @@ def activation_heatmap(data, out: Path, worm=None) -> list[Path]:
         ax.set_ylabel("height [mm]")
     for k in range(len(corners), rows * cols):
         axes[k // cols, k % cols].axis("off")
-    fig.suptitle("muscle activation on the unwrapped lattice (mean over the last 100 episodes of the adaptive agents)")
+    fig.suptitle("unwrapped lattice: mean muscle activation, last 100 episodes, adaptive agents")
     fig.tight_layout()
     paths = _save(fig, out, "activation_heatmap")
     plt.close(fig)
