@@ -70,6 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--episode-duration", type=float, default=None, help="T [s] (default 0.35)")
     st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
     st.add_argument("--resume", action="store_true", help="continue the study in --out from its last checkpoint")
+    st.add_argument("--backend", default="local", choices=["local", "ray"],
+                    help="local: one batched simulation here; ray: shard the agents over Ray workers (warpworm[ray])")
+    st.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
+    st.add_argument("--shards", type=int, default=None, help="Ray shards (default: one per GPU, else 2)")
     st.add_argument("--no-progress", action="store_true")
     fg = sub.add_parser("figures", help="regenerate a study's figures (PNG + PDF) and results.md")
     fg.add_argument("run", help="study directory")
@@ -92,6 +96,14 @@ def main(argv: list[str] | None = None) -> int:
                           episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
                           workers=args.workers, checkpoint_every=args.checkpoint_every,
                           episode_duration=args.episode_duration)
+        if args.backend == "ray":
+            from .study.distributed import run_study_ray
+
+            res = run_study_ray(cfg, args.out, shards=args.shards, address=args.ray_address, resume=args.resume)
+            print(f"study {args.out}: {res['agents']} agents in {res['shards']} Ray shards, {res['wall_s']:.0f} s "
+                  f"(slowest shard)")
+            print(f"results: {args.out}/shards/*/results/*.parquet; figures: warpworm figures {args.out}")
+            return 0
         summary = run_study(cfg, args.out, resume=args.resume, progress=not args.no_progress)
         print(f"study {args.out}: {summary['agents']} agents x {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
               f"(simulation {summary['simulate_s']:.0f} s, waiting for agents {summary['agents_s']:.0f} s, "

@@ -54,8 +54,11 @@ class StudyConfig:
     episode_duration: float | None = None
     n_steps: int = 2
     policy_device: str = "cpu"
+    agent_ids: list[int] | None = None
+    """Run only these agents of the grid (global ids; a shard of a sharded study). None: all."""
 
-    def agents(self) -> list[dict]:
+    def all_agents(self) -> list[dict]:
+        """The whole grid: corner x adaptive x seed, numbered in that order."""
         out = []
         for corner in self.corners:
             for adaptive in self.adaptive:
@@ -63,6 +66,11 @@ class StudyConfig:
                     out.append(dict(agent=len(out), corner=int(corner), adaptive=bool(adaptive),
                                     seed=int(self.base_seed + s)))
         return out
+
+    def agents(self) -> list[dict]:
+        """The agents this run simulates (all, or the shard's ``agent_ids``)."""
+        grid = self.all_agents()
+        return grid if self.agent_ids is None else [grid[i] for i in self.agent_ids]
 
     def validate(self) -> "StudyConfig":
         if not self.corners or any(not 1 <= c <= 8 for c in self.corners):
@@ -103,7 +111,8 @@ def read_results(run_dir: str | Path):
     import pyarrow.parquet as pq
     import pyarrow as pa
 
-    parts = sorted((Path(run_dir) / "results").glob("part-*.parquet"))
+    run_dir = Path(run_dir)
+    parts = sorted(run_dir.glob("results/part-*.parquet")) + sorted(run_dir.glob("shards/*/results/part-*.parquet"))
     if not parts:
         raise FileNotFoundError(f"{run_dir}: no results yet")
     table = pa.concat_tables([pq.read_table(p) for p in parts])
@@ -151,7 +160,8 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     for g in groups:
         parent, child = ctx.Pipe()
         p = ctx.Process(target=worker_main, daemon=True, args=(
-            child, [agents[i] for i in g], obs.shape[1], env.muscle_count, {i: obs[i] for i in g}, str(run_dir),
+            child, [agents[i] for i in g], obs.shape[1], env.muscle_count, {agents[i]["agent"]: obs[i] for i in g},
+            str(run_dir),
             cfg.episodes, start, cfg.checkpoint_every, cfg.n_steps, cfg.policy_device))
         p.start()
         child.close()
@@ -167,6 +177,8 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
                                              "success_tier", "unstable", *MUSCLE_COLUMNS)}
     timing = dict(simulate_s=0.0, agents_s=0.0, io_s=0.0)
     episode, part_start, pending = start, start, {}
+    global_ids = [a["agent"] for a in agents]
+    local = {aid: i for i, aid in enumerate(global_ids)}
     corner = np.array([a["corner"] for a in agents])
     adaptive = np.array([a["adaptive"] for a in agents])
     seed = np.array([a["seed"] for a in agents])
@@ -186,7 +198,7 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
                     finished += 1
                     continue
                 for aid, a in acts.items():
-                    actions[aid] = a
+                    actions[local[aid]] = a
                     got += 1
             timing["agents_s"] += time.perf_counter() - t0
             for n in sorted(pending):
@@ -202,11 +214,12 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
             timing["simulate_s"] += time.perf_counter() - t0
             per_agent = sb3_infos(infos, term, trunc)
             for c, g in zip(conns, groups):
-                c.send(("results", {i: (obs[i], float(rew[i]), bool(term[i] or trunc[i]), per_agent[i]) for i in g}))
+                c.send(("results", {agents[i]["agent"]: (obs[i], float(rew[i]), bool(term[i] or trunc[i]), per_agent[i])
+                                    for i in g}))
             t0 = time.perf_counter()
             fi = infos["final_info"]
             rows["episode"] += [episode] * N
-            rows["agent"] += list(range(N))
+            rows["agent"] += global_ids
             rows["corner"] += corner.tolist()
             rows["adaptive"] += adaptive.tolist()
             rows["seed"] += seed.tolist()
