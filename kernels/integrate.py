@@ -106,89 +106,109 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         v_new = v_new * damp
         return v_new, drift_node(x_rest, n, x, v_new, h, clamped)
 
-    @wp.kernel(enable_backward=False, module=la.module)
-    def dynamic_step(
-        dt: scalar,
-        h: scalar,
-        elem_node0: wp.array(dtype=wp.int32),
-        elem_vor_prev: wp.array(dtype=wp.int32),
-        elem_vor_next: wp.array(dtype=wp.int32),
-        node_mass: wp.array(dtype=scalar),
-        node_damp_factor: wp.array(dtype=scalar),
-        node_clamped: wp.array(dtype=wp.int32),
-        x_rest: wp.array(dtype=vec3),
-        inv_inertia_diag: wp.array(dtype=vec3),
-        elem_damp_rate: wp.array(dtype=vec3),
-        elem_clamped: wp.array(dtype=wp.int32),
-        Q_rest: wp.array(dtype=mat33),
-        node_force_ext: wp.array2d(dtype=vec3),
-        elem_couple_ext: wp.array2d(dtype=vec3),
-        node_pair_offsets: wp.array(dtype=wp.int32),
-        node_pair_items: wp.array(dtype=wp.int32),
-        pair_force: wp.array2d(dtype=vec3),
-        elem_spring_offsets: wp.array(dtype=wp.int32),
-        elem_spring_items: wp.array(dtype=wp.int32),
-        spring_couple_a: wp.array2d(dtype=vec3),
-        spring_couple_b: wp.array2d(dtype=vec3),
-        elem_stress: wp.array2d(dtype=vec3),
-        elem_couple: wp.array2d(dtype=vec3),
-        elem_dilatation: wp.array2d(dtype=scalar),
-        vor_bend: wp.array2d(dtype=vec3),
-        vor_twist: wp.array2d(dtype=vec3),
-        x: wp.array2d(dtype=vec3),
-        v: wp.array2d(dtype=vec3),
-        Q: wp.array2d(dtype=mat33),
-        omega: wp.array2d(dtype=vec3),
-    ):
-        """Kick (v, omega) by the loads, clamp rates, damp, then the closing half drift.
+    def make_dynamic_step(with_pairs: bool, with_springs: bool):
+        """``dynamic_step`` with the joint/muscle force gather and the rotational-spring couple
+        gather compiled in only when the model has them (each costs ~13% of a rod-only substep on
+        the CPU)."""
 
-        ``node_damp_factor`` is exp(-gamma_t dt / m) per node; ``elem_damp_rate`` is
-        -gamma_r dt J^-1 per element axis (the factor is exp(e * rate)).
-        """
-        w, j = wp.tid()
-        vp = elem_vor_prev[j]
-        vn = elem_vor_next[j]
-        n = elem_node0[j]
-        zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        @wp.func
+        def end_force(node_force_ext: wp.array2d(dtype=vec3), stress: vec3, offsets: wp.array(dtype=wp.int32),
+                      items: wp.array(dtype=wp.int32), pair_force: wp.array2d(dtype=vec3), w: wp.int32, m: wp.int32):
+            f = node_force_ext[w, m] - stress
+            if wp.static(with_pairs):
+                f = f + gathered_pair_force(offsets, items, pair_force, w, m)
+            return f
 
-        # nodes: f = Delta[Q^T n / e] + external + joints/muscles
-        stress = elem_stress[w, j]
-        f = stress + node_force_ext[w, n] + gathered_pair_force(node_pair_offsets, node_pair_items, pair_force, w, n)
-        if vp >= 0:
-            f = f - elem_stress[w, j - 1]
-        vn_new, xn_new = kick_node(
-            f, v[w, n], x[w, n], node_mass[n], node_damp_factor[n], dt, h, node_clamped[n], x_rest, n
-        )
-        v[w, n] = vn_new
-        x[w, n] = xn_new
-        if vn < 0:
-            m = n + 1
-            v_end, x_end = kick_node(
-                node_force_ext[w, m] - stress + gathered_pair_force(node_pair_offsets, node_pair_items, pair_force, w, m),
-                v[w, m], x[w, m], node_mass[m], node_damp_factor[m],
-                dt, h, node_clamped[m], x_rest, m,
+        @wp.kernel(enable_backward=False, module=la.module)
+        def dynamic_step(
+            dt: scalar,
+            h: scalar,
+            elem_node0: wp.array(dtype=wp.int32),
+            elem_vor_prev: wp.array(dtype=wp.int32),
+            elem_vor_next: wp.array(dtype=wp.int32),
+            node_mass: wp.array(dtype=scalar),
+            node_damp_factor: wp.array(dtype=scalar),
+            node_clamped: wp.array(dtype=wp.int32),
+            x_rest: wp.array(dtype=vec3),
+            inv_inertia_diag: wp.array(dtype=vec3),
+            elem_damp_rate: wp.array(dtype=vec3),
+            elem_clamped: wp.array(dtype=wp.int32),
+            Q_rest: wp.array(dtype=mat33),
+            node_force_ext: wp.array2d(dtype=vec3),
+            elem_couple_ext: wp.array2d(dtype=vec3),
+            node_pair_offsets: wp.array(dtype=wp.int32),
+            node_pair_items: wp.array(dtype=wp.int32),
+            pair_force: wp.array2d(dtype=vec3),
+            elem_spring_offsets: wp.array(dtype=wp.int32),
+            elem_spring_items: wp.array(dtype=wp.int32),
+            spring_couple_a: wp.array2d(dtype=vec3),
+            spring_couple_b: wp.array2d(dtype=vec3),
+            elem_stress: wp.array2d(dtype=vec3),
+            elem_couple: wp.array2d(dtype=vec3),
+            elem_dilatation: wp.array2d(dtype=scalar),
+            vor_bend: wp.array2d(dtype=vec3),
+            vor_twist: wp.array2d(dtype=vec3),
+            x: wp.array2d(dtype=vec3),
+            v: wp.array2d(dtype=vec3),
+            Q: wp.array2d(dtype=mat33),
+            omega: wp.array2d(dtype=vec3),
+        ):
+            """Kick (v, omega) by the loads, clamp rates, damp, then the closing half drift.
+
+            ``node_damp_factor`` is exp(-gamma_t dt / m) per node; ``elem_damp_rate`` is
+            -gamma_r dt J^-1 per element axis (the factor is exp(e * rate)).
+            """
+            w, j = wp.tid()
+            vp = elem_vor_prev[j]
+            vn = elem_vor_next[j]
+            n = elem_node0[j]
+            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+
+            # nodes: f = Delta[Q^T n / e] + external + joints/muscles
+            stress = elem_stress[w, j]
+            f = stress + node_force_ext[w, n]
+            if wp.static(with_pairs):
+                f = f + gathered_pair_force(node_pair_offsets, node_pair_items, pair_force, w, n)
+            if vp >= 0:
+                f = f - elem_stress[w, j - 1]
+            vn_new, xn_new = kick_node(
+                f, v[w, n], x[w, n], node_mass[n], node_damp_factor[n], dt, h, node_clamped[n], x_rest, n
             )
-            v[w, m] = v_end
-            x[w, m] = x_end
+            v[w, n] = vn_new
+            x[w, n] = xn_new
+            if vn < 0:
+                m = n + 1
+                v_end, x_end = kick_node(
+                    node_force_ext[w, m] - stress + gathered_pair_force(node_pair_offsets, node_pair_items, pair_force, w, m),
+                    v[w, m], x[w, m], node_mass[m], node_damp_factor[m],
+                    dt, h, node_clamped[m], x_rest, m,
+                )
+                v[w, m] = v_end
+                x[w, m] = x_end
 
-        # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
-        bend = zero
-        twist = zero
-        if vn >= 0:
-            bend = vor_bend[w, vn]
-            twist = vor_twist[w, vn]
-        if vp >= 0:
-            bend = bend - vor_bend[w, vp]
-            twist = twist + vor_twist[w, vp]
-        c = bend + scalar(0.5) * twist + elem_couple[w, j] + elem_couple_ext[w, j]
-        c = c + gathered_couple(elem_spring_offsets, elem_spring_items, spring_couple_a, spring_couple_b, w, j)
-        e = elem_dilatation[w, j]
-        om = omega[w, j] + dt * (wp.cw_mul(inv_inertia_diag[j], c) * e)
-        if elem_clamped[j] != 0:
-            om = zero
-        rate = elem_damp_rate[j] * e
-        om = wp.cw_mul(om, vec3(wp.exp(rate[0]), wp.exp(rate[1]), wp.exp(rate[2])))
-        omega[w, j] = om
-        Q[w, j] = drift_element(Q_rest, j, Q[w, j], om, h, elem_clamped[j])
+            # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
+            bend = zero
+            twist = zero
+            if vn >= 0:
+                bend = vor_bend[w, vn]
+                twist = vor_twist[w, vn]
+            if vp >= 0:
+                bend = bend - vor_bend[w, vp]
+                twist = twist + vor_twist[w, vp]
+            c = bend + scalar(0.5) * twist + elem_couple[w, j] + elem_couple_ext[w, j]
+            if wp.static(with_springs):
+                c = c + gathered_couple(elem_spring_offsets, elem_spring_items, spring_couple_a, spring_couple_b, w, j)
+            e = elem_dilatation[w, j]
+            om = omega[w, j] + dt * (wp.cw_mul(inv_inertia_diag[j], c) * e)
+            if elem_clamped[j] != 0:
+                om = zero
+            rate = elem_damp_rate[j] * e
+            om = wp.cw_mul(om, vec3(wp.exp(rate[0]), wp.exp(rate[1]), wp.exp(rate[2])))
+            omega[w, j] = om
+            Q[w, j] = drift_element(Q_rest, j, Q[w, j], om, h, elem_clamped[j])
 
-    return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_step=dynamic_step)
+        return dynamic_step
+
+    dynamic_steps = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
+    return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_steps=dynamic_steps,
+                           dynamic_step=dynamic_steps[(True, True)])

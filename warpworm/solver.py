@@ -186,7 +186,8 @@ class RodSolver:
         m, a = self.model, self.model.arrays
         scalar = m.types.scalar
         W, E, dev = m.num_worlds, m.element_count, m.device
-        wp.launch(self._int.dynamic_step, dim=(W, E), device=dev, inputs=[
+        kernel = self._int.dynamic_steps[(m.pair_count > 0, m.spring_count > 0)]
+        wp.launch(kernel, dim=(W, E), device=dev, inputs=[
             scalar(self.dt), scalar(drift), a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.node_mass,
             self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,
             a.elem_clamped, a.Q_rest, control.node_forces, control.element_couples,
