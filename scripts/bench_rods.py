@@ -50,17 +50,7 @@ def time_warpworm(worlds: int, rods: int, substeps: int, device: str, dtype: str
     for rod in model.rods:
         forces[:, rod.nodes.stop - 1] = rng.uniform(-1e-3, 1e-3, size=(worlds, 3))
     control.set_node_forces(forces)
-    chunk = min(substeps, 500)
-    solver.step(state, control, chunk)  # warm-up: compile + capture
-    wp.synchronize_device(device)
-    t0 = time.perf_counter()
-    done = 0
-    while done < substeps:
-        solver.step(state, control, chunk)
-        done += chunk
-    wp.synchronize_device(device)
-    assert not state.nonfinite_worlds().any()
-    return (time.perf_counter() - t0) / done
+    return solver.time_per_substep(state, control, substeps, chunk=500)
 
 
 def time_pyelastica(worlds: int, rods: int, steps: int, rng) -> float:

@@ -37,17 +37,7 @@ def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng) -> f
     solver = worm.solver()
     state, control = worm.model.state(), worm.model.control()
     control.set_activations(rng.uniform(0.0, 1.0, (worlds, worm.muscle_count)))
-    chunk = min(substeps, 250)
-    solver.step(state, control, chunk)  # warm-up: compile + capture
-    wp.synchronize_device(device)
-    t0 = time.perf_counter()
-    done = 0
-    while done < substeps:
-        solver.step(state, control, chunk)
-        done += chunk
-    wp.synchronize_device(device)
-    assert not state.nonfinite_worlds().any()
-    return (time.perf_counter() - t0) / done
+    return solver.time_per_substep(state, control, substeps, chunk=250)
 
 
 def kernel_breakdown(worlds: int, device: str, dtype: str, repeats: int = 200) -> dict:

@@ -18,6 +18,7 @@ captured once as a graph and replayed on later calls with the same state, contro
 from __future__ import annotations
 
 import math
+import time
 import warnings
 
 import numpy as np
@@ -236,6 +237,25 @@ class RodSolver:
             # keep state/control alive with the graph so their ids cannot be reused
             entry = self._graphs[key] = (capture.graph, state, control)
         wp.capture_launch(entry[0])
+
+    def time_per_substep(self, state: State, control: Control, substeps: int, *, chunk: int = 250) -> float:
+        """Wall seconds per substep of ``substeps`` substeps in calls of ``chunk`` (after one
+        warm-up call that compiles and captures), synchronised with the device; for benchmarks.
+        Raises if any world went non-finite."""
+        chunk = max(1, min(int(substeps), int(chunk)))
+        device = self.model.device
+        self.step(state, control, chunk)
+        wp.synchronize_device(device)
+        t0 = time.perf_counter()
+        done = 0
+        while done < substeps:
+            self.step(state, control, chunk)
+            done += chunk
+        wp.synchronize_device(device)
+        wall = time.perf_counter() - t0
+        if state.nonfinite_worlds().any():
+            raise RuntimeError("time_per_substep: a world went non-finite; the timing is meaningless")
+        return wall / done
 
     def advance(self, state: State, control: Control, duration: float, *, substeps_per_call: int = 1000,
                 progress: bool = False) -> int:
