@@ -39,7 +39,7 @@ def draw_lattice(worm, positions: np.ndarray | None = None, ax=None, *, targets:
         if element_dots:
             mid = 0.5 * (pts[1:] + pts[:-1])
             ax.scatter(*mid.T, color=colour, s=14 if is_muscle else 8, depthshade=False)
-    jx = np.array([0.5 * (x[j.right_node] + x[j.left_node]) for j in worm.junctions])
+    jx = worm.junction_points(x)
     ax.scatter(*jx.T, color=JUNCTION_COLOUR, s=18, depthshade=False, label="junctions")
     if targets:
         t = worm.targets * 1e3
@@ -113,7 +113,7 @@ def save_reaching_figure(traj, path: str | Path, *, worm_index: int = 0, episode
                 p = x[worm.model.rods[m.rod].nodes]
                 a = float(act[m.index]) if row == 1 else 0.0
                 ax.plot(p[:, i], p[:, j], color=MUSCLE_COLOUR, lw=1.0 + 2.5 * a, alpha=0.35 + 0.65 * a)
-            jx = np.array([0.5 * (x[jj.right_node] + x[jj.left_node]) for jj in worm.junctions])
+            jx = worm.junction_points(x)
             ax.scatter(jx[:, i], jx[:, j], color=JUNCTION_COLOUR, s=6, zorder=3)
             ax.scatter([target[i]], [target[j]], color=TARGET_COLOUR, s=60, zorder=4, label="target")
             term = traj.terminus[f, worm_index] * 1e3

@@ -28,6 +28,7 @@ Geometry (axis +z, base at z = 0; H = helices_per_hand, t = turns, h = height, R
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -263,28 +264,34 @@ class LatticeWorm:
         """A solver with the config's dt (or ``dt`` [s]); ``kwargs`` go to :class:`RodSolver`."""
         return RodSolver(self.model, dt=self.config.dt if dt is None else dt, **kwargs)
 
+    def junction_points(self, points: np.ndarray) -> np.ndarray:
+        """Junction values (mean of each junction's two helix nodes) from per-node values
+        ``(..., nodes, 3)`` -- positions [m] or velocities [m/s] -- as ``(..., junctions, 3)``."""
+        p = np.asarray(points, dtype=np.float64)
+        a, b = self.junction_nodes
+        return 0.5 * (p[..., a, :] + p[..., b, :])
+
+    def terminus_point(self, positions: np.ndarray) -> np.ndarray:
+        """Terminus (centroid of the top junctions) from node positions ``(..., nodes, 3)`` [m]."""
+        return self.junction_points(positions)[..., self.terminus_junctions, :].mean(axis=-2)
+
+    @functools.cached_property
+    def junction_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-world node indices of each junction's right- and left-helix node, two ``(J,)`` arrays."""
+        return (np.array([j.right_node for j in self.junctions], dtype=np.int32),
+                np.array([j.left_node for j in self.junctions], dtype=np.int32))
+
     def junction_positions(self, state: State) -> np.ndarray:
-        """Junction positions (mean of the two helix nodes), ``(W, junctions, 3)`` [m]."""
-        x = state.positions()
-        r = [j.right_node for j in self.junctions]
-        l_ = [j.left_node for j in self.junctions]
-        return 0.5 * (x[:, r].astype(np.float64) + x[:, l_].astype(np.float64))
+        """Junction positions, ``(W, junctions, 3)`` [m]."""
+        return self.junction_points(state.positions())
 
     def junction_velocities(self, state: State) -> np.ndarray:
         """Junction velocities, ``(W, junctions, 3)`` [m/s]."""
-        v = state.velocities()
-        r = [j.right_node for j in self.junctions]
-        l_ = [j.left_node for j in self.junctions]
-        return 0.5 * (v[:, r].astype(np.float64) + v[:, l_].astype(np.float64))
+        return self.junction_points(state.velocities())
 
     def terminus(self, state: State) -> np.ndarray:
         """Terminus (centroid of the top junctions) of every world, ``(W, 3)`` [m]."""
-        return self.junction_positions(state)[:, self.terminus_junctions].mean(axis=1)
-
-    def muscle_forces(self, activation: np.ndarray, force_ceiling: np.ndarray) -> np.ndarray:
-        """Contraction force A lambda pi r^2 [N] per world and muscle."""
-        area = np.array([m.area for m in self.model.muscles])
-        return np.asarray(activation) * np.asarray(force_ceiling) * area
+        return self.terminus_point(state.positions())
 
 
 def named_activation(worm: LatticeWorm, name: str, rng=None) -> np.ndarray:
@@ -352,7 +359,7 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
     b.set_gravity(c.gravity)
     structure = dict(radius=c.structure_radius, density=c.structure_density, youngs_modulus=c.structure_youngs_modulus,
                      poisson_ratio=c.structure_poisson_ratio, damping=c.structure_damping)
-    right, left = [], []
+    right, left, nodes = [], [], {}
     for hand, rods in ((True, right), (False, left)):
         for i in range(H):
             x = _helix(R, h, c.turns, N, hand, 2.0 * np.pi * i / H, z)
@@ -360,14 +367,14 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
             if c.clamp_base:
                 b.clamp_end(rod, 0)
             rods.append(rod)
+            nodes[rod] = x
     junctions = []
     for m in range(L):
         n = level_node[m]
         for i in range(H):
             jr, jl = right[i], left[(i + m) % H]
             b.add_joint(jr, n, jl, n, stiffness=c.connection_stiffness, damping=c.connection_damping)
-            pos = 0.5 * (_helix(R, h, c.turns, N, True, 2 * np.pi * i / H, z)[n]
-                         + _helix(R, h, c.turns, N, False, 2 * np.pi * ((i + m) % H) / H, z)[n])
+            pos = 0.5 * (nodes[jr][n] + nodes[jl][n])
             junctions.append(dict(index=m * H + i, level=m, position_index=i, right_rod=jr, left_rod=jl, node=n,
                                   rest_position=pos))
     pairs = c.muscle_pairs if c.muscle_pairs is not None else c.ring_pairs()

@@ -73,8 +73,7 @@ class Trajectory:
         return [x[self.worm.model.rods[m.rod].nodes] for m in self.worm.muscles]
 
     def junction_points(self, f: int, w: int) -> np.ndarray:
-        x = self.positions[f, w]
-        return np.array([0.5 * (x[j.right_node] + x[j.left_node]) for j in self.worm.junctions])
+        return self.worm.junction_points(self.positions[f, w])
 
 
 def record_rollout(env: WormReachVectorEnv, policy: Callable[[np.ndarray], np.ndarray], *, episodes: int = 1,
@@ -88,14 +87,11 @@ def record_rollout(env: WormReachVectorEnv, policy: Callable[[np.ndarray], np.nd
         raise ValueError(f"worms: indices must lie in 0..{env.num_envs - 1}, got {worms}")
     worm = env.worm
     traj = Trajectory(worm=worm, worms=worms, frame_dt=frame_stride * env.solver.dt, metadata=dict(metadata or {}))
-    top = np.array(worm.terminus_junctions)
-    ja = np.array([j.right_node for j in worm.junctions])
-    jb = np.array([j.left_node for j in worm.junctions])
     clock = dict(t0=0.0, episode=0, action=np.zeros((env.num_envs, env.muscle_count)))
 
     def sample(e, t):
         x = e.state.positions()[worms]
-        term = 0.5 * (x[:, ja[top]] + x[:, jb[top]]).mean(axis=1).astype(np.float64)
+        term = worm.terminus_point(x)
         traj.time.append(clock["t0"] + t)
         traj.episode.append(clock["episode"])
         traj.positions.append(np.array(x, dtype=np.float32))

@@ -58,8 +58,6 @@ def write_usd(traj: Trajectory, path: str | Path) -> Path:
                                       for r in worm.helix_rods])
         muscle_nodes = np.concatenate([np.arange(worm.model.rods[m.rod].nodes.start, worm.model.rods[m.rod].nodes.stop)
                                        for m in worm.muscles])
-        ja = np.array([j.right_node for j in worm.junctions])
-        jb = np.array([j.left_node for j in worm.junctions])
         r_s, r_m = worm.config.structure_radius, worm.config.muscle_radius
         ends = np.r_[np.nonzero(traj.episode[1:] != traj.episode[:-1])[0], F - 1]
         starts = np.r_[0, ends[:-1] + 1]
@@ -82,13 +80,13 @@ def write_usd(traj: Trajectory, path: str | Path) -> Path:
             ceiling = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("ceiling", Sdf.ValueTypeNames.FloatArray,
                                                                UsdGeom.Tokens.uniform)
             junc = UsdGeom.Points.Define(stage, f"{base}/junctions")
-            junc.CreateWidthsAttr(Vt.FloatArray([3e-3] * len(ja)))
+            junc.CreateWidthsAttr(Vt.FloatArray([3e-3] * len(worm.junctions)))
             s_pts, m_pts, j_pts = struct.CreatePointsAttr(), musc.CreatePointsAttr(), junc.CreatePointsAttr()
             s_ext, m_ext, j_ext = struct.CreateExtentAttr(), musc.CreateExtentAttr(), junc.CreateExtentAttr()
             for f in range(F):
                 x = traj.positions[f, k]
                 sp, mp = x[helix_nodes], x[muscle_nodes]
-                jp = 0.5 * (x[ja] + x[jb])
+                jp = worm.junction_points(x)
                 s_pts.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(sp, np.float32)), f)
                 m_pts.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(mp, np.float32)), f)
                 j_pts.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(jp, np.float32)), f)

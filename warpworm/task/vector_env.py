@@ -109,8 +109,8 @@ class WormReachVectorEnv(VectorEnv):
         self.state, self.control = model.state(), model.control()
         self._reset_mask = wp.zeros(self.num_envs, dtype=wp.int32, device=self.device)
         self._readback = wp.zeros((self.num_envs, 6 * J + M + 1), dtype=model.types.scalar, device=self.device)
-        self._junction_a = wp.array([j.right_node for j in self.worm.junctions], dtype=wp.int32, device=self.device)
-        self._junction_b = wp.array([j.left_node for j in self.worm.junctions], dtype=wp.int32, device=self.device)
+        self._junction_a, self._junction_b = (wp.array(n, dtype=wp.int32, device=self.device)
+                                              for n in self.worm.junction_nodes)
         self._pack = all_kernels(model.dtype).episode.pack_readback
         self._rest_junctions = np.array([j.rest_position for j in self.worm.junctions])
         self._top = np.array(self.worm.terminus_junctions)
