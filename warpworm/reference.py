@@ -14,7 +14,7 @@ How a case maps onto PyElastica's API:
 - rest state: PyElastica 1.0 leaves ``rest_sigma``/``rest_kappa`` of an open rod at zero even
   for curved positions/directors, so we copy the computed ``sigma``/``kappa`` into them before
   ``finalize`` (warpworm takes them from the initial configuration) -- otherwise a helix unwinds;
-- clamp: ``OneEndFixedBC`` on node 0 and element 0 = ``builder.clamp_end(rod, 0)``;
+- clamp: ``OneEndFixedBC`` on node 0 and element 0 = ``builder.clamp_end(rod, 0)`` (other clamps: ``FixedConstraint``);
 - loads: a small ``NoForces`` subclass adding constant arrays to ``external_forces`` (lab frame)
   and ``external_torques`` (local frame), as warpworm's control does;
 - damping: ``AnalyticalLinearDamper(translational_damping_constant=gamma_t,
@@ -110,55 +110,16 @@ def build_warpworm(case: RodCase, *, num_worlds: int = 1, dtype="float64", devic
 def pyelastica_simulator(cases: RodCase | list[RodCase]):
     """A finalized PyElastica simulator of one rod per case; returns (sim, rods, stepper).
 
-    All cases must share one dt (the damper is built for it).
+    All cases must share one dt (the damper is built for it). The cases go through the same
+    builder as warpworm's (:func:`add_case_rod`) and :func:`pyelastica_from_builder`.
     """
-    import elastica as ea
-
-    class _Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
-        pass
-
-    class _ConstantLoads(ea.NoForces):
-        def __init__(self, forces: np.ndarray, torques: np.ndarray):
-            super().__init__()
-            self.forces, self.torques = forces, torques
-
-        def apply_forces(self, system, time=np.float64(0.0)):
-            system.external_forces += self.forces
-
-        def apply_torques(self, system, time=np.float64(0.0)):
-            system.external_torques += self.torques
-
     cases = [cases] if isinstance(cases, RodCase) else list(cases)
     if len({c.dt for c in cases}) != 1:
         raise ValueError("cases: all cases of one PyElastica simulator need the same dt")
-    sim = _Sim()
-    out = []
+    builder = RodAssemblyBuilder()
     for case in cases:
-        n = case.elements
-        Q = case.directors
-        forces = np.zeros((3, n + 1))
-        forces[:, -1] = case.tip_force
-        torques = np.zeros((3, n))
-        torques[:, -1] = case.tip_couple
-        rod = ea.CosseratRod.straight_rod(
-            n, case.nodes[0], Q[0, 2], Q[0, 0], float(np.linalg.norm(case.nodes[-1] - case.nodes[0])),
-            case.radius, case.density, youngs_modulus=case.youngs_modulus, shear_modulus=case.shear_modulus,
-            position=case.nodes.T.copy(), directors=Q.transpose(1, 2, 0).copy(),
-        )
-        rod.rest_sigma[:] = rod.sigma  # PyElastica 1.0 leaves these at 0 (see module docstring)
-        rod.rest_kappa[:] = rod.kappa
-        sim.append(rod)
-        if case.clamp_base:
-            sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
-        sim.add_forcing_to(rod).using(_ConstantLoads, forces=forces, torques=torques)
-        if case.damping > 0 or case.rotational_damping > 0:
-            sim.dampen(rod).using(
-                ea.AnalyticalLinearDamper, translational_damping_constant=case.damping,
-                rotational_damping_constant=case.rotational_damping, time_step=case.dt,
-            )
-        out.append(rod)
-    sim.finalize()
-    return sim, out, ea.PositionVerlet()
+        add_case_rod(builder, case)
+    return pyelastica_from_builder(builder, cases[0].dt)
 
 
 def run_pyelastica(case: RodCase, steps: int) -> np.ndarray:
@@ -174,8 +135,8 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
     """The same assembly as ``builder`` (one world) in PyElastica 1.0; returns (sim, rods, stepper).
 
     Rods, clamps, constant loads, gravity, damping, joints, rotational springs and muscles all map
-    onto PyElastica objects: rods as in :func:`pyelastica_simulator` (rest strains copied), clamps
-    as ``FixedConstraint``, joints as ``FreeJoint`` (or a FreeJoint with our rest offset when it is
+    onto PyElastica objects: rods as ``CosseratRod.straight_rod`` with our positions and directors
+    (rest strains copied), base clamps as ``OneEndFixedBC`` (others as ``FixedConstraint``), joints as ``FreeJoint`` (or a FreeJoint with our rest offset when it is
     not zero), rotational springs as ``FixedJoint(k=0, nu=0, kt, nut, rest_rotation_matrix)``, and
     each muscle as a forcing that adds the active tension ``A lambda pi r^2`` along each of its
     elements (see :mod:`warpworm.kernels.joints`). ``activation`` / ``force_ceiling`` are per
@@ -241,7 +202,9 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
         rod.rest_kappa[:] = rod.kappa
         sim.append(rod)
         rods.append(rod)
-        if spec.clamped_nodes or spec.clamped_elements:
+        if spec.clamped_nodes == {0} and spec.clamped_elements == {0}:  # clamp_end(rod, 0): PyElastica's idiom
+            sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+        elif spec.clamped_nodes or spec.clamped_elements:
             sim.constrain(rod).using(ea.FixedConstraint, constrained_position_idx=tuple(sorted(spec.clamped_nodes)),
                                      constrained_director_idx=tuple(sorted(spec.clamped_elements)))
         forces = np.zeros((3, n + 1))
