@@ -78,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     fg = sub.add_parser("figures", help="regenerate a study's figures (PNG + PDF) and results.md")
     fg.add_argument("run", help="study directory")
     fg.add_argument("--agent", type=int, default=None, help="agent for the adaptation history")
+    fg.add_argument("--device", default="cpu",
+                    help="Warp device that builds the worm geometry of the heatmap (default cpu; "
+                         "cuda:0 where no CPU compiler is installed)")
     args = parser.parse_args(argv)
     if args.command in ("study", "figures"):
         import warp as wp
@@ -86,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "figures":
             from .study.figures import make_all
 
-            for path in make_all(args.run, agent=args.agent):
+            for path in make_all(args.run, agent=args.agent, device=args.device):
                 print(path)
             return 0
         from .study import StudyConfig, run_study

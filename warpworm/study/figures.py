@@ -167,12 +167,15 @@ def adaptation_history(data, out: Path, agent: int | None = None) -> list[Path]:
     return paths
 
 
-def activation_heatmap(data, out: Path, worm=None) -> list[Path]:
-    """Unwrapped lattice per corner: muscles shaded by mean activation (last 100 episodes, adaptive agents)."""
+def activation_heatmap(data, out: Path, worm=None, device: str = "cpu") -> list[Path]:
+    """Unwrapped lattice per corner: muscles shaded by mean activation (last 100 episodes, adaptive agents).
+
+    ``device`` is the Warp device that builds the worm whose rest geometry is drawn (any device
+    gives the same geometry)."""
     from ..worm import build_lattice_worm
 
     plt = _pyplot()
-    worm = worm or build_lattice_worm()
+    worm = worm or build_lattice_worm(device=device)
     corners, modes, pick = _groups(data)
     A = data["A"]
     tail = slice(max(0, A.shape[1] - 100), A.shape[1])
@@ -242,8 +245,10 @@ def results_table(data) -> str:
     return "\n".join(lines) + "\n"
 
 
-def make_all(run_dir: str | Path, *, agent: int | None = None) -> list[Path]:
-    """Write every figure (PNG + PDF) and results.md into ``RUN_DIR/figures``; returns the paths."""
+def make_all(run_dir: str | Path, *, agent: int | None = None, device: str = "cpu") -> list[Path]:
+    """Write every figure (PNG + PDF) and results.md into ``RUN_DIR/figures``; returns the paths.
+
+    ``device``: the Warp device that builds the heatmap's worm geometry."""
     run_dir = Path(run_dir)
     data = load(run_dir)
     out = run_dir / "figures"
@@ -252,7 +257,7 @@ def make_all(run_dir: str | Path, *, agent: int | None = None) -> list[Path]:
     paths += training_curves(data, out)
     paths += max_reward_figure(data, out)
     paths += adaptation_history(data, out, agent)
-    paths += activation_heatmap(data, out)
+    paths += activation_heatmap(data, out, device=device)
     md = out / "results.md"
     md.write_text(results_table(data))
     return paths + [md]
