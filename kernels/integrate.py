@@ -22,6 +22,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from .linalg import linalg_funcs
+from .rod import rod_kernels
 
 
 @functools.cache
@@ -30,6 +31,8 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rotate = la.rotate
+    rod = rod_kernels(dtype)
+    element_load_values, voronoi_load_values = rod.element_load_values, rod.voronoi_load_values
 
     @wp.func
     def drift_node(x_rest: wp.array(dtype=vec3), n: wp.int32, x: vec3, v: vec3, h: scalar, clamped: wp.int32):
@@ -106,18 +109,68 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         v_new = v_new * damp
         return v_new, drift_node(x_rest, n, x, v_new, h, clamped)
 
+    @wp.func
+    def kick_element(
+        c: vec3, om: vec3, e: scalar, inv_inertia: vec3, damp_rate: vec3, dt: scalar, h: scalar,
+        clamped: wp.int32, Q: mat33, Q_rest: wp.array(dtype=mat33), j: wp.int32,
+    ):
+        """Return the new (omega, Q) of one element under the local couple c: kick, clamp, damp, drift."""
+        om_new = om + dt * (wp.cw_mul(inv_inertia, c) * e)
+        if clamped != 0:
+            om_new = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        rate = damp_rate * e
+        om_new = wp.cw_mul(om_new, vec3(wp.exp(rate[0]), wp.exp(rate[1]), wp.exp(rate[2])))
+        return om_new, drift_element(Q_rest, j, Q, om_new, h, clamped)
+
+    @wp.func
+    def element_couple_sum(bend_next: vec3, twist_next: vec3, bend_prev: vec3, twist_prev: vec3, has_prev: wp.bool,
+                           couple: vec3, couple_ext: vec3):
+        """Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external; the
+        Voronoi terms of a missing neighbour are passed as zeros (and has_prev False)."""
+        bend = bend_next
+        twist = twist_next
+        if has_prev:
+            bend = bend - bend_prev
+            twist = twist + twist_prev
+        return bend + scalar(0.5) * twist + couple + couple_ext
+
     def make_dynamic_step(with_pairs: bool, with_springs: bool):
-        """``dynamic_step`` with the joint/muscle force gather and the rotational-spring couple
-        gather compiled in only when the model has them (each costs ~13% of a rod-only substep on
-        the CPU)."""
+        """``dynamic_step`` (and its per-rod CPU form ``rod_substep``) with the joint/muscle force
+        gather and the rotational-spring couple gather compiled in only when the model has them
+        (each costs ~13% of a rod-only substep on the CPU)."""
+
+        @wp.func
+        def start_force(node_force_ext: wp.array2d(dtype=vec3), stress: vec3, stress_prev: vec3, has_prev: wp.bool,
+                        offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
+                        pair_force: wp.array2d(dtype=vec3), w: wp.int32, n: wp.int32):
+            """Force on the start node n of an element: its stress minus the previous element's
+            (if any) + external + joints/muscles."""
+            f = stress + node_force_ext[w, n]
+            if wp.static(with_pairs):
+                f = f + gathered_pair_force(offsets, items, pair_force, w, n)
+            if has_prev:
+                f = f - stress_prev
+            return f
 
         @wp.func
         def end_force(node_force_ext: wp.array2d(dtype=vec3), stress: vec3, offsets: wp.array(dtype=wp.int32),
                       items: wp.array(dtype=wp.int32), pair_force: wp.array2d(dtype=vec3), w: wp.int32, m: wp.int32):
+            """Force on the end node m of a rod: minus the last element's stress + external + joints."""
             f = node_force_ext[w, m] - stress
             if wp.static(with_pairs):
                 f = f + gathered_pair_force(offsets, items, pair_force, w, m)
             return f
+
+        @wp.func
+        def total_couple(bend_next: vec3, twist_next: vec3, bend_prev: vec3, twist_prev: vec3, has_prev: wp.bool,
+                         couple: vec3, couple_ext: wp.array2d(dtype=vec3),
+                         spring_offsets: wp.array(dtype=wp.int32), spring_items: wp.array(dtype=wp.int32),
+                         spring_couple_a: wp.array2d(dtype=vec3), spring_couple_b: wp.array2d(dtype=vec3),
+                         w: wp.int32, j: wp.int32):
+            c = element_couple_sum(bend_next, twist_next, bend_prev, twist_prev, has_prev, couple, couple_ext[w, j])
+            if wp.static(with_springs):
+                c = c + gathered_couple(spring_offsets, spring_items, spring_couple_a, spring_couple_b, w, j)
+            return c
 
         @wp.kernel(enable_backward=False, module=la.module)
         def dynamic_step(
@@ -166,11 +219,11 @@ def integrate_kernels(dtype) -> SimpleNamespace:
 
             # nodes: f = Delta[Q^T n / e] + external + joints/muscles
             stress = elem_stress[w, j]
-            f = stress + node_force_ext[w, n]
-            if wp.static(with_pairs):
-                f = f + gathered_pair_force(node_pair_offsets, node_pair_items, pair_force, w, n)
+            stress_prev = zero
             if vp >= 0:
-                f = f - elem_stress[w, j - 1]
+                stress_prev = elem_stress[w, j - 1]
+            f = start_force(node_force_ext, stress, stress_prev, vp >= 0, node_pair_offsets, node_pair_items,
+                            pair_force, w, n)
             vn_new, xn_new = kick_node(
                 f, v[w, n], x[w, n], node_mass[n], node_damp_factor[n], dt, h, node_clamped[n], x_rest, n
             )
@@ -179,36 +232,158 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             if vn < 0:
                 m = n + 1
                 v_end, x_end = kick_node(
-                    node_force_ext[w, m] - stress + gathered_pair_force(node_pair_offsets, node_pair_items, pair_force, w, m),
-                    v[w, m], x[w, m], node_mass[m], node_damp_factor[m],
-                    dt, h, node_clamped[m], x_rest, m,
+                    end_force(node_force_ext, stress, node_pair_offsets, node_pair_items, pair_force, w, m),
+                    v[w, m], x[w, m], node_mass[m], node_damp_factor[m], dt, h, node_clamped[m], x_rest, m,
                 )
                 v[w, m] = v_end
                 x[w, m] = x_end
 
             # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
-            bend = zero
-            twist = zero
+            bend_next = zero
+            twist_next = zero
+            bend_prev = zero
+            twist_prev = zero
             if vn >= 0:
-                bend = vor_bend[w, vn]
-                twist = vor_twist[w, vn]
+                bend_next = vor_bend[w, vn]
+                twist_next = vor_twist[w, vn]
             if vp >= 0:
-                bend = bend - vor_bend[w, vp]
-                twist = twist + vor_twist[w, vp]
-            c = bend + scalar(0.5) * twist + elem_couple[w, j] + elem_couple_ext[w, j]
-            if wp.static(with_springs):
-                c = c + gathered_couple(elem_spring_offsets, elem_spring_items, spring_couple_a, spring_couple_b, w, j)
-            e = elem_dilatation[w, j]
-            om = omega[w, j] + dt * (wp.cw_mul(inv_inertia_diag[j], c) * e)
-            if elem_clamped[j] != 0:
-                om = zero
-            rate = elem_damp_rate[j] * e
-            om = wp.cw_mul(om, vec3(wp.exp(rate[0]), wp.exp(rate[1]), wp.exp(rate[2])))
+                bend_prev = vor_bend[w, vp]
+                twist_prev = vor_twist[w, vp]
+            c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, elem_couple[w, j],
+                             elem_couple_ext, elem_spring_offsets, elem_spring_items, spring_couple_a,
+                             spring_couple_b, w, j)
+            om, Qn = kick_element(c, omega[w, j], elem_dilatation[w, j], inv_inertia_diag[j], elem_damp_rate[j],
+                                  dt, h, elem_clamped[j], Q[w, j], Q_rest, j)
             omega[w, j] = om
-            Q[w, j] = drift_element(Q_rest, j, Q[w, j], om, h, elem_clamped[j])
+            Q[w, j] = Qn
 
-        return dynamic_step
+        @wp.kernel(enable_backward=False, module=la.module)
+        def rod_substep(
+            dt: scalar,
+            h: scalar,
+            rod_elem_start: wp.array(dtype=wp.int32),
+            rod_elem_count: wp.array(dtype=wp.int32),
+            rod_node_start: wp.array(dtype=wp.int32),
+            rod_vor_start: wp.array(dtype=wp.int32),
+            rest_len: wp.array(dtype=scalar),
+            shear_diag: wp.array(dtype=vec3),
+            rest_sigma: wp.array(dtype=vec3),
+            inertia_diag: wp.array(dtype=vec3),
+            rest_vor_len: wp.array(dtype=scalar),
+            bend_diag: wp.array(dtype=vec3),
+            rest_kappa: wp.array(dtype=vec3),
+            node_mass: wp.array(dtype=scalar),
+            node_damp_factor: wp.array(dtype=scalar),
+            node_clamped: wp.array(dtype=wp.int32),
+            x_rest: wp.array(dtype=vec3),
+            inv_inertia_diag: wp.array(dtype=vec3),
+            elem_damp_rate: wp.array(dtype=vec3),
+            elem_clamped: wp.array(dtype=wp.int32),
+            Q_rest: wp.array(dtype=mat33),
+            node_force_ext: wp.array2d(dtype=vec3),
+            elem_couple_ext: wp.array2d(dtype=vec3),
+            node_pair_offsets: wp.array(dtype=wp.int32),
+            node_pair_items: wp.array(dtype=wp.int32),
+            pair_force: wp.array2d(dtype=vec3),
+            elem_spring_offsets: wp.array(dtype=wp.int32),
+            elem_spring_items: wp.array(dtype=wp.int32),
+            spring_couple_a: wp.array2d(dtype=vec3),
+            spring_couple_b: wp.array2d(dtype=vec3),
+            x: wp.array2d(dtype=vec3),
+            v: wp.array2d(dtype=vec3),
+            Q: wp.array2d(dtype=mat33),
+            omega: wp.array2d(dtype=vec3),
+        ):
+            """One whole substep of rod r (element + Voronoi loads, kick, damping, drift) in one
+            pass along the rod: thread (w, r) walks its elements in order, keeping the previous
+            element's state, loads and lengths and the previous Voronoi loads in registers, so each
+            element and Voronoi point is evaluated once, nothing intermediate goes through memory,
+            and each node/element is kicked as soon as its loads are complete (after it has been
+            read at the midpoint by both its neighbours). The arithmetic is that of ``element_loads``
+            -> ``voronoi_loads`` -> ``dynamic_step`` (the same ``@wp.func``s): bitwise the same
+            result. Pair forces and spring couples (other rods' midpoint state) are launched before.
+            For the CPU, where a launch runs its threads one after another."""
+            w, r = wp.tid()
+            e0 = rod_elem_start[r]
+            ne = rod_elem_count[r]
+            n0 = rod_node_start[r]
+            k0 = rod_vor_start[r]
+            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
 
-    dynamic_steps = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
+            # element e0 and its start node n0 (no predecessor)
+            xa = x[w, n0]
+            va = v[w, n0]
+            xb = x[w, n0 + 1]
+            vb = v[w, n0 + 1]
+            Qa = Q[w, e0]
+            oma = omega[w, e0]
+            stress_a, couple_a, e_a, l_a = element_load_values(xa, xb, va, vb, Qa, oma, rest_len[e0], shear_diag[e0],
+                                                               rest_sigma[e0], inertia_diag[e0])
+            f = start_force(node_force_ext, stress_a, zero, False, node_pair_offsets, node_pair_items, pair_force, w, n0)
+            v_new, x_new = kick_node(f, va, xa, node_mass[n0], node_damp_factor[n0], dt, h, node_clamped[n0], x_rest, n0)
+            v[w, n0] = v_new
+            x[w, n0] = x_new
+
+            bend_prev = zero
+            twist_prev = zero
+            has_prev = wp.bool(False)
+            for i in range(1, ne):
+                # element j (nodes n, n + 1) and the Voronoi point k between elements j - 1 and j
+                j = e0 + i
+                n = n0 + i
+                k = k0 + i - 1
+                xc = x[w, n + 1]
+                vc = v[w, n + 1]
+                Qb = Q[w, j]
+                omb = omega[w, j]
+                stress_b, couple_b, e_b, l_b = element_load_values(xb, xc, vb, vc, Qb, omb, rest_len[j], shear_diag[j],
+                                                                   rest_sigma[j], inertia_diag[j])
+                bend, twist = voronoi_load_values(Qa, Qb, l_a, l_b, rest_vor_len[k], bend_diag[k], rest_kappa[k])
+                # node n: both adjacent elements are done
+                f = start_force(node_force_ext, stress_b, stress_a, True, node_pair_offsets, node_pair_items,
+                                pair_force, w, n)
+                v_new, x_new = kick_node(f, vb, xb, node_mass[n], node_damp_factor[n], dt, h, node_clamped[n],
+                                         x_rest, n)
+                v[w, n] = v_new
+                x[w, n] = x_new
+                # element j - 1: both adjacent Voronoi points are done
+                c = total_couple(bend, twist, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext,
+                                 elem_spring_offsets, elem_spring_items, spring_couple_a, spring_couple_b, w, j - 1)
+                om_new, Q_new = kick_element(c, oma, e_a, inv_inertia_diag[j - 1], elem_damp_rate[j - 1], dt, h,
+                                             elem_clamped[j - 1], Qa, Q_rest, j - 1)
+                omega[w, j - 1] = om_new
+                Q[w, j - 1] = Q_new
+                # slide the window by one element
+                xb = xc
+                vb = vc
+                Qa = Qb
+                oma = omb
+                stress_a = stress_b
+                couple_a = couple_b
+                e_a = e_b
+                l_a = l_b
+                bend_prev = bend
+                twist_prev = twist
+                has_prev = wp.bool(True)
+
+            # the last element and the end node
+            jl = e0 + ne - 1
+            c = total_couple(zero, zero, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext,
+                             elem_spring_offsets, elem_spring_items, spring_couple_a, spring_couple_b, w, jl)
+            om_new, Q_new = kick_element(c, oma, e_a, inv_inertia_diag[jl], elem_damp_rate[jl], dt, h,
+                                         elem_clamped[jl], Qa, Q_rest, jl)
+            omega[w, jl] = om_new
+            Q[w, jl] = Q_new
+            m = n0 + ne
+            f = end_force(node_force_ext, stress_a, node_pair_offsets, node_pair_items, pair_force, w, m)
+            v_new, x_new = kick_node(f, vb, xb, node_mass[m], node_damp_factor[m], dt, h, node_clamped[m], x_rest, m)
+            v[w, m] = v_new
+            x[w, m] = x_new
+
+        return dynamic_step, rod_substep
+
+    variants = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
+    dynamic_steps = {key: kernels[0] for key, kernels in variants.items()}
+    rod_substeps = {key: kernels[1] for key, kernels in variants.items()}
     return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_steps=dynamic_steps,
-                           dynamic_step=dynamic_steps[(True, True)])
+                           dynamic_step=dynamic_steps[(True, True)], rod_substeps=rod_substeps)

@@ -57,6 +57,18 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return l, t, e, sigma
 
     @wp.func
+    def element_load_values(xa: vec3, xb: vec3, va: vec3, vb: vec3, Qj: mat33, om: vec3, lh: scalar,
+                            shear: vec3, sigma_hat: vec3, inertia: vec3):
+        """One element from its node positions/velocities, directors and angular velocity:
+        returns (stress Q^T n / e (lab), element-local couple, dilatation e, length l)."""
+        l, t, e, sigma = element_geometry(xa, xb, Qj, lh)
+        n = wp.cw_mul(shear, sigma - sigma_hat)
+        e_dot = wp.dot(xb - xa, vb - va) / l / lh
+        J_om_e = wp.cw_mul(inertia, om) / e
+        couple = wp.cross(Qj * t, n) * lh + wp.cross(J_om_e, om) + J_om_e * (e_dot / e)
+        return wp.transpose(Qj) * n / e, couple, e, l
+
+    @wp.func
     def element_load(
         w: wp.int32,
         j: wp.int32,
@@ -75,20 +87,24 @@ def rod_kernels(dtype) -> SimpleNamespace:
     ):
         """Element j: stress Q^T n / e (lab) and the element-local couples; stores e; returns l."""
         n0 = elem_node0[j]
-        lh = rest_len[j]
-        Qj = Q[w, j]
-        xa = x[w, n0]
-        xb = x[w, n0 + 1]
-        l, t, e, sigma = element_geometry(xa, xb, Qj, lh)
-        n = wp.cw_mul(shear_diag[j], sigma - rest_sigma[j])
-        e_dot = wp.dot(xb - xa, v[w, n0 + 1] - v[w, n0]) / l / lh
-        om = omega[w, j]
-        J_om_e = wp.cw_mul(inertia_diag[j], om) / e
-        couple = wp.cross(Qj * t, n) * lh + wp.cross(J_om_e, om) + J_om_e * (e_dot / e)
-        elem_stress[w, j] = wp.transpose(Qj) * n / e
+        stress, couple, e, l = element_load_values(x[w, n0], x[w, n0 + 1], v[w, n0], v[w, n0 + 1], Q[w, j],
+                                                   omega[w, j], rest_len[j], shear_diag[j], rest_sigma[j],
+                                                   inertia_diag[j])
+        elem_stress[w, j] = stress
         elem_couple[w, j] = couple
         elem_dilatation[w, j] = e
         return l
+
+    @wp.func
+    def voronoi_load_values(Qa: mat33, Qb: mat33, l_a: scalar, l_b: scalar, dh: scalar, bend: vec3,
+                            kappa_hat: vec3):
+        """The Voronoi point between two elements (directors Qa, Qb, lengths l_a, l_b): returns
+        (tau / eps^3, (kappa x tau) D_hat / eps^3), both in the local frame."""
+        kappa = inv_rotate(Qa, Qb) / dh
+        eps = scalar(0.5) * (l_a + l_b) / dh
+        tau = wp.cw_mul(bend, kappa - kappa_hat)
+        inv_eps3 = scalar(1.0) / (eps * eps * eps)
+        return tau * inv_eps3, wp.cross(kappa, tau) * (dh * inv_eps3)
 
     @wp.func
     def voronoi_load(
@@ -104,15 +120,12 @@ def rod_kernels(dtype) -> SimpleNamespace:
         vor_bend: wp.array2d(dtype=vec3),
         vor_twist: wp.array2d(dtype=vec3),
     ):
-        """Voronoi point k between elements j and j + 1 (lengths l_j, l_next): tau / eps^3 and
+        """Voronoi point k between elements j and j + 1 (lengths l_j, l_next): stores tau / eps^3 and
         (kappa x tau) D_hat / eps^3 (local frame)."""
-        dh = rest_vor_len[k]
-        kappa = inv_rotate(Q[w, j], Q[w, j + 1]) / dh
-        eps = scalar(0.5) * (l_j + l_next) / dh
-        tau = wp.cw_mul(bend_diag[k], kappa - rest_kappa[k])
-        inv_eps3 = scalar(1.0) / (eps * eps * eps)
-        vor_bend[w, k] = tau * inv_eps3
-        vor_twist[w, k] = wp.cross(kappa, tau) * (dh * inv_eps3)
+        bend, twist = voronoi_load_values(Q[w, j], Q[w, j + 1], l_j, l_next, rest_vor_len[k], bend_diag[k],
+                                          rest_kappa[k])
+        vor_bend[w, k] = bend
+        vor_twist[w, k] = twist
 
     @wp.func
     def element_length(x: wp.array2d(dtype=vec3), w: wp.int32, n0: wp.int32):
@@ -149,6 +162,8 @@ def rod_kernels(dtype) -> SimpleNamespace:
 
     return SimpleNamespace(
         element_load=element_load,
+        element_load_values=element_load_values,
+        voronoi_load_values=voronoi_load_values,
         voronoi_load=voronoi_load,
         element_length=element_length,
         element_strains=element_strains,

@@ -356,6 +356,13 @@ class RodAssemblyBuilder:
         for name, values in conn.items():
             setattr(host, name, values)
         _upload_connections(arrays, conn, scalar, device)
+        # where each rod starts in the packed arrays (for the per-rod substep kernel)
+        for name, values in (("rod_elem_start", [r.element_start for r in rods]),
+                             ("rod_elem_count", [r.elements for r in rods]),
+                             ("rod_node_start", [r.node_start for r in rods]),
+                             ("rod_vor_start", [r.voronoi_start for r in rods])):
+            setattr(host, name, np.asarray(values, dtype=np.int32))
+            setattr(arrays, name, wp.array(getattr(host, name), dtype=wp.int32, device=device))
         model = Model(
             num_worlds=int(num_worlds), device=device, dtype=scalar, rods=rods,
             node_count=node0, element_count=el0, voronoi_count=vor0, host=host, arrays=arrays,

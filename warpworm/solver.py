@@ -9,6 +9,11 @@ Launch order (SPEC section 1; PyElastica's ``PositionVerlet``) for ``step(k)``:
 closing half drift (dt/2) on the last substep. Each kernel is launched once over
 ``(num_worlds, max(elements, pairs))`` or ``(num_worlds, elements)``: two launches per substep
 (three with rotational springs). No Python loop over worlds, rods or joints.
+
+On the CPU the default is the per-rod form (``per_rod``): ``[pair_forces] -> [element_pair_couples]
+-> rod_substep``, the last over ``(num_worlds, rods)``, one thread walking each rod and doing the
+loads and the kick/drift of its elements and nodes in one pass (one launch per substep for rods
+without connections; bitwise the same result).
 After the substeps one ``flag_nonfinite`` launch marks the worlds whose state holds a NaN/inf.
 
 On devices that support it (CUDA always; CPU with Warp >= 1.19) a whole ``step(k)`` call is
@@ -78,10 +83,16 @@ class RodSolver:
         fused_loads: one fused load launch per substep (default: on for CUDA, where it saves
             launches and a pass over the state; off for the CPU, where the three separate passes
             measured faster -- see ``scripts/bench_worm.py --breakdown``). Bitwise the same results.
+            Applies to the per-element passes (``per_rod=False``).
+        per_rod: one ``rod_substep`` launch per substep with one thread per rod, walking its
+            elements in order (default: on for the CPU, where a launch runs its threads one after
+            another and this pass measured 1.3x faster than the per-element passes -- 36 vs 47 us
+            per substep for 12 rods of 40 elements; off for CUDA, which needs a thread per element). Joint/muscle forces and rotational-spring couples
+            are launched before it. Bitwise the same results as the per-element passes.
     """
 
     def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True,
-                 fused_loads: bool | None = None):
+                 fused_loads: bool | None = None, per_rod: bool | None = None):
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         self.model = model
@@ -99,6 +110,7 @@ class RodSolver:
             )
         self.use_graph = True if use_graph is None else bool(use_graph)
         self.fused_loads = wp.get_device(model.device).is_cuda if fused_loads is None else bool(fused_loads)
+        self.per_rod = wp.get_device(model.device).is_cpu if per_rod is None else bool(per_rod)
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
@@ -145,8 +157,41 @@ class RodSolver:
 
     def _loads_and_kick(self, state: State, control: Control, drift: float) -> None:
         """Internal loads at the midpoint, then kick + damping + a drift of ``drift`` seconds."""
+        if self.per_rod:
+            self._launch_connections(state, control)
+            self._launch_rod_substep(state, control, drift)
+            return
         self._launch_loads(state, control)
         self._launch_dynamic(state, control, drift)
+
+    def _launch_connections(self, state: State, control: Control) -> None:
+        """Node-pair forces and rotational-spring couples at the midpoint (per-rod path)."""
+        m, a = self.model, self.model.arrays
+        W, dev = m.num_worlds, m.device
+        if m.pair_count:
+            wp.launch(self._loads.pair_forces, dim=(W, m.pair_count), device=dev, inputs=[
+                a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
+                a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first,
+                a.muscle_node_last, state.x, state.v, control.activation, control.force_ceiling,
+                self.pair_force, state.muscle_strain_max])
+        if m.spring_count:
+            wp.launch(self._joints.element_pair_couples, dim=(W, m.spring_count), device=dev, inputs=[
+                a.spring_elem_a, a.spring_elem_b, a.spring_stiffness, a.spring_damping, a.spring_rest_rotation,
+                state.Q, state.omega, self.spring_couple_a, self.spring_couple_b])
+
+    def _launch_rod_substep(self, state: State, control: Control, drift: float) -> None:
+        """Loads, kick, clamp, damp and drift by ``drift`` seconds, one thread per rod."""
+        m, a = self.model, self.model.arrays
+        scalar = m.types.scalar
+        kernel = self._int.rod_substeps[(m.pair_count > 0, m.spring_count > 0)]
+        wp.launch(kernel, dim=(m.num_worlds, len(m.rods)), device=m.device, inputs=[
+            scalar(self.dt), scalar(drift), a.rod_elem_start, a.rod_elem_count, a.rod_node_start, a.rod_vor_start,
+            a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag, a.rest_vor_len, a.bend_diag, a.rest_kappa,
+            a.node_mass, self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,
+            a.elem_clamped, a.Q_rest, control.node_forces, control.element_couples,
+            a.node_pair_offsets, a.node_pair_items, self.pair_force,
+            a.elem_spring_offsets, a.elem_spring_items, self.spring_couple_a, self.spring_couple_b,
+            state.x, state.v, state.Q, state.omega])
 
     def _launch_loads(self, state: State, control: Control) -> None:
         """The fused load pass, plus the rotational springs where the model has them."""
