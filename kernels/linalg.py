@@ -14,6 +14,7 @@ Conventions (identical to PyElastica 1.0):
 
 
 import functools
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -35,10 +36,22 @@ def wp_dtype(dtype) -> type:
     return _DTYPES[name]
 
 
+#: theta / sin(theta) = sum_n a_n s^n with s = sin^2(theta/2) and a_n = 4^n (n!)^2 / (2n + 1)!
+#: (asin(x) / (x sqrt(1 - x^2)) at x^2 = s). Used for s < THETA_SERIES_MAX_S2 (theta < 0.28 rad),
+#: where the terms left out are below 3e-18 (float64, 10 terms) / 1.3e-9 (float32, 5 terms) relative.
+THETA_SERIES_MAX_S2 = 0.02
+
+
+def _theta_series(terms: int) -> tuple:
+    return tuple(4.0**n * math.factorial(n) ** 2 / math.factorial(2 * n + 1) for n in range(terms))
+
+
 @functools.cache
 def linalg_funcs(dtype) -> SimpleNamespace:
     """Vector/matrix types and rotation helpers for one Warp scalar type."""
     scalar = wp_dtype(dtype)
+    THETA_TERMS = 10 if scalar == wp.float64 else 5
+    THETA_SERIES = wp.types.vector(THETA_TERMS, wp.float64)(*_theta_series(THETA_TERMS))
     vec3 = wp.types.vector(3, scalar)
     mat33 = wp.types.matrix((3, 3), scalar)
     module = f"warpworm_kernels_{scalar.__name__}"
@@ -77,7 +90,18 @@ def linalg_funcs(dtype) -> SimpleNamespace:
         R = Qb * wp.transpose(Qa)
         v = vec3(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
         tr = wp.clamp(R[0, 0] + R[1, 1] + R[2, 2], scalar(-1.0), scalar(3.0))
-        theta = wp.acos(scalar(0.5) * tr - scalar(0.5)) + scalar(1.0e-14)
+        cos_theta = scalar(0.5) * tr - scalar(0.5)
+        s2 = scalar(0.5) - scalar(0.5) * cos_theta  # sin^2(theta/2), exact for cos(theta) >= 0.5
+        if s2 < scalar(THETA_SERIES_MAX_S2):
+            # small angle (every Voronoi point of a resolved rod): theta / sin(theta) as its
+            # series in s2 (below), to an ulp or two -- the acos and sin calls below cost ~20% of
+            # a CPU substep. PyElastica's theta + 1e-14 changes theta / sin(theta) by
+            # ~theta * 1e-14 / 3 relative, below float64 resolution here.
+            f = scalar(THETA_SERIES[THETA_TERMS - 1])
+            for n in range(wp.static(THETA_TERMS - 2), -1, -1):
+                f = f * s2 + scalar(THETA_SERIES[n])
+            return v * (scalar(-0.5) * f)
+        theta = wp.acos(cos_theta) + scalar(1.0e-14)
         result = v * (scalar(-0.5) * theta / wp.sin(theta))
         if theta > scalar(3.1315926535897933):
             # near pi: sym(R) = cos(theta) I + (1 - cos(theta)) u u^T; take its best column
