@@ -167,16 +167,24 @@ class RodSolver:
 
     def _launch_connections(self, state: State, control: Control) -> None:
         """Node-pair forces and rotational-spring couples at the midpoint (per-rod path)."""
+        self._launch_pair_forces(state, control)
+        self._launch_spring_couples(state)
+
+    def _launch_pair_forces(self, state: State, control: Control) -> None:
+        """Joint and muscle forces of every node pair (none launched for a model without pairs)."""
         m, a = self.model, self.model.arrays
-        W, dev = m.num_worlds, m.device
         if m.pair_count:
-            wp.launch(self._loads.pair_forces, dim=(W, m.pair_count), device=dev, inputs=[
+            wp.launch(self._loads.pair_forces, dim=(m.num_worlds, m.pair_count), device=m.device, inputs=[
                 a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
                 a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first,
                 a.muscle_node_last, state.x, state.v, control.activation, control.force_ceiling,
                 self.pair_force, state.muscle_strain_max])
+
+    def _launch_spring_couples(self, state: State) -> None:
+        """Rotational-spring couples of every element pair (none launched for a model without springs)."""
+        m, a = self.model, self.model.arrays
         if m.spring_count:
-            wp.launch(self._joints.element_pair_couples, dim=(W, m.spring_count), device=dev, inputs=[
+            wp.launch(self._joints.element_pair_couples, dim=(m.num_worlds, m.spring_count), device=m.device, inputs=[
                 a.spring_elem_a, a.spring_elem_b, a.spring_stiffness, a.spring_damping, a.spring_rest_rotation,
                 state.Q, state.omega, self.spring_couple_a, self.spring_couple_b])
 
@@ -217,16 +225,8 @@ class RodSolver:
                 wp.launch(L.voronoi_loads, dim=(W, m.voronoi_count), device=dev, inputs=[
                     a.vor_elem, a.rest_vor_len, a.bend_diag, a.rest_kappa, state.Q, self.elem_length,
                     self.vor_bend, self.vor_twist])
-            if m.pair_count:
-                wp.launch(L.pair_forces, dim=(W, m.pair_count), device=dev, inputs=[
-                    a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
-                    a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first,
-                    a.muscle_node_last, state.x, state.v, control.activation, control.force_ceiling,
-                    self.pair_force, state.muscle_strain_max])
-        if m.spring_count:
-            wp.launch(self._joints.element_pair_couples, dim=(W, m.spring_count), device=dev, inputs=[
-                a.spring_elem_a, a.spring_elem_b, a.spring_stiffness, a.spring_damping, a.spring_rest_rotation,
-                state.Q, state.omega, self.spring_couple_a, self.spring_couple_b])
+            self._launch_pair_forces(state, control)
+        self._launch_spring_couples(state)
 
     def _launch_dynamic(self, state: State, control: Control, drift: float) -> None:
         """Kick, clamp, damp and drift by ``drift`` seconds."""
