@@ -46,12 +46,30 @@ def _theta_series(terms: int) -> tuple:
     return tuple(4.0**n * math.factorial(n) ** 2 / math.factorial(2 * n + 1) for n in range(terms))
 
 
+#: sin(theta) / theta = sum_n (-1)^n theta^2n / (2n + 1)! and (1 - cos(theta)) / theta^2 =
+#: sum_n (-1)^n theta^2n / (2n + 2)!, used by ``rotation_matrix`` for theta^2 < ROTATION_SERIES_MAX_THETA2
+#: (theta < 0.14 rad), where the terms left out are below 1e-20 (float64, 6 terms) / 5e-13
+#: (float32, 4 terms) relative.
+ROTATION_SERIES_MAX_THETA2 = 0.02
+
+
+def _sin_series(terms: int) -> tuple:
+    return tuple((-1.0) ** n / math.factorial(2 * n + 1) for n in range(terms))
+
+
+def _versin_series(terms: int) -> tuple:
+    return tuple((-1.0) ** n / math.factorial(2 * n + 2) for n in range(terms))
+
+
 @functools.cache
 def linalg_funcs(dtype) -> SimpleNamespace:
     """Vector/matrix types and rotation helpers for one Warp scalar type."""
     scalar = wp_dtype(dtype)
     THETA_TERMS = 10 if scalar == wp.float64 else 5
     THETA_SERIES = wp.types.vector(THETA_TERMS, wp.float64)(*_theta_series(THETA_TERMS))
+    ROT_TERMS = 6 if scalar == wp.float64 else 4
+    SIN_SERIES = wp.types.vector(ROT_TERMS, wp.float64)(*_sin_series(ROT_TERMS))
+    VERSIN_SERIES = wp.types.vector(ROT_TERMS, wp.float64)(*_versin_series(ROT_TERMS))
     vec3 = wp.types.vector(3, scalar)
     mat33 = wp.types.matrix((3, 3), scalar)
     module = f"warpworm_kernels_{scalar.__name__}"
@@ -59,6 +77,33 @@ def linalg_funcs(dtype) -> SimpleNamespace:
     @wp.func
     def rotation_matrix(omega: vec3, scale: scalar):
         """exp(-scale [omega]x), PyElastica's ``_get_rotation_matrix`` (Rodrigues)."""
+        w = omega * scale
+        theta2 = wp.dot(w, w)
+        if theta2 < scalar(ROTATION_SERIES_MAX_THETA2):
+            # small angle (every drift of a resolved rod): sin(theta) u = a w and
+            # (1 - cos(theta)) u u^T = b w w^T with a = sin(theta) / theta, b = (1 - cos(theta)) / theta^2
+            # as series in theta^2 -- no sqrt, division or sin call (those were ~1/6 of a float64 CPU
+            # substep). PyElastica's u = omega / (|omega| + 1e-14) changes the entries by at most
+            # ~scale * 1e-14, below float64 resolution.
+            a = scalar(SIN_SERIES[ROT_TERMS - 1])
+            b = scalar(VERSIN_SERIES[ROT_TERMS - 1])
+            for n in range(wp.static(ROT_TERMS - 2), -1, -1):
+                a = a * theta2 + scalar(SIN_SERIES[n])
+                b = b * theta2 + scalar(VERSIN_SERIES[n])
+            w0 = w[0]
+            w1 = w[1]
+            w2 = w[2]
+            one = scalar(1.0)
+            aw0 = a * w0
+            aw1 = a * w1
+            aw2 = a * w2
+            bw0 = b * w0
+            bw1 = b * w1
+            return mat33(
+                one - b * (w1 * w1 + w2 * w2), aw2 + bw0 * w1, -aw1 + bw0 * w2,
+                -aw2 + bw0 * w1, one - b * (w0 * w0 + w2 * w2), aw0 + bw1 * w2,
+                aw1 + bw0 * w2, -aw0 + bw1 * w2, one - b * (w0 * w0 + w1 * w1),
+            )
         theta = wp.length(omega)
         u = omega / (theta + scalar(1.0e-14))
         theta = theta * scale
