@@ -103,7 +103,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         clamped: wp.int32, x_rest: wp.array(dtype=vec3), n: wp.int32,
     ):
         """Return the new (v, x) of one node: kick, clamp, damp, drift, clamp."""
-        v_new = v + dt * (f / mass)
+        v_new = v + dt * (f * (scalar(1.0) / mass))
         if clamped != 0:
             v_new = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         v_new = v_new * damp

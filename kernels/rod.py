@@ -20,6 +20,8 @@ Formulas (hats are rest values; SPEC section 1):
     tau = B (kappa - kappa_hat)                                          [N m, local]
     Voronoi bend couple  tau / eps^3,  Voronoi twist couple  (kappa x tau) D_hat / eps^3
 
+(in the kernels each division by l, l_hat, e or D_hat is one reciprocal, multiplied in)
+
 The node force is the two-point difference of the element stress and the element couple adds
 the two-point difference of the bend couple and the trapezoidal average of the twist couple;
 both are gathered per node/element in :mod:`.integrate` (no atomics). The per-element and
@@ -48,25 +50,29 @@ def rod_kernels(dtype) -> SimpleNamespace:
 
     @wp.func
     def element_geometry(xa: vec3, xb: vec3, Q: mat33, rest_len: scalar):
-        """Return (l, t, e, sigma) of one element."""
+        """Return (l, t, e, sigma, 1 / l, 1 / l_hat) of one element (reciprocals multiplied in:
+        one state-dependent division)."""
         dx = xb - xa
         l = wp.length(dx) + scalar(LENGTH_EPS)
-        t = dx / l
-        e = l / rest_len
+        inv_l = scalar(1.0) / l
+        t = dx * inv_l
+        inv_lh = scalar(1.0) / rest_len
+        e = l * inv_lh
         sigma = e * (Q * t) - vec3(scalar(0.0), scalar(0.0), scalar(1.0))
-        return l, t, e, sigma
+        return l, t, e, sigma, inv_l, inv_lh
 
     @wp.func
     def element_load_values(xa: vec3, xb: vec3, va: vec3, vb: vec3, Qj: mat33, om: vec3, lh: scalar,
                             shear: vec3, sigma_hat: vec3, inertia: vec3):
         """One element from its node positions/velocities, directors and angular velocity:
         returns (stress Q^T n / e (lab), element-local couple, dilatation e, length l)."""
-        l, t, e, sigma = element_geometry(xa, xb, Qj, lh)
+        l, t, e, sigma, inv_l, inv_lh = element_geometry(xa, xb, Qj, lh)
+        inv_e = lh * inv_l
         n = wp.cw_mul(shear, sigma - sigma_hat)
-        e_dot = wp.dot(xb - xa, vb - va) / l / lh
-        J_om_e = wp.cw_mul(inertia, om) / e
-        couple = wp.cross(Qj * t, n) * lh + wp.cross(J_om_e, om) + J_om_e * (e_dot / e)
-        return wp.transpose(Qj) * n / e, couple, e, l
+        e_dot = wp.dot(xb - xa, vb - va) * (inv_l * inv_lh)
+        J_om_e = wp.cw_mul(inertia, om) * inv_e
+        couple = wp.cross(Qj * t, n) * lh + wp.cross(J_om_e, om) + J_om_e * (e_dot * inv_e)
+        return (wp.transpose(Qj) * n) * inv_e, couple, e, l
 
     @wp.func
     def element_load(
@@ -96,12 +102,19 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return l
 
     @wp.func
+    def curvature(Qa: mat33, Qb: mat33, inv_dh: scalar):
+        """kappa = inv_rotate(Qa, Qb) / D_hat (as a product with 1 / D_hat): shared by the loads and
+        ``voronoi_strains`` (the rest curvature), so that a rod at rest has exactly zero bend couple."""
+        return inv_rotate(Qa, Qb) * inv_dh
+
+    @wp.func
     def voronoi_load_values(Qa: mat33, Qb: mat33, l_a: scalar, l_b: scalar, dh: scalar, bend: vec3,
                             kappa_hat: vec3):
         """The Voronoi point between two elements (directors Qa, Qb, lengths l_a, l_b): returns
         (tau / eps^3, (kappa x tau) D_hat / eps^3), both in the local frame."""
-        kappa = inv_rotate(Qa, Qb) / dh
-        eps = scalar(0.5) * (l_a + l_b) / dh
+        inv_dh = scalar(1.0) / dh
+        kappa = curvature(Qa, Qb, inv_dh)
+        eps = scalar(0.5) * (l_a + l_b) * inv_dh
         tau = wp.cw_mul(bend, kappa - kappa_hat)
         inv_eps3 = scalar(1.0) / (eps * eps * eps)
         return tau * inv_eps3, wp.cross(kappa, tau) * (dh * inv_eps3)
@@ -144,7 +157,7 @@ def rod_kernels(dtype) -> SimpleNamespace:
         """Shear/stretch strain sigma = e Q t - d3 and length l of every element."""
         w, j = wp.tid()
         n0 = elem_node0[j]
-        l, t, e, sigma = element_geometry(x[w, n0], x[w, n0 + 1], Q[w, j], rest_len[j])
+        l, t, e, sigma, inv_l, inv_lh = element_geometry(x[w, n0], x[w, n0 + 1], Q[w, j], rest_len[j])
         sigma_out[w, j] = sigma
         length_out[w, j] = l
 
@@ -158,7 +171,7 @@ def rod_kernels(dtype) -> SimpleNamespace:
         """Curvature/twist kappa [1/m] at every Voronoi point."""
         w, k = wp.tid()
         j = vor_elem[k]
-        kappa_out[w, k] = inv_rotate(Q[w, j], Q[w, j + 1]) / rest_vor_len[k]
+        kappa_out[w, k] = curvature(Q[w, j], Q[w, j + 1], scalar(1.0) / rest_vor_len[k])
 
     return SimpleNamespace(
         element_load=element_load,
