@@ -30,7 +30,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     """The integrator kernels for one precision (``wp.float32`` or ``wp.float64``)."""
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
-    rotate = la.rotate
+    rotate, exp_near0 = la.rotate, la.exp_near0
     rod = rod_kernels(dtype)
     element_load_values, voronoi_load_values = rod.element_load_values, rod.voronoi_load_values
 
@@ -119,7 +119,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         if clamped != 0:
             om_new = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         rate = damp_rate * e
-        om_new = wp.cw_mul(om_new, vec3(wp.exp(rate[0]), wp.exp(rate[1]), wp.exp(rate[2])))
+        om_new = wp.cw_mul(om_new, exp_near0(rate))
         return om_new, drift_element(Q_rest, j, Q, om_new, h, clamped)
 
     @wp.func

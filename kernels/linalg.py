@@ -61,6 +61,11 @@ def _versin_series(terms: int) -> tuple:
     return tuple((-1.0) ** n / math.factorial(2 * n + 2) for n in range(terms))
 
 
+#: exp(x) = sum_n x^n / n! for |x| < EXP_SERIES_MAX_ABS (8 terms float64, 4 float32: the terms left
+#: out are below 9e-20 / 2.5e-9 relative); used for the per-substep damping factors.
+EXP_SERIES_MAX_ABS = 1.0 / 64.0
+
+
 @functools.cache
 def linalg_funcs(dtype) -> SimpleNamespace:
     """Vector/matrix types and rotation helpers for one Warp scalar type."""
@@ -70,6 +75,8 @@ def linalg_funcs(dtype) -> SimpleNamespace:
     ROT_TERMS = 6 if scalar == wp.float64 else 4
     SIN_SERIES = wp.types.vector(ROT_TERMS, wp.float64)(*_sin_series(ROT_TERMS))
     VERSIN_SERIES = wp.types.vector(ROT_TERMS, wp.float64)(*_versin_series(ROT_TERMS))
+    EXP_TERMS = 8 if scalar == wp.float64 else 4
+    EXP_SERIES = wp.types.vector(EXP_TERMS, wp.float64)(*(1.0 / math.factorial(n) for n in range(EXP_TERMS)))
     vec3 = wp.types.vector(3, scalar)
     mat33 = wp.types.matrix((3, 3), scalar)
     module = f"warpworm_kernels_{scalar.__name__}"
@@ -121,6 +128,20 @@ def linalg_funcs(dtype) -> SimpleNamespace:
         )
 
     @wp.func
+    def exp_near0(x: vec3):
+        """Component-wise exp(x), from its series where all |x_i| < EXP_SERIES_MAX_ABS (the damping
+        factors of a substep: no libm calls, which on the CPU also spill every live vector
+        register, and one branch for the three), wp.exp elsewhere."""
+        if wp.max(wp.max(wp.abs(x[0]), wp.abs(x[1])), wp.abs(x[2])) < scalar(EXP_SERIES_MAX_ABS):
+            c = scalar(EXP_SERIES[EXP_TERMS - 1])
+            f = vec3(c, c, c)
+            for n in range(wp.static(EXP_TERMS - 2), -1, -1):
+                c = scalar(EXP_SERIES[n])
+                f = wp.cw_mul(f, x) + vec3(c, c, c)
+            return f
+        return vec3(wp.exp(x[0]), wp.exp(x[1]), wp.exp(x[2]))
+
+    @wp.func
     def rotate(Q: mat33, omega: vec3, scale: scalar):
         """Advance a director matrix by the local angular velocity ``omega`` over ``scale``."""
         return rotation_matrix(omega, scale) * Q
@@ -164,5 +185,5 @@ def linalg_funcs(dtype) -> SimpleNamespace:
 
     return SimpleNamespace(
         scalar=scalar, vec3=vec3, mat33=mat33, module=module,
-        rotation_matrix=rotation_matrix, rotate=rotate, inv_rotate=inv_rotate,
+        rotation_matrix=rotation_matrix, rotate=rotate, exp_near0=exp_near0, inv_rotate=inv_rotate,
     )
