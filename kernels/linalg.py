@@ -66,18 +66,63 @@ def _versin_series(terms: int) -> tuple:
 EXP_SERIES_MAX_ABS = 1.0 / 64.0
 
 
+def estrin(coeffs: tuple, scalar, vec3=None):
+    """A ``@wp.func`` p(x) = sum_i coeffs[i] x^i by Estrin's scheme, p = lo(x) + x^h hi(x) with h the
+    largest power of two below the term count: ~log2(terms) dependent multiply-adds instead of
+    Horner's one per term (these series sit on the critical path of a CPU substep). With ``vec3``
+    it acts component-wise on that vector type."""
+    n = len(coeffs)
+    if n <= 2:
+        c0 = float(coeffs[0])
+        c1 = float(coeffs[1]) if n == 2 else 0.0
+        if vec3 is None:
+            if n == 1:
+                @wp.func
+                def p(x: scalar):
+                    return scalar(c0)
+            else:
+                @wp.func
+                def p(x: scalar):
+                    return scalar(c0) + scalar(c1) * x
+        elif n == 1:
+            @wp.func
+            def p(x: vec3):
+                return vec3(scalar(c0), scalar(c0), scalar(c0))
+        else:
+            @wp.func
+            def p(x: vec3):
+                return vec3(scalar(c0), scalar(c0), scalar(c0)) + scalar(c1) * x
+        return p
+    h = 1 << ((n - 1).bit_length() - 1)
+    squarings = h.bit_length() - 1
+    lo, hi = estrin(coeffs[:h], scalar, vec3), estrin(coeffs[h:], scalar, vec3)
+    if vec3 is None:
+        @wp.func
+        def p(x: scalar):
+            xh = x
+            for _ in range(wp.static(squarings)):
+                xh = xh * xh
+            return lo(x) + xh * hi(x)
+    else:
+        @wp.func
+        def p(x: vec3):
+            xh = x
+            for _ in range(wp.static(squarings)):
+                xh = wp.cw_mul(xh, xh)
+            return lo(x) + wp.cw_mul(xh, hi(x))
+    return p
+
+
 @functools.cache
 def linalg_funcs(dtype) -> SimpleNamespace:
     """Vector/matrix types and rotation helpers for one Warp scalar type."""
     scalar = wp_dtype(dtype)
-    THETA_TERMS = 10 if scalar == wp.float64 else 5
-    THETA_SERIES = wp.types.vector(THETA_TERMS, wp.float64)(*_theta_series(THETA_TERMS))
-    ROT_TERMS = 6 if scalar == wp.float64 else 4
-    SIN_SERIES = wp.types.vector(ROT_TERMS, wp.float64)(*_sin_series(ROT_TERMS))
-    VERSIN_SERIES = wp.types.vector(ROT_TERMS, wp.float64)(*_versin_series(ROT_TERMS))
-    EXP_TERMS = 8 if scalar == wp.float64 else 4
-    EXP_SERIES = wp.types.vector(EXP_TERMS, wp.float64)(*(1.0 / math.factorial(n) for n in range(EXP_TERMS)))
+    f64 = scalar == wp.float64
     vec3 = wp.types.vector(3, scalar)
+    theta_over_sin = estrin(_theta_series(10 if f64 else 5), scalar)
+    sin_over_theta = estrin(_sin_series(6 if f64 else 4), scalar)
+    versin_over_theta2 = estrin(_versin_series(6 if f64 else 4), scalar)
+    exp_series = estrin(tuple(1.0 / math.factorial(n) for n in range(8 if f64 else 4)), scalar, vec3)
     mat33 = wp.types.matrix((3, 3), scalar)
     module = f"warpworm_kernels_{scalar.__name__}"
 
@@ -92,11 +137,8 @@ def linalg_funcs(dtype) -> SimpleNamespace:
             # as series in theta^2 -- no sqrt, division or sin call (those were ~1/6 of a float64 CPU
             # substep). PyElastica's u = omega / (|omega| + 1e-14) changes the entries by at most
             # ~scale * 1e-14, below float64 resolution.
-            a = scalar(SIN_SERIES[ROT_TERMS - 1])
-            b = scalar(VERSIN_SERIES[ROT_TERMS - 1])
-            for n in range(wp.static(ROT_TERMS - 2), -1, -1):
-                a = a * theta2 + scalar(SIN_SERIES[n])
-                b = b * theta2 + scalar(VERSIN_SERIES[n])
+            a = sin_over_theta(theta2)
+            b = versin_over_theta2(theta2)
             w0 = w[0]
             w1 = w[1]
             w2 = w[2]
@@ -133,12 +175,7 @@ def linalg_funcs(dtype) -> SimpleNamespace:
         factors of a substep: no libm calls, which on the CPU also spill every live vector
         register, and one branch for the three), wp.exp elsewhere."""
         if wp.max(wp.max(wp.abs(x[0]), wp.abs(x[1])), wp.abs(x[2])) < scalar(EXP_SERIES_MAX_ABS):
-            c = scalar(EXP_SERIES[EXP_TERMS - 1])
-            f = vec3(c, c, c)
-            for n in range(wp.static(EXP_TERMS - 2), -1, -1):
-                c = scalar(EXP_SERIES[n])
-                f = wp.cw_mul(f, x) + vec3(c, c, c)
-            return f
+            return exp_series(x)
         return vec3(wp.exp(x[0]), wp.exp(x[1]), wp.exp(x[2]))
 
     @wp.func
@@ -163,10 +200,7 @@ def linalg_funcs(dtype) -> SimpleNamespace:
             # series in s2 (below), to an ulp or two -- the acos and sin calls below cost ~20% of
             # a CPU substep. PyElastica's theta + 1e-14 changes theta / sin(theta) by
             # ~theta * 1e-14 / 3 relative, below float64 resolution here.
-            f = scalar(THETA_SERIES[THETA_TERMS - 1])
-            for n in range(wp.static(THETA_TERMS - 2), -1, -1):
-                f = f * s2 + scalar(THETA_SERIES[n])
-            return v * (scalar(-0.5) * f)
+            return v * (scalar(-0.5) * theta_over_sin(s2))
         theta = wp.acos(cos_theta) + scalar(1.0e-14)
         result = v * (scalar(-0.5) * theta / wp.sin(theta))
         if theta > scalar(3.1315926535897933):
