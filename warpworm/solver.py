@@ -86,8 +86,9 @@ class RodSolver:
             Applies to the per-element passes (``per_rod=False``).
         per_rod: one ``rod_substep`` launch per substep with one thread per rod, walking its
             elements in order (default: on for the CPU, where a launch runs its threads one after
-            another and this pass measured 1.4x faster than the per-element passes -- 29 vs 41 us
-            (float32), 37 vs 50 us (float64) per substep for 12 rods of 40 elements; off for CUDA,
+            another and this pass measured 1.3x faster than the per-element passes -- 36.1 vs
+            47.5 us (float32) per substep for 12 rods of 40 elements, before the series of
+            ``kernels/linalg.py`` took it to 23.8 us (README, Performance); off for CUDA,
             which needs a thread per element). Joint/muscle forces and rotational-spring couples
             are launched before it. Bitwise the same results as the per-element passes.
     """
