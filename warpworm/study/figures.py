@@ -71,12 +71,26 @@ def _groups(data):
     return corners, modes, lambda c, m: [a["agent"] for a in agents if a["corner"] == c and a["adaptive"] == m]
 
 
+def _corner_grid(plt, n: int, panel_w: float, panel_h: float, **subplots_kw):
+    """A grid of at most 4 columns with one panel per corner (spare panels switched off):
+    returns (fig, axes, cols), the panel of corner k being ``axes[k // cols, k % cols]``."""
+    cols = min(4, n)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(panel_w * cols, panel_h * rows), squeeze=False, **subplots_kw)
+    for k in range(n, rows * cols):
+        axes[k // cols, k % cols].axis("off")
+    return fig, axes, cols
+
+
 def _save(fig, out: Path, name: str) -> list[Path]:
+    """Lay out, write ``name``.png and .pdf into ``out`` and close the figure; returns the paths."""
+    fig.tight_layout()
     paths = []
     for ext in ("png", "pdf"):
         p = out / f"{name}.{ext}"
         fig.savefig(p, dpi=130)
         paths.append(p)
+    _pyplot().close(fig)
     return paths
 
 
@@ -84,9 +98,7 @@ def training_curves(data, out: Path) -> list[Path]:
     plt = _pyplot()
     corners, modes, pick = _groups(data)
     roll = rolling_mean(data["reward"], data["unstable"])
-    cols = min(4, len(corners))
-    rows = -(-len(corners) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), squeeze=False, sharey=True)
+    fig, axes, cols = _corner_grid(plt, len(corners), 4, 3.2, sharey=True)
     x = np.arange(roll.shape[1]) + 1
     for k, c in enumerate(corners):
         ax = axes[k // cols, k % cols]
@@ -100,14 +112,9 @@ def training_curves(data, out: Path) -> list[Path]:
         ax.set_xlabel("episode")
         if k % cols == 0:
             ax.set_ylabel(f"reward (rolling {WINDOW})")
-    for k in range(len(corners), rows * cols):
-        axes[k // cols, k % cols].axis("off")
     axes[-1, -1 if len(corners) % cols == 0 else len(corners) % cols - 1].legend(loc="lower right", fontsize=8)
     fig.suptitle(f"training curves: mean +- 1 sd over {data['config']['seeds']} seeds (unstable episodes excluded)")
-    fig.tight_layout()
-    paths = _save(fig, out, "training_curves")
-    plt.close(fig)
-    return paths
+    return _save(fig, out, "training_curves")
 
 
 def max_rewards(data) -> dict:
@@ -132,10 +139,7 @@ def max_reward_figure(data, out: Path) -> list[Path]:
     ax.set_ylabel(f"max rolling-{WINDOW} reward")
     ax.legend(fontsize=8)
     ax.set_title("maximum reward per corner (mean +- sd over seeds)")
-    fig.tight_layout()
-    paths = _save(fig, out, "max_reward")
-    plt.close(fig)
-    return paths
+    return _save(fig, out, "max_reward")
 
 
 def default_agent(data) -> int:
@@ -161,10 +165,7 @@ def adaptation_history(data, out: Path, agent: int | None = None) -> list[Path]:
     a = data["agents"][agent]
     fig.suptitle(f"adaptation: ceiling lambda (blue) and force A lambda (red) [Pa] per episode -- agent {agent} "
                  f"(corner {a['corner']}, {'adaptive' if a['adaptive'] else 'non-adaptive'}, seed {a['seed']})")
-    fig.tight_layout()
-    paths = _save(fig, out, "adaptation_history")
-    plt.close(fig)
-    return paths
+    return _save(fig, out, "adaptation_history")
 
 
 def activation_heatmap(data, out: Path, worm=None, device: str = "cpu") -> list[Path]:
@@ -179,9 +180,7 @@ def activation_heatmap(data, out: Path, worm=None, device: str = "cpu") -> list[
     corners, modes, pick = _groups(data)
     A = data["A"]
     tail = slice(max(0, A.shape[1] - 100), A.shape[1])
-    cols = min(4, len(corners))
-    rows = -(-len(corners) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    fig, axes, cols = _corner_grid(plt, len(corners), 4.2, 3.6)
     x0 = worm.model.host.x_rest
     R = 0.5 * worm.config.diameter
 
@@ -206,13 +205,8 @@ def activation_heatmap(data, out: Path, worm=None, device: str = "cpu") -> list[
         ax.set_title(f"corner {c}")
         ax.set_xlabel("around the worm [mm]")
         ax.set_ylabel("height [mm]")
-    for k in range(len(corners), rows * cols):
-        axes[k // cols, k % cols].axis("off")
     fig.suptitle("unwrapped lattice: mean muscle activation, last 100 episodes, adaptive agents")
-    fig.tight_layout()
-    paths = _save(fig, out, "activation_heatmap")
-    plt.close(fig)
-    return paths
+    return _save(fig, out, "activation_heatmap")
 
 
 def results_table(data) -> str:
