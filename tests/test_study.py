@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from warpworm.study import StudyConfig, read_results, run_study
-from warpworm.study.figures import make_all
+from warpworm.study import StudyConfig, read_results, run_study, study_timing
+from warpworm.study.figures import load, make_all, results_table
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = dict(corners=[2, 7], seeds=1, episodes=30, checkpoint_every=10, episode_duration=0.02, workers=2)
@@ -42,13 +42,28 @@ def test_tiny_study_runs_with_the_documented_schema(tiny_study):
         assert (out / "agents" / f"agent{a:03d}_final.zip").exists()
 
 
+def test_progress_log_tells_the_rate(tiny_study):
+    out, summary = tiny_study
+    lines = [json.loads(x) for x in (out / "hub" / "progress.jsonl").read_text().splitlines()]
+    assert [ln["episode"] for ln in lines] == [10, 20, 30]
+    assert all(ln["episodes"] == 30 and ln["agents"] == 4 and ln["segment_start"] == 0 for ln in lines)
+    walls = [ln["wall_s"] for ln in lines]
+    assert walls == sorted(walls) and walls[-1] <= summary["wall_s"]
+    t = study_timing(out)
+    assert t["episodes_done"] == 30 and len(t["segments"]) == 1 and t["segments"][0]["episodes"] == 30
+    assert t["s_per_tick"] == pytest.approx((walls[2] - walls[0]) / 20)
+    assert 0 < t["simulate_s_per_tick"] < t["s_per_tick"] and t["measured_wall_s"] == walls[-1]
+
+
 def test_figures_render(tiny_study):
     out, _ = tiny_study
     paths = make_all(out)
     names = {p.name for p in paths}
     for stem in ("training_curves", "max_reward", "adaptation_history", "activation_heatmap"):
         assert f"{stem}.png" in names and f"{stem}.pdf" in names
-    assert "| 2 |" in (out / "figures" / "results.md").read_text()
+    md = (out / "figures" / "results.md").read_text()
+    assert "| 2 |" in md and "## Time" in md and "Measured wall time of the whole study" in md
+    assert "Partial" not in md and "Extrapolated" not in md
 
 
 def test_lockstep_agent_equals_the_same_agent_trained_alone(tmp_path):
@@ -82,9 +97,17 @@ def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     time.sleep(1.0)  # the orphaned workers notice the closed pipe and exit
+    partial = study_timing(out)
+    assert 10 <= partial["episodes_done"] < 40 and "measured_wall_s" not in partial
+    md = results_table(load(out))
+    assert "**Partial study**" in md and "of 40 per agent" in md
     resumed = subprocess.run(cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True,
                              timeout=300)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     t = read_results(out)
     pairs = sorted(zip(t.column("agent").to_pylist(), t.column("episode").to_pylist()))
     assert pairs == [(a, e) for a in range(4) for e in range(40)]
+    t = study_timing(out)
+    assert len(t["segments"]) == 2 and t["episodes_done"] == 40 and t["segments"][1]["start"] >= 10
+    assert t["measured_wall_s"] == pytest.approx(sum(s["wall_s"] for s in t["segments"]))
+    assert "study: episode 40/40 (4 agents)" in resumed.stdout

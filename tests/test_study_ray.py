@@ -12,6 +12,7 @@ import ray  # noqa: F401  (the test extra installs it: pip install -e ".[test]")
 
 from warpworm.study import StudyConfig, read_results, run_study
 from warpworm.study.distributed import run_study_ray
+from warpworm.study.figures import timing_section
 
 TINY = dict(corners=[3, 6], seeds=1, episodes=20, checkpoint_every=10, episode_duration=0.02, workers=1,
             dtype="float64")
@@ -61,3 +62,6 @@ def test_sharded_equals_unsharded_and_survives_a_killed_worker(tmp_path):
     table = read_results(out)
     pairs = sorted(zip(table.column("agent").to_pylist(), table.column("episode").to_pylist()))
     assert pairs == [(a, e) for a in range(4) for e in range(40)]
+    md = timing_section(out)  # one section per shard; shard 0 ran in two segments (killed, resumed)
+    assert "## Time, shard 000" in md and "## Time, shard 001" in md
+    assert md.count("Measured wall time of the whole study") == 2 and "over 2 segment(s)" in md

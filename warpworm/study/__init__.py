@@ -1,5 +1,5 @@
 """The paper's study (SPEC section 4): many PPO agents, one batched simulation, and its figures."""
 
-from .runner import StudyConfig, read_results, run_study
+from .runner import StudyConfig, read_results, run_study, study_timing
 
-__all__ = ["StudyConfig", "read_results", "run_study"]
+__all__ = ["StudyConfig", "read_results", "run_study", "study_timing"]

@@ -10,7 +10,9 @@
   purple, each muscle red by its mean activation over the last 100 episodes of the adaptive
   agents of a corner: which muscles a task needs (the co-design map);
 - ``results.md``: per corner, max reward adaptive vs non-adaptive (mean +- sd), episodes to the
-  first success (n < d), fraction of unstable episodes.
+  first success (n < d), fraction of unstable episodes; a study stopped before its last episode is
+  labelled partial; where the time went (``hub/progress.jsonl``: measured rate, and the full run
+  extrapolated from it, labelled as such).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..plotting import MUSCLE_COLOUR, STRUCTURE_COLOUR, _pyplot
-from .runner import read_results
+from .runner import read_results, study_timing
 
 WINDOW = 50
 
@@ -214,6 +216,7 @@ def results_table(data) -> str:
     best = max_rewards(data)
     lines = ["# Study results", "",
              f"{len(data['agents'])} agents, {data['reward'].shape[1]} episodes each; rolling window {WINDOW}.", "",
+             *_partial_note(data),
              "| corner | max reward, adaptive | max reward, non-adaptive | first success, adaptive (episode) | "
              "first success, non-adaptive (episode) | unstable, adaptive | unstable, non-adaptive |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
@@ -239,6 +242,48 @@ def results_table(data) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _partial_note(data) -> list[str]:
+    target = int(data["config"].get("episodes", 0))
+    done = data["reward"].shape[1]
+    if done >= target:
+        return []
+    return [f"**Partial study**: episodes 0..{done - 1} of {target:,} per agent ({100 * done / target:.1f}%); "
+            "`warpworm study --resume --out RUN_DIR` continues it from its last complete checkpoint.", ""]
+
+
+def timing_section(run_dir: str | Path) -> str:
+    """results.md's "Time" section from ``hub/progress.jsonl`` -- one per Ray shard of a sharded
+    study -- ('' if the study logged none)."""
+    run_dir = Path(run_dir)
+    shards = sorted(run_dir.glob("shards/*/"))
+    if shards:
+        return "".join(_timing_lines(d, f"Time, shard {d.name}") for d in shards)
+    return _timing_lines(run_dir, "Time")
+
+
+def _timing_lines(run_dir: Path, heading: str) -> str:
+    t = study_timing(run_dir)
+    if t is None:
+        return ""
+    lines = ["", f"## {heading}", "",
+             "| segment (first episode) | episodes run | wall to its last part [s] | first part [s] |",
+             "|---:|---:|---:|---:|"]
+    lines += [f"| {s['start']} | {s['episodes']} | {s['wall_s']:.1f} | {s['first_part_s']:.1f} |" for s in t["segments"]]
+    lines.append("")
+    if "s_per_tick" in t:
+        lines.append(f"Steady state: {t['s_per_tick']:.4f} s per lockstep tick ({t['agents']} agents, one episode each; "
+                     f"simulation {t['simulate_s_per_tick']:.4f} s, waiting for the agents {t['agents_s_per_tick']:.4f} s), "
+                     f"start-up {t['startup_s']:.0f} s.")
+    if "measured_wall_s" in t:
+        lines.append(f"Measured wall time of the whole study: {t['measured_wall_s']:.0f} s over "
+                     f"{len(t['segments'])} segment(s).")
+    elif "full_run_estimate_s" in t:
+        lines.append(f"Extrapolated (not measured) time for all {t['episodes']:,} episodes at this rate: "
+                     f"{t['full_run_estimate_s']:.0f} s ({t['full_run_estimate_s'] / 60:.1f} min); "
+                     f"{t['episodes_done']:,} were run.")
+    return "\n".join(lines) + "\n"
+
+
 def make_all(run_dir: str | Path, *, agent: int | None = None, device: str = "cpu") -> list[Path]:
     """Write every figure (PNG + PDF) and results.md into ``RUN_DIR/figures``; returns the paths.
 
@@ -253,5 +298,5 @@ def make_all(run_dir: str | Path, *, agent: int | None = None, device: str = "cp
     paths += adaptation_history(data, out, agent)
     paths += activation_heatmap(data, out, device=device)
     md = out / "results.md"
-    md.write_text(results_table(data))
+    md.write_text(results_table(data) + timing_section(run_dir))
     return paths + [md]

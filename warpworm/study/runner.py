@@ -16,6 +16,9 @@ Run directory:
   ``agent<id>_final.zip``;
 - ``hub/state_<n>.npz`` -- ceilings and previous actions at checkpoint n; ``hub/complete_<n>``
   marks a checkpoint whose every file is written;
+- ``hub/progress.jsonl`` -- one line per written result part: episode reached, seconds since this
+  run (or resumed segment) started and where they went, so a stopped study still tells its rate
+  (:func:`study_timing`);
 - ``summary.json``       -- counts and where the wall time went (simulation, agents, I/O).
 
 ``--resume`` restarts from the newest complete checkpoint: result parts beyond it are dropped
@@ -106,6 +109,71 @@ def _write_part(run_dir: Path, rows: dict, start: int, end: int) -> None:
     os.replace(tmp, path)
 
 
+def _log_progress(run_dir: Path, *, episode: int, cfg: "StudyConfig", agents: int, segment_start: int,
+                  wall_s: float, timing: dict, echo: bool, previous: dict | None) -> dict:
+    """Append one line to ``hub/progress.jsonl`` and return it; with ``echo`` also print it (headless
+    logs), with the rate since the ``previous`` line (start-up excluded) and the ETA at that rate."""
+    line = dict(episode=episode, episodes=cfg.episodes, agents=agents, segment_start=segment_start,
+                wall_s=round(wall_s, 4), **{k: round(v, 4) for k, v in timing.items()}, unix_time=round(time.time(), 3))
+    with open(run_dir / "hub" / "progress.jsonl", "a") as f:
+        f.write(json.dumps(line) + "\n")
+    if echo:
+        ref = previous or dict(episode=segment_start, wall_s=0.0, simulate_s=0.0, agents_s=0.0)
+        ticks = max(episode - ref["episode"], 1)
+        per_tick = (wall_s - ref["wall_s"]) / ticks
+        print(f"study: episode {episode:,}/{cfg.episodes:,} ({agents} agents), {wall_s:.0f} s, {per_tick:.3f} s per "
+              f"tick (simulation {(timing['simulate_s'] - ref['simulate_s']) / ticks:.3f}, agents "
+              f"{(timing['agents_s'] - ref['agents_s']) / ticks:.3f}), ETA {per_tick * (cfg.episodes - episode) / 60:.1f} min",
+              flush=True)
+    return line
+
+
+def study_timing(run_dir: str | Path) -> dict | None:
+    """Where a study's time went, from ``hub/progress.jsonl`` (None if it has none).
+
+    Returns per segment (a run or a resumed continuation: its first episode, episodes done, wall
+    seconds to its last written part, seconds before its first part -- start-up plus one part) and
+    over all segments: ``s_per_tick`` (steady state: wall time between a segment's first and last
+    part over the episodes between them; every agent does one episode per tick),
+    ``simulate_s_per_tick`` and ``agents_s_per_tick`` likewise, ``episodes_done`` (the furthest
+    episode reached), ``episodes`` (the study's target) and ``full_run_estimate_s`` (the first
+    segment's start-up plus ``s_per_tick`` times the target: an extrapolation, not a measurement,
+    unless the study is complete -- then ``measured_wall_s`` is the sum over segments)."""
+    path = Path(run_dir) / "hub" / "progress.jsonl"
+    if not path.exists():
+        return None
+    lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    if not lines:
+        return None
+    segments: list[list[dict]] = []
+    for ln in lines:
+        if not segments or ln["segment_start"] != segments[-1][0]["segment_start"] or ln["episode"] <= segments[-1][-1]["episode"]:
+            segments.append([])
+        segments[-1].append(ln)
+    seg_out, ticks, wall, sim, ag = [], 0, 0.0, 0.0, 0.0
+    for seg in segments:
+        first, last = seg[0], seg[-1]
+        seg_out.append(dict(start=first["segment_start"], episodes=last["episode"] - first["segment_start"],
+                            wall_s=last["wall_s"], first_part_s=first["wall_s"]))
+        if len(seg) > 1:
+            ticks += last["episode"] - first["episode"]
+            wall += last["wall_s"] - first["wall_s"]
+            sim += last["simulate_s"] - first["simulate_s"]
+            ag += last["agents_s"] - first["agents_s"]
+    target = lines[-1]["episodes"]
+    done = max(ln["episode"] for ln in lines)
+    out = dict(agents=lines[-1]["agents"], episodes=target, episodes_done=done, segments=seg_out)
+    if ticks:
+        per = wall / ticks
+        first_part = segments[0][0]
+        startup = first_part["wall_s"] - per * (first_part["episode"] - first_part["segment_start"])
+        out.update(s_per_tick=per, simulate_s_per_tick=sim / ticks, agents_s_per_tick=ag / ticks,
+                   startup_s=max(startup, 0.0), full_run_estimate_s=max(startup, 0.0) + per * target)
+    if done >= target:
+        out["measured_wall_s"] = sum(s["wall_s"] for s in seg_out)
+    return out
+
+
 def read_results(run_dir: str | Path):
     """All episodes of a study as one pyarrow Table, sorted by (agent, episode)."""
     import pyarrow.parquet as pq
@@ -176,7 +244,7 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     rows: dict[str, list] = {k: [] for k in ("episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m",
                                              "success_tier", "unstable", *MUSCLE_COLUMNS)}
     timing = dict(simulate_s=0.0, agents_s=0.0, io_s=0.0)
-    episode, part_start, pending = start, start, {}
+    episode, part_start, pending, logged = start, start, {}, None
     global_ids = [a["agent"] for a in agents]
     local = {aid: i for i, aid in enumerate(global_ids)}
     corner = np.array([a["corner"] for a in agents])
@@ -234,6 +302,9 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
                 bar.update(N)
             if episode % cfg.checkpoint_every == 0 or episode == cfg.episodes:
                 _write_part(run_dir, rows, part_start, episode)
+                logged = _log_progress(run_dir, episode=episode, cfg=cfg, agents=N, segment_start=start,
+                                       wall_s=time.perf_counter() - t_start, timing=timing, echo=bar is None,
+                                       previous=logged)
                 rows = {k: [] for k in rows}
                 part_start = episode
                 if episode < cfg.episodes:
