@@ -276,7 +276,8 @@ def _timing_lines(run_dir: Path, heading: str) -> str:
                      f"start-up {t['startup_s']:.0f} s.")
     if "measured_wall_s" in t:
         lines.append(f"Measured wall time of the whole study: {t['measured_wall_s']:.0f} s over "
-                     f"{len(t['segments'])} segment(s).")
+                     f"{len(t['segments'])} segment(s), each to its last written part (a stopped segment's time "
+                     "after its last part is not in it).")
     elif "full_run_estimate_s" in t:
         lines.append(f"Extrapolated (not measured) time for all {t['episodes']:,} episodes at this rate: "
                      f"{t['full_run_estimate_s']:.0f} s ({t['full_run_estimate_s'] / 60:.1f} min); "

@@ -138,7 +138,8 @@ def study_timing(run_dir: str | Path) -> dict | None:
     ``simulate_s_per_tick`` and ``agents_s_per_tick`` likewise, ``episodes_done`` (the furthest
     episode reached), ``episodes`` (the study's target) and ``full_run_estimate_s`` (the first
     segment's start-up plus ``s_per_tick`` times the target: an extrapolation, not a measurement,
-    unless the study is complete -- then ``measured_wall_s`` is the sum over segments)."""
+    unless the study is complete -- then ``measured_wall_s`` is the sum over segments, each to its
+    last written part)."""
     path = Path(run_dir) / "hub" / "progress.jsonl"
     if not path.exists():
         return None
