@@ -15,8 +15,9 @@ def test_device_check_passes_against_the_stored_reference(device, tmp_path):
     assert res.returncode == 0, res.stdout + res.stderr[-2000:]
     rows = [ln for ln in md.read_text().splitlines() if ln.startswith("| ") and ln.endswith(" |")][1:]
     assert len(rows) == 10 and all(ln.endswith("| yes |") for ln in rows)
-    if device == "cpu":  # the reference's own device and dtype: the same run, bitwise
-        assert "| worm terminus after T, 64 random worlds, vs CPU float64 [m] | float64 | 0.00e+00 |" in md.read_text()
+    if device == "cpu":  # the reference's own device and dtype: the same run (to rounding, across CPUs)
+        row = next(ln for ln in rows if ln.startswith("| worm terminus") and "| float64 |" in ln)
+        assert float(row.split("|")[3]) < 1e-12
 
 
 def test_a_missing_reference_is_a_clear_error(tmp_path):

@@ -52,7 +52,9 @@ def test_progress_log_tells_the_rate(tiny_study):
     t = study_timing(out)
     assert t["episodes_done"] == 30 and len(t["segments"]) == 1 and t["segments"][0]["episodes"] == 30
     assert t["s_per_tick"] == pytest.approx((walls[2] - walls[0]) / 20)
-    assert 0 < t["simulate_s_per_tick"] < t["s_per_tick"] and t["measured_wall_s"] == walls[-1]
+    assert 0 < t["simulate_s_per_tick"] < t["s_per_tick"] and not t["rate_includes_startup"]
+    assert t["setup_s"] > 0 and t["setup_s"] == pytest.approx(summary["setup_s"], abs=1e-4)
+    assert t["measured_wall_s"] == pytest.approx(walls[-1] + t["setup_s"])
 
 
 def test_figures_render(tiny_study):
@@ -100,7 +102,7 @@ def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
     partial = study_timing(out)
     assert 10 <= partial["episodes_done"] < 40 and "measured_wall_s" not in partial
     md = results_table(load(out))
-    assert "**Partial study**" in md and "of 40 per agent" in md
+    assert "**Partial study**" in md and "of 40 episodes per agent" in md
     resumed = subprocess.run(cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True,
                              timeout=300)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
@@ -109,5 +111,53 @@ def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
     assert pairs == [(a, e) for a in range(4) for e in range(40)]
     t = study_timing(out)
     assert len(t["segments"]) == 2 and t["episodes_done"] == 40 and t["segments"][1]["start"] >= 10
-    assert t["measured_wall_s"] == pytest.approx(sum(s["wall_s"] for s in t["segments"]))
+    assert t["measured_wall_s"] == pytest.approx(sum(s["wall_s"] + s["setup_s"] for s in t["segments"]))
     assert "study: episode 40/40 (4 agents)" in resumed.stdout
+
+
+def _progress(out, lines, parts):
+    (out / "hub").mkdir(parents=True)
+    (out / "results").mkdir()
+    (out / "hub" / "progress.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    for a, b in parts:
+        (out / "results" / f"part-{a:07d}-{b:07d}.parquet").write_text("")
+
+
+def _line(episode, start, wall, target=100):
+    return dict(episode=episode, episodes=target, agents=4, segment_start=start, setup_s=3.0, wall_s=wall,
+                simulate_s=wall / 2, agents_s=wall / 4, io_s=0.0)
+
+
+def test_study_timing_edge_cases(tmp_path):
+    # one part only: the rate is the first part's, start-up included, and says so
+    _progress(tmp_path / "a", [_line(50, 0, 10.0)], [(0, 50)])
+    t = study_timing(tmp_path / "a")
+    assert t["rate_includes_startup"] and t["s_per_tick"] == pytest.approx(0.2) and t["startup_s"] == 0.0
+    assert t["full_run_estimate_s"] == pytest.approx(3.0 + 0.2 * 100) and "measured_wall_s" not in t
+    # a run logged its last part, was killed before the checkpoint completed, was resumed from 50 and
+    # killed again before its first part: the episodes on disk (50), not the log's furthest (100), count
+    _progress(tmp_path / "b", [_line(50, 0, 10.0), _line(100, 0, 18.0)], [(0, 50)])
+    t = study_timing(tmp_path / "b")
+    assert t["episodes_done"] == 50 and "measured_wall_s" not in t
+    assert not t["rate_includes_startup"] and t["s_per_tick"] == pytest.approx(8.0 / 50)
+    assert t["startup_s"] == pytest.approx(10.0 - 8.0)
+    # resumed twice from the same checkpoint, then completed: three segments, each wall + set-up summed
+    lines = [_line(50, 0, 10.0), _line(60, 50, 4.0), _line(60, 50, 5.0), _line(100, 50, 9.0)]
+    _progress(tmp_path / "c", lines, [(0, 50), (50, 100)])
+    t = study_timing(tmp_path / "c")
+    assert [s["start"] for s in t["segments"]] == [0, 50, 50] and t["episodes_done"] == 100
+    assert t["measured_wall_s"] == pytest.approx(10.0 + 4.0 + 9.0 + 3 * 3.0)
+
+
+def test_partial_note_takes_the_slowest_agent_and_the_backend():
+    reward = np.full((4, 40), np.nan)
+    reward[:2, :20] = 0.0  # shard 0 stopped at 20
+    reward[2:, :] = 0.0    # shard 1 finished
+    data = dict(agents=[dict(agent=i, corner=2, adaptive=True, seed=101) for i in range(4)],
+                config=dict(episodes=40), backend="ray", reward=reward)
+    from warpworm.study.figures import _partial_note
+
+    note = " ".join(_partial_note(data))
+    assert "20 to 40 of 40 episodes per agent (50.0% complete)" in note and "--resume --backend ray" in note
+    data["reward"] = np.zeros((4, 40))
+    assert _partial_note(data) == []

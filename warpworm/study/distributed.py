@@ -56,6 +56,7 @@ def run_study_ray(cfg: StudyConfig, run_dir: str | Path, *, shards: int | None =
         saved = json.loads((run_dir / "study.json").read_text())
         cfg = dataclasses.replace(StudyConfig(**saved["config"]), episodes=cfg.episodes or saved["config"]["episodes"])
         groups = saved["shards"]
+        (run_dir / "study.json").write_text(json.dumps({**saved, "config": dataclasses.asdict(cfg)}, indent=2))
     else:
         if (run_dir / "study.json").exists():
             raise FileExistsError(f"{run_dir} already holds a study; use --resume or another --out")

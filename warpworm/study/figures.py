@@ -36,7 +36,7 @@ def load(run_dir: str | Path) -> dict:
     agents = info["agents"]
     N = len(agents)
     E = int(np.max(t.column("episode").to_numpy())) + 1
-    out = {"agents": agents, "config": info["config"]}
+    out = {"agents": agents, "config": info["config"], "backend": info.get("backend", "local")}
     agent = t.column("agent").to_numpy()
     episode = t.column("episode").to_numpy()
     for k in ("reward", "distance_m", "success_tier", "unstable"):
@@ -215,7 +215,7 @@ def results_table(data) -> str:
     corners, modes, pick = _groups(data)
     best = max_rewards(data)
     lines = ["# Study results", "",
-             f"{len(data['agents'])} agents, {data['reward'].shape[1]} episodes each; rolling window {WINDOW}.", "",
+             f"{len(data['agents'])} agents, {_episode_count(data)} episodes each; rolling window {WINDOW}.", "",
              *_partial_note(data),
              "| corner | max reward, adaptive | max reward, non-adaptive | first success, adaptive (episode) | "
              "first success, non-adaptive (episode) | unstable, adaptive | unstable, non-adaptive |",
@@ -242,13 +242,25 @@ def results_table(data) -> str:
     return "\n".join(lines) + "\n"
 
 
+def episodes_per_agent(data) -> np.ndarray:
+    """Episodes with results, per agent (Ray shards advance on their own, so they may differ)."""
+    return np.isfinite(data["reward"]).sum(axis=1)
+
+
+def _episode_count(data) -> str:
+    counts = episodes_per_agent(data)
+    return f"{counts.min()}" if counts.min() == counts.max() else f"{counts.min()} to {counts.max()}"
+
+
 def _partial_note(data) -> list[str]:
     target = int(data["config"].get("episodes", 0))
-    done = data["reward"].shape[1]
-    if done >= target:
+    counts = episodes_per_agent(data)
+    if counts.min() >= target:
         return []
-    return [f"**Partial study**: episodes 0..{done - 1} of {target:,} per agent ({100 * done / target:.1f}%); "
-            "`warpworm study --resume --out RUN_DIR` continues it from its last complete checkpoint.", ""]
+    ray = " --backend ray" if data["backend"] == "ray" else ""
+    spread = f"{counts.min():,}" if counts.min() == counts.max() else f"{counts.min():,} to {counts.max():,}"
+    return [f"**Partial study**: {spread} of {target:,} episodes per agent ({100 * counts.min() / target:.1f}% "
+            f"complete); `warpworm study --resume{ray} --out RUN_DIR` continues it from its last complete checkpoint.", ""]
 
 
 def timing_section(run_dir: str | Path) -> str:
@@ -266,18 +278,21 @@ def _timing_lines(run_dir: Path, heading: str) -> str:
     if t is None:
         return ""
     lines = ["", f"## {heading}", "",
-             "| segment (first episode) | episodes run | wall to its last part [s] | first part [s] |",
-             "|---:|---:|---:|---:|"]
-    lines += [f"| {s['start']} | {s['episodes']} | {s['wall_s']:.1f} | {s['first_part_s']:.1f} |" for s in t["segments"]]
+             "| segment (first episode) | episodes run | set-up [s] | wall to its last part [s] | first part [s] |",
+             "|---:|---:|---:|---:|---:|"]
+    lines += [f"| {s['start']} | {s['episodes']} | {s['setup_s']:.1f} | {s['wall_s']:.1f} | {s['first_part_s']:.1f} |"
+              for s in t["segments"]]
     lines.append("")
     if "s_per_tick" in t:
-        lines.append(f"Steady state: {t['s_per_tick']:.4f} s per lockstep tick ({t['agents']} agents, one episode each; "
-                     f"simulation {t['simulate_s_per_tick']:.4f} s, waiting for the agents {t['agents_s_per_tick']:.4f} s), "
-                     f"start-up {t['startup_s']:.0f} s.")
+        kind = ("First part only, start-up included (an upper bound)" if t["rate_includes_startup"]
+                else "Steady state")
+        lines.append(f"{kind}: {t['s_per_tick']:.4f} s per lockstep tick ({t['agents']} agents, one episode each; "
+                     f"simulation {t['simulate_s_per_tick']:.4f} s, waiting for the agents {t['agents_s_per_tick']:.4f} s); "
+                     f"set-up {t['setup_s']:.0f} s, start-up {t['startup_s']:.0f} s.")
     if "measured_wall_s" in t:
         lines.append(f"Measured wall time of the whole study: {t['measured_wall_s']:.0f} s over "
-                     f"{len(t['segments'])} segment(s), each to its last written part (a stopped segment's time "
-                     "after its last part is not in it).")
+                     f"{len(t['segments'])} segment(s), each from its set-up to its last written part (a stopped "
+                     "segment's time after its last part is not in it).")
     elif "full_run_estimate_s" in t:
         lines.append(f"Extrapolated (not measured) time for all {t['episodes']:,} episodes at this rate: "
                      f"{t['full_run_estimate_s']:.0f} s ({t['full_run_estimate_s'] / 60:.1f} min); "

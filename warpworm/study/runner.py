@@ -110,11 +110,16 @@ def _write_part(run_dir: Path, rows: dict, start: int, end: int) -> None:
 
 
 def _log_progress(run_dir: Path, *, episode: int, cfg: "StudyConfig", agents: int, segment_start: int,
-                  wall_s: float, timing: dict, echo: bool, previous: dict | None) -> dict:
+                  setup_s: float, wall_s: float, timing: dict, echo: bool, previous: dict | None) -> dict:
     """Append one line to ``hub/progress.jsonl`` and return it; with ``echo`` also print it (headless
-    logs), with the rate since the ``previous`` line (start-up excluded) and the ETA at that rate."""
+    logs), with the rate since the ``previous`` line and the ETA at that rate (on a segment's first
+    line the rate includes the start-up: worker spawn, imports, first graph capture).
+
+    ``setup_s``: seconds from the call to the first tick (building the batched env, Warp module
+    load); ``wall_s`` and ``timing`` count from the first tick."""
     line = dict(episode=episode, episodes=cfg.episodes, agents=agents, segment_start=segment_start,
-                wall_s=round(wall_s, 4), **{k: round(v, 4) for k, v in timing.items()}, unix_time=round(time.time(), 3))
+                setup_s=round(setup_s, 4), wall_s=round(wall_s, 4), **{k: round(v, 4) for k, v in timing.items()},
+                unix_time=round(time.time(), 3))
     with open(run_dir / "hub" / "progress.jsonl", "a") as f:
         f.write(json.dumps(line) + "\n")
     if echo:
@@ -123,24 +128,27 @@ def _log_progress(run_dir: Path, *, episode: int, cfg: "StudyConfig", agents: in
         per_tick = (wall_s - ref["wall_s"]) / ticks
         print(f"study: episode {episode:,}/{cfg.episodes:,} ({agents} agents), {wall_s:.0f} s, {per_tick:.3f} s per "
               f"tick (simulation {(timing['simulate_s'] - ref['simulate_s']) / ticks:.3f}, agents "
-              f"{(timing['agents_s'] - ref['agents_s']) / ticks:.3f}), ETA {per_tick * (cfg.episodes - episode) / 60:.1f} min",
-              flush=True)
+              f"{(timing['agents_s'] - ref['agents_s']) / ticks:.3f}{'' if previous else '; incl. start-up'}), "
+              f"ETA {per_tick * (cfg.episodes - episode) / 60:.1f} min", flush=True)
     return line
 
 
 def study_timing(run_dir: str | Path) -> dict | None:
     """Where a study's time went, from ``hub/progress.jsonl`` (None if it has none).
 
-    Returns per segment (a run or a resumed continuation: its first episode, episodes done, wall
-    seconds to its last written part, seconds before its first part -- start-up plus one part) and
-    over all segments: ``s_per_tick`` (steady state: wall time between a segment's first and last
-    part over the episodes between them; every agent does one episode per tick),
-    ``simulate_s_per_tick`` and ``agents_s_per_tick`` likewise, ``episodes_done`` (the furthest
-    episode reached), ``episodes`` (the study's target) and ``full_run_estimate_s`` (the first
-    segment's start-up plus ``s_per_tick`` times the target: an extrapolation, not a measurement,
-    unless the study is complete -- then ``measured_wall_s`` is the sum over segments, each to its
-    last written part)."""
-    path = Path(run_dir) / "hub" / "progress.jsonl"
+    Returns per segment (a run or a resumed continuation: its first episode, episodes run, wall
+    seconds to its last written part, seconds to its first part -- start-up plus one part -- and
+    its set-up before the first tick) and over all segments: ``s_per_tick`` (steady state: wall time
+    between a segment's first and last part over the episodes between them; every agent does one
+    episode per tick; ``rate_includes_startup`` is True when no segment wrote two parts and the rate
+    is the first part's, start-up included: an upper bound), ``simulate_s_per_tick`` and
+    ``agents_s_per_tick`` likewise, ``episodes_done`` (the episodes whose results are on disk: the
+    end of the contiguous result parts from episode 0), ``episodes`` (the study's target) and
+    ``full_run_estimate_s`` (the first segment's set-up and start-up plus ``s_per_tick`` times the
+    target: an extrapolation, not a measurement, unless the study is complete -- then
+    ``measured_wall_s`` is the sum over segments of set-up plus wall to the last written part)."""
+    run_dir = Path(run_dir)
+    path = run_dir / "hub" / "progress.jsonl"
     if not path.exists():
         return None
     lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
@@ -155,24 +163,46 @@ def study_timing(run_dir: str | Path) -> dict | None:
     for seg in segments:
         first, last = seg[0], seg[-1]
         seg_out.append(dict(start=first["segment_start"], episodes=last["episode"] - first["segment_start"],
-                            wall_s=last["wall_s"], first_part_s=first["wall_s"]))
+                            wall_s=last["wall_s"], first_part_s=first["wall_s"], setup_s=first.get("setup_s", 0.0)))
         if len(seg) > 1:
             ticks += last["episode"] - first["episode"]
             wall += last["wall_s"] - first["wall_s"]
             sim += last["simulate_s"] - first["simulate_s"]
             ag += last["agents_s"] - first["agents_s"]
+    first_part = segments[0][0]
+    includes_startup = not ticks
+    if includes_startup:  # no segment wrote two parts: the first part's rate, start-up and all
+        ticks = first_part["episode"] - first_part["segment_start"]
+        wall, sim, ag = first_part["wall_s"], first_part["simulate_s"], first_part["agents_s"]
     target = lines[-1]["episodes"]
-    done = max(ln["episode"] for ln in lines)
+    done = _episodes_on_disk(run_dir)
     out = dict(agents=lines[-1]["agents"], episodes=target, episodes_done=done, segments=seg_out)
-    if ticks:
+    if ticks > 0:
         per = wall / ticks
-        first_part = segments[0][0]
-        startup = first_part["wall_s"] - per * (first_part["episode"] - first_part["segment_start"])
-        out.update(s_per_tick=per, simulate_s_per_tick=sim / ticks, agents_s_per_tick=ag / ticks,
-                   startup_s=max(startup, 0.0), full_run_estimate_s=max(startup, 0.0) + per * target)
+        startup = 0.0 if includes_startup else max(first_part["wall_s"] - per * _ticks_of(first_part), 0.0)
+        setup = first_part.get("setup_s", 0.0)
+        out.update(s_per_tick=per, rate_includes_startup=includes_startup, simulate_s_per_tick=sim / ticks,
+                   agents_s_per_tick=ag / ticks, setup_s=setup, startup_s=startup,
+                   full_run_estimate_s=setup + startup + per * target)
     if done >= target:
-        out["measured_wall_s"] = sum(s["wall_s"] for s in seg_out)
+        out["measured_wall_s"] = sum(s["setup_s"] + s["wall_s"] for s in seg_out)
     return out
+
+
+def _ticks_of(line: dict) -> int:
+    """Ticks from a progress line's segment start to its episode."""
+    return line["episode"] - line["segment_start"]
+
+
+def _episodes_on_disk(run_dir: Path) -> int:
+    """Where the contiguous run of result parts from episode 0 ends (0 if there is none)."""
+    spans = sorted(tuple(int(x) for x in p.stem.split("-")[1:3]) for p in run_dir.glob("results/part-*.parquet"))
+    end = 0
+    for a, b in spans:
+        if a > end:
+            break
+        end = max(end, b)
+    return end
 
 
 def read_results(run_dir: str | Path):
@@ -190,6 +220,7 @@ def read_results(run_dir: str | Path):
 
 def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True) -> dict:
     """Run (or resume) a study; returns its summary."""
+    t_call = time.perf_counter()
     from ..task import WormReachVectorEnv
     from ..task.sb3 import sb3_infos
     from .agents import worker_main
@@ -252,6 +283,7 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     adaptive = np.array([a["adaptive"] for a in agents])
     seed = np.array([a["seed"] for a in agents])
     t_start = time.perf_counter()
+    setup_s = t_start - t_call
     try:
         while True:
             t0 = time.perf_counter()
@@ -303,8 +335,10 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
                 bar.update(N)
             if episode % cfg.checkpoint_every == 0 or episode == cfg.episodes:
                 _write_part(run_dir, rows, part_start, episode)
+                now = time.perf_counter()
                 logged = _log_progress(run_dir, episode=episode, cfg=cfg, agents=N, segment_start=start,
-                                       wall_s=time.perf_counter() - t_start, timing=timing, echo=bar is None,
+                                       setup_s=setup_s, wall_s=now - t_start,
+                                       timing=dict(timing, io_s=timing["io_s"] + now - t0), echo=bar is None,
                                        previous=logged)
                 rows = {k: [] for k in rows}
                 part_start = episode
@@ -320,7 +354,7 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
             if p.is_alive():
                 p.terminate()
     np.savez(run_dir / "hub" / "final_state.npz", **env.get_state())
-    summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, workers=workers,
+    summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, workers=workers, setup_s=setup_s,
                    wall_s=time.perf_counter() - t_start, **timing, device=str(env.device))
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
