@@ -161,3 +161,15 @@ def test_partial_note_takes_the_slowest_agent_and_the_backend():
     assert "20 to 40 of 40 episodes per agent (50.0% complete)" in note and "--resume --backend ray" in note
     data["reward"] = np.zeros((4, 40))
     assert _partial_note(data) == []
+
+
+def test_progress_command_reports_a_study(tiny_study, capsys, tmp_path):
+    from warpworm.cli import main
+
+    out, _ = tiny_study
+    assert main(["progress", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Steady state:" in text and "Measured wall time of the whole study" in text and "Last result part" in text
+    with pytest.raises(SystemExit) as err:
+        main(["progress", str(tmp_path)])
+    assert err.value.code == 2 and "no hub/progress.jsonl" in capsys.readouterr().err

@@ -81,7 +81,23 @@ def main(argv: list[str] | None = None) -> int:
     fg.add_argument("--device", default="cpu",
                     help="Warp device that builds the worm geometry of the heatmap (default cpu; "
                          "cuda:0 where no CPU compiler is installed)")
+    pg = sub.add_parser("progress", help="how far a study (running or stopped) is: episodes on disk, measured "
+                                         "rate, time left (from RUN_DIR/hub/progress.jsonl; quick, no figures)")
+    pg.add_argument("run", help="study directory")
     args = parser.parse_args(argv)
+    if args.command == "progress":
+        import time
+        from pathlib import Path
+
+        from .study.figures import timing_section
+
+        logs = sorted(Path(args.run).glob("hub/progress.jsonl")) + sorted(Path(args.run).glob("shards/*/hub/progress.jsonl"))
+        if not logs:
+            parser.error(f"{args.run}: no hub/progress.jsonl (not a study directory, or no result part written yet)")
+        print(timing_section(args.run).strip())
+        age = time.time() - max(p.stat().st_mtime for p in logs)
+        print(f"\nLast result part written {age:.0f} s ago.")
+        return 0
     if args.command in ("study", "figures"):
         import warp as wp
 

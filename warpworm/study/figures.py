@@ -294,9 +294,11 @@ def _timing_lines(run_dir: Path, heading: str) -> str:
                      f"{len(t['segments'])} segment(s), each from its set-up to its last written part (a stopped "
                      "segment's time after its last part is not in it).")
     elif "full_run_estimate_s" in t:
+        left = (t["episodes"] - t["episodes_done"]) * t["s_per_tick"]
         lines.append(f"Extrapolated (not measured) time for all {t['episodes']:,} episodes at this rate: "
                      f"{t['full_run_estimate_s']:.0f} s ({t['full_run_estimate_s'] / 60:.1f} min); "
-                     f"{t['episodes_done']:,} were run.")
+                     f"{t['episodes_done']:,} are done, the other {t['episodes'] - t['episodes_done']:,} would take "
+                     f"{left / 60:.1f} min more.")
     return "\n".join(lines) + "\n"
 
 
