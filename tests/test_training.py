@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -83,3 +84,24 @@ def test_killed_run_resumes_without_gap_or_repeat(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     ep = read_episodes(out)
     assert ep["episode"].tolist() == list(range(80))
+
+
+def test_a_checkpoint_cut_off_mid_write_is_not_taken_for_complete(tmp_path, monkeypatch):
+    """The ckpt_*.npz marks a checkpoint complete, so it must appear whole or not at all (a SIGKILL
+    during np.savez once left a truncated one that --resume could not load)."""
+    from warpworm import training
+
+    def cut_off(f, **arrays):
+        f.write(b"PK\x03\x04 half a zip")
+        raise KeyboardInterrupt  # stands for the kill
+
+    target = tmp_path / "checkpoints" / "ckpt_0000010.npz"
+    target.parent.mkdir()
+    monkeypatch.setattr(training.np, "savez", cut_off)
+    with pytest.raises(KeyboardInterrupt):
+        training._savez_atomic(target, dict(ceilings=np.ones(3)))
+    assert not target.exists() and training._checkpoints(tmp_path) == []
+    monkeypatch.undo()
+    training._savez_atomic(target, dict(ceilings=np.ones(3)))
+    assert training._checkpoints(tmp_path) == [(10, target)]
+    assert np.load(target)["ceilings"].tolist() == [1.0, 1.0, 1.0]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -101,6 +102,15 @@ def _make_env(cfg: RunConfig):
     return env, venv
 
 
+def _savez_atomic(path: Path, arrays: dict) -> None:
+    """``np.savez`` to a temporary name, then rename: a run killed mid-write leaves no truncated
+    ``ckpt_*.npz`` (whose presence marks a checkpoint complete) for ``--resume`` to trip over."""
+    tmp = path.with_name(path.name + ".partial")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+    os.replace(tmp, path)
+
+
 def _checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
     found = []
     for p in (run_dir / "checkpoints").glob("ckpt_*.npz"):
@@ -175,7 +185,7 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
         if cfg.normalize:
             model.get_env().save(str(stem.with_suffix(".vecnormalize.pkl")))
         csv_file.flush()
-        np.savez(stem.with_suffix(".npz"), **env.get_state())  # written last: it marks the checkpoint complete
+        _savez_atomic(stem.with_suffix(".npz"), env.get_state())  # written last: it marks the checkpoint complete
         state["last_ckpt"] = n
 
     bar = None
