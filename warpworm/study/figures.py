@@ -247,9 +247,11 @@ def episodes_per_agent(data) -> np.ndarray:
     return np.isfinite(data["reward"]).sum(axis=1)
 
 
-def _episode_count(data) -> str:
+def _episode_count(data, sep: str = "") -> str:
+    """Episodes per agent as "N", or "MIN to MAX" where agents differ (``sep=","``: thousands)."""
     counts = episodes_per_agent(data)
-    return f"{counts.min()}" if counts.min() == counts.max() else f"{counts.min()} to {counts.max()}"
+    lo, hi = (format(int(c), sep) for c in (counts.min(), counts.max()))
+    return lo if lo == hi else f"{lo} to {hi}"
 
 
 def _partial_note(data) -> list[str]:
@@ -258,8 +260,7 @@ def _partial_note(data) -> list[str]:
     if counts.min() >= target:
         return []
     ray = " --backend ray" if data["backend"] == "ray" else ""
-    spread = f"{counts.min():,}" if counts.min() == counts.max() else f"{counts.min():,} to {counts.max():,}"
-    return [f"**Partial study**: {spread} of {target:,} episodes per agent ({100 * counts.min() / target:.1f}% "
+    return [f"**Partial study**: {_episode_count(data, ',')} of {target:,} episodes per agent ({100 * counts.min() / target:.1f}% "
             f"complete); `warpworm study --resume{ray} --out RUN_DIR` continues it from its last complete checkpoint.", ""]
 
 

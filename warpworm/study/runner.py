@@ -162,7 +162,7 @@ def study_timing(run_dir: str | Path) -> dict | None:
     seg_out, ticks, wall, sim, ag = [], 0, 0.0, 0.0, 0.0
     for seg in segments:
         first, last = seg[0], seg[-1]
-        seg_out.append(dict(start=first["segment_start"], episodes=last["episode"] - first["segment_start"],
+        seg_out.append(dict(start=first["segment_start"], episodes=_ticks_of(last),
                             wall_s=last["wall_s"], first_part_s=first["wall_s"], setup_s=first.get("setup_s", 0.0)))
         if len(seg) > 1:
             ticks += last["episode"] - first["episode"]
@@ -172,7 +172,7 @@ def study_timing(run_dir: str | Path) -> dict | None:
     first_part = segments[0][0]
     includes_startup = not ticks
     if includes_startup:  # no segment wrote two parts: the first part's rate, start-up and all
-        ticks = first_part["episode"] - first_part["segment_start"]
+        ticks = _ticks_of(first_part)
         wall, sim, ag = first_part["wall_s"], first_part["simulate_s"], first_part["agents_s"]
     target = lines[-1]["episodes"]
     done = _episodes_on_disk(run_dir)
