@@ -64,7 +64,7 @@ def test_figures_render(tiny_study):
     for stem in ("training_curves", "max_reward", "adaptation_history", "activation_heatmap"):
         assert f"{stem}.png" in names and f"{stem}.pdf" in names
     md = (out / "figures" / "results.md").read_text()
-    assert "| 2 |" in md and "## Time" in md and "Measured wall time of the whole study" in md
+    assert "| 2 |" in md and "## Per agent" in md and "| 3 | 7 | non-adaptive | 101 |" in md and "## Time" in md and "Measured wall time of the whole study" in md
     assert "Partial" not in md and "Extrapolated" not in md
 
 

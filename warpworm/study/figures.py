@@ -10,7 +10,8 @@
   purple, each muscle red by its mean activation over the last 100 episodes of the adaptive
   agents of a corner: which muscles a task needs (the co-design map);
 - ``results.md``: per corner, max reward adaptive vs non-adaptive (mean +- sd), episodes to the
-  first success (n < d), fraction of unstable episodes; a study stopped before its last episode is
+  first success (n < d), fraction of unstable episodes; per agent its max reward, first success,
+  success rate over its last 500 episodes and final ceilings; a study stopped before its last episode is
   labelled partial; where the time went (``hub/progress.jsonl``: measured rate, and the full run
   extrapolated from it, labelled as such).
 """
@@ -242,6 +243,31 @@ def results_table(data) -> str:
     return "\n".join(lines) + "\n"
 
 
+def agent_table(data, last: int = 500) -> str:
+    """results.md's per-agent table: max rolling reward, first success, the fraction of successful
+    episodes among the agent's ``last`` episodes, and its ceilings at its last episode (mean over
+    the muscles in lambda_0, and how many are at the cap) -- lambda_0 and the cap from the worm
+    config (``assets/lattice_worm.toml``)."""
+    from ..worm import LatticeWormConfig
+
+    cfg = LatticeWormConfig.from_toml()
+    roll = rolling_mean(data["reward"], data["unstable"])
+    lines = ["", f"## Per agent (success: n < d; last {last} episodes of each agent)", "",
+             "| agent | corner | mode | seed | max reward | first success (episode) | success, last episodes | "
+             "lambda / lambda_0 at the end (mean) | muscles at the cap |", "|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for a in data["agents"]:
+        i = a["agent"]
+        n = int(np.isfinite(data["reward"][i]).sum())
+        tier = data["success_tier"][i, :n]
+        hit = np.nonzero(tier == 2)[0]
+        lam = data["lambda"][i, n - 1] / cfg.force_ceiling
+        lines.append(f"| {i} | {a['corner']} | {'adaptive' if a['adaptive'] else 'non-adaptive'} | {a['seed']} | "
+                     f"{np.nanmax(roll[i]):.3f} | {hit[0] + 1 if len(hit) else 'never'} | "
+                     f"{100 * np.mean(tier[-last:] == 2):.0f}% | {lam.mean():.2f} | "
+                     f"{int(np.sum(lam >= cfg.force_ceiling_cap - 1e-6))} |")
+    return "\n".join(lines) + "\n"
+
+
 def episodes_per_agent(data) -> np.ndarray:
     """Episodes with results, per agent (Ray shards advance on their own, so they may differ)."""
     return np.isfinite(data["reward"]).sum(axis=1)
@@ -317,5 +343,5 @@ def make_all(run_dir: str | Path, *, agent: int | None = None, device: str = "cp
     paths += adaptation_history(data, out, agent)
     paths += activation_heatmap(data, out, device=device)
     md = out / "results.md"
-    md.write_text(results_table(data) + timing_section(run_dir))
+    md.write_text(results_table(data) + agent_table(data) + timing_section(run_dir))
     return paths + [md]
