@@ -173,3 +173,16 @@ def test_progress_command_reports_a_study(tiny_study, capsys, tmp_path):
     with pytest.raises(SystemExit) as err:
         main(["progress", str(tmp_path)])
     assert err.value.code == 2 and "no hub/progress.jsonl" in capsys.readouterr().err
+
+
+def test_results_table_says_how_many_agents_a_first_success_mean_is_over():
+    """Corner 1: 2 of 3 adaptive agents succeed (first at episodes 3 and 5), no non-adaptive one."""
+    E = 10
+    agents = [dict(agent=i, corner=1, adaptive=i < 3, seed=101 + i % 3) for i in range(6)]
+    tier = np.zeros((6, E))
+    tier[0, 2:] = 2
+    tier[1, 4:] = 2
+    data = dict(agents=agents, config=dict(episodes=E), backend="local", reward=np.where(tier == 2, 2.0, 0.0),
+                unstable=np.zeros((6, E)), success_tier=tier)
+    row = next(line for line in results_table(data).splitlines() if line.startswith("| 1 |"))
+    assert "| 4 +- 1 (2 of 3) | never (0 of 3) |" in row

@@ -10,7 +10,8 @@
   purple, each muscle red by its mean activation over the last 100 episodes of the adaptive
   agents of a corner: which muscles a task needs (the co-design map);
 - ``results.md``: per corner, max reward adaptive vs non-adaptive (mean +- sd), episodes to the
-  first success (n < d), fraction of unstable episodes; per agent its max reward, first success,
+  first success (n < d; mean +- sd over the agents that succeeded, and how many of the cell's
+  agents did), fraction of unstable episodes; per agent its max reward, first success,
   success rate over its last 500 episodes and final ceilings; a study stopped before its last episode is
   labelled partial; where the time went (``hub/progress.jsonl``: measured rate, and the full run
   extrapolated from it, labelled as such).
@@ -218,17 +219,22 @@ def results_table(data) -> str:
     lines = ["# Study results", "",
              f"{len(data['agents'])} agents, {_episode_count(data)} episodes each; rolling window {WINDOW}.", "",
              *_partial_note(data),
-             "| corner | max reward, adaptive | max reward, non-adaptive | first success, adaptive (episode) | "
-             "first success, non-adaptive (episode) | unstable, adaptive | unstable, non-adaptive |",
+             "| corner | max reward, adaptive | max reward, non-adaptive | first success, adaptive (episode; agents) | "
+             "first success, non-adaptive (episode; agents) | unstable, adaptive | unstable, non-adaptive |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
 
     def first_success(ids):
+        """Mean +- sd of the first-success episode over the agents that ever succeeded, and how
+        many of the cell's agents those are (a mean over 1 of 5 must not read like 5 of 5)."""
         firsts = []
         for i in ids:
             hit = np.nonzero(data["success_tier"][i] == 2)[0]
             firsts.append(hit[0] + 1 if len(hit) else np.nan)
         f = np.array(firsts, float)
-        return f"{np.nanmean(f):.0f} +- {np.nanstd(f):.0f}" if np.isfinite(f).any() else "never"
+        k = int(np.isfinite(f).sum())
+        if not k:
+            return f"never (0 of {len(f)})"
+        return f"{np.nanmean(f):.0f} +- {np.nanstd(f):.0f} ({k} of {len(f)})"
 
     for c in corners:
         cells = []
