@@ -25,12 +25,14 @@ import warp as wp
 wp.config.quiet = True
 
 from warpworm import RodSolver  # noqa: E402
-from warpworm.reference import build_warpworm, cantilever_case, crossing_helices_builder, helix_case  # noqa: E402
+from warpworm.reference import (  # noqa: E402
+    CROSS_CHECK_CASES, CROSS_CHECK_CROSSING_DT, CROSS_CHECK_CROSSING_STEPS, CROSS_CHECK_ROD_STEPS, build_warpworm,
+    cantilever_case, crossing_helices_builder, helix_case, pyelastica_cross_check)
 from warpworm.worm import build_lattice_worm  # noqa: E402
 
 DEFAULT_REFERENCE = Path(__file__).resolve().parent.parent / "assets" / "reference" / "check_device.npz"
-ROD_STEPS = 3000  # as tests/test_vs_pyelastica.py
-CROSSING_STEPS, CROSSING_DT = 1000, 2.0e-4  # as tests/test_joints.py
+ROD_STEPS = CROSS_CHECK_ROD_STEPS  # the tests' cases (warpworm.reference)
+CROSSING_STEPS, CROSSING_DT = CROSS_CHECK_CROSSING_STEPS, CROSS_CHECK_CROSSING_DT
 WORM_WORLDS = 64
 ROD_TOL = {"float64": 1e-6, "float32": 5e-3}  # of the largest displacement, as the tests
 WORM_TOL_M = {"float64": 1e-9, "float32": 1e-5}  # terminus vs CPU float64 [m]; the reach task needs 2 mm
@@ -38,21 +40,12 @@ WORM_TOL_M = {"float64": 1e-9, "float32": 1e-5}  # terminus vs CPU float64 [m]; 
 
 def make_reference(path: Path) -> None:
     """Compute the reference on the CPU device (float64) and with PyElastica 1.0; write ``path``."""
-    from warpworm.reference import pyelastica_from_builder, run_pyelastica
-
-    ref = {}
+    ref = {name: pyelastica_cross_check(name) for name in CROSS_CHECK_CASES}
     for name, make in (("cantilever", cantilever_case), ("helix", helix_case)):
-        case = make()
-        ref[name] = run_pyelastica(case, ROD_STEPS)
-        ref[f"{name}_rest"] = case.nodes
+        ref[f"{name}_rest"] = make().nodes
     for rs in (0, 1):
-        b = crossing_helices_builder(rotational_spring=bool(rs))
-        sim, rods, stepper = pyelastica_from_builder(b, CROSSING_DT, activation=[1.0])
-        t = np.float64(0.0)
-        for _ in range(CROSSING_STEPS):
-            t = stepper.step(sim, t, CROSSING_DT)
-        ref[f"crossing{rs}"] = np.concatenate([r.position_collection.T for r in rods])
-        ref[f"crossing{rs}_rest"] = b.finalize(dtype="float64", device="cpu").host.x_rest
+        ref[f"crossing{rs}_rest"] = crossing_helices_builder(rotational_spring=bool(rs)).finalize(
+            dtype="float64", device="cpu").host.x_rest
     acts = np.random.default_rng(0).uniform(0.0, 1.0, (WORM_WORLDS, 42))
     ref["worm_acts"] = acts
     ref["worm_terminus_cpu64"] = _worm_terminus(acts, "float64", "cpu")

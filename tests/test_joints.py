@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from warpworm import RodAssemblyBuilder, RodSolver, straight_rod_nodes
-from warpworm.reference import crossing_helices_builder, pyelastica_from_builder
-
-STEPS = 1000
-DT = 2.0e-4
+from warpworm.reference import CROSS_CHECK_CROSSING_DT as DT
+from warpworm.reference import CROSS_CHECK_CROSSING_STEPS as STEPS
+from warpworm.reference import crossing_helices_builder
 
 
 def _rod(b, nodes, **kw):
@@ -81,7 +80,7 @@ def test_rotational_spring_restores_the_rest_angle(device, dtype):
 
 
 @pytest.mark.parametrize("rotational_spring", [False, True])
-def test_crossing_helices_match_pyelastica(rotational_spring, dtype, device):
+def test_crossing_helices_match_pyelastica(rotational_spring, dtype, device, pyelastica_reference):
     """Two crossing helices, one junction, one active muscle: warpworm vs PyElastica 1.0, 1,000 steps."""
     b = crossing_helices_builder(rotational_spring=rotational_spring)
     model = b.finalize(dtype=dtype, device=device)
@@ -90,11 +89,7 @@ def test_crossing_helices_match_pyelastica(rotational_spring, dtype, device):
     control.set_activations([[1.0]])
     solver.step(state, control, STEPS)
     x = state.positions()[0].astype(np.float64)
-    sim, rods, stepper = pyelastica_from_builder(b, DT, activation=[1.0])
-    t = np.float64(0.0)
-    for _ in range(STEPS):
-        t = stepper.step(sim, t, DT)
-    ref = np.concatenate([r.position_collection.T for r in rods])
+    ref = pyelastica_reference(f"crossing{int(rotational_spring)}")
     moved = np.abs(ref - model.host.x_rest).max()
     assert moved > 1e-4  # the muscle really deformed the assembly
     tol = 1e-6 if dtype == "float64" else 5e-3

@@ -22,18 +22,16 @@ error of order 1e-3 of the displacement, which is what we measure (~9e-4 and ~2e
 import numpy as np
 import pytest
 
-from warpworm.reference import build_warpworm, cantilever_case, helix_case, run_pyelastica
+from warpworm.reference import CROSS_CHECK_CASES, CROSS_CHECK_ROD_STEPS, build_warpworm, cantilever_case, helix_case
 
-
-STEPS = 3000
+STEPS = CROSS_CHECK_ROD_STEPS
 TOLERANCE = {"float64": 1e-6, "float32": 5e-3}
 CASES = {"cantilever": cantilever_case, "helix": helix_case}
 
 
 @pytest.fixture(scope="module", params=sorted(CASES))
-def reference(request):
-    case = CASES[request.param]()
-    return case, run_pyelastica(case, STEPS)
+def reference(request, pyelastica_reference):
+    return CASES[request.param](), pyelastica_reference(request.param)
 
 
 def test_matches_pyelastica(reference, device, dtype):
@@ -45,3 +43,17 @@ def test_matches_pyelastica(reference, device, dtype):
     assert displacement > 1e-4  # the case really moves (~1.3 mm)
     error = np.abs(x - x_ref).max() / displacement
     assert error <= TOLERANCE[dtype], error
+
+
+@pytest.mark.parametrize("name", CROSS_CHECK_CASES)
+def test_stored_pyelastica_results_equal_a_live_run(name, pyelastica_reference):
+    """The stored PyElastica 1.0 results (``assets/reference/check_device.npz``, read by
+    ``scripts/check_device.py`` and by the cross-check tests on hosts without PyElastica) equal a
+    live PyElastica run of the same case (to rounding: another CPU may fuse multiply-adds)."""
+    import elastica  # noqa: F401  -- this check needs the real thing: no fallback here
+
+    from warpworm.worm import asset_path
+
+    stored, live = np.load(asset_path("reference/check_device.npz"))[name], pyelastica_reference(name)
+    assert stored.shape == live.shape
+    assert np.abs(stored - live).max() <= 1e-12 * np.abs(live).max()

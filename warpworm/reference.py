@@ -266,3 +266,29 @@ def crossing_helices_builder(*, rotational_spring: bool = False) -> RodAssemblyB
     if rotational_spring:
         b.add_rotational_spring(r, n1 - 1, l_, n1, stiffness=1e-3, damping=1e-6)
     return b
+
+
+# The cross-check cases shared by the tests and scripts/check_device.py: steps (and dt for the
+# crossing helices, whose builder carries no dt of its own).
+CROSS_CHECK_ROD_STEPS = 3000
+CROSS_CHECK_CROSSING_STEPS = 1000
+CROSS_CHECK_CROSSING_DT = 2.0e-4
+CROSS_CHECK_CASES = ("cantilever", "helix", "crossing0", "crossing1")
+
+
+def pyelastica_cross_check(name: str) -> np.ndarray:
+    """PyElastica 1.0's node positions ``(nodes, 3)`` [m] at the end of cross-check case ``name``:
+    ``cantilever`` / ``helix`` (:func:`cantilever_case` / :func:`helix_case`, 3,000 steps), or
+    ``crossing0`` / ``crossing1`` (:func:`crossing_helices_builder` without / with the rotational
+    spring, the muscle fully active, 1,000 steps of 2e-4 s; the rods' nodes concatenated).
+    ``scripts/check_device.py --make-reference`` stores these for hosts without PyElastica."""
+    if name in ("cantilever", "helix"):
+        return run_pyelastica((cantilever_case if name == "cantilever" else helix_case)(), CROSS_CHECK_ROD_STEPS)
+    if name not in ("crossing0", "crossing1"):
+        raise ValueError(f"unknown cross-check case {name!r}; expected one of {CROSS_CHECK_CASES}")
+    b = crossing_helices_builder(rotational_spring=name == "crossing1")
+    sim, rods, stepper = pyelastica_from_builder(b, CROSS_CHECK_CROSSING_DT, activation=[1.0])
+    t = np.float64(0.0)
+    for _ in range(CROSS_CHECK_CROSSING_STEPS):
+        t = stepper.step(sim, t, CROSS_CHECK_CROSSING_DT)
+    return np.concatenate([r.position_collection.T for r in rods])
