@@ -8,11 +8,19 @@ import time
 from pathlib import Path
 
 import numpy as np
-import ray  # noqa: F401  (the test extra installs it: pip install -e ".[test]")
+import pytest
 
 from warpworm.study import StudyConfig, read_results, run_study
 from warpworm.study.distributed import run_study_ray
 from warpworm.study.figures import timing_section
+
+@pytest.fixture(autouse=True)
+def _ray_is_installed():
+    """These tests need Ray (the test extra installs it: pip install -e ".[test]"). Imported here,
+    not at module level, so that a host without Ray (the GPU machine) still collects the rest of
+    the suite; where Ray is missing these tests error, they are not skipped."""
+    import ray  # noqa: F401
+
 
 TINY = dict(corners=[3, 6], seeds=1, episodes=20, checkpoint_every=10, episode_duration=0.02, workers=1,
             dtype="float64")
