@@ -24,15 +24,12 @@ import warp as wp
 
 wp.config.quiet = True
 
-from warpworm import RodSolver  # noqa: E402
 from warpworm.reference import (  # noqa: E402
-    CROSS_CHECK_CASES, CROSS_CHECK_CROSSING_DT, CROSS_CHECK_CROSSING_STEPS, CROSS_CHECK_ROD_STEPS, build_warpworm,
-    cantilever_case, crossing_helices_builder, helix_case, pyelastica_cross_check)
+    CROSS_CHECK_CASES, CROSS_CHECK_CROSSING_STEPS, CROSS_CHECK_ROD_STEPS, cantilever_case, crossing_helices_builder,
+    helix_case, pyelastica_cross_check, warpworm_cross_check)
 from warpworm.worm import build_lattice_worm  # noqa: E402
 
 DEFAULT_REFERENCE = Path(__file__).resolve().parent.parent / "assets" / "reference" / "check_device.npz"
-ROD_STEPS = CROSS_CHECK_ROD_STEPS  # the tests' cases (warpworm.reference)
-CROSSING_STEPS, CROSSING_DT = CROSS_CHECK_CROSSING_STEPS, CROSS_CHECK_CROSSING_DT
 WORM_WORLDS = 64
 ROD_TOL = {"float64": 1e-6, "float32": 5e-3}  # of the largest displacement, as the tests
 WORM_TOL_M = {"float64": 1e-9, "float32": 1e-5}  # terminus vs CPU float64 [m]; the reach task needs 2 mm
@@ -62,29 +59,20 @@ def _worm_terminus(acts: np.ndarray, dtype: str, device: str) -> np.ndarray:
     return w.terminus(s)
 
 
+LABELS = {"cantilever": "cantilever", "helix": "helix", "crossing0": "crossing helices + junction + muscle",
+          "crossing1": "crossing helices + junction + muscle + rotational spring"}
+
+
 def run_checks(ref, device: str) -> list[tuple[str, str, float, float]]:
     """(case, dtype, error, bound) per case and dtype."""
     rows = []
-    for name, make in (("cantilever", cantilever_case), ("helix", helix_case)):
-        case = make()
+    for name in CROSS_CHECK_CASES:
         moved = np.abs(ref[name] - ref[f"{name}_rest"]).max()
+        steps = CROSS_CHECK_ROD_STEPS if name in ("cantilever", "helix") else CROSS_CHECK_CROSSING_STEPS
         for dtype in ("float64", "float32"):
-            _, solver, state, control = build_warpworm(case, dtype=dtype, device=device)
-            solver.step(state, control, ROD_STEPS)
-            x = state.positions()[0].astype(np.float64)
-            rows.append((f"{name} vs PyElastica, {ROD_STEPS} steps", dtype, np.abs(x - ref[name]).max() / moved,
+            x, _ = warpworm_cross_check(name, dtype=dtype, device=device)
+            rows.append((f"{LABELS[name]} vs PyElastica, {steps} steps", dtype, np.abs(x - ref[name]).max() / moved,
                          ROD_TOL[dtype]))
-    for rs in (0, 1):
-        moved = np.abs(ref[f"crossing{rs}"] - ref[f"crossing{rs}_rest"]).max()
-        for dtype in ("float64", "float32"):
-            model = crossing_helices_builder(rotational_spring=bool(rs)).finalize(dtype=dtype, device=device)
-            solver, state, control = RodSolver(model, dt=CROSSING_DT), model.state(), model.control()
-            control.set_activations([[1.0]])
-            solver.step(state, control, CROSSING_STEPS)
-            x = state.positions()[0].astype(np.float64)
-            label = "crossing helices + junction + muscle" + (" + rotational spring" if rs else "")
-            rows.append((f"{label} vs PyElastica, {CROSSING_STEPS} steps", dtype,
-                         np.abs(x - ref[f"crossing{rs}"]).max() / moved, ROD_TOL[dtype]))
     for dtype in ("float64", "float32"):
         tip = _worm_terminus(ref["worm_acts"], dtype, device)
         err = np.linalg.norm(tip - ref["worm_terminus_cpu64"], axis=1).max()

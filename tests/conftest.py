@@ -37,15 +37,14 @@ def pyelastica_reference():
     the same case (``assets/reference/check_device.npz``); wherever PyElastica is installed, as in
     CI, the live run is used and ``test_stored_pyelastica_results_equal_a_live_run`` checks that
     the stored file still equals it."""
-    from warpworm.reference import pyelastica_cross_check
-    from warpworm.worm import asset_path
+    from warpworm.reference import pyelastica_cross_check, stored_cross_check
 
     cache = {}
 
     def get(name: str) -> np.ndarray:
         if name not in cache:
             if importlib.util.find_spec("elastica") is None:
-                cache[name] = np.load(asset_path("reference/check_device.npz"))[name]
+                cache[name] = stored_cross_check(name)
             else:
                 cache[name] = pyelastica_cross_check(name)
         return cache[name]

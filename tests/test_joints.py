@@ -4,9 +4,7 @@ import numpy as np
 import pytest
 
 from warpworm import RodAssemblyBuilder, RodSolver, straight_rod_nodes
-from warpworm.reference import CROSS_CHECK_CROSSING_DT as DT
-from warpworm.reference import CROSS_CHECK_CROSSING_STEPS as STEPS
-from warpworm.reference import crossing_helices_builder
+from warpworm.reference import warpworm_cross_check
 
 
 def _rod(b, nodes, **kw):
@@ -82,15 +80,9 @@ def test_rotational_spring_restores_the_rest_angle(device, dtype):
 @pytest.mark.parametrize("rotational_spring", [False, True])
 def test_crossing_helices_match_pyelastica(rotational_spring, dtype, device, pyelastica_reference):
     """Two crossing helices, one junction, one active muscle: warpworm vs PyElastica 1.0, 1,000 steps."""
-    b = crossing_helices_builder(rotational_spring=rotational_spring)
-    model = b.finalize(dtype=dtype, device=device)
-    solver = RodSolver(model, dt=DT)
-    state, control = model.state(), model.control()
-    control.set_activations([[1.0]])
-    solver.step(state, control, STEPS)
-    x = state.positions()[0].astype(np.float64)
+    x, x_rest = warpworm_cross_check(f"crossing{int(rotational_spring)}", dtype=dtype, device=device)
     ref = pyelastica_reference(f"crossing{int(rotational_spring)}")
-    moved = np.abs(ref - model.host.x_rest).max()
+    moved = np.abs(ref - x_rest).max()
     assert moved > 1e-4  # the muscle really deformed the assembly
     tol = 1e-6 if dtype == "float64" else 5e-3
     assert np.abs(x - ref).max() <= tol * moved

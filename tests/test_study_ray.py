@@ -14,6 +14,7 @@ from warpworm.study import StudyConfig, read_results, run_study
 from warpworm.study.distributed import run_study_ray
 from warpworm.study.figures import timing_section
 
+
 @pytest.fixture(autouse=True)
 def _ray_is_installed():
     """These tests need Ray (the test extra installs it: pip install -e ".[test]"). Imported here,

@@ -22,24 +22,16 @@ error of order 1e-3 of the displacement, which is what we measure (~9e-4 and ~2e
 import numpy as np
 import pytest
 
-from warpworm.reference import CROSS_CHECK_CASES, CROSS_CHECK_ROD_STEPS, build_warpworm, cantilever_case, helix_case
+from warpworm.reference import CROSS_CHECK_CASES, stored_cross_check, warpworm_cross_check
 
-STEPS = CROSS_CHECK_ROD_STEPS
 TOLERANCE = {"float64": 1e-6, "float32": 5e-3}
-CASES = {"cantilever": cantilever_case, "helix": helix_case}
 
 
-@pytest.fixture(scope="module", params=sorted(CASES))
-def reference(request, pyelastica_reference):
-    return CASES[request.param](), pyelastica_reference(request.param)
-
-
-def test_matches_pyelastica(reference, device, dtype):
-    case, x_ref = reference
-    model, solver, state, control = build_warpworm(case, dtype=dtype, device=device)
-    solver.step(state, control, STEPS)
-    x = state.positions()[0].astype(np.float64)
-    displacement = np.abs(x_ref - case.nodes).max()
+@pytest.mark.parametrize("name", ["cantilever", "helix"])
+def test_matches_pyelastica(name, device, dtype, pyelastica_reference):
+    x_ref = pyelastica_reference(name)
+    x, x_rest = warpworm_cross_check(name, dtype=dtype, device=device)
+    displacement = np.abs(x_ref - x_rest).max()
     assert displacement > 1e-4  # the case really moves (~1.3 mm)
     error = np.abs(x - x_ref).max() / displacement
     assert error <= TOLERANCE[dtype], error
@@ -52,8 +44,6 @@ def test_stored_pyelastica_results_equal_a_live_run(name, pyelastica_reference):
     live PyElastica run of the same case (to rounding: another CPU may fuse multiply-adds)."""
     import elastica  # noqa: F401  -- this check needs the real thing: no fallback here
 
-    from warpworm.worm import asset_path
-
-    stored, live = np.load(asset_path("reference/check_device.npz"))[name], pyelastica_reference(name)
+    stored, live = stored_cross_check(name), pyelastica_reference(name)
     assert stored.shape == live.shape
     assert np.abs(stored - live).max() <= 1e-12 * np.abs(live).max()

@@ -276,19 +276,50 @@ CROSS_CHECK_CROSSING_DT = 2.0e-4
 CROSS_CHECK_CASES = ("cantilever", "helix", "crossing0", "crossing1")
 
 
+def _check_name(name: str) -> None:
+    if name not in CROSS_CHECK_CASES:
+        raise ValueError(f"unknown cross-check case {name!r}; expected one of {CROSS_CHECK_CASES}")
+
+
+def warpworm_cross_check(name: str, *, dtype: str = "float64", device: str = "cpu") -> tuple[np.ndarray, np.ndarray]:
+    """warpworm's side of cross-check case ``name`` (as :func:`pyelastica_cross_check`): the node
+    positions ``(nodes, 3)`` [m, float64] at the end of the case, and the rest positions."""
+    _check_name(name)
+    if name in ("cantilever", "helix"):
+        model, solver, state, control = build_warpworm((cantilever_case if name == "cantilever" else helix_case)(),
+                                                       dtype=dtype, device=device)
+        steps = CROSS_CHECK_ROD_STEPS
+    else:
+        model = crossing_helices_builder(rotational_spring=name == "crossing1").finalize(dtype=dtype, device=device)
+        solver, state, control = RodSolver(model, dt=CROSS_CHECK_CROSSING_DT), model.state(), model.control()
+        control.set_activations([[1.0]])
+        steps = CROSS_CHECK_CROSSING_STEPS
+    solver.step(state, control, steps)
+    return state.positions()[0].astype(np.float64), model.host.x_rest
+
+
 def pyelastica_cross_check(name: str) -> np.ndarray:
     """PyElastica 1.0's node positions ``(nodes, 3)`` [m] at the end of cross-check case ``name``:
     ``cantilever`` / ``helix`` (:func:`cantilever_case` / :func:`helix_case`, 3,000 steps), or
     ``crossing0`` / ``crossing1`` (:func:`crossing_helices_builder` without / with the rotational
     spring, the muscle fully active, 1,000 steps of 2e-4 s; the rods' nodes concatenated).
-    ``scripts/check_device.py --make-reference`` stores these for hosts without PyElastica."""
+    ``scripts/check_device.py --make-reference`` stores these for hosts without PyElastica
+    (:func:`stored_cross_check` reads them back)."""
+    _check_name(name)
     if name in ("cantilever", "helix"):
         return run_pyelastica((cantilever_case if name == "cantilever" else helix_case)(), CROSS_CHECK_ROD_STEPS)
-    if name not in ("crossing0", "crossing1"):
-        raise ValueError(f"unknown cross-check case {name!r}; expected one of {CROSS_CHECK_CASES}")
     b = crossing_helices_builder(rotational_spring=name == "crossing1")
     sim, rods, stepper = pyelastica_from_builder(b, CROSS_CHECK_CROSSING_DT, activation=[1.0])
     t = np.float64(0.0)
     for _ in range(CROSS_CHECK_CROSSING_STEPS):
         t = stepper.step(sim, t, CROSS_CHECK_CROSSING_DT)
     return np.concatenate([r.position_collection.T for r in rods])
+
+
+def stored_cross_check(name: str) -> np.ndarray:
+    """The stored result of :func:`pyelastica_cross_check` for ``name``
+    (``assets/reference/check_device.npz``), for hosts without PyElastica."""
+    from .worm import asset_path
+
+    _check_name(name)
+    return np.load(asset_path("reference/check_device.npz"))[name]
