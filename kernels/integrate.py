@@ -18,6 +18,7 @@ every node and element is written by exactly one thread (no atomics, no races).
 
 import functools
 from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
@@ -72,29 +73,30 @@ def integrate_kernels(dtype) -> SimpleNamespace:
 
     @wp.func
     def gathered_pair_force(offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
-                            pair_force: wp.array2d(dtype=vec3), w: wp.int32, n: wp.int32):
-        """Sum of the pair forces on node ``n``: +F for items ``2p`` (node a), -F for ``2p + 1``."""
+                            pair_force: Any, n: wp.int32):
+        """Sum of the pair forces on node ``n``: +F for items ``2p`` (node a), -F for ``2p + 1``.
+        ``pair_force`` is one world's row of pair forces: an array view or a shared-memory tile."""
         f = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         for i in range(offsets[n], offsets[n + 1]):
             item = items[i]
             if item % 2 == 0:
-                f = f + pair_force[w, item // 2]
+                f = f + pair_force[item // 2]
             else:
-                f = f - pair_force[w, item // 2]
+                f = f - pair_force[item // 2]
         return f
 
     @wp.func
     def gathered_couple(offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
-                        couple_a: wp.array2d(dtype=vec3), couple_b: wp.array2d(dtype=vec3),
-                        w: wp.int32, j: wp.int32):
-        """Sum of the element-pair couples on element ``j`` (items ``2s`` side a, ``2s + 1`` side b)."""
+                        couple_a: Any, couple_b: Any, j: wp.int32):
+        """Sum of the element-pair couples on element ``j`` (items ``2s`` side a, ``2s + 1`` side b);
+        ``couple_a``/``couple_b`` are one world's rows (array views or shared-memory tiles)."""
         c = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         for i in range(offsets[j], offsets[j + 1]):
             item = items[i]
             if item % 2 == 0:
-                c = c + couple_a[w, item // 2]
+                c = c + couple_a[item // 2]
             else:
-                c = c + couple_b[w, item // 2]
+                c = c + couple_b[item // 2]
         return c
 
     @wp.func
@@ -140,36 +142,38 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         (each costs ~13% of a rod-only substep on the CPU)."""
 
         @wp.func
-        def start_force(node_force_ext: wp.array2d(dtype=vec3), stress: vec3, stress_prev: vec3, has_prev: wp.bool,
+        def start_force(force_ext: vec3, stress: vec3, stress_prev: vec3, has_prev: wp.bool,
                         offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
-                        pair_force: wp.array2d(dtype=vec3), w: wp.int32, n: wp.int32):
+                        pair_force: Any, n: wp.int32):
             """Force on the start node n of an element: its stress minus the previous element's
-            (if any) + external + joints/muscles."""
-            f = stress + node_force_ext[w, n]
+            (if any) + the external force ``force_ext`` + joints/muscles (``pair_force``: one
+            world's row, an array view or a shared-memory tile)."""
+            f = stress + force_ext
             if wp.static(with_pairs):
-                f = f + gathered_pair_force(offsets, items, pair_force, w, n)
+                f = f + gathered_pair_force(offsets, items, pair_force, n)
             if has_prev:
                 f = f - stress_prev
             return f
 
         @wp.func
-        def end_force(node_force_ext: wp.array2d(dtype=vec3), stress: vec3, offsets: wp.array(dtype=wp.int32),
-                      items: wp.array(dtype=wp.int32), pair_force: wp.array2d(dtype=vec3), w: wp.int32, m: wp.int32):
+        def end_force(force_ext: vec3, stress: vec3, offsets: wp.array(dtype=wp.int32),
+                      items: wp.array(dtype=wp.int32), pair_force: Any, m: wp.int32):
             """Force on the end node m of a rod: minus the last element's stress + external + joints."""
-            f = node_force_ext[w, m] - stress
+            f = force_ext - stress
             if wp.static(with_pairs):
-                f = f + gathered_pair_force(offsets, items, pair_force, w, m)
+                f = f + gathered_pair_force(offsets, items, pair_force, m)
             return f
 
         @wp.func
         def total_couple(bend_next: vec3, twist_next: vec3, bend_prev: vec3, twist_prev: vec3, has_prev: wp.bool,
-                         couple: vec3, couple_ext: wp.array2d(dtype=vec3),
+                         couple: vec3, couple_ext: vec3,
                          spring_offsets: wp.array(dtype=wp.int32), spring_items: wp.array(dtype=wp.int32),
-                         spring_couple_a: wp.array2d(dtype=vec3), spring_couple_b: wp.array2d(dtype=vec3),
-                         w: wp.int32, j: wp.int32):
-            c = element_couple_sum(bend_next, twist_next, bend_prev, twist_prev, has_prev, couple, couple_ext[w, j])
+                         spring_couple_a: Any, spring_couple_b: Any, j: wp.int32):
+            """The couple on element j: Voronoi bend/twist terms, its own couple, the external couple
+            ``couple_ext`` and the rotational springs (one world's rows of their couples)."""
+            c = element_couple_sum(bend_next, twist_next, bend_prev, twist_prev, has_prev, couple, couple_ext)
             if wp.static(with_springs):
-                c = c + gathered_couple(spring_offsets, spring_items, spring_couple_a, spring_couple_b, w, j)
+                c = c + gathered_couple(spring_offsets, spring_items, spring_couple_a, spring_couple_b, j)
             return c
 
         @wp.kernel(enable_backward=False, module=la.module)
@@ -222,8 +226,8 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             stress_prev = zero
             if vp >= 0:
                 stress_prev = elem_stress[w, j - 1]
-            f = start_force(node_force_ext, stress, stress_prev, vp >= 0, node_pair_offsets, node_pair_items,
-                            pair_force, w, n)
+            f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, node_pair_offsets, node_pair_items,
+                            pair_force[w], n)
             vn_new, xn_new = kick_node(
                 f, v[w, n], x[w, n], node_mass[n], node_damp_factor[n], dt, h, node_clamped[n], x_rest, n
             )
@@ -232,7 +236,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             if vn < 0:
                 m = n + 1
                 v_end, x_end = kick_node(
-                    end_force(node_force_ext, stress, node_pair_offsets, node_pair_items, pair_force, w, m),
+                    end_force(node_force_ext[w, m], stress, node_pair_offsets, node_pair_items, pair_force[w], m),
                     v[w, m], x[w, m], node_mass[m], node_damp_factor[m], dt, h, node_clamped[m], x_rest, m,
                 )
                 v[w, m] = v_end
@@ -250,8 +254,8 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 bend_prev = vor_bend[w, vp]
                 twist_prev = vor_twist[w, vp]
             c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, elem_couple[w, j],
-                             elem_couple_ext, elem_spring_offsets, elem_spring_items, spring_couple_a,
-                             spring_couple_b, w, j)
+                             elem_couple_ext[w, j], elem_spring_offsets, elem_spring_items, spring_couple_a[w],
+                             spring_couple_b[w], j)
             om, Qn = kick_element(c, omega[w, j], elem_dilatation[w, j], inv_inertia_diag[j], elem_damp_rate[j],
                                   dt, h, elem_clamped[j], Q[w, j], Q_rest, j)
             omega[w, j] = om
@@ -319,7 +323,8 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             oma = omega[w, e0]
             stress_a, couple_a, e_a, l_a = element_load_values(xa, xb, va, vb, Qa, oma, rest_len[e0], shear_diag[e0],
                                                                rest_sigma[e0], inertia_diag[e0])
-            f = start_force(node_force_ext, stress_a, zero, False, node_pair_offsets, node_pair_items, pair_force, w, n0)
+            f = start_force(node_force_ext[w, n0], stress_a, zero, False, node_pair_offsets, node_pair_items,
+                            pair_force[w], n0)
             v_new, x_new = kick_node(f, va, xa, node_mass[n0], node_damp_factor[n0], dt, h, node_clamped[n0], x_rest, n0)
             v[w, n0] = v_new
             x[w, n0] = x_new
@@ -340,15 +345,15 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                                                                    rest_sigma[j], inertia_diag[j])
                 bend, twist = voronoi_load_values(Qa, Qb, l_a, l_b, rest_vor_len[k], bend_diag[k], rest_kappa[k])
                 # node n: both adjacent elements are done
-                f = start_force(node_force_ext, stress_b, stress_a, True, node_pair_offsets, node_pair_items,
-                                pair_force, w, n)
+                f = start_force(node_force_ext[w, n], stress_b, stress_a, True, node_pair_offsets, node_pair_items,
+                                pair_force[w], n)
                 v_new, x_new = kick_node(f, vb, xb, node_mass[n], node_damp_factor[n], dt, h, node_clamped[n],
                                          x_rest, n)
                 v[w, n] = v_new
                 x[w, n] = x_new
                 # element j - 1: both adjacent Voronoi points are done
-                c = total_couple(bend, twist, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext,
-                                 elem_spring_offsets, elem_spring_items, spring_couple_a, spring_couple_b, w, j - 1)
+                c = total_couple(bend, twist, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext[w, j - 1],
+                                 elem_spring_offsets, elem_spring_items, spring_couple_a[w], spring_couple_b[w], j - 1)
                 om_new, Q_new = kick_element(c, oma, e_a, inv_inertia_diag[j - 1], elem_damp_rate[j - 1], dt, h,
                                              elem_clamped[j - 1], Qa, Q_rest, j - 1)
                 omega[w, j - 1] = om_new
@@ -368,22 +373,28 @@ def integrate_kernels(dtype) -> SimpleNamespace:
 
             # the last element and the end node
             jl = e0 + ne - 1
-            c = total_couple(zero, zero, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext,
-                             elem_spring_offsets, elem_spring_items, spring_couple_a, spring_couple_b, w, jl)
+            c = total_couple(zero, zero, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext[w, jl],
+                             elem_spring_offsets, elem_spring_items, spring_couple_a[w], spring_couple_b[w], jl)
             om_new, Q_new = kick_element(c, oma, e_a, inv_inertia_diag[jl], elem_damp_rate[jl], dt, h,
                                          elem_clamped[jl], Qa, Q_rest, jl)
             omega[w, jl] = om_new
             Q[w, jl] = Q_new
             m = n0 + ne
-            f = end_force(node_force_ext, stress_a, node_pair_offsets, node_pair_items, pair_force, w, m)
+            f = end_force(node_force_ext[w, m], stress_a, node_pair_offsets, node_pair_items, pair_force[w], m)
             v_new, x_new = kick_node(f, vb, xb, node_mass[m], node_damp_factor[m], dt, h, node_clamped[m], x_rest, m)
             v[w, m] = v_new
             x[w, m] = x_new
 
-        return dynamic_step, rod_substep
+        gathers = SimpleNamespace(start_force=start_force, end_force=end_force, total_couple=total_couple)
+        return dynamic_step, rod_substep, gathers
 
     variants = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
     dynamic_steps = {key: kernels[0] for key, kernels in variants.items()}
     rod_substeps = {key: kernels[1] for key, kernels in variants.items()}
+    #: per (with_pairs, with_springs): the force and couple sums of a node/element, shared with
+    #: the one-launch episode kernel (:mod:`.block_episode`)
+    load_sums = {key: kernels[2] for key, kernels in variants.items()}
     return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_steps=dynamic_steps,
-                           dynamic_step=dynamic_steps[(True, True)], rod_substeps=rod_substeps)
+                           dynamic_step=dynamic_steps[(True, True)], rod_substeps=rod_substeps,
+                           load_sums=load_sums, drift_node=drift_node, drift_element=drift_element,
+                           kick_node=kick_node, kick_element=kick_element)

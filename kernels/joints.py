@@ -31,6 +31,7 @@ frame, ``T = kt Q_b^T phi - nut (Q_b^T w_b - Q_a^T w_a)``, and applied as ``-Q_a
 
 import functools
 from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
@@ -43,6 +44,26 @@ def joint_kernels(dtype) -> SimpleNamespace:
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     inv_rotate = la.inv_rotate
+
+    @wp.func
+    def pair_force_value(
+        xa: vec3, xb: vec3, va: vec3, vb: vec3, stiffness: scalar, damping: scalar, rest_offset: vec3,
+        m: wp.int32, activation: Any, force_ceiling: Any, muscle_area: wp.array(dtype=scalar),
+    ):
+        """Force [N] on node a of a pair (node b gets its negative) from the nodes' positions and
+        velocities: the spring-damper, plus the muscle tension of muscle ``m`` (if ``m >= 0``).
+        ``activation`` and ``force_ceiling`` are one world's rows (indexed by muscle)."""
+        d = xb - xa
+        f = stiffness * (d - rest_offset) + damping * (vb - va)
+        if m >= 0:
+            f = f + (activation[m] * force_ceiling[m] * muscle_area[m] / wp.length(d)) * d
+        return f
+
+    @wp.func
+    def chord_strain(x_first: vec3, x_last: vec3, rest_length: scalar):
+        """| |x_last - x_first| / L_hat - 1 |: the strain of a muscle's end-to-end chord [-]."""
+        chord = wp.length(x_last - x_first)
+        return wp.abs(chord / rest_length - scalar(1.0))
 
     @wp.func
     def pair_force(
@@ -69,16 +90,28 @@ def joint_kernels(dtype) -> SimpleNamespace:
         """Force on node a of pair p (node b gets its negative); muscle strain tracking."""
         a = pair_node_a[p]
         b = pair_node_b[p]
-        d = x[w, b] - x[w, a]
-        f = pair_stiffness[p] * (d - pair_rest_offset[p]) + pair_damping[p] * (v[w, b] - v[w, a])
         m = pair_muscle[p]
+        pair_force_out[w, p] = pair_force_value(x[w, a], x[w, b], v[w, a], v[w, b], pair_stiffness[p], pair_damping[p],
+                                                pair_rest_offset[p], m, activation[w], force_ceiling[w], muscle_area)
         if m >= 0:
-            f = f + (activation[w, m] * force_ceiling[w, m] * muscle_area[m] / wp.length(d)) * d
             if muscle_first_pair[m] == p:
-                chord = wp.length(x[w, muscle_node_last[m]] - x[w, muscle_node_first[m]])
-                strain = wp.abs(chord / muscle_rest_length[m] - scalar(1.0))
+                strain = chord_strain(x[w, muscle_node_first[m]], x[w, muscle_node_last[m]], muscle_rest_length[m])
                 muscle_strain_max[w, m] = wp.max(muscle_strain_max[w, m], strain)
-        pair_force_out[w, p] = f
+
+    @wp.func
+    def spring_couples(Qa: mat33, Qb: mat33, om_a: vec3, om_b: vec3, stiffness: scalar, damping: scalar,
+                       rest_rotation: mat33):
+        """The couples (on a, on b; local frames) [N m] of one rotational spring-damper."""
+        dev = wp.transpose(Qa * wp.transpose(Qb)) * rest_rotation
+        identity = mat33(
+            scalar(1.0), scalar(0.0), scalar(0.0),
+            scalar(0.0), scalar(1.0), scalar(0.0),
+            scalar(0.0), scalar(0.0), scalar(1.0),
+        )
+        phi = inv_rotate(identity, wp.transpose(dev))
+        dev_omega = wp.transpose(Qb) * om_b - wp.transpose(Qa) * om_a
+        torque = stiffness * (wp.transpose(Qb) * phi) - damping * dev_omega
+        return -(Qa * torque), Qb * torque
 
     @wp.kernel(enable_backward=False, module=la.module)
     def element_pair_couples(
@@ -97,18 +130,10 @@ def joint_kernels(dtype) -> SimpleNamespace:
         w, s = wp.tid()
         ja = spring_elem_a[s]
         jb = spring_elem_b[s]
-        Qa = Q[w, ja]
-        Qb = Q[w, jb]
-        dev = wp.transpose(Qa * wp.transpose(Qb)) * spring_rest_rotation[s]
-        identity = mat33(
-            scalar(1.0), scalar(0.0), scalar(0.0),
-            scalar(0.0), scalar(1.0), scalar(0.0),
-            scalar(0.0), scalar(0.0), scalar(1.0),
-        )
-        phi = inv_rotate(identity, wp.transpose(dev))
-        dev_omega = wp.transpose(Qb) * omega[w, jb] - wp.transpose(Qa) * omega[w, ja]
-        torque = spring_stiffness[s] * (wp.transpose(Qb) * phi) - spring_damping[s] * dev_omega
-        couple_a[w, s] = -(Qa * torque)
-        couple_b[w, s] = Qb * torque
+        ca, cb = spring_couples(Q[w, ja], Q[w, jb], omega[w, ja], omega[w, jb], spring_stiffness[s],
+                                spring_damping[s], spring_rest_rotation[s])
+        couple_a[w, s] = ca
+        couple_b[w, s] = cb
 
-    return SimpleNamespace(pair_force=pair_force, element_pair_couples=element_pair_couples)
+    return SimpleNamespace(pair_force=pair_force, pair_force_value=pair_force_value, chord_strain=chord_strain,
+                           spring_couples=spring_couples, element_pair_couples=element_pair_couples)

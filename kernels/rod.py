@@ -49,11 +49,16 @@ def rod_kernels(dtype) -> SimpleNamespace:
     inv_rotate = la.inv_rotate
 
     @wp.func
+    def segment_length(xa: vec3, xb: vec3):
+        """|xb - xa| + LENGTH_EPS [m]: the length of the element between nodes xa and xb."""
+        return wp.length(xb - xa) + scalar(LENGTH_EPS)
+
+    @wp.func
     def element_geometry(xa: vec3, xb: vec3, Q: mat33, rest_len: scalar):
         """Return (l, t, e, sigma, 1 / l, 1 / l_hat) of one element (reciprocals multiplied in:
         one state-dependent division)."""
         dx = xb - xa
-        l = wp.length(dx) + scalar(LENGTH_EPS)
+        l = segment_length(xa, xb)
         inv_l = scalar(1.0) / l
         t = dx * inv_l
         inv_lh = scalar(1.0) / rest_len
@@ -143,7 +148,7 @@ def rod_kernels(dtype) -> SimpleNamespace:
     @wp.func
     def element_length(x: wp.array2d(dtype=vec3), w: wp.int32, n0: wp.int32):
         """|x_{n0+1} - x_{n0}| + LENGTH_EPS, exactly as in ``element_geometry``."""
-        return wp.length(x[w, n0 + 1] - x[w, n0]) + scalar(LENGTH_EPS)
+        return segment_length(x[w, n0], x[w, n0 + 1])
 
     @wp.kernel(enable_backward=False, module=la.module)
     def element_strains(
@@ -179,6 +184,7 @@ def rod_kernels(dtype) -> SimpleNamespace:
         voronoi_load_values=voronoi_load_values,
         voronoi_load=voronoi_load,
         element_length=element_length,
+        segment_length=segment_length,
         element_strains=element_strains,
         voronoi_strains=voronoi_strains,
     )

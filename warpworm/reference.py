@@ -97,13 +97,15 @@ def add_case_rod(builder: RodAssemblyBuilder, case: RodCase) -> int:
     return rod
 
 
-def build_warpworm(case: RodCase, *, num_worlds: int = 1, dtype="float64", device="cpu", rods: int = 1, use_graph=None):
-    """(model, solver, state, control) for ``rods`` copies of ``case`` in each world."""
+def build_warpworm(case: RodCase, *, num_worlds: int = 1, dtype="float64", device="cpu", rods: int = 1, use_graph=None,
+                   path: str | None = None):
+    """(model, solver, state, control) for ``rods`` copies of ``case`` in each world (``path``: the
+    solver's, default the device's)."""
     b = RodAssemblyBuilder()
     for _ in range(rods):
         add_case_rod(b, case)
     model = b.finalize(num_worlds=num_worlds, dtype=dtype, device=device)
-    solver = RodSolver(model, dt=case.dt, use_graph=use_graph)
+    solver = RodSolver(model, dt=case.dt, use_graph=use_graph, path=path)
     return model, solver, model.state(), model.control()
 
 
@@ -281,17 +283,20 @@ def _check_name(name: str) -> None:
         raise ValueError(f"unknown cross-check case {name!r}; expected one of {CROSS_CHECK_CASES}")
 
 
-def warpworm_cross_check(name: str, *, dtype: str = "float64", device: str = "cpu") -> tuple[np.ndarray, np.ndarray]:
+def warpworm_cross_check(name: str, *, dtype: str = "float64", device: str = "cpu",
+                         path: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """warpworm's side of cross-check case ``name`` (as :func:`pyelastica_cross_check`): the node
-    positions ``(nodes, 3)`` [m, float64] at the end of the case, and the rest positions."""
+    positions ``(nodes, 3)`` [m, float64] at the end of the case, and the rest positions
+    (``path``: the solver's, default the device's -- the episode kernel on CUDA)."""
     _check_name(name)
     if name in ("cantilever", "helix"):
         model, solver, state, control = build_warpworm((cantilever_case if name == "cantilever" else helix_case)(),
-                                                       dtype=dtype, device=device)
+                                                       dtype=dtype, device=device, path=path)
         steps = CROSS_CHECK_ROD_STEPS
     else:
         model = crossing_helices_builder(rotational_spring=name == "crossing1").finalize(dtype=dtype, device=device)
-        solver, state, control = RodSolver(model, dt=CROSS_CHECK_CROSSING_DT), model.state(), model.control()
+        solver = RodSolver(model, dt=CROSS_CHECK_CROSSING_DT, path=path)
+        state, control = model.state(), model.control()
         control.set_activations([[1.0]])
         steps = CROSS_CHECK_CROSSING_STEPS
     solver.step(state, control, steps)

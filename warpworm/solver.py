@@ -16,6 +16,13 @@ loads and the kick/drift of its elements and nodes in one pass (one launch per s
 without connections; bitwise the same result).
 After the substeps one ``flag_nonfinite`` launch marks the worlds whose state holds a NaN/inf.
 
+On CUDA the default is the episode kernel (``path="episode"``, :mod:`warpworm.kernels.block_episode`):
+the whole ``step(k)`` call is ONE launch, one thread block per world, the world's state loaded into
+shared memory once, the k substeps run with block barriers between the load phase and the
+kick/drift phase, and the state written back once (the non-finite check included). It is chosen
+wherever the model's tiles fit the device's shared memory per block; otherwise the per-element
+passes run (``path="passes"``), and :attr:`RodSolver.path_reason` says why.
+
 On devices that support it (CUDA always; CPU with Warp >= 1.19) a whole ``step(k)`` call is
 captured once as a graph and replayed on later calls with the same state, control and k.
 """
@@ -30,7 +37,13 @@ import numpy as np
 import warp as wp
 
 from .kernels import all_kernels
+from .kernels.block_episode import block_episode_kernel, block_episode_shared_bytes
 from .model import Control, Model, State
+
+#: the ways :class:`RodSolver` can run a substep (see its docstring)
+PATHS = ("episode", "passes", "per_rod")
+#: threads per block of the episode kernel are at most this (CUDA's limit)
+MAX_BLOCK_DIM = 1024
 
 
 #: dt above this fraction of :func:`stable_dt_estimate` is rejected (measured: a clamped
@@ -38,6 +51,53 @@ from .model import Control, Model, State
 STABILITY_LIMIT_FRACTION = 0.9
 #: dt above this fraction warns: less than the 2x stability margin we recommend.
 STABILITY_MARGIN_FRACTION = 0.5
+
+
+def episode_block_dim(model: Model) -> int:
+    """Threads per block of the episode kernel: one per element (or node pair, or spring, whichever
+    is most), rounded up to whole warps of 32, at most :data:`MAX_BLOCK_DIM` (larger models loop)."""
+    work = max(model.element_count, model.pair_count, model.spring_count, 1)
+    return min(MAX_BLOCK_DIM, (work + 31) // 32 * 32)
+
+
+def episode_shared_bytes(model: Model) -> int:
+    """Shared memory [bytes] one block of the episode kernel needs for ``model`` (state and
+    intermediates of one world; see :func:`warpworm.kernels.block_episode.block_episode_shared_bytes`)."""
+    return block_episode_shared_bytes(np.dtype(model.np_dtype).itemsize, model.node_count, model.element_count,
+                                      model.voronoi_count, model.pair_count, model.spring_count, model.muscle_count)
+
+
+def choose_path(model: Model, requested: str | None = None) -> tuple[str, str]:
+    """``(path, reason)``: how :class:`RodSolver` steps ``model`` on its device.
+
+    ``requested=None`` picks the default: on CUDA the episode kernel where one world's tiles fit the
+    device's shared memory per block, else the per-element passes; on the CPU the per-rod pass.
+    An explicit ``"episode"`` that cannot fit raises ``ValueError`` with the reason.
+    """
+    if requested is not None and requested not in PATHS:
+        raise ValueError(f"path must be one of {', '.join(PATHS)} or None, got {requested!r}")
+    device = wp.get_device(model.device)
+    need = episode_shared_bytes(model)
+    if device.is_cuda:
+        limit = int(getattr(device, "max_shared_memory_per_block", 0) or 0)
+        where = f"{device.name} ({device.alias}) allows {limit} B per block"
+    else:
+        limit, where = _CPU_SHARED_BYTES, f"the CPU tile runtime allows {_CPU_SHARED_BYTES} B per block"
+    fits = need <= limit
+    precision = np.dtype(model.np_dtype).name
+    if requested == "episode" and not fits:
+        raise ValueError(f"path='episode': one world needs {need} B of shared memory in {precision}; {where}")
+    if requested is not None:
+        return requested, "requested"
+    if device.is_cpu:
+        return "per_rod", "CPU default: one thread per rod, measured fastest there"
+    if fits:
+        return "episode", f"one world's state and intermediates fit shared memory: {need} B in {precision}; {where}"
+    return "passes", f"one world needs {need} B of shared memory in {precision}, more than {where}"
+
+
+#: Warp's CPU tile runtime gives a block a fixed 256 KiB of "shared" memory
+_CPU_SHARED_BYTES = 256 * 1024
 
 
 def stable_dt_estimate(model: Model) -> float:
@@ -91,10 +151,18 @@ class RodSolver:
             ``kernels/linalg.py`` took it to 23.8 us (README, Performance); off for CUDA,
             which needs a thread per element). Joint/muscle forces and rotational-spring couples
             are launched before it. Bitwise the same results as the per-element passes.
+        path: ``"episode"`` (the whole ``step(k)`` in one launch, one block per world, its state in
+            shared memory: the CUDA default where it fits), ``"passes"`` (the per-element passes,
+            two launches per substep: the reference, and the CUDA fallback) or ``"per_rod"`` (the
+            CPU default). ``None`` chooses (:func:`choose_path`); :attr:`path` and
+            :attr:`path_reason` say what was chosen and why. ``per_rod=True/False`` is the older
+            spelling of ``"per_rod"``/``"passes"``.
+        block_dim: threads per block of the episode kernel (default :func:`episode_block_dim`).
     """
 
     def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True,
-                 fused_loads: bool | None = None, per_rod: bool | None = None):
+                 fused_loads: bool | None = None, per_rod: bool | None = None, path: str | None = None,
+                 block_dim: int | None = None):
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         self.model = model
@@ -112,7 +180,21 @@ class RodSolver:
             )
         self.use_graph = True if use_graph is None else bool(use_graph)
         self.fused_loads = wp.get_device(model.device).is_cuda if fused_loads is None else bool(fused_loads)
-        self.per_rod = wp.get_device(model.device).is_cpu if per_rod is None else bool(per_rod)
+        if per_rod is not None:
+            legacy = "per_rod" if per_rod else "passes"
+            if path is not None and path != legacy:
+                raise ValueError(f"per_rod={per_rod!r} contradicts path={path!r}")
+            path = legacy
+        self.path, self.path_reason = choose_path(model, path)
+        self.per_rod = self.path == "per_rod"
+        self.block_dim = episode_block_dim(model) if block_dim is None else int(block_dim)
+        if not 1 <= self.block_dim <= MAX_BLOCK_DIM:
+            raise ValueError(f"block_dim must be 1..{MAX_BLOCK_DIM} threads, got {block_dim!r}")
+        self._episode = None
+        if self.path == "episode":
+            self._episode = block_episode_kernel(
+                model.dtype, model.node_count, model.element_count, model.voronoi_count, model.pair_count,
+                model.spring_count, model.muscle_count, self.block_dim)
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
@@ -249,7 +331,26 @@ class RodSolver:
         wp.launch(self._obs.flag_nonfinite, dim=(m.num_worlds, m.element_count), device=m.device, inputs=[
             a.elem_node0, a.elem_vor_next, state.x, state.v, state.Q, state.omega, state.nonfinite])
 
+    def _launch_episode(self, state: State, control: Control, num_substeps: int) -> None:
+        """The whole call in one launch of the episode kernel (one block per world)."""
+        m, a = self.model, self.model.arrays
+        scalar = m.types.scalar
+        wp.launch_tiled(self._episode, dim=(m.num_worlds,), block_dim=self.block_dim, device=m.device, inputs=[
+            wp.int32(num_substeps), scalar(self.dt), scalar(0.5 * self.dt),
+            a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag,
+            a.rest_vor_len, a.bend_diag, a.rest_kappa,
+            a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
+            a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first, a.muscle_node_last,
+            a.spring_elem_a, a.spring_elem_b, a.spring_stiffness, a.spring_damping, a.spring_rest_rotation,
+            a.node_mass, self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,
+            a.elem_clamped, a.Q_rest, a.node_pair_offsets, a.node_pair_items, a.elem_spring_offsets,
+            a.elem_spring_items, control.node_forces, control.element_couples, control.activation,
+            control.force_ceiling, state.x, state.v, state.Q, state.omega, state.muscle_strain_max, state.nonfinite])
+
     def _run(self, state: State, control: Control, num_substeps: int) -> None:
+        if self.path == "episode":
+            self._launch_episode(state, control, num_substeps)
+            return
         # PyElastica's substep is drift(dt/2) kick drift(dt/2); the closing drift of one substep
         # and the opening drift of the next are merged into one drift(dt) (the same rotation
         # axis, so exp(-dt/2 W) exp(-dt/2 W) = exp(-dt W) exactly; only rounding differs),
@@ -327,4 +428,4 @@ class RodSolver:
         return done
 
 
-__all__ = ["RodSolver", "stable_dt_estimate"]
+__all__ = ["PATHS", "RodSolver", "choose_path", "episode_block_dim", "episode_shared_bytes", "stable_dt_estimate"]

@@ -69,6 +69,8 @@ class WormReachVectorEnv(VectorEnv):
         reward_radius: d [m] (1 mm).
         config: a :class:`~warpworm.worm.LatticeWormConfig` (default: the bundled one).
         seed: seed for random targets (also settable through ``reset(seed=...)``).
+        solver_path: how the physics is stepped (:class:`~warpworm.RodSolver`'s ``path``; default:
+            the device's, the one-launch episode kernel on CUDA). ``env.solver.path_reason`` says why.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -76,7 +78,7 @@ class WormReachVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, *, targets=1, adaptive=True, device: str = "cpu", dtype: str = "float32",
                  control_steps: int = 1, episode_duration: float | None = None, dt: float | None = None,
                  reward_radius: float = SUCCESS_RADIUS, config: LatticeWormConfig | None = None,
-                 seed: int | None = None):
+                 seed: int | None = None, solver_path: str | None = None):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not isinstance(control_steps, (int, np.integer)) or control_steps < 1:
@@ -90,7 +92,7 @@ class WormReachVectorEnv(VectorEnv):
         self.device = self.worm.model.device
         self.control_steps = int(control_steps)
         self.episode_duration = cfg.episode_duration if episode_duration is None else float(episode_duration)
-        self.solver = self.worm.solver(dt)
+        self.solver = self.worm.solver(dt, path=solver_path)
         self.substeps_per_action = max(1, int(round(self.episode_duration / self.control_steps / self.solver.dt)))
         self.reward_radius = float(reward_radius)
         self.adaptation = Adaptation.from_config(cfg)

@@ -1,0 +1,324 @@
+"""A whole ``RodSolver.step(k)`` in ONE launch: one thread block per world, its state in shared memory.
+
+The per-element passes (:mod:`.loads` -> :mod:`.integrate`) read and write every world's state
+from device memory twice per substep. Here each block loads its world's state (x, v, Q, omega and
+the muscle strain record) into shared-memory tiles once, runs all k substeps with block-wide
+barriers between the phases, and writes the state back once:
+
+    load state -> half drift -> k times [ loads | kick + damp + drift ] -> non-finite check -> store
+
+- *loads*: thread i computes element i (stress, couple, dilatation) and, where element i has a
+  successor in its rod, the Voronoi point between them (the successor's length recomputed from
+  its nodes, as the fused pass does), node pair i (joint spring-damper + muscle tension, and the
+  strain record of the muscle's first pair) and rotational spring i. These read the state and
+  write the intermediates (shared tiles).
+- *kick*: thread j gathers the loads of element j's start node (and end node, for the last element
+  of a rod) and of element j, kicks, clamps, damps and drifts them. Each thread reads only the
+  state it writes, so the phase needs no barrier before its writes.
+
+Blocks are narrower than a world when the model has more than 1,024 elements: each thread then
+takes elements i, i + block_dim, ... (the trip count is uniform over the block, so every thread
+reaches every barrier). The arithmetic is the same ``@wp.func`` bodies as the passes, in the same
+order per node and element, so the result equals the passes' result up to the compiler's
+contraction of multiply-adds (bitwise on the CPU, where the same kernel runs a single lane per
+block and walks the elements in order).
+
+Every per-thread write into a shared tile is ``wp.tile_scatter_masked``: all threads call it,
+those with nothing to write pass ``has_value=False``, and it ends with a block barrier. The tile
+shapes are the model's sizes, so the kernel is built per model (:func:`block_episode_kernel`) in
+a Warp module of its own. Shared memory per block: :func:`block_episode_shared_bytes`.
+"""
+
+import functools
+import inspect
+from types import SimpleNamespace
+
+import warp as wp
+
+from .integrate import integrate_kernels
+from .joints import joint_kernels
+from .linalg import linalg_funcs
+from .rod import rod_kernels
+
+#: Warp aligns every shared tile to 16 bytes.
+_TILE_ALIGN = 16
+#: static shared memory Warp's tile runtime reserves per block (its allocator base; measured in
+#: the generated PTX: 1,024 bytes) plus a margin for the block reduction's partials
+STATIC_SHARED_BYTES = 1024 + 256
+
+
+def _tile_bytes(count: int, item_bytes: int) -> int:
+    raw = max(1, count) * item_bytes
+    return (raw + _TILE_ALIGN - 1) // _TILE_ALIGN * _TILE_ALIGN
+
+
+def block_episode_shared_bytes(scalar_bytes: int, nodes: int, elements: int, voronoi: int, pairs: int,
+                               springs: int, muscles: int) -> int:
+    """Shared memory [bytes] one block of the episode kernel requests: the state tiles (x, v on
+    nodes; Q, omega on elements; the muscle strain record) and the intermediates (element stress,
+    couple and dilatation; Voronoi bend and twist couples; pair forces; spring couples), each
+    padded to 16 bytes, plus Warp's static reservation."""
+    v3, m33, s = 3 * scalar_bytes, 9 * scalar_bytes, scalar_bytes
+    tiles = [(nodes, v3), (nodes, v3), (elements, m33), (elements, v3), (muscles, s),
+             (elements, v3), (elements, v3), (elements, s), (voronoi, v3), (voronoi, v3), (pairs, v3),
+             (springs, v3), (springs, v3)]
+    return sum(_tile_bytes(n, b) for n, b in tiles) + STATIC_SHARED_BYTES
+
+
+@functools.cache
+def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: int, springs: int, muscles: int,
+                         block_dim: int):
+    """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
+    compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
+    block_dim=block_dim)``; on the CPU a block runs as one lane (the same kernel, serial)."""
+    la = linalg_funcs(dtype)
+    scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
+    rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
+    element_load_values, voronoi_load_values, segment_length = (rod.element_load_values, rod.voronoi_load_values,
+                                                                rod.segment_length)
+    pair_force_value, chord_strain, spring_couples = joints.pair_force_value, joints.chord_strain, joints.spring_couples
+    drift_node, drift_element, kick_node, kick_element = (integ.drift_node, integ.drift_element, integ.kick_node,
+                                                          integ.kick_element)
+    with_pairs, with_springs = pairs > 0, springs > 0
+    sums = integ.load_sums[(with_pairs, with_springs)]
+    start_force, end_force, total_couple = sums.start_force, sums.end_force, sums.total_couple
+
+    N, E, V = wp.constant(nodes), wp.constant(elements), wp.constant(max(voronoi, 1))
+    P, S, M = wp.constant(max(pairs, 1)), wp.constant(max(springs, 1)), wp.constant(max(muscles, 1))
+    has_muscles = muscles > 0
+    E_count, P_count, S_count = elements, pairs, springs
+    load_count = max(elements, pairs, springs)
+
+    kernel_options = dict(enable_backward=False, module="unique")
+    if "launch_bounds" in inspect.signature(wp.kernel).parameters:  # caps the registers for the block size
+        kernel_options["launch_bounds"] = block_dim
+
+    @wp.kernel(**kernel_options)
+    def block_episode(
+        num_substeps: wp.int32,
+        dt: scalar,
+        half_dt: scalar,
+        elem_node0: wp.array(dtype=wp.int32),
+        elem_vor_prev: wp.array(dtype=wp.int32),
+        elem_vor_next: wp.array(dtype=wp.int32),
+        rest_len: wp.array(dtype=scalar),
+        shear_diag: wp.array(dtype=vec3),
+        rest_sigma: wp.array(dtype=vec3),
+        inertia_diag: wp.array(dtype=vec3),
+        rest_vor_len: wp.array(dtype=scalar),
+        bend_diag: wp.array(dtype=vec3),
+        rest_kappa: wp.array(dtype=vec3),
+        pair_node_a: wp.array(dtype=wp.int32),
+        pair_node_b: wp.array(dtype=wp.int32),
+        pair_stiffness: wp.array(dtype=scalar),
+        pair_damping: wp.array(dtype=scalar),
+        pair_rest_offset: wp.array(dtype=vec3),
+        pair_muscle: wp.array(dtype=wp.int32),
+        muscle_area: wp.array(dtype=scalar),
+        muscle_rest_length: wp.array(dtype=scalar),
+        muscle_first_pair: wp.array(dtype=wp.int32),
+        muscle_node_first: wp.array(dtype=wp.int32),
+        muscle_node_last: wp.array(dtype=wp.int32),
+        spring_elem_a: wp.array(dtype=wp.int32),
+        spring_elem_b: wp.array(dtype=wp.int32),
+        spring_stiffness: wp.array(dtype=scalar),
+        spring_damping: wp.array(dtype=scalar),
+        spring_rest_rotation: wp.array(dtype=mat33),
+        node_mass: wp.array(dtype=scalar),
+        node_damp_factor: wp.array(dtype=scalar),
+        node_clamped: wp.array(dtype=wp.int32),
+        x_rest: wp.array(dtype=vec3),
+        inv_inertia_diag: wp.array(dtype=vec3),
+        elem_damp_rate: wp.array(dtype=vec3),
+        elem_clamped: wp.array(dtype=wp.int32),
+        Q_rest: wp.array(dtype=mat33),
+        node_pair_offsets: wp.array(dtype=wp.int32),
+        node_pair_items: wp.array(dtype=wp.int32),
+        elem_spring_offsets: wp.array(dtype=wp.int32),
+        elem_spring_items: wp.array(dtype=wp.int32),
+        node_force_ext: wp.array2d(dtype=vec3),
+        elem_couple_ext: wp.array2d(dtype=vec3),
+        activation: wp.array2d(dtype=scalar),
+        force_ceiling: wp.array2d(dtype=scalar),
+        x: wp.array2d(dtype=vec3),
+        v: wp.array2d(dtype=vec3),
+        Q: wp.array2d(dtype=mat33),
+        omega: wp.array2d(dtype=vec3),
+        muscle_strain_max: wp.array2d(dtype=scalar),
+        nonfinite: wp.array(dtype=wp.int32),
+    ):
+        w, lane = wp.tid()
+        stride = wp.block_dim()
+        zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+
+        # the world's state, loaded once
+        xs = wp.tile_load(x[w], shape=N, storage="shared")
+        vs = wp.tile_load(v[w], shape=N, storage="shared")
+        Qs = wp.tile_load(Q[w], shape=E, storage="shared")
+        oms = wp.tile_load(omega[w], shape=E, storage="shared")
+        if wp.static(has_muscles):
+            strain = wp.tile_load(muscle_strain_max[w], shape=M, storage="shared")
+        else:
+            strain = wp.tile_zeros(shape=M, dtype=scalar, storage="shared")
+        # the intermediates of one substep
+        stress_t = wp.tile_zeros(shape=E, dtype=vec3, storage="shared")
+        couple_t = wp.tile_zeros(shape=E, dtype=vec3, storage="shared")
+        dil_t = wp.tile_zeros(shape=E, dtype=scalar, storage="shared")
+        bend_t = wp.tile_zeros(shape=V, dtype=vec3, storage="shared")
+        twist_t = wp.tile_zeros(shape=V, dtype=vec3, storage="shared")
+        pair_t = wp.tile_zeros(shape=P, dtype=vec3, storage="shared")
+        spring_a_t = wp.tile_zeros(shape=S, dtype=vec3, storage="shared")
+        spring_b_t = wp.tile_zeros(shape=S, dtype=vec3, storage="shared")
+
+        act_w = activation[w]
+        ceiling_w = force_ceiling[w]
+        elem_trips = (E_count + stride - 1) // stride
+        load_trips = (load_count + stride - 1) // stride
+
+        # opening half drift: x += dt/2 v, Q <- exp(-dt/2 [omega]x) Q, clamps restored
+        for it in range(elem_trips):
+            j = wp.min(lane + it * stride, E_count - 1)
+            valid = lane + it * stride < E_count
+            n = elem_node0[j]
+            last = elem_vor_next[j] < 0
+            x_start = drift_node(x_rest, n, xs[n], vs[n], half_dt, node_clamped[n])
+            x_end = zero
+            if last:
+                x_end = drift_node(x_rest, n + 1, xs[n + 1], vs[n + 1], half_dt, node_clamped[n + 1])
+            Q_new = drift_element(Q_rest, j, Qs[j], oms[j], half_dt, elem_clamped[j])
+            wp.tile_scatter_masked(xs, n, x_start, valid)
+            wp.tile_scatter_masked(xs, n + 1, x_end, valid and last)
+            wp.tile_scatter_masked(Qs, j, Q_new, valid)
+
+        for step in range(num_substeps):
+            drift = dt
+            if step == num_substeps - 1:
+                drift = half_dt
+
+            # loads at the midpoint: read the state, write the intermediates
+            for it in range(load_trips):
+                i = lane + it * stride
+                on_elem = i < E_count
+                j = wp.min(i, E_count - 1)
+                n0 = elem_node0[j]
+                stress, couple, e, l = element_load_values(xs[n0], xs[n0 + 1], vs[n0], vs[n0 + 1], Qs[j], oms[j],
+                                                           rest_len[j], shear_diag[j], rest_sigma[j], inertia_diag[j])
+                k = elem_vor_next[j]
+                bend = zero
+                twist = zero
+                if k >= 0:
+                    l_next = segment_length(xs[n0 + 1], xs[n0 + 2])
+                    bend, twist = voronoi_load_values(Qs[j], Qs[j + 1], l, l_next, rest_vor_len[k], bend_diag[k],
+                                                      rest_kappa[k])
+                wp.tile_scatter_masked(stress_t, j, stress, on_elem)
+                wp.tile_scatter_masked(couple_t, j, couple, on_elem)
+                wp.tile_scatter_masked(dil_t, j, e, on_elem)
+                wp.tile_scatter_masked(bend_t, wp.max(k, 0), bend, on_elem and k >= 0)
+                wp.tile_scatter_masked(twist_t, wp.max(k, 0), twist, on_elem and k >= 0)
+                if wp.static(with_pairs):
+                    on_pair = i < P_count
+                    p = wp.min(i, P_count - 1)
+                    f_pair = zero
+                    m = int(-1)
+                    record = False
+                    s_new = scalar(0.0)
+                    if on_pair:
+                        a = pair_node_a[p]
+                        b = pair_node_b[p]
+                        m = pair_muscle[p]
+                        f_pair = pair_force_value(xs[a], xs[b], vs[a], vs[b], pair_stiffness[p], pair_damping[p],
+                                                  pair_rest_offset[p], m, act_w, ceiling_w, muscle_area)
+                        if m >= 0:
+                            if muscle_first_pair[m] == p:
+                                record = True
+                                s_new = wp.max(strain[m], chord_strain(xs[muscle_node_first[m]],
+                                                                       xs[muscle_node_last[m]],
+                                                                       muscle_rest_length[m]))
+                    wp.tile_scatter_masked(pair_t, p, f_pair, on_pair)
+                    wp.tile_scatter_masked(strain, wp.max(m, 0), s_new, record)
+                if wp.static(with_springs):
+                    on_spring = i < S_count
+                    q = wp.min(i, S_count - 1)
+                    ca = zero
+                    cb = zero
+                    if on_spring:
+                        ja = spring_elem_a[q]
+                        jb = spring_elem_b[q]
+                        ca, cb = spring_couples(Qs[ja], Qs[jb], oms[ja], oms[jb], spring_stiffness[q],
+                                                spring_damping[q], spring_rest_rotation[q])
+                    wp.tile_scatter_masked(spring_a_t, q, ca, on_spring)
+                    wp.tile_scatter_masked(spring_b_t, q, cb, on_spring)
+
+            # kick, clamp, damp, drift: each thread reads and writes only its own nodes/element
+            for it in range(elem_trips):
+                j = wp.min(lane + it * stride, E_count - 1)
+                valid = lane + it * stride < E_count
+                vp = elem_vor_prev[j]
+                vn = elem_vor_next[j]
+                n = elem_node0[j]
+                stress = stress_t[j]
+                stress_prev = zero
+                if vp >= 0:
+                    stress_prev = stress_t[j - 1]
+                f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, node_pair_offsets,
+                                node_pair_items, pair_t, n)
+                v_start, x_start = kick_node(f, vs[n], xs[n], node_mass[n], node_damp_factor[n], dt, drift,
+                                             node_clamped[n], x_rest, n)
+                last = vn < 0
+                v_end = zero
+                x_end = zero
+                if last:
+                    m = n + 1
+                    v_end, x_end = kick_node(
+                        end_force(node_force_ext[w, m], stress, node_pair_offsets, node_pair_items, pair_t, m),
+                        vs[m], xs[m], node_mass[m], node_damp_factor[m], dt, drift, node_clamped[m], x_rest, m,
+                    )
+                bend_next = zero
+                twist_next = zero
+                bend_prev = zero
+                twist_prev = zero
+                if vn >= 0:
+                    bend_next = bend_t[vn]
+                    twist_next = twist_t[vn]
+                if vp >= 0:
+                    bend_prev = bend_t[vp]
+                    twist_prev = twist_t[vp]
+                c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, couple_t[j],
+                                 elem_couple_ext[w, j], elem_spring_offsets, elem_spring_items, spring_a_t,
+                                 spring_b_t, j)
+                om_new, Q_new = kick_element(c, oms[j], dil_t[j], inv_inertia_diag[j], elem_damp_rate[j], dt, drift,
+                                             elem_clamped[j], Qs[j], Q_rest, j)
+                wp.tile_scatter_masked(vs, n, v_start, valid)
+                wp.tile_scatter_masked(xs, n, x_start, valid)
+                wp.tile_scatter_masked(vs, n + 1, v_end, valid and last)
+                wp.tile_scatter_masked(xs, n + 1, x_end, valid and last)
+                wp.tile_scatter_masked(oms, j, om_new, valid)
+                wp.tile_scatter_masked(Qs, j, Q_new, valid)
+
+        # sticky non-finite flag of the world (as ``flag_nonfinite``)
+        bad = int(0)
+        for it in range(elem_trips):
+            if lane + it * stride < E_count:
+                j = lane + it * stride
+                n = elem_node0[j]
+                ok = wp.isfinite(xs[n]) and wp.isfinite(vs[n]) and wp.isfinite(Qs[j]) and wp.isfinite(oms[j])
+                if elem_vor_next[j] < 0:
+                    ok = ok and wp.isfinite(xs[n + 1]) and wp.isfinite(vs[n + 1])
+                if not ok:
+                    bad = 1
+        any_bad = wp.tile_max(wp.tile(bad))
+        if lane == 0:
+            if any_bad[0] > 0:
+                nonfinite[w] = 1
+
+        wp.tile_store(x[w], xs)
+        wp.tile_store(v[w], vs)
+        wp.tile_store(Q[w], Qs)
+        wp.tile_store(omega[w], oms)
+        if wp.static(has_muscles):
+            wp.tile_store(muscle_strain_max[w], strain)
+
+    return block_episode
+
+
+__all__ = ["STATIC_SHARED_BYTES", "block_episode_kernel", "block_episode_shared_bytes"]

@@ -1,0 +1,188 @@
+"""The one-launch episode kernel (``RodSolver(path="episode")``, the CUDA default) against the
+per-element passes (``path="passes"``, the reference), on every device present.
+
+On the CPU the same kernel runs one lane per block, walking the elements in order, and gives the
+passes' result to the last bit (asserted). On CUDA the order of operations per node and element is
+the same, but the compiler may contract multiply-adds differently in the two kernels, so the
+bounds of the worm test apply: after one episode (T = 0.35 s, 1,750 substeps) over 64 random
+worlds, positions within 1e-12 m (float64) / 1e-6 m (float32). The bounds on the other state
+follow from the position bound (see ``_bounds``).
+"""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warpworm.builder import RodAssemblyBuilder
+from warpworm.reference import CROSS_CHECK_CASES, warpworm_cross_check
+from warpworm.solver import RodSolver, choose_path, episode_block_dim, episode_shared_bytes
+from warpworm.task.vector_env import WormReachVectorEnv
+from warpworm.worm import LatticeWormConfig, build_lattice_worm
+
+POSITION_TOL_M = {"float64": 1e-12, "float32": 1e-6}
+
+
+def _bounds(dtype: str, dt_estimate: float) -> dict:
+    """Bounds per state field implied by the position bound dx: directors dx / r_min (the thinnest
+    radius, 5 mm, turns a position error into a frame error), velocities dx * omega_max with the
+    fastest resolved mode omega_max = 2 / dt_estimate, angular velocities that over r_min, and the
+    muscle strain record 2 dx over a (conservatively short) 20 mm muscle."""
+    dx, r_min = POSITION_TOL_M[dtype], 5e-3
+    omega_max = 2.0 / dt_estimate
+    return dict(x=dx, Q=dx / r_min, v=dx * omega_max, omega=dx * omega_max / r_min, strain=2.0 * dx / 20e-3)
+
+
+def _state_arrays(state) -> dict:
+    return dict(x=state.positions(), v=state.velocities(), Q=state.directors(), omega=state.angular_velocities(),
+                strain=state.muscle_strains(), nonfinite=state.nonfinite_worlds())
+
+
+def _worm_episode(path: str, dtype: str, device: str, worlds: int = 64, seed: int = 11, loads: bool = True):
+    """One episode of ``worlds`` worms with random activations, per-world ceilings in [lambda0,
+    2 lambda0] and (``loads``) random node forces and element couples; returns (terminus, state
+    arrays, solver)."""
+    rng = np.random.default_rng(seed)
+    cfg = LatticeWormConfig.from_toml()
+    worm = build_lattice_worm(num_worlds=worlds, dtype=dtype, device=device)
+    m = worm.model
+    state, control = m.state(), m.control()
+    control.set_activations(rng.uniform(0.0, 1.0, (worlds, m.muscle_count)))
+    control.set_force_ceilings(cfg.force_ceiling * rng.uniform(1.0, 2.0, (worlds, m.muscle_count)))
+    if loads:  # on top of the builder's constant loads (gravity, where configured)
+        base = control.node_forces.numpy().astype(np.float64)
+        control.set_node_forces(base + rng.normal(0.0, 1e-4, base.shape))  # ~0.1 mN per node
+        control.set_element_couples(rng.normal(0.0, 1e-7, (worlds, m.element_count, 3)))  # ~0.1 uN m
+    solver = worm.solver(path=path)
+    solver.advance(state, control, cfg.episode_duration)
+    return worm.terminus(state), _state_arrays(state), solver
+
+
+def _assert_close(a: dict, b: dict, bounds: dict, exact: bool) -> None:
+    for name in a:
+        if exact or name == "nonfinite":
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+        else:
+            err = np.abs(a[name].astype(np.float64) - b[name].astype(np.float64)).max()
+            assert err <= bounds[name], f"{name}: max difference {err:.3e} > {bounds[name]:.3e}"
+
+
+def test_episode_path_matches_the_passes_after_one_episode(device, dtype):
+    """64 random worlds, one episode: terminus and full state of the episode kernel vs the passes."""
+    tip_e, st_e, solver = _worm_episode("episode", dtype, device)
+    tip_p, st_p, _ = _worm_episode("passes", dtype, device)
+    assert solver.path == "episode"
+    assert not st_e["nonfinite"].any()
+    moved = np.abs(tip_p - build_lattice_worm(dtype=dtype, device=device).rest_terminus).max()
+    assert moved > 1e-3  # the worms really move (mm)
+    np.testing.assert_array_less(np.linalg.norm(tip_e - tip_p, axis=1), POSITION_TOL_M[dtype] + 1e-300)
+    _assert_close(st_e, st_p, _bounds(dtype, solver.dt_estimate), exact=wp.get_device(device).is_cpu)
+
+
+@pytest.mark.parametrize("name", CROSS_CHECK_CASES)
+def test_episode_path_matches_the_passes_on_the_cross_check_cases(name, device, dtype):
+    """Clamped rods with tip forces and couples, crossing helices with a junction, a muscle and a
+    rotational spring: the episode kernel gives the passes' positions (bitwise on the CPU)."""
+    x_e, x_rest = warpworm_cross_check(name, dtype=dtype, device=device, path="episode")
+    x_p, _ = warpworm_cross_check(name, dtype=dtype, device=device, path="passes")
+    assert np.abs(x_p - x_rest).max() > 1e-4
+    if wp.get_device(device).is_cpu:
+        np.testing.assert_array_equal(x_e, x_p)
+    else:
+        assert np.abs(x_e - x_p).max() <= POSITION_TOL_M[dtype]
+
+
+def test_one_world_going_nonfinite_leaves_the_others_bitwise_unchanged(device):
+    """A NaN activation in world 2 flags world 2 only; worlds 0, 1, 3 equal a run without it."""
+    acts = np.random.default_rng(3).uniform(0.0, 1.0, (4, 42))
+    runs = []
+    for poison in (False, True):
+        worm = build_lattice_worm(num_worlds=4, dtype="float32", device=device)
+        state, control = worm.model.state(), worm.model.control()
+        a = acts.copy()
+        if poison:
+            a[2, 5] = np.nan  # written directly: the setter would refuse it
+        wp.copy(control.activation, wp.array(a.astype(np.float32), dtype=wp.float32, device=device))
+        worm.solver(path="episode").step(state, control, 300)
+        runs.append(_state_arrays(state))
+    clean, poisoned = runs
+    np.testing.assert_array_equal(poisoned["nonfinite"], [False, False, True, False])
+    assert not clean["nonfinite"].any()
+    for name in ("x", "v", "Q", "omega", "strain"):
+        np.testing.assert_array_equal(poisoned[name][[0, 1, 3]], clean[name][[0, 1, 3]], err_msg=name)
+
+
+def test_episode_graph_replay_equals_direct_launches(device):
+    acts = np.random.default_rng(5).uniform(0, 1, (2, 42))
+    out = []
+    for use_graph in (True, False):
+        worm = build_lattice_worm(num_worlds=2, dtype="float32", device=device)
+        state, control = worm.model.state(), worm.model.control()
+        control.set_activations(acts)
+        solver = worm.solver(use_graph=use_graph, path="episode")
+        for _ in range(3):  # record, then replay
+            solver.step(state, control, 100)
+        out.append(_state_arrays(state))
+    for name in out[0]:
+        np.testing.assert_array_equal(out[0][name], out[1][name], err_msg=name)
+
+
+def test_the_task_runs_the_same_on_both_paths(device):
+    """The env's masked resets, packed readback, adaptation and recorded steps, on both paths:
+    three episodes of 4 worms (random targets), the last one through ``step_recorded``."""
+    results = []
+    for path in ("episode", "passes"):
+        env = WormReachVectorEnv(4, targets="random", device=device, solver_path=path, seed=2)
+        assert env.solver.path == path
+        obs, _ = env.reset(seed=2)
+        rng = np.random.default_rng(9)
+        frames = []
+        trace = [obs]
+        for episode in range(3):
+            act = rng.uniform(0.0, 1.0, (4, 42))
+            if episode < 2:
+                obs, rew, term, trunc, info = env.step(act)
+            else:
+                obs, rew, term, trunc, info = env.step_recorded(
+                    act, 350, lambda e, t: frames.append(e.state.positions()[:, -1].copy()))
+            trace += [obs, rew, info["final_info"]["distance"]]
+        results.append((trace, frames))
+    exact = wp.get_device(device).is_cpu
+    (trace_e, frames_e), (trace_p, frames_p) = results
+    assert len(frames_e) == len(frames_p) == 5
+    for a, b in zip(trace_e + frames_e, trace_p + frames_p):
+        if exact:
+            np.testing.assert_array_equal(a, b)
+        else:  # observations hold positions [m] and velocities, rewards are O(1): float32 rounding
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)
+
+
+def test_the_default_path_and_its_reason(device):
+    worm = build_lattice_worm(num_worlds=2, device=device)
+    solver = worm.solver()
+    if wp.get_device(device).is_cpu:
+        assert solver.path == "per_rod" and "CPU" in solver.path_reason
+    else:  # the worm fits an H100's (and a V100's) shared memory in float32
+        assert solver.path == "episode" and "fit shared memory" in solver.path_reason
+    assert worm.solver(per_rod=False).path == "passes"
+    assert worm.solver(path="episode").block_dim == episode_block_dim(worm.model) == 576
+    with pytest.raises(ValueError, match="contradicts"):
+        worm.solver(per_rod=True, path="episode")
+    with pytest.raises(ValueError, match="path must be one of"):
+        worm.solver(path="tiles")
+    with pytest.raises(ValueError, match="block_dim"):
+        worm.solver(path="episode", block_dim=2048)
+
+
+def test_a_model_too_large_for_shared_memory_is_refused_with_the_reason():
+    """3,000 elements in float64 need ~650 KB per block: more than any GPU (and the CPU tile
+    runtime's 256 KiB) offers, so an explicit ``path="episode"`` is refused and says why."""
+    b = RodAssemblyBuilder()
+    z = np.linspace(0.0, 3.0, 3001)
+    b.add_rod(np.stack([np.zeros_like(z), np.zeros_like(z), z], axis=1), radius=0.01, density=1000.0,
+              youngs_modulus=1e5)
+    model = b.finalize(dtype="float64", device="cpu")
+    assert episode_shared_bytes(model) > 256 * 1024
+    with pytest.raises(ValueError, match="shared memory"):
+        RodSolver(model, dt=1e-5, path="episode", check_stability=False)
+    path, reason = choose_path(model)
+    assert path == "per_rod"
