@@ -2,19 +2,22 @@
 
     python scripts/bench_env.py --json out/bench_env.json              # CPU, ~2 minutes
     python scripts/bench_env.py --device cuda:0 --num-envs 1,80,1024,4096 --json out/bench_env_gpu.json
+    python scripts/bench_env.py --device cuda:0 --num-envs 1,80,1024,4096 --paths episode,passes --no-ppo
 
 Env: ``WormReachVectorEnv`` with the default episode (one action held T = 0.35 s, 1,750 substeps
 of 2e-4 s), random actions in [0, 1], timed after a warm-up step (compilation, graph capture);
 episodes/s counts all worms. PPO: the paper's agent (``MlpPolicy``, ``n_steps=2``, SB3
 defaults otherwise, policy on the CPU) learning on one worm (and on N worms sharing one policy)
 through the SB3 adapter; steps/s = env steps (= episodes) per wall second, including PPO's updates.
-The table is printed last.
+``--paths`` times the env on several solver paths side by side (default: the device's own). The
+table is printed last.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -22,10 +25,10 @@ import numpy as np
 import warp as wp
 
 
-def env_rate(num_envs: int, device: str, episodes: int) -> dict:
+def env_rate(num_envs: int, device: str, episodes: int, path: str | None = None) -> dict:
     from warpworm.task import WormReachVectorEnv
 
-    env = WormReachVectorEnv(num_envs, targets="random", device=device, seed=0)
+    env = WormReachVectorEnv(num_envs, targets="random", device=device, seed=0, solver_path=path)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     env.step(rng.uniform(0, 1, (num_envs, 42)))  # warm-up
@@ -34,7 +37,8 @@ def env_rate(num_envs: int, device: str, episodes: int) -> dict:
     for _ in range(steps):
         env.step(rng.uniform(0, 1, (num_envs, 42)))
     wall = time.perf_counter() - t0
-    return dict(num_envs=num_envs, steps=steps, episodes_per_s=steps * num_envs / wall, s_per_step=wall / steps)
+    return dict(num_envs=num_envs, path=env.solver.path, steps=steps, episodes_per_s=steps * num_envs / wall,
+                s_per_step=wall / steps)
 
 
 def ppo_rate(num_envs: int, device: str, episodes: int) -> dict:
@@ -63,21 +67,29 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=64, help="episodes per env timing (at least one step)")
     p.add_argument("--ppo-episodes", type=int, default=200)
     p.add_argument("--json", type=Path)
+    p.add_argument("--paths", default="", help="comma-separated solver paths (default: the device's own)")
+    p.add_argument("--no-ppo", action="store_true", help="time the env only")
     args = p.parse_args()
     wp.config.quiet = True
     counts = [int(n) for n in args.num_envs.split(",")]
-    envs = [env_rate(n, args.device, max(args.episodes, n)) for n in counts]
-    ppo = [ppo_rate(n, args.device, max(args.ppo_episodes, 4 * n)) for n in (1, counts[-1])]
+    paths = [q for q in args.paths.split(",") if q] or [None]
+    envs = []
+    for n in counts:
+        for path in paths:
+            envs.append(env_rate(n, args.device, max(args.episodes, n), path))
+            print(f"  {n} envs, {envs[-1]['path']}: {envs[-1]['episodes_per_s']:.1f} episodes/s", flush=True)
+    ppo = [] if args.no_ppo else [ppo_rate(n, args.device, max(args.ppo_episodes, 4 * n)) for n in (1, counts[-1])]
     dev = wp.get_device(args.device)
-    result = dict(device=str(dev), device_name=dev.name, env=envs, ppo=ppo)
+    result = dict(device=str(dev), device_name=dev.name, warp=wp.__version__, date=time.strftime("%Y-%m-%d"),
+                  command=" ".join(["python"] + sys.argv), env=envs, ppo=ppo)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
     print(f"\nreaching task on {dev} ({dev.name}), float32, one action per episode held 0.35 s")
-    print("| num_envs | env episodes/s | s per env step |")
-    print("|---:|---:|---:|")
+    print("| num_envs | solver path | env episodes/s | s per env step |")
+    print("|---:|---|---:|---:|")
     for r in envs:
-        print(f"| {r['num_envs']} | {r['episodes_per_s']:.1f} | {r['s_per_step']:.3f} |")
+        print(f"| {r['num_envs']} | {r['path']} | {r['episodes_per_s']:.1f} | {r['s_per_step']:.3f} |")
     print("| PPO (n_steps=2) num_envs | end-to-end env steps/s |")
     print("|---:|---:|")
     for r in ppo:

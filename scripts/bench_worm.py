@@ -2,6 +2,7 @@
 
     python scripts/bench_worm.py --quick --json out/bench_worm.json   # ~2 minutes on CPU
     python scripts/bench_worm.py --device cuda:0 --json out/bench_worm_gpu.json
+    python scripts/bench_worm.py --device cuda:0 --worlds 1,80,4096 --paths episode,passes --no-pyelastica
 
 warpworm steps {1, 16, 256} worlds (``--worlds`` to change) of the default worm (42 muscles, 126
 joints; ``assets/lattice_worm.toml``) with random activations in [0, 1] at lambda_0, in one
@@ -10,8 +11,13 @@ capture). PyElastica has no batching: its baseline is one worm per simulator
 (``scripts/pyelastica_worm.py``), timed per step at the same dt, and N worlds cost N times
 that (measured directly for 16 worms without --quick). The table is printed last; --json saves
 device, dt, cases[{num_worlds, warpworm_s_per_substep, pyelastica_s_per_substep, speedup,
-pyelastica_measured}], kernel_breakdown_s (``--breakdown 80,4096``: wall seconds per launch of each
-kernel). Episodes/s = worlds / (seconds per substep x substeps per episode), physics only.
+pyelastica_measured, paths{path: {s_per_substep, worm_substeps_per_s}}}], kernel_breakdown_s
+(``--breakdown 80,4096``: wall seconds per launch of each kernel of the passes) and, on CUDA,
+episode_kernel (registers, spills, shared memory and resident blocks of the episode kernel, read from
+the driver). ``--paths`` times several solver paths side by side in the same run (default: the
+device's own path, and on CUDA also the per-element passes); the first one fills the top-level
+numbers. ``--block-dims 576,288`` also times the episode kernel at other block sizes.
+Episodes/s = worlds / (seconds per substep x substeps per episode), physics only.
 """
 
 from __future__ import annotations
@@ -32,19 +38,32 @@ from pyelastica_worm import pyelastica_worm  # noqa: E402
 from warpworm.worm import LatticeWormConfig, build_lattice_worm  # noqa: E402
 
 
-def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng) -> float:
+def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng, path: str | None = None,
+                  block_dim: int | None = None) -> float:
+    """Wall seconds per substep, in calls of 250 substeps (graph replay) after a warm-up call."""
     worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
-    solver = worm.solver()
+    solver = worm.solver(path=path, block_dim=block_dim)
     state, control = worm.model.state(), worm.model.control()
     control.set_activations(rng.uniform(0.0, 1.0, (worlds, worm.muscle_count)))
     return solver.time_per_substep(state, control, substeps, chunk=250)
 
 
+def episode_resources(device: str, dtype: str, block_dim: int | None = None) -> dict:
+    """The episode kernel's registers, spills, shared memory and occupancy (CUDA driver)."""
+    from warpworm.kernel_resources import episode_kernel_resources
+
+    worm = build_lattice_worm(num_worlds=1, device=device, dtype=dtype)
+    solver = worm.solver(path="episode", block_dim=block_dim)
+    solver.step(worm.model.state(), worm.model.control(), 1)
+    return episode_kernel_resources(solver)
+
+
 def kernel_breakdown(worlds: int, device: str, dtype: str, repeats: int = 200) -> dict:
-    """Wall us per launch of each kernel of a substep (and of the per-call / per-episode ones),
-    each timed as a captured graph of ``repeats`` launches replayed after a warm-up."""
+    """Wall us per launch of each kernel of a substep of the passes (and of the per-call /
+    per-episode ones), each timed as a captured graph of ``repeats`` launches replayed after a
+    warm-up."""
     worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
-    solver = worm.solver()
+    solver = worm.solver(path="passes")
     state, control = worm.model.state(), worm.model.control()
     control.set_activations(np.random.default_rng(0).uniform(0.0, 1.0, (worlds, worm.muscle_count)))
     solver.step(state, control, 10)
@@ -115,6 +134,9 @@ def main() -> None:
     p.add_argument("--worlds", default="1,16,256", help="comma-separated world counts")
     p.add_argument("--no-pyelastica", action="store_true", help="skip the baseline (e.g. on a GPU host without it)")
     p.add_argument("--breakdown", default="", help="comma-separated world counts for a per-kernel breakdown")
+    p.add_argument("--paths", default="", help="comma-separated solver paths to time side by side (default: the "
+                   "device's own, plus the passes on CUDA)")
+    p.add_argument("--block-dims", default="", help="comma-separated block sizes to also time the episode kernel at")
     p.add_argument("--pyelastica-s-per-step", type=float, default=None,
                    help="use this measured PyElastica time per step [s] of one worm (e.g. from the CPU host) "
                         "instead of timing it here")
@@ -127,28 +149,62 @@ def main() -> None:
         py_one = time_pyelastica(1, 100 if args.quick else 1000, dt, rng)
         print(f"  pyelastica, 1 worm: {py_one * 1e3:.3f} ms per step", flush=True)
     py_16 = None if (args.quick or args.no_pyelastica or args.pyelastica_s_per_step) else time_pyelastica(16, 50, dt, rng)
+    dev = wp.get_device(args.device)
+    default_path = build_lattice_worm(num_worlds=1, device=args.device, dtype=args.dtype).solver().path
+    paths = [q for q in args.paths.split(",") if q] or ([default_path] + (["passes"] if dev.is_cuda else []))
+    variants = [(q, None) for q in paths] + [("episode", int(b)) for b in args.block_dims.split(",") if b]
     cases = []
     for worlds in [int(w) for w in args.worlds.split(",")]:
         substeps = max(50, int((2000 if args.quick else 10000) / max(1.0, worlds / 8)))
-        tw = time_warpworm(worlds, substeps, args.device, args.dtype, rng)
+        timed = {}
+        for path, block_dim in variants:
+            label = path if block_dim is None else f"{path}@{block_dim}"
+            t = time_warpworm(worlds, substeps, args.device, args.dtype, rng, path, block_dim)
+            timed[label] = dict(s_per_substep=t, worm_substeps_per_s=worlds / t)
+            print(f"  {worlds:5d} worlds, {label:>12}: {t * 1e6:9.2f} us/substep, {worlds / t:.3g} worm-substeps/s",
+                  flush=True)
+        tw = timed[paths[0]]["s_per_substep"]
         measured = args.pyelastica_s_per_step is None and (worlds == 1 or (worlds == 16 and py_16 is not None))
         tp = None if py_one is None else (py_16 if worlds == 16 and py_16 is not None else worlds * py_one)
-        cases.append(dict(num_worlds=worlds, warpworm_s_per_substep=tw, pyelastica_s_per_substep=tp,
+        cases.append(dict(num_worlds=worlds, path=paths[0], warpworm_s_per_substep=tw, pyelastica_s_per_substep=tp,
                           speedup=None if tp is None else tp / tw, pyelastica_measured=measured if tp else False,
-                          worm_substeps_per_s=worlds / tw))
-        print(f"  {worlds:5d} worlds: warpworm {tw * 1e6:9.1f} us/substep", flush=True)
+                          worm_substeps_per_s=worlds / tw, paths=timed))
     same = captured_equals_uncaptured(args.device, args.dtype)
     print(f"  captured graph == plain launches (8 worlds, 2 x 300 substeps): {same}", flush=True)
     breakdown = {int(w): kernel_breakdown(int(w), args.device, args.dtype) for w in args.breakdown.split(",") if w}
-    dev = wp.get_device(args.device)
+    resources = {}
+    if dev.is_cuda and any(q == "episode" for q, _ in variants):
+        for _, block_dim in [v for v in variants if v[0] == "episode"]:
+            try:
+                r = episode_resources(args.device, args.dtype, block_dim)
+            except Exception as exc:  # a driver query that fails must not cost the timings above
+                resources[str(block_dim)] = dict(error=repr(exc))
+                print(f"episode kernel resources (block {block_dim}): {exc!r}")
+                continue
+            resources[str(r["block_dim"])] = r
     result = dict(device=str(dev), device_name=dev.name, host=platform.processor() or platform.machine(),
-                  dtype=args.dtype, dt=dt, warp=wp.__version__, quick=args.quick, cases=cases,
-                  kernel_breakdown_s=breakdown, captured_equals_uncaptured=same, episode_substeps=int(round(LatticeWormConfig.from_toml().episode_duration / dt)))
+                  dtype=args.dtype, dt=dt, warp=wp.__version__, date=time.strftime("%Y-%m-%d"), quick=args.quick,
+                  command=" ".join(["python"] + sys.argv), cases=cases, kernel_breakdown_s=breakdown,
+                  episode_kernel=resources, captured_equals_uncaptured=same,
+                  episode_substeps=int(round(LatticeWormConfig.from_toml().episode_duration / dt)))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
     print(f"\nlattice worm (42 muscles, 126 joints) vs pyelastica 1.0, device {result['device']} "
           f"({dev.name}, {args.dtype}), dt = {dt} s")
+    labels = list(cases[0]["paths"]) if cases else []
+    print("| worlds | " + " | ".join(f"{q} us/substep | {q} worm-substeps/s" for q in labels) + " |")
+    print("|---:|" + "---:|---:|" * len(labels))
+    for c in cases:
+        print(f"| {c['num_worlds']} | " + " | ".join(
+            f"{c['paths'][q]['s_per_substep'] * 1e6:.2f} | {c['paths'][q]['worm_substeps_per_s']:.3g}" for q in labels)
+            + " |")
+    for r in (r for r in resources.values() if "error" not in r):
+        print(f"episode kernel, block {r['block_dim']}: {r['registers_per_thread']} registers/thread, "
+              f"{r['local_bytes_per_thread']} B local (spills)/thread, {r['shared_bytes_per_block']} B shared/block, "
+              f"{r['blocks_per_sm']} blocks ({r['warps_per_sm']} warps)/SM; fits a V100: shared "
+              f"{r['fits_v100_shared']}, registers {r['fits_v100_registers']}")
+    print(f"\n{paths[0]} path vs pyelastica:")
     print("| worlds | worm-substeps/s | warpworm us/substep | pyelastica us/step | speedup | episodes/s |")
     print("|---:|---:|---:|---:|---:|---:|")
     for c in cases:

@@ -4,7 +4,9 @@ Warp's wheel carries NVRTC, so the CUDA code generated from our kernels can be c
 time to PTX with no driver present: sm_75 (Turing, the oldest the CUDA 13 toolkit of the PyPI
 wheels targets; V100s, sm_70, need Warp's +cu12 wheel, see README) and sm_90 (H100/H200).
 This catches CUDA-only code-generation errors in the kernels, which the CPU tests cannot; the CUDA
-*numerics* are checked by the ``cuda`` variants of the other tests where a GPU is present.
+*numerics* are checked by the ``cuda`` variants of the other tests where a GPU is present. The
+one-launch episode kernel is built per model, in a module of its own, and is compiled here for the
+worm.
 """
 
 import pytest
@@ -26,3 +28,28 @@ def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
                    b"pair_forces", b"element_pair_couples", b"kinematic_half_step", b"flag_nonfinite",
                    b"reset_worlds", b"pack_readback"):
         assert b".entry " in text and kernel in text, f"{kernel.decode()} missing from {ptx[0].name}"
+
+
+@pytest.mark.parametrize("arch", [75, 90])
+def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dtype, arch, tmp_path):
+    """The worm's one-launch episode kernel: its PTX entry with the block size as its launch bound,
+    and Warp's own shared-memory request for it (the module metadata) within the estimate that
+    :func:`warpworm.solver.choose_path` compares with the device's limit."""
+    import json
+
+    from warpworm.solver import episode_shared_bytes
+    from warpworm.worm import build_lattice_worm
+
+    worm = build_lattice_worm(num_worlds=1, dtype=dtype)
+    solver = worm.solver(path="episode")
+    module = solver._episode.module
+    module.options["block_dim"] = solver.block_dim
+    paths = wp.compile_aot_module(module, arch=arch, module_dir=tmp_path, use_ptx=True)
+    ptx = [p for p in paths if p.suffix == ".ptx"]
+    assert ptx, f"no PTX written for the episode kernel (sm_{arch}): {paths}"
+    text = ptx[0].read_text()
+    assert ".entry block_episode" in text and f".maxntid {solver.block_dim}, 1, 1" in text
+    meta = json.loads(next(tmp_path.glob("*.meta")).read_text())
+    requested = [v for k, v in meta.items() if k.endswith("_cuda_kernel_forward_smem_bytes")]
+    assert len(requested) == 1
+    assert requested[0] + 1024 <= episode_shared_bytes(worm.model) <= requested[0] + 2048

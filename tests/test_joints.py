@@ -5,6 +5,7 @@ import pytest
 
 from warpworm import RodAssemblyBuilder, RodSolver, straight_rod_nodes
 from warpworm.reference import warpworm_cross_check
+from warpworm.solver import PATHS
 
 
 def _rod(b, nodes, **kw):
@@ -77,10 +78,12 @@ def test_rotational_spring_restores_the_rest_angle(device, dtype):
     np.testing.assert_allclose(abs(angle), T / kt, rtol=2e-3)
 
 
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize("rotational_spring", [False, True])
-def test_crossing_helices_match_pyelastica(rotational_spring, dtype, device, pyelastica_reference):
-    """Two crossing helices, one junction, one active muscle: warpworm vs PyElastica 1.0, 1,000 steps."""
-    x, x_rest = warpworm_cross_check(f"crossing{int(rotational_spring)}", dtype=dtype, device=device)
+def test_crossing_helices_match_pyelastica(rotational_spring, path, dtype, device, pyelastica_reference):
+    """Two crossing helices, one junction, one active muscle: warpworm vs PyElastica 1.0, 1,000 steps,
+    on every solver path."""
+    x, x_rest = warpworm_cross_check(f"crossing{int(rotational_spring)}", dtype=dtype, device=device, path=path)
     ref = pyelastica_reference(f"crossing{int(rotational_spring)}")
     moved = np.abs(ref - x_rest).max()
     assert moved > 1e-4  # the muscle really deformed the assembly

@@ -23,14 +23,17 @@ import numpy as np
 import pytest
 
 from warpworm.reference import CROSS_CHECK_CASES, stored_cross_check, warpworm_cross_check
+from warpworm.solver import PATHS
 
 TOLERANCE = {"float64": 1e-6, "float32": 5e-3}
 
 
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize("name", ["cantilever", "helix"])
-def test_matches_pyelastica(name, device, dtype, pyelastica_reference):
+def test_matches_pyelastica(name, path, device, dtype, pyelastica_reference):
+    """Every solver path (per-rod, per-element passes, the one-launch episode kernel)."""
     x_ref = pyelastica_reference(name)
-    x, x_rest = warpworm_cross_check(name, dtype=dtype, device=device)
+    x, x_rest = warpworm_cross_check(name, dtype=dtype, device=device, path=path)
     displacement = np.abs(x_ref - x_rest).max()
     assert displacement > 1e-4  # the case really moves (~1.3 mm)
     error = np.abs(x - x_ref).max() / displacement
