@@ -14,6 +14,8 @@ Files (one room each):
 - :mod:`.integrate`  -- position-Verlet half steps, boundary conditions, analytic damping
 - :mod:`.observe`    -- per-world reductions (the finite-state check)
 - :mod:`.episode`    -- masked per-world resets and the packed per-step readback of a task
+- :mod:`.block_episode` -- a whole ``step(k)`` in one launch: one block per world, state in shared memory
+- :mod:`.model_arrays`  -- the model's constant arrays as three ``@wp.struct`` kernel arguments
 
 Installed from a wheel this package is ``warpworm.kernels``; in a source checkout the
 top-level ``kernels/`` folder is attached under that name by ``warpworm/__init__.py``.

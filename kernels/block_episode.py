@@ -38,6 +38,7 @@ import warp as wp
 from .integrate import integrate_kernels
 from .joints import joint_kernels
 from .linalg import linalg_funcs
+from .model_arrays import model_structs
 from .rod import rod_kernels
 
 #: Warp aligns every shared tile to 16 bytes.
@@ -66,28 +67,30 @@ def block_episode_shared_bytes(scalar_bytes: int, nodes: int, elements: int, vor
 
 
 @functools.cache
-def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: int, springs: int, muscles: int,
-                         block_dim: int):
+def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_count: int, spring_count: int,
+                         muscles: int, block_dim: int):
     """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
     compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
     block_dim=block_dim)``; on the CPU a block runs as one lane (the same kernel, serial)."""
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
-    element_load_values, voronoi_load_values, segment_length = (rod.element_load_values, rod.voronoi_load_values,
-                                                                rod.segment_length)
+    rod_element_loads, rod_voronoi_loads, segment_length = (rod.rod_element_loads, rod.rod_voronoi_loads,
+                                                            rod.segment_length)
     pair_force_value, chord_strain, spring_couples = joints.pair_force_value, joints.chord_strain, joints.spring_couples
-    drift_node, drift_element, kick_node, kick_element = (integ.drift_node, integ.drift_element, integ.kick_node,
-                                                          integ.kick_element)
-    with_pairs, with_springs = pairs > 0, springs > 0
+    drift_node, drift_element = integ.drift_node, integ.drift_element
+    kick_rod_node, kick_rod_element = integ.kick_rod_node, integ.kick_rod_element
+    structs = model_structs(dtype)
+    RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
+    with_pairs, with_springs = pair_count > 0, spring_count > 0
     sums = integ.load_sums[(with_pairs, with_springs)]
     start_force, end_force, total_couple = sums.start_force, sums.end_force, sums.total_couple
 
     N, E, V = wp.constant(nodes), wp.constant(elements), wp.constant(max(voronoi, 1))
-    P, S, M = wp.constant(max(pairs, 1)), wp.constant(max(springs, 1)), wp.constant(max(muscles, 1))
+    P, S, M = wp.constant(max(pair_count, 1)), wp.constant(max(spring_count, 1)), wp.constant(max(muscles, 1))
     has_muscles = muscles > 0
-    E_count, P_count, S_count = elements, pairs, springs
-    load_count = max(elements, pairs, springs)
+    E_count, P_count, S_count = elements, pair_count, spring_count
+    load_count = max(elements, pair_count, spring_count)
 
     kernel_options = dict(enable_backward=False, module="unique")
     if "launch_bounds" in inspect.signature(wp.kernel).parameters:  # caps the registers for the block size
@@ -98,44 +101,9 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: 
         num_substeps: wp.int32,
         dt: scalar,
         half_dt: scalar,
-        elem_node0: wp.array(dtype=wp.int32),
-        elem_vor_prev: wp.array(dtype=wp.int32),
-        elem_vor_next: wp.array(dtype=wp.int32),
-        rest_len: wp.array(dtype=scalar),
-        shear_diag: wp.array(dtype=vec3),
-        rest_sigma: wp.array(dtype=vec3),
-        inertia_diag: wp.array(dtype=vec3),
-        rest_vor_len: wp.array(dtype=scalar),
-        bend_diag: wp.array(dtype=vec3),
-        rest_kappa: wp.array(dtype=vec3),
-        pair_node_a: wp.array(dtype=wp.int32),
-        pair_node_b: wp.array(dtype=wp.int32),
-        pair_stiffness: wp.array(dtype=scalar),
-        pair_damping: wp.array(dtype=scalar),
-        pair_rest_offset: wp.array(dtype=vec3),
-        pair_muscle: wp.array(dtype=wp.int32),
-        muscle_area: wp.array(dtype=scalar),
-        muscle_rest_length: wp.array(dtype=scalar),
-        muscle_first_pair: wp.array(dtype=wp.int32),
-        muscle_node_first: wp.array(dtype=wp.int32),
-        muscle_node_last: wp.array(dtype=wp.int32),
-        spring_elem_a: wp.array(dtype=wp.int32),
-        spring_elem_b: wp.array(dtype=wp.int32),
-        spring_stiffness: wp.array(dtype=scalar),
-        spring_damping: wp.array(dtype=scalar),
-        spring_rest_rotation: wp.array(dtype=mat33),
-        node_mass: wp.array(dtype=scalar),
-        node_damp_factor: wp.array(dtype=scalar),
-        node_clamped: wp.array(dtype=wp.int32),
-        x_rest: wp.array(dtype=vec3),
-        inv_inertia_diag: wp.array(dtype=vec3),
-        elem_damp_rate: wp.array(dtype=vec3),
-        elem_clamped: wp.array(dtype=wp.int32),
-        Q_rest: wp.array(dtype=mat33),
-        node_pair_offsets: wp.array(dtype=wp.int32),
-        node_pair_items: wp.array(dtype=wp.int32),
-        elem_spring_offsets: wp.array(dtype=wp.int32),
-        elem_spring_items: wp.array(dtype=wp.int32),
+        rods: RodArrays,
+        pairs: PairArrays,
+        springs: SpringArrays,
         node_force_ext: wp.array2d(dtype=vec3),
         elem_couple_ext: wp.array2d(dtype=vec3),
         activation: wp.array2d(dtype=scalar),
@@ -179,13 +147,13 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: 
         for it in range(elem_trips):
             j = wp.min(lane + it * stride, E_count - 1)
             valid = lane + it * stride < E_count
-            n = elem_node0[j]
-            last = elem_vor_next[j] < 0
-            x_start = drift_node(x_rest, n, xs[n], vs[n], half_dt, node_clamped[n])
+            n = rods.elem_node0[j]
+            last = rods.elem_vor_next[j] < 0
+            x_start = drift_node(rods.x_rest, n, xs[n], vs[n], half_dt, rods.node_clamped[n])
             x_end = zero
             if last:
-                x_end = drift_node(x_rest, n + 1, xs[n + 1], vs[n + 1], half_dt, node_clamped[n + 1])
-            Q_new = drift_element(Q_rest, j, Qs[j], oms[j], half_dt, elem_clamped[j])
+                x_end = drift_node(rods.x_rest, n + 1, xs[n + 1], vs[n + 1], half_dt, rods.node_clamped[n + 1])
+            Q_new = drift_element(rods.Q_rest, j, Qs[j], oms[j], half_dt, rods.elem_clamped[j])
             wp.tile_scatter_masked(xs, n, x_start, valid)
             wp.tile_scatter_masked(xs, n + 1, x_end, valid and last)
             wp.tile_scatter_masked(Qs, j, Q_new, valid)
@@ -200,16 +168,14 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: 
                 i = lane + it * stride
                 on_elem = i < E_count
                 j = wp.min(i, E_count - 1)
-                n0 = elem_node0[j]
-                stress, couple, e, l = element_load_values(xs[n0], xs[n0 + 1], vs[n0], vs[n0 + 1], Qs[j], oms[j],
-                                                           rest_len[j], shear_diag[j], rest_sigma[j], inertia_diag[j])
-                k = elem_vor_next[j]
+                n0 = rods.elem_node0[j]
+                stress, couple, e, l = rod_element_loads(rods, j, xs[n0], xs[n0 + 1], vs[n0], vs[n0 + 1], Qs[j], oms[j])
+                k = rods.elem_vor_next[j]
                 bend = zero
                 twist = zero
                 if k >= 0:
                     l_next = segment_length(xs[n0 + 1], xs[n0 + 2])
-                    bend, twist = voronoi_load_values(Qs[j], Qs[j + 1], l, l_next, rest_vor_len[k], bend_diag[k],
-                                                      rest_kappa[k])
+                    bend, twist = rod_voronoi_loads(rods, k, Qs[j], Qs[j + 1], l, l_next)
                 wp.tile_scatter_masked(stress_t, j, stress, on_elem)
                 wp.tile_scatter_masked(couple_t, j, couple, on_elem)
                 wp.tile_scatter_masked(dil_t, j, e, on_elem)
@@ -223,17 +189,17 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: 
                     record = False
                     s_new = scalar(0.0)
                     if on_pair:
-                        a = pair_node_a[p]
-                        b = pair_node_b[p]
-                        m = pair_muscle[p]
-                        f_pair = pair_force_value(xs[a], xs[b], vs[a], vs[b], pair_stiffness[p], pair_damping[p],
-                                                  pair_rest_offset[p], m, act_w, ceiling_w, muscle_area)
+                        a = pairs.node_a[p]
+                        b = pairs.node_b[p]
+                        m = pairs.muscle[p]
+                        f_pair = pair_force_value(xs[a], xs[b], vs[a], vs[b], pairs.stiffness[p], pairs.damping[p],
+                                                  pairs.rest_offset[p], m, act_w, ceiling_w, pairs.muscle_area)
                         if m >= 0:
-                            if muscle_first_pair[m] == p:
+                            if pairs.muscle_first_pair[m] == p:
                                 record = True
-                                s_new = wp.max(strain[m], chord_strain(xs[muscle_node_first[m]],
-                                                                       xs[muscle_node_last[m]],
-                                                                       muscle_rest_length[m]))
+                                s_new = wp.max(strain[m], chord_strain(xs[pairs.muscle_node_first[m]],
+                                                                       xs[pairs.muscle_node_last[m]],
+                                                                       pairs.muscle_rest_length[m]))
                     wp.tile_scatter_masked(pair_t, p, f_pair, on_pair)
                     wp.tile_scatter_masked(strain, wp.max(m, 0), s_new, record)
                 if wp.static(with_springs):
@@ -242,10 +208,10 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: 
                     ca = zero
                     cb = zero
                     if on_spring:
-                        ja = spring_elem_a[q]
-                        jb = spring_elem_b[q]
-                        ca, cb = spring_couples(Qs[ja], Qs[jb], oms[ja], oms[jb], spring_stiffness[q],
-                                                spring_damping[q], spring_rest_rotation[q])
+                        ja = springs.elem_a[q]
+                        jb = springs.elem_b[q]
+                        ca, cb = spring_couples(Qs[ja], Qs[jb], oms[ja], oms[jb], springs.stiffness[q],
+                                                springs.damping[q], springs.rest_rotation[q])
                     wp.tile_scatter_masked(spring_a_t, q, ca, on_spring)
                     wp.tile_scatter_masked(spring_b_t, q, cb, on_spring)
 
@@ -253,26 +219,23 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: 
             for it in range(elem_trips):
                 j = wp.min(lane + it * stride, E_count - 1)
                 valid = lane + it * stride < E_count
-                vp = elem_vor_prev[j]
-                vn = elem_vor_next[j]
-                n = elem_node0[j]
+                vp = rods.elem_vor_prev[j]
+                vn = rods.elem_vor_next[j]
+                n = rods.elem_node0[j]
                 stress = stress_t[j]
                 stress_prev = zero
                 if vp >= 0:
                     stress_prev = stress_t[j - 1]
-                f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, node_pair_offsets,
-                                node_pair_items, pair_t, n)
-                v_start, x_start = kick_node(f, vs[n], xs[n], node_mass[n], node_damp_factor[n], dt, drift,
-                                             node_clamped[n], x_rest, n)
+                f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, pairs.node_offsets,
+                                pairs.node_items, pair_t, n)
+                v_start, x_start = kick_rod_node(rods, n, f, vs[n], xs[n], dt, drift)
                 last = vn < 0
                 v_end = zero
                 x_end = zero
                 if last:
                     m = n + 1
-                    v_end, x_end = kick_node(
-                        end_force(node_force_ext[w, m], stress, node_pair_offsets, node_pair_items, pair_t, m),
-                        vs[m], xs[m], node_mass[m], node_damp_factor[m], dt, drift, node_clamped[m], x_rest, m,
-                    )
+                    f_end = end_force(node_force_ext[w, m], stress, pairs.node_offsets, pairs.node_items, pair_t, m)
+                    v_end, x_end = kick_rod_node(rods, m, f_end, vs[m], xs[m], dt, drift)
                 bend_next = zero
                 twist_next = zero
                 bend_prev = zero
@@ -284,10 +247,9 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: 
                     bend_prev = bend_t[vp]
                     twist_prev = twist_t[vp]
                 c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, couple_t[j],
-                                 elem_couple_ext[w, j], elem_spring_offsets, elem_spring_items, spring_a_t,
+                                 elem_couple_ext[w, j], springs.elem_offsets, springs.elem_items, spring_a_t,
                                  spring_b_t, j)
-                om_new, Q_new = kick_element(c, oms[j], dil_t[j], inv_inertia_diag[j], elem_damp_rate[j], dt, drift,
-                                             elem_clamped[j], Qs[j], Q_rest, j)
+                om_new, Q_new = kick_rod_element(rods, j, c, oms[j], dil_t[j], Qs[j], dt, drift)
                 wp.tile_scatter_masked(vs, n, v_start, valid)
                 wp.tile_scatter_masked(xs, n, x_start, valid)
                 wp.tile_scatter_masked(vs, n + 1, v_end, valid and last)
@@ -300,9 +262,9 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pairs: 
         for it in range(elem_trips):
             if lane + it * stride < E_count:
                 j = lane + it * stride
-                n = elem_node0[j]
+                n = rods.elem_node0[j]
                 ok = wp.isfinite(xs[n]) and wp.isfinite(vs[n]) and wp.isfinite(Qs[j]) and wp.isfinite(oms[j])
-                if elem_vor_next[j] < 0:
+                if rods.elem_vor_next[j] < 0:
                     ok = ok and wp.isfinite(xs[n + 1]) and wp.isfinite(vs[n + 1])
                 if not ok:
                     bad = 1

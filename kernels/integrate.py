@@ -23,6 +23,7 @@ from typing import Any
 import warp as wp
 
 from .linalg import linalg_funcs
+from .model_arrays import model_structs
 from .rod import rod_kernels
 
 
@@ -33,7 +34,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rotate, exp_near0 = la.rotate, la.exp_near0
     rod = rod_kernels(dtype)
-    element_load_values, voronoi_load_values = rod.element_load_values, rod.voronoi_load_values
+    structs = model_structs(dtype)
+    RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
+    rod_element_loads, rod_voronoi_loads = rod.rod_element_loads, rod.rod_voronoi_loads
 
     @wp.func
     def drift_node(x_rest: wp.array(dtype=vec3), n: wp.int32, x: vec3, v: vec3, h: scalar, clamped: wp.int32):
@@ -52,12 +55,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     @wp.kernel(enable_backward=False, module=la.module)
     def kinematic_half_step(
         h: scalar,
-        elem_node0: wp.array(dtype=wp.int32),
-        elem_vor_next: wp.array(dtype=wp.int32),
-        node_clamped: wp.array(dtype=wp.int32),
-        elem_clamped: wp.array(dtype=wp.int32),
-        x_rest: wp.array(dtype=vec3),
-        Q_rest: wp.array(dtype=mat33),
+        rods: RodArrays,
         x: wp.array2d(dtype=vec3),
         v: wp.array2d(dtype=vec3),
         Q: wp.array2d(dtype=mat33),
@@ -65,11 +63,11 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     ):
         """x += h v and Q <- exp(-h [omega]x) Q, then clamped nodes/elements restored."""
         w, j = wp.tid()
-        n = elem_node0[j]
-        x[w, n] = drift_node(x_rest, n, x[w, n], v[w, n], h, node_clamped[n])
-        if elem_vor_next[j] < 0:
-            x[w, n + 1] = drift_node(x_rest, n + 1, x[w, n + 1], v[w, n + 1], h, node_clamped[n + 1])
-        Q[w, j] = drift_element(Q_rest, j, Q[w, j], omega[w, j], h, elem_clamped[j])
+        n = rods.elem_node0[j]
+        x[w, n] = drift_node(rods.x_rest, n, x[w, n], v[w, n], h, rods.node_clamped[n])
+        if rods.elem_vor_next[j] < 0:
+            x[w, n + 1] = drift_node(rods.x_rest, n + 1, x[w, n + 1], v[w, n + 1], h, rods.node_clamped[n + 1])
+        Q[w, j] = drift_element(rods.Q_rest, j, Q[w, j], omega[w, j], h, rods.elem_clamped[j])
 
     @wp.func
     def gathered_pair_force(offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
@@ -123,6 +121,20 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         rate = damp_rate * e
         om_new = wp.cw_mul(om_new, exp_near0(rate))
         return om_new, drift_element(Q_rest, j, Q, om_new, h, clamped)
+
+    @wp.func
+    def kick_rod_node(rods: RodArrays, n: wp.int32, f: vec3, v: vec3, x: vec3, dt: scalar, h: scalar):
+        """:func:`kick_node` of node n with the model's mass, damping and clamp."""
+        v_new, x_new = kick_node(f, v, x, rods.node_mass[n], rods.node_damp_factor[n], dt, h, rods.node_clamped[n],
+                                 rods.x_rest, n)
+        return v_new, x_new
+
+    @wp.func
+    def kick_rod_element(rods: RodArrays, j: wp.int32, c: vec3, om: vec3, e: scalar, Q: mat33, dt: scalar, h: scalar):
+        """:func:`kick_element` of element j with the model's inertia, damping and clamp."""
+        om_new, Q_new = kick_element(c, om, e, rods.inv_inertia_diag[j], rods.elem_damp_rate[j], dt, h,
+                                     rods.elem_clamped[j], Q, rods.Q_rest, j)
+        return om_new, Q_new
 
     @wp.func
     def element_couple_sum(bend_next: vec3, twist_next: vec3, bend_prev: vec3, twist_prev: vec3, has_prev: wp.bool,
@@ -180,24 +192,12 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         def dynamic_step(
             dt: scalar,
             h: scalar,
-            elem_node0: wp.array(dtype=wp.int32),
-            elem_vor_prev: wp.array(dtype=wp.int32),
-            elem_vor_next: wp.array(dtype=wp.int32),
-            node_mass: wp.array(dtype=scalar),
-            node_damp_factor: wp.array(dtype=scalar),
-            node_clamped: wp.array(dtype=wp.int32),
-            x_rest: wp.array(dtype=vec3),
-            inv_inertia_diag: wp.array(dtype=vec3),
-            elem_damp_rate: wp.array(dtype=vec3),
-            elem_clamped: wp.array(dtype=wp.int32),
-            Q_rest: wp.array(dtype=mat33),
+            rods: RodArrays,
+            pairs: PairArrays,
+            springs: SpringArrays,
             node_force_ext: wp.array2d(dtype=vec3),
             elem_couple_ext: wp.array2d(dtype=vec3),
-            node_pair_offsets: wp.array(dtype=wp.int32),
-            node_pair_items: wp.array(dtype=wp.int32),
             pair_force: wp.array2d(dtype=vec3),
-            elem_spring_offsets: wp.array(dtype=wp.int32),
-            elem_spring_items: wp.array(dtype=wp.int32),
             spring_couple_a: wp.array2d(dtype=vec3),
             spring_couple_b: wp.array2d(dtype=vec3),
             elem_stress: wp.array2d(dtype=vec3),
@@ -216,9 +216,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             -gamma_r dt J^-1 per element axis (the factor is exp(e * rate)).
             """
             w, j = wp.tid()
-            vp = elem_vor_prev[j]
-            vn = elem_vor_next[j]
-            n = elem_node0[j]
+            vp = rods.elem_vor_prev[j]
+            vn = rods.elem_vor_next[j]
+            n = rods.elem_node0[j]
             zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
 
             # nodes: f = Delta[Q^T n / e] + external + joints/muscles
@@ -226,19 +226,15 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             stress_prev = zero
             if vp >= 0:
                 stress_prev = elem_stress[w, j - 1]
-            f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, node_pair_offsets, node_pair_items,
+            f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, pairs.node_offsets, pairs.node_items,
                             pair_force[w], n)
-            vn_new, xn_new = kick_node(
-                f, v[w, n], x[w, n], node_mass[n], node_damp_factor[n], dt, h, node_clamped[n], x_rest, n
-            )
+            vn_new, xn_new = kick_rod_node(rods, n, f, v[w, n], x[w, n], dt, h)
             v[w, n] = vn_new
             x[w, n] = xn_new
             if vn < 0:
                 m = n + 1
-                v_end, x_end = kick_node(
-                    end_force(node_force_ext[w, m], stress, node_pair_offsets, node_pair_items, pair_force[w], m),
-                    v[w, m], x[w, m], node_mass[m], node_damp_factor[m], dt, h, node_clamped[m], x_rest, m,
-                )
+                f_end = end_force(node_force_ext[w, m], stress, pairs.node_offsets, pairs.node_items, pair_force[w], m)
+                v_end, x_end = kick_rod_node(rods, m, f_end, v[w, m], x[w, m], dt, h)
                 v[w, m] = v_end
                 x[w, m] = x_end
 
@@ -254,10 +250,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 bend_prev = vor_bend[w, vp]
                 twist_prev = vor_twist[w, vp]
             c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, elem_couple[w, j],
-                             elem_couple_ext[w, j], elem_spring_offsets, elem_spring_items, spring_couple_a[w],
+                             elem_couple_ext[w, j], springs.elem_offsets, springs.elem_items, spring_couple_a[w],
                              spring_couple_b[w], j)
-            om, Qn = kick_element(c, omega[w, j], elem_dilatation[w, j], inv_inertia_diag[j], elem_damp_rate[j],
-                                  dt, h, elem_clamped[j], Q[w, j], Q_rest, j)
+            om, Qn = kick_rod_element(rods, j, c, omega[w, j], elem_dilatation[w, j], Q[w, j], dt, h)
             omega[w, j] = om
             Q[w, j] = Qn
 
@@ -265,32 +260,12 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         def rod_substep(
             dt: scalar,
             h: scalar,
-            rod_elem_start: wp.array(dtype=wp.int32),
-            rod_elem_count: wp.array(dtype=wp.int32),
-            rod_node_start: wp.array(dtype=wp.int32),
-            rod_vor_start: wp.array(dtype=wp.int32),
-            rest_len: wp.array(dtype=scalar),
-            shear_diag: wp.array(dtype=vec3),
-            rest_sigma: wp.array(dtype=vec3),
-            inertia_diag: wp.array(dtype=vec3),
-            rest_vor_len: wp.array(dtype=scalar),
-            bend_diag: wp.array(dtype=vec3),
-            rest_kappa: wp.array(dtype=vec3),
-            node_mass: wp.array(dtype=scalar),
-            node_damp_factor: wp.array(dtype=scalar),
-            node_clamped: wp.array(dtype=wp.int32),
-            x_rest: wp.array(dtype=vec3),
-            inv_inertia_diag: wp.array(dtype=vec3),
-            elem_damp_rate: wp.array(dtype=vec3),
-            elem_clamped: wp.array(dtype=wp.int32),
-            Q_rest: wp.array(dtype=mat33),
+            rods: RodArrays,
+            pairs: PairArrays,
+            springs: SpringArrays,
             node_force_ext: wp.array2d(dtype=vec3),
             elem_couple_ext: wp.array2d(dtype=vec3),
-            node_pair_offsets: wp.array(dtype=wp.int32),
-            node_pair_items: wp.array(dtype=wp.int32),
             pair_force: wp.array2d(dtype=vec3),
-            elem_spring_offsets: wp.array(dtype=wp.int32),
-            elem_spring_items: wp.array(dtype=wp.int32),
             spring_couple_a: wp.array2d(dtype=vec3),
             spring_couple_b: wp.array2d(dtype=vec3),
             x: wp.array2d(dtype=vec3),
@@ -308,10 +283,10 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             result. Pair forces and spring couples (other rods' midpoint state) are launched before.
             For the CPU, where a launch runs its threads one after another."""
             w, r = wp.tid()
-            e0 = rod_elem_start[r]
-            ne = rod_elem_count[r]
-            n0 = rod_node_start[r]
-            k0 = rod_vor_start[r]
+            e0 = rods.rod_elem_start[r]
+            ne = rods.rod_elem_count[r]
+            n0 = rods.rod_node_start[r]
+            k0 = rods.rod_vor_start[r]
             zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
 
             # element e0 and its start node n0 (no predecessor)
@@ -321,11 +296,10 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             vb = v[w, n0 + 1]
             Qa = Q[w, e0]
             oma = omega[w, e0]
-            stress_a, couple_a, e_a, l_a = element_load_values(xa, xb, va, vb, Qa, oma, rest_len[e0], shear_diag[e0],
-                                                               rest_sigma[e0], inertia_diag[e0])
-            f = start_force(node_force_ext[w, n0], stress_a, zero, False, node_pair_offsets, node_pair_items,
+            stress_a, couple_a, e_a, l_a = rod_element_loads(rods, e0, xa, xb, va, vb, Qa, oma)
+            f = start_force(node_force_ext[w, n0], stress_a, zero, False, pairs.node_offsets, pairs.node_items,
                             pair_force[w], n0)
-            v_new, x_new = kick_node(f, va, xa, node_mass[n0], node_damp_factor[n0], dt, h, node_clamped[n0], x_rest, n0)
+            v_new, x_new = kick_rod_node(rods, n0, f, va, xa, dt, h)
             v[w, n0] = v_new
             x[w, n0] = x_new
 
@@ -341,21 +315,19 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 vc = v[w, n + 1]
                 Qb = Q[w, j]
                 omb = omega[w, j]
-                stress_b, couple_b, e_b, l_b = element_load_values(xb, xc, vb, vc, Qb, omb, rest_len[j], shear_diag[j],
-                                                                   rest_sigma[j], inertia_diag[j])
-                bend, twist = voronoi_load_values(Qa, Qb, l_a, l_b, rest_vor_len[k], bend_diag[k], rest_kappa[k])
+                stress_b, couple_b, e_b, l_b = rod_element_loads(rods, j, xb, xc, vb, vc, Qb, omb)
+                bend, twist = rod_voronoi_loads(rods, k, Qa, Qb, l_a, l_b)
                 # node n: both adjacent elements are done
-                f = start_force(node_force_ext[w, n], stress_b, stress_a, True, node_pair_offsets, node_pair_items,
+                f = start_force(node_force_ext[w, n], stress_b, stress_a, True, pairs.node_offsets, pairs.node_items,
                                 pair_force[w], n)
-                v_new, x_new = kick_node(f, vb, xb, node_mass[n], node_damp_factor[n], dt, h, node_clamped[n],
-                                         x_rest, n)
+                v_new, x_new = kick_rod_node(rods, n, f, vb, xb, dt, h)
                 v[w, n] = v_new
                 x[w, n] = x_new
                 # element j - 1: both adjacent Voronoi points are done
                 c = total_couple(bend, twist, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext[w, j - 1],
-                                 elem_spring_offsets, elem_spring_items, spring_couple_a[w], spring_couple_b[w], j - 1)
-                om_new, Q_new = kick_element(c, oma, e_a, inv_inertia_diag[j - 1], elem_damp_rate[j - 1], dt, h,
-                                             elem_clamped[j - 1], Qa, Q_rest, j - 1)
+                                 springs.elem_offsets, springs.elem_items, spring_couple_a[w], spring_couple_b[w],
+                                 j - 1)
+                om_new, Q_new = kick_rod_element(rods, j - 1, c, oma, e_a, Qa, dt, h)
                 omega[w, j - 1] = om_new
                 Q[w, j - 1] = Q_new
                 # slide the window by one element
@@ -374,14 +346,13 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             # the last element and the end node
             jl = e0 + ne - 1
             c = total_couple(zero, zero, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext[w, jl],
-                             elem_spring_offsets, elem_spring_items, spring_couple_a[w], spring_couple_b[w], jl)
-            om_new, Q_new = kick_element(c, oma, e_a, inv_inertia_diag[jl], elem_damp_rate[jl], dt, h,
-                                         elem_clamped[jl], Qa, Q_rest, jl)
+                             springs.elem_offsets, springs.elem_items, spring_couple_a[w], spring_couple_b[w], jl)
+            om_new, Q_new = kick_rod_element(rods, jl, c, oma, e_a, Qa, dt, h)
             omega[w, jl] = om_new
             Q[w, jl] = Q_new
             m = n0 + ne
-            f = end_force(node_force_ext[w, m], stress_a, node_pair_offsets, node_pair_items, pair_force[w], m)
-            v_new, x_new = kick_node(f, vb, xb, node_mass[m], node_damp_factor[m], dt, h, node_clamped[m], x_rest, m)
+            f = end_force(node_force_ext[w, m], stress_a, pairs.node_offsets, pairs.node_items, pair_force[w], m)
+            v_new, x_new = kick_rod_node(rods, m, f, vb, xb, dt, h)
             v[w, m] = v_new
             x[w, m] = x_new
 
@@ -397,4 +368,4 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_steps=dynamic_steps,
                            dynamic_step=dynamic_steps[(True, True)], rod_substeps=rod_substeps,
                            load_sums=load_sums, drift_node=drift_node, drift_element=drift_element,
-                           kick_node=kick_node, kick_element=kick_element)
+                           kick_rod_node=kick_rod_node, kick_rod_element=kick_rod_element)

@@ -36,6 +36,7 @@ from typing import Any
 import warp as wp
 
 from .linalg import linalg_funcs
+from .model_arrays import model_structs
 
 
 @functools.cache
@@ -44,6 +45,8 @@ def joint_kernels(dtype) -> SimpleNamespace:
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     inv_rotate = la.inv_rotate
+    structs = model_structs(dtype)
+    PairArrays, SpringArrays = structs.PairArrays, structs.SpringArrays
 
     @wp.func
     def pair_force_value(
@@ -69,17 +72,7 @@ def joint_kernels(dtype) -> SimpleNamespace:
     def pair_force(
         w: wp.int32,
         p: wp.int32,
-        pair_node_a: wp.array(dtype=wp.int32),
-        pair_node_b: wp.array(dtype=wp.int32),
-        pair_stiffness: wp.array(dtype=scalar),
-        pair_damping: wp.array(dtype=scalar),
-        pair_rest_offset: wp.array(dtype=vec3),
-        pair_muscle: wp.array(dtype=wp.int32),
-        muscle_area: wp.array(dtype=scalar),
-        muscle_rest_length: wp.array(dtype=scalar),
-        muscle_first_pair: wp.array(dtype=wp.int32),
-        muscle_node_first: wp.array(dtype=wp.int32),
-        muscle_node_last: wp.array(dtype=wp.int32),
+        pairs: PairArrays,
         x: wp.array2d(dtype=vec3),
         v: wp.array2d(dtype=vec3),
         activation: wp.array2d(dtype=scalar),
@@ -88,14 +81,16 @@ def joint_kernels(dtype) -> SimpleNamespace:
         muscle_strain_max: wp.array2d(dtype=scalar),
     ):
         """Force on node a of pair p (node b gets its negative); muscle strain tracking."""
-        a = pair_node_a[p]
-        b = pair_node_b[p]
-        m = pair_muscle[p]
-        pair_force_out[w, p] = pair_force_value(x[w, a], x[w, b], v[w, a], v[w, b], pair_stiffness[p], pair_damping[p],
-                                                pair_rest_offset[p], m, activation[w], force_ceiling[w], muscle_area)
+        a = pairs.node_a[p]
+        b = pairs.node_b[p]
+        m = pairs.muscle[p]
+        pair_force_out[w, p] = pair_force_value(x[w, a], x[w, b], v[w, a], v[w, b], pairs.stiffness[p],
+                                                pairs.damping[p], pairs.rest_offset[p], m, activation[w],
+                                                force_ceiling[w], pairs.muscle_area)
         if m >= 0:
-            if muscle_first_pair[m] == p:
-                strain = chord_strain(x[w, muscle_node_first[m]], x[w, muscle_node_last[m]], muscle_rest_length[m])
+            if pairs.muscle_first_pair[m] == p:
+                strain = chord_strain(x[w, pairs.muscle_node_first[m]], x[w, pairs.muscle_node_last[m]],
+                                      pairs.muscle_rest_length[m])
                 muscle_strain_max[w, m] = wp.max(muscle_strain_max[w, m], strain)
 
     @wp.func
@@ -115,11 +110,7 @@ def joint_kernels(dtype) -> SimpleNamespace:
 
     @wp.kernel(enable_backward=False, module=la.module)
     def element_pair_couples(
-        spring_elem_a: wp.array(dtype=wp.int32),
-        spring_elem_b: wp.array(dtype=wp.int32),
-        spring_stiffness: wp.array(dtype=scalar),
-        spring_damping: wp.array(dtype=scalar),
-        spring_rest_rotation: wp.array(dtype=mat33),
+        springs: SpringArrays,
         Q: wp.array2d(dtype=mat33),
         omega: wp.array2d(dtype=vec3),
         # outputs (local frames of a and b)
@@ -128,10 +119,10 @@ def joint_kernels(dtype) -> SimpleNamespace:
     ):
         """Rotational spring-damper couples on both elements of every element pair."""
         w, s = wp.tid()
-        ja = spring_elem_a[s]
-        jb = spring_elem_b[s]
-        ca, cb = spring_couples(Q[w, ja], Q[w, jb], omega[w, ja], omega[w, jb], spring_stiffness[s],
-                                spring_damping[s], spring_rest_rotation[s])
+        ja = springs.elem_a[s]
+        jb = springs.elem_b[s]
+        ca, cb = spring_couples(Q[w, ja], Q[w, jb], omega[w, ja], omega[w, jb], springs.stiffness[s],
+                                springs.damping[s], springs.rest_rotation[s])
         couple_a[w, s] = ca
         couple_b[w, s] = cb
 

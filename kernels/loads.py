@@ -20,6 +20,7 @@ import warp as wp
 
 from .joints import joint_kernels
 from .linalg import linalg_funcs
+from .model_arrays import model_structs
 from .rod import rod_kernels
 
 
@@ -31,31 +32,15 @@ def load_kernels(dtype) -> SimpleNamespace:
     rod, joints = rod_kernels(dtype), joint_kernels(dtype)
     element_load, voronoi_load, element_length = rod.element_load, rod.voronoi_load, rod.element_length
     pair_force = joints.pair_force
+    structs = model_structs(dtype)
+    RodArrays, PairArrays = structs.RodArrays, structs.PairArrays
 
     @wp.kernel(enable_backward=False, module=la.module)
     def substep_loads(
         element_count: wp.int32,
         pair_count: wp.int32,
-        elem_node0: wp.array(dtype=wp.int32),
-        elem_vor_next: wp.array(dtype=wp.int32),
-        rest_len: wp.array(dtype=scalar),
-        shear_diag: wp.array(dtype=vec3),
-        rest_sigma: wp.array(dtype=vec3),
-        inertia_diag: wp.array(dtype=vec3),
-        rest_vor_len: wp.array(dtype=scalar),
-        bend_diag: wp.array(dtype=vec3),
-        rest_kappa: wp.array(dtype=vec3),
-        pair_node_a: wp.array(dtype=wp.int32),
-        pair_node_b: wp.array(dtype=wp.int32),
-        pair_stiffness: wp.array(dtype=scalar),
-        pair_damping: wp.array(dtype=scalar),
-        pair_rest_offset: wp.array(dtype=vec3),
-        pair_muscle: wp.array(dtype=wp.int32),
-        muscle_area: wp.array(dtype=scalar),
-        muscle_rest_length: wp.array(dtype=scalar),
-        muscle_first_pair: wp.array(dtype=wp.int32),
-        muscle_node_first: wp.array(dtype=wp.int32),
-        muscle_node_last: wp.array(dtype=wp.int32),
+        rods: RodArrays,
+        pairs: PairArrays,
         x: wp.array2d(dtype=vec3),
         v: wp.array2d(dtype=vec3),
         Q: wp.array2d(dtype=mat33),
@@ -73,24 +58,17 @@ def load_kernels(dtype) -> SimpleNamespace:
     ):
         w, i = wp.tid()
         if i < element_count:
-            l = element_load(w, i, elem_node0, rest_len, shear_diag, rest_sigma, inertia_diag, x, v, Q, omega,
-                             elem_stress, elem_couple, elem_dilatation)
-            k = elem_vor_next[i]
+            l = element_load(w, i, rods, x, v, Q, omega, elem_stress, elem_couple, elem_dilatation)
+            k = rods.elem_vor_next[i]
             if k >= 0:
-                l_next = element_length(x, w, elem_node0[i] + 1)
-                voronoi_load(w, k, i, l, l_next, rest_vor_len, bend_diag, rest_kappa, Q, vor_bend, vor_twist)
+                l_next = element_length(x, w, rods.elem_node0[i] + 1)
+                voronoi_load(w, k, i, l, l_next, rods, Q, vor_bend, vor_twist)
         if i < pair_count:
-            pair_force(w, i, pair_node_a, pair_node_b, pair_stiffness, pair_damping, pair_rest_offset, pair_muscle,
-                       muscle_area, muscle_rest_length, muscle_first_pair, muscle_node_first, muscle_node_last,
-                       x, v, activation, force_ceiling, pair_force_out, muscle_strain_max)
+            pair_force(w, i, pairs, x, v, activation, force_ceiling, pair_force_out, muscle_strain_max)
 
     @wp.kernel(enable_backward=False, module=la.module)
     def element_loads(
-        elem_node0: wp.array(dtype=wp.int32),
-        rest_len: wp.array(dtype=scalar),
-        shear_diag: wp.array(dtype=vec3),
-        rest_sigma: wp.array(dtype=vec3),
-        inertia_diag: wp.array(dtype=vec3),
+        rods: RodArrays,
         x: wp.array2d(dtype=vec3),
         v: wp.array2d(dtype=vec3),
         Q: wp.array2d(dtype=mat33),
@@ -102,15 +80,11 @@ def load_kernels(dtype) -> SimpleNamespace:
     ):
         """Unfused pass 1 of 3: element loads, storing each element's length for pass 2."""
         w, j = wp.tid()
-        elem_length[w, j] = element_load(w, j, elem_node0, rest_len, shear_diag, rest_sigma, inertia_diag, x, v, Q,
-                                         omega, elem_stress, elem_couple, elem_dilatation)
+        elem_length[w, j] = element_load(w, j, rods, x, v, Q, omega, elem_stress, elem_couple, elem_dilatation)
 
     @wp.kernel(enable_backward=False, module=la.module)
     def voronoi_loads(
-        vor_elem: wp.array(dtype=wp.int32),
-        rest_vor_len: wp.array(dtype=scalar),
-        bend_diag: wp.array(dtype=vec3),
-        rest_kappa: wp.array(dtype=vec3),
+        rods: RodArrays,
         Q: wp.array2d(dtype=mat33),
         elem_length: wp.array2d(dtype=scalar),
         vor_bend: wp.array2d(dtype=vec3),
@@ -118,23 +92,12 @@ def load_kernels(dtype) -> SimpleNamespace:
     ):
         """Unfused pass 2 of 3: Voronoi loads from the stored element lengths."""
         w, k = wp.tid()
-        j = vor_elem[k]
-        voronoi_load(w, k, j, elem_length[w, j], elem_length[w, j + 1], rest_vor_len, bend_diag, rest_kappa, Q,
-                     vor_bend, vor_twist)
+        j = rods.vor_elem[k]
+        voronoi_load(w, k, j, elem_length[w, j], elem_length[w, j + 1], rods, Q, vor_bend, vor_twist)
 
     @wp.kernel(enable_backward=False, module=la.module)
     def pair_forces(
-        pair_node_a: wp.array(dtype=wp.int32),
-        pair_node_b: wp.array(dtype=wp.int32),
-        pair_stiffness: wp.array(dtype=scalar),
-        pair_damping: wp.array(dtype=scalar),
-        pair_rest_offset: wp.array(dtype=vec3),
-        pair_muscle: wp.array(dtype=wp.int32),
-        muscle_area: wp.array(dtype=scalar),
-        muscle_rest_length: wp.array(dtype=scalar),
-        muscle_first_pair: wp.array(dtype=wp.int32),
-        muscle_node_first: wp.array(dtype=wp.int32),
-        muscle_node_last: wp.array(dtype=wp.int32),
+        pairs: PairArrays,
         x: wp.array2d(dtype=vec3),
         v: wp.array2d(dtype=vec3),
         activation: wp.array2d(dtype=scalar),
@@ -144,9 +107,7 @@ def load_kernels(dtype) -> SimpleNamespace:
     ):
         """Unfused pass 3 of 3: node-pair forces."""
         w, p = wp.tid()
-        pair_force(w, p, pair_node_a, pair_node_b, pair_stiffness, pair_damping, pair_rest_offset, pair_muscle,
-                   muscle_area, muscle_rest_length, muscle_first_pair, muscle_node_first, muscle_node_last,
-                   x, v, activation, force_ceiling, pair_force_out, muscle_strain_max)
+        pair_force(w, p, pairs, x, v, activation, force_ceiling, pair_force_out, muscle_strain_max)
 
     return SimpleNamespace(substep_loads=substep_loads, element_loads=element_loads, voronoi_loads=voronoi_loads,
                            pair_forces=pair_forces)

@@ -35,6 +35,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from .linalg import linalg_funcs
+from .model_arrays import model_structs
 
 #: PyElastica adds this to every element length [m] so that a zero-length element divides
 #: safely; kept for bit-level agreement in float64 (it is below float32 resolution).
@@ -47,6 +48,7 @@ def rod_kernels(dtype) -> SimpleNamespace:
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     inv_rotate = la.inv_rotate
+    RodArrays = model_structs(dtype).RodArrays
 
     @wp.func
     def segment_length(xa: vec3, xb: vec3):
@@ -80,14 +82,17 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return (wp.transpose(Qj) * n) * inv_e, couple, e, l
 
     @wp.func
+    def rod_element_loads(rods: RodArrays, j: wp.int32, xa: vec3, xb: vec3, va: vec3, vb: vec3, Qj: mat33, om: vec3):
+        """:func:`element_load_values` of element j with the model's rest values and stiffness."""
+        stress, couple, e, l = element_load_values(xa, xb, va, vb, Qj, om, rods.rest_len[j], rods.shear_diag[j],
+                                                   rods.rest_sigma[j], rods.inertia_diag[j])
+        return stress, couple, e, l
+
+    @wp.func
     def element_load(
         w: wp.int32,
         j: wp.int32,
-        elem_node0: wp.array(dtype=wp.int32),
-        rest_len: wp.array(dtype=scalar),
-        shear_diag: wp.array(dtype=vec3),
-        rest_sigma: wp.array(dtype=vec3),
-        inertia_diag: wp.array(dtype=vec3),
+        rods: RodArrays,
         x: wp.array2d(dtype=vec3),
         v: wp.array2d(dtype=vec3),
         Q: wp.array2d(dtype=mat33),
@@ -97,10 +102,9 @@ def rod_kernels(dtype) -> SimpleNamespace:
         elem_dilatation: wp.array2d(dtype=scalar),
     ):
         """Element j: stress Q^T n / e (lab) and the element-local couples; stores e; returns l."""
-        n0 = elem_node0[j]
-        stress, couple, e, l = element_load_values(x[w, n0], x[w, n0 + 1], v[w, n0], v[w, n0 + 1], Q[w, j],
-                                                   omega[w, j], rest_len[j], shear_diag[j], rest_sigma[j],
-                                                   inertia_diag[j])
+        n0 = rods.elem_node0[j]
+        stress, couple, e, l = rod_element_loads(rods, j, x[w, n0], x[w, n0 + 1], v[w, n0], v[w, n0 + 1], Q[w, j],
+                                                 omega[w, j])
         elem_stress[w, j] = stress
         elem_couple[w, j] = couple
         elem_dilatation[w, j] = e
@@ -125,23 +129,26 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return tau * inv_eps3, wp.cross(kappa, tau) * (dh * inv_eps3)
 
     @wp.func
+    def rod_voronoi_loads(rods: RodArrays, k: wp.int32, Qa: mat33, Qb: mat33, l_a: scalar, l_b: scalar):
+        """:func:`voronoi_load_values` of Voronoi point k with the model's rest values and stiffness."""
+        bend, twist = voronoi_load_values(Qa, Qb, l_a, l_b, rods.rest_vor_len[k], rods.bend_diag[k], rods.rest_kappa[k])
+        return bend, twist
+
+    @wp.func
     def voronoi_load(
         w: wp.int32,
         k: wp.int32,
         j: wp.int32,
         l_j: scalar,
         l_next: scalar,
-        rest_vor_len: wp.array(dtype=scalar),
-        bend_diag: wp.array(dtype=vec3),
-        rest_kappa: wp.array(dtype=vec3),
+        rods: RodArrays,
         Q: wp.array2d(dtype=mat33),
         vor_bend: wp.array2d(dtype=vec3),
         vor_twist: wp.array2d(dtype=vec3),
     ):
         """Voronoi point k between elements j and j + 1 (lengths l_j, l_next): stores tau / eps^3 and
         (kappa x tau) D_hat / eps^3 (local frame)."""
-        bend, twist = voronoi_load_values(Q[w, j], Q[w, j + 1], l_j, l_next, rest_vor_len[k], bend_diag[k],
-                                          rest_kappa[k])
+        bend, twist = rod_voronoi_loads(rods, k, Q[w, j], Q[w, j + 1], l_j, l_next)
         vor_bend[w, k] = bend
         vor_twist[w, k] = twist
 
@@ -181,6 +188,8 @@ def rod_kernels(dtype) -> SimpleNamespace:
     return SimpleNamespace(
         element_load=element_load,
         element_load_values=element_load_values,
+        rod_element_loads=rod_element_loads,
+        rod_voronoi_loads=rod_voronoi_loads,
         voronoi_load_values=voronoi_load_values,
         voronoi_load=voronoi_load,
         element_length=element_length,

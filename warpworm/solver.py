@@ -38,6 +38,7 @@ import warp as wp
 
 from .kernels import all_kernels
 from .kernels.block_episode import block_episode_kernel, block_episode_shared_bytes
+from .kernels.model_arrays import model_structs
 from .model import Control, Model, State
 
 #: the ways :class:`RodSolver` can run a substep (see its docstring)
@@ -98,6 +99,34 @@ def choose_path(model: Model, requested: str | None = None) -> tuple[str, str]:
 
 #: Warp's CPU tile runtime gives a block a fixed 256 KiB of "shared" memory
 _CPU_SHARED_BYTES = 256 * 1024
+
+
+def pack_model_arrays(model: Model, node_damp_factor: wp.array, elem_damp_rate: wp.array) -> tuple:
+    """The model's constant arrays as the kernels' three struct arguments (:mod:`warpworm.kernels.model_arrays`):
+    rods (with the damping factors of the solver's dt), node pairs and muscles, rotational springs."""
+    structs = model_structs(model.dtype)
+    a = model.arrays
+    rods = structs.RodArrays()
+    for name in ("elem_node0", "elem_vor_prev", "elem_vor_next", "vor_elem", "rest_len", "shear_diag", "rest_sigma",
+                 "inertia_diag", "inv_inertia_diag", "elem_clamped", "Q_rest", "rest_vor_len", "bend_diag",
+                 "rest_kappa", "node_mass", "node_clamped", "x_rest", "rod_elem_start", "rod_elem_count",
+                 "rod_node_start", "rod_vor_start"):
+        setattr(rods, name, getattr(a, name))
+    rods.node_damp_factor, rods.elem_damp_rate = node_damp_factor, elem_damp_rate
+    pairs = structs.PairArrays()
+    for field, name in (("node_a", "pair_node_a"), ("node_b", "pair_node_b"), ("stiffness", "pair_stiffness"),
+                        ("damping", "pair_damping"), ("rest_offset", "pair_rest_offset"), ("muscle", "pair_muscle"),
+                        ("muscle_area", "muscle_area"), ("muscle_rest_length", "muscle_rest_length"),
+                        ("muscle_first_pair", "muscle_first_pair"), ("muscle_node_first", "muscle_node_first"),
+                        ("muscle_node_last", "muscle_node_last"), ("node_offsets", "node_pair_offsets"),
+                        ("node_items", "node_pair_items")):
+        setattr(pairs, field, getattr(a, name))
+    springs = structs.SpringArrays()
+    for field, name in (("elem_a", "spring_elem_a"), ("elem_b", "spring_elem_b"), ("stiffness", "spring_stiffness"),
+                        ("damping", "spring_damping"), ("rest_rotation", "spring_rest_rotation"),
+                        ("elem_offsets", "elem_spring_offsets"), ("elem_items", "elem_spring_items")):
+        setattr(springs, field, getattr(a, name))
+    return rods, pairs, springs
 
 
 def stable_dt_estimate(model: Model) -> float:
@@ -215,6 +244,7 @@ class RodSolver:
                                          dtype=t.scalar, device=dev)
         damp_rate = -h.elem_rot_damping[:, None] * self.dt / h.inertia_diag
         self.elem_damp_rate = wp.array(damp_rate.astype(np_t), dtype=t.vec3, device=dev)
+        self._rods, self._pairs, self._springs = pack_model_arrays(model, self.node_damp_factor, self.elem_damp_rate)
         self._graphs: dict = {}
 
     # ---------------------------------------------------------------- stepping
@@ -234,10 +264,9 @@ class RodSolver:
             raise ValueError(f"state/control must live on the model's device {m.device}")
 
     def _kinematic_half_step(self, state: State) -> None:
-        m, a = self.model, self.model.arrays
+        m = self.model
         wp.launch(self._int.kinematic_half_step, dim=(m.num_worlds, m.element_count), device=m.device, inputs=[
-            m.types.scalar(0.5 * self.dt), a.elem_node0, a.elem_vor_next, a.node_clamped, a.elem_clamped,
-            a.x_rest, a.Q_rest, state.x, state.v, state.Q, state.omega])
+            m.types.scalar(0.5 * self.dt), self._rods, state.x, state.v, state.Q, state.omega])
 
     def _loads_and_kick(self, state: State, control: Control, drift: float) -> None:
         """Internal loads at the midpoint, then kick + damping + a drift of ``drift`` seconds."""
@@ -255,74 +284,57 @@ class RodSolver:
 
     def _launch_pair_forces(self, state: State, control: Control) -> None:
         """Joint and muscle forces of every node pair (none launched for a model without pairs)."""
-        m, a = self.model, self.model.arrays
+        m = self.model
         if m.pair_count:
             wp.launch(self._loads.pair_forces, dim=(m.num_worlds, m.pair_count), device=m.device, inputs=[
-                a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
-                a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first,
-                a.muscle_node_last, state.x, state.v, control.activation, control.force_ceiling,
-                self.pair_force, state.muscle_strain_max])
+                self._pairs, state.x, state.v, control.activation, control.force_ceiling, self.pair_force,
+                state.muscle_strain_max])
 
     def _launch_spring_couples(self, state: State) -> None:
         """Rotational-spring couples of every element pair (none launched for a model without springs)."""
-        m, a = self.model, self.model.arrays
+        m = self.model
         if m.spring_count:
             wp.launch(self._joints.element_pair_couples, dim=(m.num_worlds, m.spring_count), device=m.device, inputs=[
-                a.spring_elem_a, a.spring_elem_b, a.spring_stiffness, a.spring_damping, a.spring_rest_rotation,
-                state.Q, state.omega, self.spring_couple_a, self.spring_couple_b])
+                self._springs, state.Q, state.omega, self.spring_couple_a, self.spring_couple_b])
 
     def _launch_rod_substep(self, state: State, control: Control, drift: float) -> None:
         """Loads, kick, clamp, damp and drift by ``drift`` seconds, one thread per rod."""
-        m, a = self.model, self.model.arrays
+        m = self.model
         scalar = m.types.scalar
         kernel = self._int.rod_substeps[(m.pair_count > 0, m.spring_count > 0)]
         wp.launch(kernel, dim=(m.num_worlds, len(m.rods)), device=m.device, inputs=[
-            scalar(self.dt), scalar(drift), a.rod_elem_start, a.rod_elem_count, a.rod_node_start, a.rod_vor_start,
-            a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag, a.rest_vor_len, a.bend_diag, a.rest_kappa,
-            a.node_mass, self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,
-            a.elem_clamped, a.Q_rest, control.node_forces, control.element_couples,
-            a.node_pair_offsets, a.node_pair_items, self.pair_force,
-            a.elem_spring_offsets, a.elem_spring_items, self.spring_couple_a, self.spring_couple_b,
+            scalar(self.dt), scalar(drift), self._rods, self._pairs, self._springs, control.node_forces,
+            control.element_couples, self.pair_force, self.spring_couple_a, self.spring_couple_b,
             state.x, state.v, state.Q, state.omega])
 
     def _launch_loads(self, state: State, control: Control) -> None:
         """The fused load pass, plus the rotational springs where the model has them."""
-        m, a = self.model, self.model.arrays
+        m = self.model
         W, E, dev = m.num_worlds, m.element_count, m.device
         if self.fused_loads:
             wp.launch(self._loads.substep_loads, dim=(W, max(E, m.pair_count)), device=dev, inputs=[
-                wp.int32(E), wp.int32(m.pair_count), a.elem_node0, a.elem_vor_next, a.rest_len, a.shear_diag,
-                a.rest_sigma, a.inertia_diag, a.rest_vor_len, a.bend_diag, a.rest_kappa,
-                a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
-                a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first, a.muscle_node_last,
-                state.x, state.v, state.Q, state.omega, control.activation, control.force_ceiling,
-                self.elem_stress, self.elem_couple, self.elem_dilatation, self.vor_bend, self.vor_twist,
-                self.pair_force, state.muscle_strain_max])
+                wp.int32(E), wp.int32(m.pair_count), self._rods, self._pairs, state.x, state.v, state.Q, state.omega,
+                control.activation, control.force_ceiling, self.elem_stress, self.elem_couple, self.elem_dilatation,
+                self.vor_bend, self.vor_twist, self.pair_force, state.muscle_strain_max])
         else:
             L = self._loads
             wp.launch(L.element_loads, dim=(W, E), device=dev, inputs=[
-                a.elem_node0, a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag,
-                state.x, state.v, state.Q, state.omega,
+                self._rods, state.x, state.v, state.Q, state.omega,
                 self.elem_stress, self.elem_couple, self.elem_dilatation, self.elem_length])
             if m.voronoi_count:
                 wp.launch(L.voronoi_loads, dim=(W, m.voronoi_count), device=dev, inputs=[
-                    a.vor_elem, a.rest_vor_len, a.bend_diag, a.rest_kappa, state.Q, self.elem_length,
-                    self.vor_bend, self.vor_twist])
+                    self._rods, state.Q, self.elem_length, self.vor_bend, self.vor_twist])
             self._launch_pair_forces(state, control)
         self._launch_spring_couples(state)
 
     def _launch_dynamic(self, state: State, control: Control, drift: float) -> None:
         """Kick, clamp, damp and drift by ``drift`` seconds."""
-        m, a = self.model, self.model.arrays
+        m = self.model
         scalar = m.types.scalar
-        W, E, dev = m.num_worlds, m.element_count, m.device
         kernel = self._int.dynamic_steps[(m.pair_count > 0, m.spring_count > 0)]
-        wp.launch(kernel, dim=(W, E), device=dev, inputs=[
-            scalar(self.dt), scalar(drift), a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.node_mass,
-            self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,
-            a.elem_clamped, a.Q_rest, control.node_forces, control.element_couples,
-            a.node_pair_offsets, a.node_pair_items, self.pair_force,
-            a.elem_spring_offsets, a.elem_spring_items, self.spring_couple_a, self.spring_couple_b,
+        wp.launch(kernel, dim=(m.num_worlds, m.element_count), device=m.device, inputs=[
+            scalar(self.dt), scalar(drift), self._rods, self._pairs, self._springs, control.node_forces,
+            control.element_couples, self.pair_force, self.spring_couple_a, self.spring_couple_b,
             self.elem_stress, self.elem_couple, self.elem_dilatation, self.vor_bend, self.vor_twist,
             state.x, state.v, state.Q, state.omega])
 
@@ -333,19 +345,12 @@ class RodSolver:
 
     def _launch_episode(self, state: State, control: Control, num_substeps: int) -> None:
         """The whole call in one launch of the episode kernel (one block per world)."""
-        m, a = self.model, self.model.arrays
+        m = self.model
         scalar = m.types.scalar
         wp.launch_tiled(self._episode, dim=(m.num_worlds,), block_dim=self.block_dim, device=m.device, inputs=[
-            wp.int32(num_substeps), scalar(self.dt), scalar(0.5 * self.dt),
-            a.elem_node0, a.elem_vor_prev, a.elem_vor_next, a.rest_len, a.shear_diag, a.rest_sigma, a.inertia_diag,
-            a.rest_vor_len, a.bend_diag, a.rest_kappa,
-            a.pair_node_a, a.pair_node_b, a.pair_stiffness, a.pair_damping, a.pair_rest_offset, a.pair_muscle,
-            a.muscle_area, a.muscle_rest_length, a.muscle_first_pair, a.muscle_node_first, a.muscle_node_last,
-            a.spring_elem_a, a.spring_elem_b, a.spring_stiffness, a.spring_damping, a.spring_rest_rotation,
-            a.node_mass, self.node_damp_factor, a.node_clamped, a.x_rest, a.inv_inertia_diag, self.elem_damp_rate,
-            a.elem_clamped, a.Q_rest, a.node_pair_offsets, a.node_pair_items, a.elem_spring_offsets,
-            a.elem_spring_items, control.node_forces, control.element_couples, control.activation,
-            control.force_ceiling, state.x, state.v, state.Q, state.omega, state.muscle_strain_max, state.nonfinite])
+            wp.int32(num_substeps), scalar(self.dt), scalar(0.5 * self.dt), self._rods, self._pairs, self._springs,
+            control.node_forces, control.element_couples, control.activation, control.force_ceiling,
+            state.x, state.v, state.Q, state.omega, state.muscle_strain_max, state.nonfinite])
 
     def _run(self, state: State, control: Control, num_substeps: int) -> None:
         if self.path == "episode":
