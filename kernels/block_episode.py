@@ -30,11 +30,11 @@ a Warp module of its own. Shared memory per block: :func:`block_episode_shared_b
 """
 
 import functools
-import inspect
 from types import SimpleNamespace
 
 import warp as wp
 
+from ..compat import kernel_launch_bounds_supported
 from .integrate import integrate_kernels
 from .joints import joint_kernels
 from .linalg import linalg_funcs
@@ -93,7 +93,7 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
     load_count = max(elements, pair_count, spring_count)
 
     kernel_options = dict(enable_backward=False, module="unique")
-    if "launch_bounds" in inspect.signature(wp.kernel).parameters:  # caps the registers for the block size
+    if kernel_launch_bounds_supported():  # registers capped for the block size
         kernel_options["launch_bounds"] = block_dim
 
     @wp.kernel(**kernel_options)

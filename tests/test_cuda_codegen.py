@@ -1,8 +1,9 @@
 """Every kernel compiles for CUDA, also on a machine without a GPU (CI).
 
 Warp's wheel carries NVRTC, so the CUDA code generated from our kernels can be compiled ahead of
-time to PTX with no driver present: sm_75 (Turing, the oldest the CUDA 13 toolkit of the PyPI
-wheels targets; V100s, sm_70, need Warp's +cu12 wheel, see README) and sm_90 (H100/H200).
+time to PTX with no driver present: sm_75 (Turing, the oldest the CUDA 13 toolkit of PyPI's
+warp-lang >= 1.18 targets) and sm_90 (H100/H200); with warp-lang 1.17 (CUDA 12.9, the V100 install)
+also sm_70.
 This catches CUDA-only code-generation errors in the kernels, which the CPU tests cannot; the CUDA
 *numerics* are checked by the ``cuda`` variants of the other tests where a GPU is present. The
 one-launch episode kernel is built per model, in a module of its own, and is compiled here for the
@@ -12,10 +13,15 @@ worm.
 import pytest
 import warp as wp
 
+from warpworm.compat import cuda_toolkit_version
 from warpworm.kernels import all_kernels, linalg_funcs
 
+#: sm_75 (Turing) and sm_90 (Hopper) always; sm_70 (V100) where this Warp is a CUDA 12 build
+#: (PyPI's warp-lang 1.17: CUDA 12.9, which still targets Volta), which the CI's second pass runs
+ARCHS = ([70] if cuda_toolkit_version() < (13, 0) else []) + [75, 90]
 
-@pytest.mark.parametrize("arch", [75, 90])
+
+@pytest.mark.parametrize("arch", ARCHS)
 def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
     all_kernels(dtype)
     name = linalg_funcs(dtype).module
@@ -30,7 +36,7 @@ def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
         assert b".entry " in text and kernel in text, f"{kernel.decode()} missing from {ptx[0].name}"
 
 
-@pytest.mark.parametrize("arch", [75, 90])
+@pytest.mark.parametrize("arch", ARCHS)
 def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dtype, arch, tmp_path):
     """The worm's one-launch episode kernel: its PTX entry with the block size as its launch bound,
     and Warp's own shared-memory request for it (the module metadata) within the estimate that
