@@ -131,3 +131,79 @@ def save_reaching_figure(traj, path: str | Path, *, worm_index: int = 0, episode
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def save_reaching_animation(traj, path: str | Path, *, worm_index: int = 0, episode: int = -1, fps: int = 12,
+                            hold_frames: int = 12, dpi: int = 72) -> Path:
+    """An animated GIF (Pillow) of one worm during one episode: left, the whole worm in 3D with
+    the muscles shaded by their activation; right, the terminus path seen from the front (x-z,
+    mm from its rest position) closing on the target and its 1 mm success radius. The last frame
+    is held for ``hold_frames`` frames. Headless (Agg)."""
+    plt = _pyplot()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise ValueError(f"the animation is written as a GIF: give a path ending in .gif, got {path}")
+    worm = traj.worm
+    eps = np.unique(traj.episode)
+    e = eps[episode]
+    frames = np.nonzero(traj.episode == e)[0]
+    act = traj.activation[frames[-1], worm_index]
+    rest = worm.rest_terminus * 1e3
+    target = traj.targets[list(eps).index(e), worm_index] * 1e3 - rest
+    path_mm = traj.terminus[frames, worm_index] * 1e3 - rest
+    fig = plt.figure(figsize=(8.0, 3.8))
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    ax2 = fig.add_subplot(1, 2, 2)
+    x0 = traj.positions[frames[0], worm_index].astype(np.float64) * 1e3
+    lines = []
+    for r in worm.helix_rods:
+        p = x0[worm.model.rods[r].nodes]
+        lines.append(ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=STRUCTURE_COLOUR, lw=0.9, alpha=0.8)[0])
+    for m in worm.muscles:
+        a = float(act[m.index])
+        p = x0[worm.model.rods[m.rod].nodes]
+        lines.append(ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=MUSCLE_COLOUR, lw=0.8 + 2.2 * a, alpha=0.25 + 0.75 * a)[0])
+    rods = [worm.model.rods[r].nodes for r in worm.helix_rods] + [worm.model.rods[m.rod].nodes for m in worm.muscles]
+    ax3.set_box_aspect((1, 1, 1.3))
+    ax3.set_xlabel("x [mm]", labelpad=-8)
+    ax3.set_ylabel("y [mm]", labelpad=-8)
+    ax3.set_zlabel("z [mm]", labelpad=-8)
+    ax3.tick_params(labelsize=6, pad=-2)
+    ax3.set_title("lattice worm, muscles shaded by activation", fontsize=8)
+    circle = plt.Circle((target[0], target[2]), 1.0, color=TARGET_COLOUR, alpha=0.15)
+    ax2.add_patch(circle)
+    ax2.scatter([target[0]], [target[2]], color=TARGET_COLOUR, s=40, zorder=3, label="target (1 mm radius)")
+    trail, = ax2.plot([], [], color="black", lw=1.2, label="terminus")
+    head = ax2.scatter([0.0], [0.0], color="white", edgecolor="black", s=25, zorder=4)
+    span = np.vstack([path_mm, target[None], np.zeros((1, 3))])
+    lo, hi = span.min(axis=0) - 1.5, span.max(axis=0) + 1.5
+    ax2.set_xlim(lo[0], hi[0])
+    ax2.set_ylim(lo[2], hi[2])
+    ax2.set_aspect("equal")
+    ax2.set_xlabel("x [mm] from rest")
+    ax2.set_ylabel("z [mm] from rest")
+    ax2.legend(loc="lower right", fontsize=7)
+    title = ax2.set_title("", fontsize=8)
+    order = list(range(len(frames))) + [len(frames) - 1] * hold_frames
+
+    def draw(k):
+        f = frames[order[k]]
+        x = traj.positions[f, worm_index].astype(np.float64) * 1e3
+        for line, nodes in zip(lines, rods):
+            p = x[nodes]
+            line.set_data_3d(p[:, 0], p[:, 1], p[:, 2])
+        upto = path_mm[: order[k] + 1]
+        trail.set_data(upto[:, 0], upto[:, 2])
+        head.set_offsets(upto[-1:, [0, 2]])
+        d = traj.distance[f, worm_index] * 1e3
+        title.set_text(f"t = {traj.time[f] - traj.time[frames[0]]:.2f} s, terminus to target {d:.2f} mm")
+        return lines + [trail, head, title]
+
+    fig.tight_layout()
+    anim = FuncAnimation(fig, draw, frames=len(order), blit=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(path, writer=PillowWriter(fps=fps), dpi=dpi)
+    plt.close(fig)
+    return path
