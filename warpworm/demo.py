@@ -1,4 +1,4 @@
-"""Embedded default jobs until training exists (#4).
+"""Demonstration jobs of the command line: `warpworm worm` and `warpworm demo`.
 
 - :func:`run_worm_demo` (``warpworm worm``): the 42-muscle lattice worm under several named
   activation patterns, one world each in one batched simulation, held for one episode.
