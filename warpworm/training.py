@@ -25,6 +25,7 @@ import dataclasses
 import json
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +33,8 @@ import numpy as np
 
 from .task import WormReachVectorEnv
 from .task.sb3 import SB3WormVecEnv
+
+_MINI_BATCH_WARNING = r"You have specified a mini-batch size of \d+, but because the `RolloutBuffer` is of size"
 
 
 @dataclass
@@ -168,8 +171,12 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
                          tensorboard_log=str(run_dir / "tb"))
         set_random_seed(cfg.seed + start)
     else:
-        model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, seed=cfg.seed, device=cfg.policy_device,
-                    tensorboard_log=str(run_dir / "tb"), verbose=0)
+        with warnings.catch_warnings():
+            # SB3 warns that batch_size 64 is no factor of n_steps * n_envs (2 with the paper's n_steps=2
+            # and one env): that is the paper's setting (SB3's defaults); each epoch is one mini-batch
+            warnings.filterwarnings("ignore", message=_MINI_BATCH_WARNING, category=UserWarning)
+            model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, seed=cfg.seed, device=cfg.policy_device,
+                        tensorboard_log=str(run_dir / "tb"), verbose=0)
     _truncate_csv(csv_path, start)
     new_file = not csv_path.exists() or start == 0
     csv_file = open(csv_path, "w" if new_file else "a", newline="")
@@ -258,10 +265,6 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
                 bar.set_postfix(reward50=f"{np.mean(state['rewards'][-50:]):.3f}")
             return state["episodes"] < cfg.episodes
 
-    import warnings
-
-    # SB3 warns that batch_size 64 > n_steps * n_envs: that is the paper's setting (SB3 defaults)
-    warnings.filterwarnings("ignore", message="You have specified a mini-batch size", category=UserWarning)
     remaining = cfg.episodes - start
     total = model.num_timesteps + (remaining + cfg.n_steps * cfg.num_envs) * cfg.control_steps
     try:
