@@ -1,26 +1,68 @@
-"""``warpworm`` command line (argparse; one subcommand per job)."""
+"""``warpworm`` command line (argparse; one subcommand per job).
+
+A user's mistake -- a bad value, a missing run or study folder, an output path that cannot be
+written, a Warp device this machine does not have -- ends in one line on stderr,
+``warpworm <command>: error: <what is wrong and what to do>``, and exit code 2, before any
+simulation starts; ``warpworm --debug ...`` raises it with its traceback instead. Any other
+exception is a bug and keeps its traceback. Warp's start-up and module-load lines are shown only
+with ``--verbose``.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError,
+               PermissionError)
+"""Exceptions that mean the command was asked for something it cannot do (reported in one line)."""
+
+_NO_CUDA_DRIVER = "Could not find or load the NVIDIA CUDA driver"
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="warpworm", description="Batched Cosserat-rod worms in NVIDIA Warp")
-    sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="relax a batch of clamped cantilevers and compare with beam theory")
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its usage errors in the one-line form of every other mistake (exit code 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _add_global_flags(parser: argparse.ArgumentParser, default) -> None:
+    """``--debug`` / ``--verbose``, accepted before the command and after it (``default``:
+    ``False`` on the top-level parser, ``SUPPRESS`` on the commands so they do not reset it)."""
+    parser.add_argument("--debug", action="store_true", default=default,
+                        help="show the Python traceback of an error instead of a one-line message")
+    parser.add_argument("--verbose", action="store_true", default=default,
+                        help="show Warp's start-up and module-load messages")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = _Parser(prog="warpworm", description="Batched Cosserat-rod worms in NVIDIA Warp")
+    parser.add_argument("--version", action="version", version=f"warpworm {__version__}")
+    _add_global_flags(parser, False)
+    common = _Parser(add_help=False)
+    _add_global_flags(common, argparse.SUPPRESS)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    demo = sub.add_parser("demo", parents=[common],
+                          help="relax a batch of clamped cantilevers and compare with beam theory")
     demo.add_argument("--worlds", type=int, default=4, help="number of worlds (default 4)")
     demo.add_argument("--device", default="cpu", help='Warp device, e.g. "cpu" or "cuda:0" (default cpu)')
     demo.add_argument("--dtype", default="float64", choices=["float32", "float64"], help="precision (default float64)")
     demo.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    worm = sub.add_parser("worm", help="hold activation patterns on the 42-muscle lattice worm for one episode")
+    worm = sub.add_parser("worm", parents=[common],
+                          help="hold activation patterns on the 42-muscle lattice worm for one episode")
     worm.add_argument("--patterns", default=",".join(_default_patterns()),
                       help="comma-separated: all, none, side, level:M, muscle:K, random, or a number in [0, 1]")
     worm.add_argument("--ceiling", type=float, default=None, help="force ceiling lambda [Pa] (default lambda_0 = 2000)")
     worm.add_argument("--device", default="cpu", help='Warp device (default cpu)')
     worm.add_argument("--dtype", default="float32", choices=["float32", "float64"], help="precision (default float32)")
     worm.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    tr = sub.add_parser("train", help="train the paper's PPO agent on the reaching task")
+    tr = sub.add_parser("train", parents=[common], help="train the paper's PPO agent on the reaching task")
     tr.add_argument("--corner", type=int, default=8, help="target corner 1-8 (default 8)")
     tr.add_argument("--adaptive", action=argparse.BooleanOptionalAction, default=True,
                     help="muscle adaptation on/off (default on)")
@@ -40,11 +82,12 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--out", default=None, help="run directory (default runs/corner<C>-<adaptive|fixed>-seed<S>)")
     tr.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     tr.add_argument("--no-progress", action="store_true")
-    ev = sub.add_parser("eval", help="evaluate a trained run")
+    ev = sub.add_parser("eval", parents=[common], help="evaluate a trained run")
     ev.add_argument("run", help="run directory")
     ev.add_argument("--episodes", type=int, default=20)
     ev.add_argument("--device", default=None, help="simulation device (default: the run's)")
-    rec = sub.add_parser("record", help="record rollouts to Rerun (.rrd) and/or USD (.usdc), headless")
+    rec = sub.add_parser("record", parents=[common],
+                         help="record rollouts to Rerun (.rrd) and/or USD (.usdc), headless")
     src = rec.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", help="a trained run directory (its policy and final ceilings)")
     src.add_argument("--activation", help="a pattern (all, side, level:M, muscle:K, random, 0.5) or a .npy/.csv file")
@@ -57,8 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--corner", type=int, default=8, help="target corner for --activation (default 8)")
     rec.add_argument("--device", default=None)
     rec.add_argument("--no-progress", action="store_true")
-    st = sub.add_parser("study", help="the paper's study: corners x {adaptive, non-adaptive} x seeds PPO agents, "
-                                      "all worms in one batched simulation")
+    st = sub.add_parser("study", parents=[common],
+                        help="the paper's study: corners x {adaptive, non-adaptive} x seeds PPO agents, "
+                             "all worms in one batched simulation")
     st.add_argument("--corners", default="1,2,3,4,5,6,7,8", help="comma-separated corners (default all 8)")
     st.add_argument("--adaptive", default="both", choices=["both", "adaptive", "fixed"])
     st.add_argument("--seeds", type=int, default=5, help="seeds per corner and mode (default 5: 101..105)")
@@ -75,33 +119,52 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
     st.add_argument("--shards", type=int, default=None, help="Ray shards (default: one per GPU, else 2)")
     st.add_argument("--no-progress", action="store_true")
-    fg = sub.add_parser("figures", help="regenerate a study's figures (PNG + PDF) and results.md")
+    fg = sub.add_parser("figures", parents=[common],
+                        help="regenerate a study's figures (PNG + PDF) and results.md")
     fg.add_argument("run", help="study directory")
     fg.add_argument("--agent", type=int, default=None, help="agent for the adaptation history")
     fg.add_argument("--device", default="cpu",
                     help="Warp device that builds the worm geometry of the heatmap (default cpu; "
                          "cuda:0 where no CPU compiler is installed)")
-    pg = sub.add_parser("progress", help="how far a study (running or stopped) is: episodes on disk, measured "
-                                         "rate, time left (from RUN_DIR/hub/progress.jsonl; quick, no figures)")
+    pg = sub.add_parser("progress", parents=[common],
+                        help="how far a study (running or stopped) is: episodes on disk, measured "
+                             "rate, time left (from RUN_DIR/hub/progress.jsonl; quick, no figures)")
     pg.add_argument("run", help="study directory")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except USER_ERRORS as err:
+        if args.debug:
+            raise
+        sys.stdout.flush()
+        print(f"warpworm {args.command}: error: {_describe(err)}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
+
+
+def _describe(err: BaseException) -> str:
+    """The exception as one line (an OSError from ``open``: "PATH: No such file or directory")."""
+    if isinstance(err, OSError) and err.filename is not None and err.strerror:
+        text = f"{err.filename}: {err.strerror}"
+    else:
+        text = str(err) or type(err).__name__
+    return " ".join(text.split())
+
+
+def _run(args: argparse.Namespace) -> int:
+    check = _CHECKS.get(args.command)
+    if check is not None:
+        check(args)  # every user mistake that can be seen without simulating, before anything runs
     if args.command == "progress":
-        import time
-        from pathlib import Path
-
-        from .study.figures import timing_section
-
-        logs = sorted(Path(args.run).glob("hub/progress.jsonl")) + sorted(Path(args.run).glob("shards/*/hub/progress.jsonl"))
-        if not logs:
-            parser.error(f"{args.run}: no hub/progress.jsonl (not a study directory, or no result part written yet)")
-        print(timing_section(args.run).strip())
-        age = time.time() - max(p.stat().st_mtime for p in logs)
-        print(f"\nLast result part written {age:.0f} s ago.")
-        return 0
+        return _progress(args)
+    _start_warp(args.verbose)
+    for device, source, fix in _devices_asked(args):
+        _check_device(device, source, fix)
     if args.command in ("study", "figures"):
-        import warp as wp
-
-        wp.config.quiet = True
         if args.command == "figures":
             from .study.figures import make_all
 
@@ -111,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         from .study import StudyConfig, run_study
 
         modes = {"both": [True, False], "adaptive": [True], "fixed": [False]}[args.adaptive]
-        cfg = StudyConfig(corners=[int(c) for c in args.corners.split(",")], adaptive=modes, seeds=args.seeds,
+        cfg = StudyConfig(corners=_corner_list(args.corners), adaptive=modes, seeds=args.seeds,
                           episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
                           workers=args.workers, checkpoint_every=args.checkpoint_every,
                           episode_duration=args.episode_duration)
@@ -130,24 +193,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"results: {args.out}/results/*.parquet; figures: warpworm figures {args.out}")
         return 0
     if args.command == "record":
-        import warp as wp
-
-        wp.config.quiet = True
         from .recording.record import record
 
-        include = None if args.include is None else [int(i) for i in args.include.split(",")]
         res = record(args.run, args.activation, rrd=args.rrd, usd=args.usd, corner=args.corner, worms=args.worms,
-                     episodes=args.episodes, frame_stride=args.stride, include=include, device=args.device,
-                     progress=not args.no_progress)
+                     episodes=args.episodes, frame_stride=args.stride, include=_index_list(args.include),
+                     device=args.device, progress=not args.no_progress)
         print(f"recorded {res['frames']} frames x {res['worms']} worms in {res['simulate_s']:.1f} s")
         for kind in ("rrd", "usd"):
             if kind in res:
                 print(f"  {res[kind]}: {res[kind + '_bytes'] / 1e6:.1f} MB written in {res[kind + '_s']:.1f} s")
         return 0
     if args.command in ("train", "eval"):
-        import warp as wp
-
-        wp.config.quiet = True
         from . import training
 
         if args.command == "eval":
@@ -156,8 +212,6 @@ def main(argv: list[str] | None = None) -> int:
                   f"distance {res['mean_distance_mm']:.3f} mm, success {100 * res['success_rate']:.0f}%")
             return 0
         if args.resume:
-            if args.out is None:
-                parser.error("--resume needs --out RUN_DIR")
             overrides = {} if args.episodes is None else {"episodes": args.episodes}
             cfg = training.load_run_config(args.out, **overrides)
         else:
@@ -169,6 +223,8 @@ def main(argv: list[str] | None = None) -> int:
                                      record_formats=args.record_format,
                                      checkpoint_every=args.checkpoint_every)
         out = args.out or training.default_run_dir(cfg)
+        if args.out is None:
+            _check_new_run_dir(out, "run", "run.json")
         summary = training.train(cfg, out, resume=args.resume, progress=not args.no_progress)
         print(f"run {out}: {summary['episodes']} episodes in {summary['wall_s']:.0f} s; mean reward first 100 "
               f"{summary['first100_mean_reward']:.3f}, last 100 {summary['last100_mean_reward']:.3f}; best distance "
@@ -177,23 +233,301 @@ def main(argv: list[str] | None = None) -> int:
               f"(tensorboard --logdir {out}/tb), {out}/checkpoints/")
         return 0
     if args.command == "worm":
-        import warp as wp
-
-        wp.config.quiet = True
         from .demo import run_worm_demo
 
         rows = run_worm_demo(patterns=args.patterns.split(","), ceiling=args.ceiling, device=args.device,
                              dtype=args.dtype, progress=not args.no_progress)
         return 0 if not any(r["nonfinite"] for r in rows) else 1
     if args.command == "demo":
-        import warp as wp
-
-        wp.config.quiet = True
         from .demo import run_demo
 
         rows = run_demo(worlds=args.worlds, device=args.device, dtype=args.dtype, progress=not args.no_progress)
         return 0 if all(abs(r["error"]) < 0.01 and not r["nonfinite"] for r in rows) else 1
     return 2
+
+
+def _progress(args: argparse.Namespace) -> int:
+    import time
+
+    from .study.figures import timing_section
+
+    print(timing_section(args.run).strip())
+    logs = _progress_logs(args.run)
+    age = time.time() - max(p.stat().st_mtime for p in logs)
+    print(f"\nLast result part written {age:.0f} s ago.")
+    return 0
+
+
+# --- Warp: quiet start-up, devices ------------------------------------------------------------
+
+def _start_warp(verbose: bool) -> None:
+    """Set Warp's verbosity (before any module loads) and initialise it.
+
+    Quiet unless ``verbose``: no start-up banner, no "Module ... load on device ... took" lines, and
+    no "Could not find or load the NVIDIA CUDA driver" warning -- which Warp's native library
+    writes straight to the process's stderr on every machine without an NVIDIA driver; a
+    ``--device cuda:N`` asked for there is reported by :func:`_check_device` instead. Anything else
+    Warp writes while starting is passed on."""
+    import warp as wp
+
+    wp.config.quiet = not verbose  # Warp releases without log_level
+    if hasattr(wp.config, "log_level"):
+        wp.config.log_level = wp.LOG_INFO if verbose else wp.LOG_WARNING
+    if verbose:
+        wp.init()
+        return
+    import tempfile
+
+    with tempfile.TemporaryFile() as captured:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(captured.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+        captured.seek(0)
+        text = captured.read().decode(errors="replace")
+    kept = [line for line in text.splitlines() if _NO_CUDA_DRIVER not in line]
+    if kept:
+        print("\n".join(kept), file=sys.stderr)
+
+
+def _devices_asked(args: argparse.Namespace) -> list[tuple[str, str, str]]:
+    """The Warp devices this command will simulate on, each with where it was asked for (--device,
+    or a run's own device where --device is left out) and what to do where it is not there."""
+    if args.command == "study" and args.backend == "ray" and args.ray_address:
+        return []  # the cluster's machines, not this one, simulate
+    if args.command == "train" and args.resume:
+        device = _run_config(args.out).get("device", "cpu")  # --resume goes on with the run's own settings
+        return [(device, f"the run's device {device} (its run.json)",
+                 "continue the run on a machine that has it (--resume keeps the run's settings)")]
+    if getattr(args, "device", None) is not None:
+        return [(args.device, f"--device {args.device}", "use --device cpu")]
+    if args.command in ("eval", "record") and args.run is not None:
+        device = _run_config(args.run).get("device", "cpu")
+        return [(device, f"the run's device {device} (its run.json)", "add --device cpu")]
+    return []
+
+
+def _check_device(device: str, source: str, fix: str) -> None:
+    import warp as wp
+
+    name = str(device)
+    if name.startswith("cuda") and wp.get_cuda_device_count() == 0:
+        # (not wp.get_device: where no driver loads, asking it for "cuda" prints native CUDA errors)
+        raise ValueError(f"{source}: this machine has no CUDA device (Warp found no NVIDIA GPU or driver); {fix}")
+    try:
+        wp.get_device(name)
+    except (ValueError, RuntimeError):
+        if name.startswith("cuda"):
+            devices = ", ".join(str(d) for d in wp.get_cuda_devices())
+            raise ValueError(f"{source}: no such CUDA device; this machine has {devices} (and cpu); {fix}") from None
+        raise ValueError(f"{source}: unknown Warp device; {fix} or --device cuda:N") from None
+
+
+# --- checks of each command's arguments, before anything runs -----------------------------------
+
+def _at_least(value, low, flag: str) -> None:
+    if value is not None and value < low:
+        raise ValueError(f"{flag} must be at least {low}, got {value}")
+
+
+def _positive(value, flag: str) -> None:
+    if value is not None and not value > 0:
+        raise ValueError(f"{flag} must be positive, got {value}")
+
+
+def _check_corner(corner: int, flag: str = "--corner") -> None:
+    if not 1 <= corner <= 8:
+        raise ValueError(f"{flag} must be a corner 1-8 of the target cube, got {corner}")
+
+
+def _corner_list(text: str) -> list[int]:
+    try:
+        corners = [int(c) for c in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--corners {text!r}: expected comma-separated numbers 1-8, e.g. 1,2,8") from None
+    for c in corners:
+        _check_corner(c, "--corners")
+    return corners
+
+
+def _index_list(text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        return [int(i) for i in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--include {text!r}: expected comma-separated worm indices, e.g. 0,2") from None
+
+
+def _check_folder(path: str, kind: str) -> Path:
+    """``path`` is an existing folder (``kind``: "run" or "study", for the message)."""
+    p = Path(path)
+    hint = f"give a {kind} folder written by warpworm {'train --out' if kind == 'run' else 'study --out'}"
+    if not p.exists():
+        raise FileNotFoundError(f"{path}: no such folder; {hint}")
+    if not p.is_dir():
+        raise NotADirectoryError(f"{path}: is a file, not a folder; {hint}")
+    return p
+
+
+def _run_config(run: str) -> dict:
+    p = _check_folder(run, "run")
+    if not (p / "run.json").exists():
+        raise FileNotFoundError(f"{run}: not a warpworm run (no run.json); give a folder written by warpworm train")
+    try:
+        return json.loads((p / "run.json").read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{run}/run.json: not readable ({err})") from None
+
+
+def _check_writable_dir(path: str | Path, flag: str) -> None:
+    """``path`` is, or can be made, a folder this process writes into."""
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise NotADirectoryError(f"{flag} {path}: is a file, not a folder; choose another {flag}")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise PermissionError(f"{flag} {path}: this folder is not writable; choose another {flag}")
+        return
+    parent = p.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise NotADirectoryError(f"{flag} {path}: cannot be created, {parent} is a file, not a folder; "
+                                 f"choose another {flag}")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PermissionError(f"{flag} {path}: cannot be created, {parent} is not writable; choose another {flag}")
+
+
+def _check_new_run_dir(path: str | Path, kind: str, marker: str) -> None:
+    _check_writable_dir(path, "--out")
+    if (Path(path) / marker).exists():
+        raise FileExistsError(f"{path} already holds a {kind}; add --resume to continue it, or choose another --out")
+
+
+def _check_demo(args) -> None:
+    _at_least(args.worlds, 1, "--worlds")
+
+
+def _check_worm(args) -> None:
+    _positive(args.ceiling, "--ceiling")
+
+
+def _check_train(args) -> None:
+    _at_least(args.episodes, 1, "--episodes")
+    if args.resume:
+        if args.out is None:
+            raise ValueError("--resume needs --out RUN_DIR, the run to continue")
+        _run_config(args.out)
+        return
+    _check_corner(args.corner)
+    _at_least(args.num_envs, 1, "--num-envs")
+    _at_least(args.control_steps, 1, "--control-steps")
+    _at_least(args.checkpoint_every, 1, "--checkpoint-every")
+    _at_least(args.record_every, 0, "--record-every")
+    _positive(args.episode_duration, "--episode-duration")
+    formats = [f.strip() for f in args.record_format.split(",")]
+    if not formats or any(f not in ("rrd", "usd") for f in formats):
+        raise ValueError(f"--record-format {args.record_format!r}: expected rrd, usd or rrd,usd")
+    if args.out is not None:
+        _check_new_run_dir(args.out, "run", "run.json")
+
+
+def _check_eval(args) -> None:
+    _at_least(args.episodes, 1, "--episodes")
+    _run_config(args.run)
+    if not (Path(args.run) / "model.zip").exists():
+        raise FileNotFoundError(f"{args.run}: the run has no model.zip yet (not finished); let warpworm train "
+                                f"finish, or continue it with warpworm train --resume --out {args.run}")
+
+
+def _check_record(args) -> None:
+    from .recording.rollout import check_output_path
+
+    if args.rrd is None and args.usd is None:
+        raise ValueError("nothing to write: give --rrd PATH and/or --usd PATH")
+    check_output_path(args.rrd, (".rrd",))
+    check_output_path(args.usd, (".usdc", ".usd"))
+    _at_least(args.episodes, 1, "--episodes")
+    _at_least(args.stride, 1, "--stride")
+    _at_least(args.worms, 1, "--worms")
+    _check_corner(args.corner)
+    include = _index_list(args.include)
+    if args.run is not None:
+        worms = int(_run_config(args.run).get("num_envs", 1))
+        if not (Path(args.run) / "model.zip").exists():
+            raise FileNotFoundError(f"{args.run}: the run has no model.zip yet (not finished)")
+    else:
+        worms = args.worms
+    if include is not None and any(not 0 <= i < worms for i in include):
+        raise ValueError(f"--include {args.include}: worm indices are 0..{worms - 1}")
+
+
+def _check_study(args) -> None:
+    _corner_list(args.corners)
+    _at_least(args.seeds, 1, "--seeds")
+    _at_least(args.episodes, 1, "--episodes")
+    _at_least(args.workers, 0, "--workers")
+    _at_least(args.shards, 1, "--shards")
+    _positive(args.episode_duration, "--episode-duration")
+    from .study.runner import StudyConfig
+
+    n_steps = StudyConfig.n_steps
+    if args.checkpoint_every < 1 or args.checkpoint_every % n_steps:
+        raise ValueError(f"--checkpoint-every must be a positive multiple of {n_steps} (checkpoints fall on PPO "
+                         f"updates, every {n_steps} episodes), got {args.checkpoint_every}")
+    if args.resume:
+        _check_folder(args.out, "study")
+        if not (Path(args.out) / "study.json").exists():
+            raise FileNotFoundError(f"--resume: {args.out} holds no study (no study.json); "
+                                    "give the --out of an earlier warpworm study")
+        _check_writable_dir(args.out, "--out")
+    else:
+        _check_new_run_dir(args.out, "study", "study.json")
+
+
+def _study_info(run: str) -> dict:
+    p = _check_folder(run, "study")
+    if not (p / "study.json").exists():
+        raise FileNotFoundError(f"{run}: not a warpworm study (no study.json); give a folder written by "
+                                "warpworm study --out")
+    return json.loads((p / "study.json").read_text())
+
+
+def _check_figures(args) -> None:
+    info = _study_info(args.run)
+    p = Path(args.run)
+    if not any(p.glob("results/part-*.parquet")) and not any(p.glob("shards/*/results/part-*.parquet")):
+        raise FileNotFoundError(f"{args.run}: the study has written no results yet; try again after its first "
+                                "checkpoint (warpworm progress shows how far it is)")
+    agents = len(info.get("agents", []))
+    if args.agent is not None and not 0 <= args.agent < agents:
+        raise ValueError(f"--agent {args.agent}: the study's agents are 0..{agents - 1}")
+
+
+def _progress_logs(run: str) -> list[Path]:
+    p = _check_folder(run, "study")
+    logs = sorted(p.glob("hub/progress.jsonl")) + sorted(p.glob("shards/*/hub/progress.jsonl"))
+    if not logs:
+        if not (p / "study.json").exists():
+            raise FileNotFoundError(f"{run}: no hub/progress.jsonl and no study.json -- not a warpworm study; "
+                                    "give a folder written by warpworm study --out")
+        raise FileNotFoundError(f"{run}: no hub/progress.jsonl yet (the study has written no result part); "
+                                "try again after its first checkpoint")
+    return logs
+
+
+def _check_progress(args) -> None:
+    _progress_logs(args.run)
+
+
+_CHECKS = dict(demo=_check_demo, worm=_check_worm, train=_check_train, eval=_check_eval, record=_check_record,
+               study=_check_study, figures=_check_figures, progress=_check_progress)
 
 
 def _default_patterns():
