@@ -2,7 +2,7 @@
 
     python scripts/measure_worm_timing.py --json out/worm_timing.json   # ~3 minutes on 2 CPU cores
 
-1. Stability (float32, the issue's worst case): every muscle at A = 1 with lambda = 2 lambda_0,
+1. Stability (float32, the worst case): every muscle at A = 1 with lambda = 2 lambda_0,
    plus 15 worlds of random activations at 2 lambda_0, for 1 s at each candidate dt. A dt is
    stable when no world goes non-finite and the terminus stays within 5 cm of rest. The default
    dt is the largest of DT_CHOICES with at least a 2x margin to the largest stable dt.

@@ -31,7 +31,7 @@ def test_batch_equals_single_world_runs(device, dtype):
     x, Q = state.positions(), state.directors()
     for w, load in enumerate(LOADS):
         x1, Q1 = run_single(load, device, dtype)
-        # identical arithmetic per world: equal to the last bit (the issue asks <= 1e-12)
+        # identical arithmetic per world: equal to the last bit (a bound of 1e-12 would do)
         np.testing.assert_array_equal(x[w], x1[0])
         np.testing.assert_array_equal(Q[w], Q1[0])
     assert not state.nonfinite_worlds().any()
