@@ -134,3 +134,188 @@ def test_failed_write_leaves_no_half_file(traj, tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         write_usd(traj, tmp_path / "half.usdc")
     assert list(tmp_path.iterdir()) == []
+
+
+# --- display: layout of several worms, drawn radii, default camera ------------------------------
+
+from warpworm.recording.rerun_export import FOV_Y_DEG  # noqa: E402
+from warpworm.recording.rollout import drawn_radii, layout_offsets, radius_scales  # noqa: E402
+
+
+def _column(batches, name):
+    return [v for b in batches if name in b.schema.names for v in b.column(name).to_pylist()]
+
+
+def test_layout_offsets_grid_and_overlay():
+    d = 0.075
+    np.testing.assert_array_equal(layout_offsets(4, d, "overlay"), np.zeros((4, 3)))
+    np.testing.assert_array_equal(layout_offsets(1, d), np.zeros((1, 3)))  # one worm stays where it is
+    for n, spacing in ((2, None), (4, None), (5, 0.3), (9, None)):
+        off = layout_offsets(n, d, "grid", spacing)
+        step = 1.5 * d if spacing is None else spacing
+        gaps = np.linalg.norm(off[:, None] - off[None], axis=-1)[np.triu_indices(n, 1)]
+        assert gaps.min() == pytest.approx(step) and np.all(off[:, 2] == 0)
+        np.testing.assert_allclose(off[:, 0].min() + off[:, 0].max(), 0, atol=1e-12)  # centred in x
+        assert len(np.unique(off[:, 0].round(9))) == int(np.ceil(np.sqrt(n)))  # ceil(sqrt(n)) columns
+    with pytest.raises(ValueError, match="--layout"):
+        layout_offsets(2, d, "stack")
+    with pytest.raises(ValueError, match="only --layout grid"):
+        layout_offsets(2, d, "overlay", spacing=0.2)
+    for bad in (0.0, -0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="--spacing"):
+            layout_offsets(2, d, "grid", spacing=bad)
+
+
+def test_grid_worms_do_not_overlap(traj):
+    """Footprints (over every frame, at the rods' true radius) of up to 9 recorded worms, laid out
+    as a grid, are disjoint; overlaid they are the same."""
+    r = traj.worm.config.structure_radius
+    lo = traj.positions.min(axis=(0, 2))[:, :2] - r  # (W, 2) per recorded worm
+    hi = traj.positions.max(axis=(0, 2))[:, :2] + r
+    for n in range(2, 10):
+        off = layout_offsets(n, traj.worm.config.diameter)[:, :2]
+        box_lo, box_hi = lo[np.arange(n) % 2] + off, hi[np.arange(n) % 2] + off
+        for i in range(n):
+            for j in range(i + 1, n):
+                apart = np.any((box_hi[i] < box_lo[j]) | (box_hi[j] < box_lo[i]))
+                assert apart, (n, i, j)
+    off = layout_offsets(2, traj.worm.config.diameter, "overlay")[:, :2]
+    assert np.all(lo[0] + off[0] < hi[1] + off[1]) and np.all(lo[1] + off[1] < hi[0] + off[0])
+
+
+def test_radius_scales_and_drawn_radii():
+    assert radius_scales(0.3) == (0.3, 0.3) and radius_scales("0.3") == (0.3, 0.3)
+    assert radius_scales("0.3,0.8") == (0.3, 0.8) and radius_scales((1, 1)) == (1.0, 1.0)
+    for bad in ("0", "-1", "a", "0.3,0.8,1", "nan", 0, (0.3, 0.0), True):
+        with pytest.raises(ValueError, match="--radius-scale"):
+            radius_scales(bad)
+    from warpworm.worm import LatticeWormConfig
+
+    cfg = LatticeWormConfig.from_toml()
+    r = drawn_radii(cfg)  # the defaults: helices thin, muscles thicker than them, junctions thicker still
+    assert r["structure"] == pytest.approx(0.3 * cfg.structure_radius)
+    assert r["muscle"] == pytest.approx(0.8 * cfg.muscle_radius)
+    assert r["structure"] < r["muscle"] < r["junction"]
+    true = drawn_radii(cfg, 1)
+    assert (true["structure"], true["muscle"]) == (cfg.structure_radius, cfg.muscle_radius)
+
+
+def test_rrd_layout_radii_and_camera(traj, tmp_path):
+    from rerun.chunk import RrdReader
+
+    worm = traj.worm
+    off = layout_offsets(2, worm.config.diameter)
+    path = write_rrd(traj, tmp_path / "grid.rrd")  # defaults: grid, radius scale 0.3,0.8
+    ents = read_rrd_entities(path)
+    for k, w in enumerate(traj.worms):
+        # each worm's entities sit under its own transform, moved by its offset; the data stay physical
+        np.testing.assert_allclose(_column(ents[f"/world/worm{w}"], "Transform3D:translation")[0][0], off[k], atol=1e-7)
+        target = np.array(_column(ents[f"/world/worm{w}/target"], "Points3D:positions"))
+        np.testing.assert_allclose(target[:, 0], traj.targets[:, k], atol=1e-7)
+        trail = _column(ents[f"/world/worm{w}/trail"], "LineStrips3D:strips")
+        np.testing.assert_allclose(np.asarray(trail[-1][0])[-1], traj.terminus[-1, k], atol=1e-7)
+        shown = traj.targets[:, k] + off[k]  # where the viewer draws the target: beside its own worm
+        assert np.all(np.abs(shown[:, :2] - off[k, :2]) < 0.01)
+    assert np.linalg.norm(off[0] - off[1]) == pytest.approx(1.5 * worm.config.diameter)
+    radii = {n: np.concatenate(_column(ents[f"/world/worm0/{n}"], f"{a}:radii"))
+             for n, a in (("structure", "LineStrips3D"), ("muscles", "LineStrips3D"), ("junctions", "Points3D"))}
+    np.testing.assert_allclose(radii["structure"], 0.3 * worm.config.structure_radius, rtol=1e-6)
+    np.testing.assert_allclose(radii["muscles"], 0.8 * worm.config.muscle_radius, rtol=1e-6)
+    assert radii["junctions"].min() > radii["muscles"].max() > radii["structure"].max()
+    # the default blueprint's eye sees the whole layout (every corner of its bounding box) in the view
+    reader = RrdReader(str(path))
+    eye = {}
+    for chunk in reader.store(store=reader.blueprints()[0]).stream():
+        rb = chunk.to_record_batch()
+        for name in ("position", "look_target", "eye_up"):
+            if f"EyeControls3D:{name}" in rb.schema.names:
+                eye[name] = np.asarray(rb.column(f"EyeControls3D:{name}").to_pylist()[0][0])
+    assert set(eye) == {"position", "look_target", "eye_up"}
+    lo, hi = traj.display_bounds(off)
+    assert np.all(lo <= eye["look_target"]) and np.all(eye["look_target"] <= hi)
+    assert lo[0] < -0.05 and hi[0] > 0.05  # the box spans both worms
+    axis = (eye["look_target"] - eye["position"]) / np.linalg.norm(eye["look_target"] - eye["position"])
+    for corner in np.array(np.meshgrid(*zip(lo, hi))).reshape(3, -1).T:
+        ray = (corner - eye["position"]) / np.linalg.norm(corner - eye["position"])
+        assert np.degrees(np.arccos(np.clip(ray @ axis, -1, 1))) < 0.5 * FOV_Y_DEG
+    # overlay and true radii: today's drawing
+    ents = read_rrd_entities(write_rrd(traj, tmp_path / "overlay.rrd", layout="overlay", radius_scale=1))
+    for w in traj.worms:
+        np.testing.assert_array_equal(_column(ents[f"/world/worm{w}"], "Transform3D:translation")[0][0], 0)
+    np.testing.assert_allclose(np.concatenate(_column(ents["/world/worm1/structure"], "LineStrips3D:radii")),
+                               worm.config.structure_radius, rtol=1e-6)
+    np.testing.assert_allclose(np.concatenate(_column(ents["/world/worm1/muscles"], "LineStrips3D:radii")),
+                               worm.config.muscle_radius, rtol=1e-6)
+
+
+def test_usd_layout_offsets_and_true_radii(traj, tmp_path):
+    import json
+
+    from pxr import Usd, UsdGeom
+
+    worm = traj.worm
+    off = layout_offsets(2, worm.config.diameter, spacing=0.2)
+    path = write_usd(traj, tmp_path / "grid.usdc", spacing=0.2, radius_scale=(0.25, 0.9))
+    assert validate_usd(path) == []
+    stage = Usd.Stage.Open(str(path))
+    meta = stage.GetMetadata("customLayerData")["warpworm"]
+    assert meta["layout"] == "grid" and json.loads(meta["radius_scale"]) == [0.25, 0.9]
+    nodes = np.concatenate([np.arange(worm.model.rods[r].nodes.start, worm.model.rods[r].nodes.stop)
+                            for r in worm.helix_rods])
+    for k, w in enumerate(traj.worms):
+        np.testing.assert_allclose(json.loads(meta["offsets_m"])[str(w)], off[k])
+        prim = stage.GetPrimAtPath(f"/World/worm_{w}")
+        ops = UsdGeom.Xformable(prim).GetOrderedXformOps()
+        assert [op.GetOpType() for op in ops] == [UsdGeom.XformOp.TypeTranslate]
+        np.testing.assert_allclose(np.array(ops[0].Get()), off[k])
+        attr = prim.GetAttribute("warpworm:offset")
+        assert attr.IsCustom() and np.allclose(np.array(attr.Get()), off[k])
+        # points stay physical; the worm (and its target) is drawn moved by the offset
+        curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(f"/World/worm_{w}/structure"))
+        np.testing.assert_allclose(np.array(curves.GetPointsAttr().Get(5)), traj.positions[5, k][nodes], atol=1e-7)
+        to_world = np.array(curves.ComputeLocalToWorldTransform(5))  # row-vector convention: translation in row 3
+        np.testing.assert_allclose(to_world[3, :3], off[k])
+        target = UsdGeom.Sphere(stage.GetPrimAtPath(f"/World/worm_{w}/target_1"))
+        at = np.array(target.ComputeLocalToWorldTransform(Usd.TimeCode.Default()))[3, :3]
+        np.testing.assert_allclose(at, traj.targets[1, k] + off[k], atol=1e-7)
+    for name, scale, true in (("structure", 0.25, worm.config.structure_radius),
+                              ("muscles", 0.9, worm.config.muscle_radius)):
+        curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(f"/World/worm_1/{name}"))
+        np.testing.assert_allclose(np.array(curves.GetWidthsAttr().Get()), 2 * scale * true, rtol=1e-6)
+        radius = UsdGeom.PrimvarsAPI(curves).GetPrimvar("radius")
+        assert radius.GetInterpolation() == UsdGeom.Tokens.constant
+        assert radius.Get() == pytest.approx(true)
+    stage = Usd.Stage.Open(str(write_usd(traj, tmp_path / "overlay.usdc", layout="overlay", radius_scale=1)))
+    ops = UsdGeom.Xformable(stage.GetPrimAtPath("/World/worm_1")).GetOrderedXformOps()
+    np.testing.assert_array_equal(np.array(ops[0].Get()), 0)
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/worm_1/structure"))
+    np.testing.assert_allclose(np.array(curves.GetWidthsAttr().Get()), 2 * worm.config.structure_radius, rtol=1e-6)
+
+
+def test_record_cli_display_options(tmp_path, capsys):
+    from warpworm.cli import main
+
+    with pytest.raises(SystemExit) as ok:
+        main(["record", "--help"])
+    assert ok.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default grid)" in text and "1.5 x the lattice diameter" in text and "(default 0.3,0.8" in text
+    for args, needle in ((["--layout", "overlay", "--spacing", "0.2"], "--spacing"), (["--spacing", "-1"], "--spacing"),
+                         (["--radius-scale", "0"], "--radius-scale"), (["--radius-scale", "thin"], "--radius-scale"),
+                         (["--layout", "stack"], "--layout")):
+        with pytest.raises(SystemExit) as err:
+            main(["record", "--activation", "all", "--rrd", str(tmp_path / "x.rrd"), *args])
+        assert err.value.code == 2
+        line = capsys.readouterr().err.strip()
+        assert line.startswith("warpworm record: error:") and needle in line and "\n" not in line, line
+    assert main(["record", "--activation", "side", "--worms", "2", "--usd", str(tmp_path / "s.usdc"), "--stride", "175",
+                 "--spacing", "0.25", "--radius-scale", "0.5", "--no-progress"]) == 0
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(str(tmp_path / "s.usdc"))
+    xs = [np.array(UsdGeom.Xformable(stage.GetPrimAtPath(f"/World/worm_{w}")).GetOrderedXformOps()[0].Get())
+          for w in (0, 1)]
+    assert np.linalg.norm(xs[1] - xs[0]) == pytest.approx(0.25)
+    widths = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/worm_0/muscles")).GetWidthsAttr().Get()
+    assert widths[0] == pytest.approx(0.5 * 2 * 0.005)
+    assert not list(tmp_path.glob("x.rrd"))

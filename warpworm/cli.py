@@ -98,6 +98,16 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--worms", type=int, default=1, help="worms for --activation (default 1)")
     rec.add_argument("--include", default=None, help="comma-separated worm indices to record (default all)")
     rec.add_argument("--corner", type=int, default=8, help="target corner for --activation (default 8)")
+    rec.add_argument("--layout", default="grid", choices=["grid", "overlay"],
+                     help="how several worms are drawn: grid = side by side (display offsets only; the data stay "
+                          "physical), overlay = all where they are simulated, on top of each other (default grid)")
+    rec.add_argument("--spacing", type=float, default=None, metavar="METRES",
+                     help="--layout grid: distance between neighbouring worms [m] (default 1.5 x the lattice "
+                          "diameter: 0.1125 m for the bundled worm)")
+    rec.add_argument("--radius-scale", default="0.3,0.8", metavar="S[,M]",
+                     help="drawn / true radius, one factor for helices and muscles or S,M for each, so the "
+                          "lattice's gaps and its muscles show; 1 = the true radii, which the USD keeps as "
+                          "primvars:radius either way (default 0.3,0.8: helices 3 mm, muscles 4 mm)")
     rec.add_argument("--device", default=None)
     rec.add_argument("--no-progress", action="store_true")
     st = sub.add_parser("study", parents=[common],
@@ -197,7 +207,8 @@ def _run(args: argparse.Namespace) -> int:
 
         res = record(args.run, args.activation, rrd=args.rrd, usd=args.usd, corner=args.corner, worms=args.worms,
                      episodes=args.episodes, frame_stride=args.stride, include=_index_list(args.include),
-                     device=args.device, progress=not args.no_progress)
+                     device=args.device, progress=not args.no_progress, layout=args.layout, spacing=args.spacing,
+                     radius_scale=args.radius_scale)
         print(f"recorded {res['frames']} frames x {res['worms']} worms in {res['simulate_s']:.1f} s")
         for kind in ("rrd", "usd"):
             if kind in res:
@@ -447,7 +458,7 @@ def _check_eval(args) -> None:
 
 
 def _check_record(args) -> None:
-    from .recording.rollout import check_output_path
+    from .recording.rollout import check_layout, check_output_path, radius_scales
 
     if args.rrd is None and args.usd is None:
         raise ValueError("nothing to write: give --rrd PATH and/or --usd PATH")
@@ -457,6 +468,8 @@ def _check_record(args) -> None:
     _at_least(args.stride, 1, "--stride")
     _at_least(args.worms, 1, "--worms")
     _check_corner(args.corner)
+    check_layout(args.layout, args.spacing)
+    radius_scales(args.radius_scale)
     include = _index_list(args.include)
     if args.run is not None:
         worms = int(_run_config(args.run).get("num_envs", 1))

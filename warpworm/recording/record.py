@@ -9,7 +9,7 @@ import numpy as np
 
 from ..task import WormReachVectorEnv
 from ..worm import named_activation
-from .rollout import Trajectory, check_output_path, record_rollout
+from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, check_layout, check_output_path, radius_scales, record_rollout
 
 
 def load_activation(spec: str, worm, worms: int) -> np.ndarray:
@@ -54,10 +54,16 @@ def rollout_for(run: str | Path | None = None, activation: str | None = None, *,
                           progress=progress)
 
 
-def record(run=None, activation=None, *, rrd=None, usd=None, **kwargs) -> dict:
-    """Record and write the requested files; returns timings and sizes."""
+def record(run=None, activation=None, *, rrd=None, usd=None, layout: str = "grid", spacing: float | None = None,
+           radius_scale=DEFAULT_RADIUS_SCALE, **kwargs) -> dict:
+    """Record and write the requested files; returns timings and sizes. ``layout``, ``spacing``
+    and ``radius_scale`` choose how the worms are drawn (see
+    :func:`~warpworm.recording.rerun_export.write_rrd`); the recorded data stay physical."""
     if rrd is None and usd is None:
         raise ValueError("nothing to write: give --rrd PATH and/or --usd PATH")
+    check_layout(layout, spacing)
+    radius_scale = radius_scales(radius_scale)
+    display = dict(layout=layout, spacing=spacing, radius_scale=radius_scale)
     rrd_path = check_output_path(rrd, (".rrd",))
     usd_path = check_output_path(usd, (".usdc", ".usd"))
     if run is not None and not (Path(run) / "run.json").exists():
@@ -69,12 +75,12 @@ def record(run=None, activation=None, *, rrd=None, usd=None, **kwargs) -> dict:
         from .rerun_export import write_rrd
 
         t0 = time.perf_counter()
-        write_rrd(traj, rrd_path)
+        write_rrd(traj, rrd_path, **display)
         out.update(rrd=str(rrd_path), rrd_s=time.perf_counter() - t0, rrd_bytes=rrd_path.stat().st_size)
     if usd_path is not None:
         from .usd_export import write_usd
 
         t0 = time.perf_counter()
-        write_usd(traj, usd_path)
+        write_usd(traj, usd_path, **display)
         out.update(usd=str(usd_path), usd_s=time.perf_counter() - t0, usd_bytes=usd_path.stat().st_size)
     return out

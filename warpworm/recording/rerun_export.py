@@ -4,15 +4,22 @@ Entities (``w`` = worm index in the env), all sent in columnar form (one ``send_
 entity and quantity) on two timelines, ``sim_time`` (simulated seconds since the recording began)
 and ``episode``:
 
-- ``world/worm<w>/structure``: the 12 helices as line strips with their true radius (purple);
-- ``world/worm<w>/muscles``: the muscles as line strips with their true radius, coloured from
-  white (A = 0) to red (A = 1); each strip's label gives the muscle, A and its ceiling lambda;
-- ``world/worm<w>/junctions``, ``.../terminus`` (points), ``.../trail`` (the terminus' path in
-  the current episode), ``.../target`` (a sphere of the success radius, green);
+- ``world/worm<w>``: a static ``Transform3D`` whose translation is the worm's display offset
+  (``layout="grid"``: side by side; ``"overlay"``: zero). Everything below it is logged in
+  physical coordinates and drawn moved with its worm, target and trail included;
+- ``world/worm<w>/structure``: the 12 helices as line strips (purple), drawn at ``radius_scale``
+  x their true radius;
+- ``world/worm<w>/muscles``: the muscles as line strips, drawn at their factor of the true
+  radius, coloured from white (A = 0) to red (A = 1); each strip's label gives the muscle, A and
+  its ceiling lambda;
+- ``world/worm<w>/junctions`` (markers a little thicker than the drawn rods), ``.../terminus``
+  (points), ``.../trail`` (the terminus' path in the current episode, 3 UI points wide whatever
+  the zoom), ``.../target`` (a sphere of the success radius, green);
 - ``plots/worm<w>/distance_mm``, ``.../reward`` (at each episode's end), ``.../activation``,
   ``.../lambda`` and ``.../strain`` (42 series each).
 
-The file opens with a default blueprint: the 3D view beside the distance, reward and muscle plots.
+The file opens with a default blueprint: the 3D view, its eye framing every worm and target box of
+the layout, beside the distance, reward and muscle plots.
 """
 
 from __future__ import annotations
@@ -21,12 +28,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .rollout import Trajectory, atomic_output
+from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, atomic_output, drawn_radii, layout_offsets, radius_scales
 
 STRUCTURE_RGB = (123, 63, 160)
 JUNCTION_RGB = (20, 20, 20)
 TARGET_RGB = (44, 160, 44)
 TRAIL_RGB = (30, 110, 220)
+TRAIL_RADIUS = -1.5
+"""Trail half-width in UI points (negative radius), so the millimetre-sized path shows at any zoom."""
+EYE_DIRECTION = (0.433, -0.75, 0.5)
+"""From the scene's centre towards the eye: 30 degrees above the grid plane, from the front (-y)
+and 30 degrees to the right, so the rows of worms do not hide each other."""
+FOV_Y_DEG = 55.0
+"""Rerun's default vertical field of view of the 3D eye (the eye is placed so the layout fits it)."""
 
 
 def activation_colors(a: np.ndarray) -> np.ndarray:
@@ -36,12 +50,28 @@ def activation_colors(a: np.ndarray) -> np.ndarray:
     return ((1 - a) * white + a * red).astype(np.uint8)
 
 
-def blueprint(worms: list[int]):
+def eye_for(lo, hi, *, direction=EYE_DIRECTION, fov_y_deg: float = FOV_Y_DEG, margin: float = 1.15) -> dict:
+    """Eye ``position``, ``look_target`` and ``eye_up`` [m] that frame the box ``lo``..``hi``: the
+    eye looks at the box's centre along ``-direction``, far enough back that the box's bounding
+    sphere (times ``margin``) fits the vertical field of view ``fov_y_deg`` (of a view at
+    least as wide as it is tall)."""
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    centre, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+    d = np.asarray(direction, np.float64)
+    d /= np.linalg.norm(d)
+    distance = margin * max(radius, 1e-3) / np.sin(0.5 * np.radians(fov_y_deg))
+    return dict(position=tuple(centre + distance * d), look_target=tuple(centre), eye_up=(0.0, 0.0, 1.0))
+
+
+def blueprint(worms: list[int], eye: dict | None = None):
+    """The default blueprint: the 3D view of ``/world`` (its eye from :func:`eye_for` where
+    given) beside the distance, reward and (first worm's) muscle plots."""
     import rerun.blueprint as rrb
 
+    controls = None if eye is None else rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, **eye)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="/world", name="lattice worms"),
+            rrb.Spatial3DView(origin="/world", name="lattice worms", eye_controls=controls),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/distance_mm" for w in worms],
                                    name="terminus - target [mm]"),
@@ -55,26 +85,38 @@ def blueprint(worms: list[int]):
     )
 
 
-def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warpworm") -> Path:
-    """Write ``traj`` to ``path`` (.rrd); returns the path. Written to a temporary file first."""
+def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warpworm", layout: str = "grid",
+              spacing: float | None = None, radius_scale=DEFAULT_RADIUS_SCALE) -> Path:
+    """Write ``traj`` to ``path`` (.rrd); returns the path. Written to a temporary file first.
+
+    ``layout``, ``spacing`` [m]: where each worm is drawn (see
+    :func:`~warpworm.recording.rollout.layout_offsets`); ``radius_scale``: drawn / true radius of
+    the helices and muscles, one number or a pair (see
+    :func:`~warpworm.recording.rollout.drawn_radii`; 1 = true radii)."""
     import rerun as rr
 
     path = Path(path)
     worm = traj.worm
     F = traj.frame_count
+    offsets = layout_offsets(len(traj.worms), worm.config.diameter, layout, spacing)
+    radii = drawn_radii(worm.config, radius_scale)
     times = rr.TimeColumn("sim_time", duration=traj.time)
     episodes = rr.TimeColumn("episode", sequence=traj.episode)
     idx = [times, episodes]
     n_struct, n_musc = len(worm.helix_rods), worm.muscle_count
-    r_struct, r_musc = worm.config.structure_radius, worm.config.muscle_radius
+    r_struct, r_musc = radii["structure"], radii["muscle"]
     ends = np.nonzero(np.r_[traj.episode[1:] != traj.episode[:-1], True])[0]  # last frame of each episode
+    eye = eye_for(*traj.display_bounds(offsets, pad=max(r_struct, r_musc, radii["junction"])))
+    info = dict(traj.metadata, layout=layout, radius_scale=radius_scales(radius_scale),
+                offsets_m={int(w): [round(float(v), 6) for v in o] for w, o in zip(traj.worms, offsets)})
     with atomic_output(path) as tmp:
         rec = rr.RecordingStream(application_id)
-        rec.save(str(tmp), default_blueprint=blueprint([int(w) for w in traj.worms]))
+        rec.save(str(tmp), default_blueprint=blueprint([int(w) for w in traj.worms], eye))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log("info", rr.TextDocument("\n".join(f"{k}: {v}" for k, v in traj.metadata.items())), static=True)
+        rec.log("info", rr.TextDocument("\n".join(f"{k}: {v}" for k, v in info.items())), static=True)
         for k, w in enumerate(traj.worms):
             base = f"world/worm{w}"
+            rec.log(base, rr.Transform3D(translation=offsets[k]), static=True)
             strips = [s for f in range(F) for s in traj.structure_strips(f, k)]
             rec.send_columns(f"{base}/structure", indexes=idx, columns=rr.LineStrips3D.columns(
                 strips=strips, radii=np.full(len(strips), r_struct, np.float32),
@@ -88,7 +130,7 @@ def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warp
             jp = np.concatenate([traj.junction_points(f, k) for f in range(F)])
             nj = len(worm.junctions)
             rec.send_columns(f"{base}/junctions", indexes=idx, columns=rr.Points3D.columns(
-                positions=jp, radii=np.full(len(jp), 1.5e-3, np.float32),
+                positions=jp, radii=np.full(len(jp), radii["junction"], np.float32),
                 colors=np.tile(np.array(JUNCTION_RGB, np.uint8), (len(jp), 1))).partition([nj] * F))
             rec.send_columns(f"{base}/terminus", indexes=idx, columns=rr.Points3D.columns(
                 positions=traj.terminus[:, k], radii=np.full(F, 1.2e-3, np.float32)))
@@ -98,7 +140,7 @@ def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warp
                     start = f
                 trails.append(traj.terminus[max(start, f - 199): f + 1, k] if f > start else traj.terminus[f: f + 1, k])
             rec.send_columns(f"{base}/trail", indexes=idx, columns=rr.LineStrips3D.columns(
-                strips=trails, radii=np.full(F, 3e-4, np.float32),
+                strips=trails, radii=np.full(F, TRAIL_RADIUS, np.float32),
                 colors=np.tile(np.array(TRAIL_RGB, np.uint8), (F, 1))))
             first = np.r_[0, ends[:-1] + 1]
             ep_idx = [rr.TimeColumn("sim_time", duration=traj.time[first]),

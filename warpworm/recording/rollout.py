@@ -3,10 +3,17 @@
 A rollout runs the task's own vector env (so rewards, adaptation and resets are the task's) and
 samples the simulation every ``frame_stride`` substeps through ``WormReachVectorEnv.step_recorded``.
 Frame 0 of each episode is the rest state at the episode's start.
+
+How the exporters *draw* a trajectory (never what it holds, which stays physical): every worm of
+the env stands at the same place, so :func:`layout_offsets` lays them out side by side for display
+(``grid``, the default) or leaves them where they are (``overlay``), and :func:`drawn_radii` thins
+the rods (``radius_scale``) so that the lattice's gaps and its muscles show.
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,6 +22,85 @@ from typing import Callable
 import numpy as np
 
 from ..task import WormReachVectorEnv
+
+LAYOUTS = ("grid", "overlay")
+"""``grid``: the recorded worms side by side in rows along x (display only); ``overlay``: every
+worm drawn where it is simulated (all at the same place)."""
+GRID_SPACING = 1.5
+"""Default grid spacing, in lattice diameters (1.5 x 75 mm = 112.5 mm for the bundled worm: a
+17.5 mm gap between neighbours even at the rods' true 10 mm radius)."""
+DEFAULT_RADIUS_SCALE = (0.3, 0.8)
+"""Drawn radius / true radius for the helices and the muscles. The bundled worm's same-hand helices
+lie 25 mm apart (perpendicular to the strands), so at their true 10 mm radius 80% of the wall is rod
+and, front and back layers together, the lattice reads as a solid column; at 0.3 (3 mm) three
+quarters of every gap stays open. Muscles (true radius 5 mm) at 0.8 are drawn 4 mm thick, thicker
+than the helices, so the coloured ring muscles stand out against them."""
+JUNCTION_OVER_RODS = 1.4
+"""Junction markers are drawn this many times the thicker drawn rod (at least 1.5 mm), so that they
+show where the rods meet."""
+JUNCTION_MIN_RADIUS = 1.5e-3
+
+
+def check_layout(layout: str, spacing: float | None = None) -> None:
+    """``layout`` is one of :data:`LAYOUTS`; ``spacing`` [m] (grid only) is a positive number."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"--layout {layout!r}: expected one of {', '.join(LAYOUTS)}")
+    if spacing is None:
+        return
+    if layout != "grid":
+        raise ValueError(f"--spacing {spacing}: only --layout grid spaces worms (--layout {layout} draws them "
+                         "all in place)")
+    if isinstance(spacing, bool) or not isinstance(spacing, numbers.Real) or not (math.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"--spacing must be a positive number of metres, got {spacing!r}")
+
+
+def layout_offsets(count: int, diameter: float, layout: str = "grid", spacing: float | None = None) -> np.ndarray:
+    """Display offsets [m] ``(count, 3)`` of ``count`` recorded worms (in recording order).
+
+    ``grid``: ``ceil(sqrt(count))`` columns along +x, rows along -y, ``spacing`` apart (default
+    :data:`GRID_SPACING` x ``diameter``, the lattice diameter), centred on the origin (one worm
+    stays in place); ``overlay``: all zero."""
+    check_layout(layout, spacing)
+    offsets = np.zeros((int(count), 3))
+    if layout == "overlay" or count <= 1:
+        return offsets
+    step = GRID_SPACING * float(diameter) if spacing is None else float(spacing)
+    cols = math.ceil(math.sqrt(count))
+    rows = math.ceil(count / cols)
+    k = np.arange(count)
+    offsets[:, 0] = (k % cols - 0.5 * (cols - 1)) * step
+    offsets[:, 1] = (0.5 * (rows - 1) - k // cols) * step
+    return offsets
+
+
+def radius_scales(value) -> tuple[float, float]:
+    """``(structure, muscle)`` drawn-radius factors from a number (both), a pair, or the text
+    ``"S"`` / ``"S,M"``; each positive and finite."""
+    text = value if isinstance(value, str) else None
+    if text is not None:
+        try:
+            value = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise ValueError(f"--radius-scale {text!r}: expected a number or two comma-separated numbers "
+                             "(helices,muscles), e.g. 0.3 or 0.3,0.8") from None
+    vals = [value] if isinstance(value, numbers.Real) else list(np.ravel(np.asarray(value, dtype=object)))
+    if len(vals) == 1:
+        vals = vals * 2
+    shown = text if text is not None else value
+    if len(vals) != 2 or any(isinstance(v, bool) or not isinstance(v, numbers.Real) for v in vals):
+        raise ValueError(f"--radius-scale {shown!r}: expected a number or two numbers (helices,muscles)")
+    if not all(math.isfinite(v) and v > 0 for v in vals):
+        raise ValueError(f"--radius-scale {shown!r}: factors must be positive (1 = true radii)")
+    return float(vals[0]), float(vals[1])
+
+
+def drawn_radii(config, radius_scale=DEFAULT_RADIUS_SCALE) -> dict[str, float]:
+    """Radii [m] the exporters draw: ``structure`` and ``muscle`` (true radius x factor) and
+    ``junction`` (a marker, :data:`JUNCTION_OVER_RODS` x the thicker of the two)."""
+    s_struct, s_musc = radius_scales(radius_scale)
+    r_struct, r_musc = s_struct * config.structure_radius, s_musc * config.muscle_radius
+    return dict(structure=r_struct, muscle=r_musc,
+                junction=max(JUNCTION_MIN_RADIUS, JUNCTION_OVER_RODS * max(r_struct, r_musc)))
 
 
 @dataclass
@@ -74,6 +160,15 @@ class Trajectory:
 
     def junction_points(self, f: int, w: int) -> np.ndarray:
         return self.worm.junction_points(self.positions[f, w])
+
+    def display_bounds(self, offsets: np.ndarray, pad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corners [m] of everything drawn -- every worm's nodes over all frames and
+        its targets, each moved by its display offset ``(W, 3)`` -- padded by ``pad``."""
+        offsets = np.asarray(offsets, dtype=np.float64)
+        pts = [self.positions.min(axis=(0, 2)) + offsets, self.positions.max(axis=(0, 2)) + offsets,
+               self.targets.min(axis=0) + offsets, self.targets.max(axis=0) + offsets]
+        pts = np.concatenate(pts)
+        return pts.min(axis=0) - pad, pts.max(axis=0) + pad
 
 
 def record_rollout(env: WormReachVectorEnv, policy: Callable[[np.ndarray], np.ndarray], *, episodes: int = 1,

@@ -2,15 +2,23 @@
 
 Stage: z-up, metres (``metersPerUnit = 1``), one time code per frame with ``timeCodesPerSecond =
 1 / frame_dt`` (so time codes play back in simulated seconds), ``customLayerData["warpworm"]``
-naming the run, seed, corner(s), dt and frame spacing. Prims (``w`` = worm index in the env):
+naming the run, seed, corner(s), dt and frame spacing, and the display ``layout``,
+``radius_scale`` and per-worm ``offsets_m``. Prims (``w`` = worm index in the env):
 
+- ``/World/worm_<w>``: an ``Xform`` whose one ``xformOp:translate`` is the worm's display offset
+  (``layout="grid"``: side by side; ``"overlay"``: zero), also kept as the custom attribute
+  ``warpworm:offset`` [m]. Every point below it is physical (simulator coordinates); the offset
+  only moves the worm, and its targets, where it is drawn;
 - ``/World/worm_<w>/structure``: ``BasisCurves`` (linear), one curve per helix, time-sampled
-  ``points`` and ``extent``, ``widths`` = the true diameter, purple ``displayColor``;
+  ``points`` and ``extent``, ``widths`` = the drawn diameter (``radius_scale`` x the true one),
+  ``primvars:radius`` = the true radius [m] (constant), purple ``displayColor``;
 - ``/World/worm_<w>/muscles``: ``BasisCurves``, one curve per muscle, time-sampled ``points``,
   ``extent`` and per-curve ``displayColor`` (uniform primvar; white at A = 0 to red at A = 1),
-  ``primvars:ceiling`` (lambda [Pa], per curve, time-sampled);
-- ``/World/worm_<w>/junctions``: ``Points``; ``/World/worm_<w>/target_<e>``: a ``Sphere`` of
-  the success radius at episode e's target, visible during that episode.
+  ``primvars:ceiling`` (lambda [Pa], per curve, time-sampled), drawn ``widths`` and the true
+  ``primvars:radius`` as for the structure;
+- ``/World/worm_<w>/junctions``: ``Points`` (markers a little thicker than the drawn rods);
+  ``/World/worm_<w>/target_<e>``: a ``Sphere`` of the success radius at episode e's target,
+  visible during that episode.
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .rerun_export import STRUCTURE_RGB, activation_colors
-from .rollout import Trajectory, atomic_output
+from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, atomic_output, drawn_radii, layout_offsets, radius_scales
 
 
 def _extent(points: np.ndarray, pad: float):
@@ -31,13 +39,18 @@ def _extent(points: np.ndarray, pad: float):
     return Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))])
 
 
-def write_usd(traj: Trajectory, path: str | Path) -> Path:
-    """Write ``traj`` to ``path`` (.usdc); returns the path. Written to a temporary file first."""
+def write_usd(traj: Trajectory, path: str | Path, *, layout: str = "grid", spacing: float | None = None,
+              radius_scale=DEFAULT_RADIUS_SCALE) -> Path:
+    """Write ``traj`` to ``path`` (.usdc); returns the path. Written to a temporary file first.
+    ``layout``, ``spacing``, ``radius_scale``: as for
+    :func:`~warpworm.recording.rerun_export.write_rrd`."""
     from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
     path = Path(path)
     worm = traj.worm
     F = traj.frame_count
+    offsets = layout_offsets(len(traj.worms), worm.config.diameter, layout, spacing)
+    drawn = drawn_radii(worm.config, radius_scale)
     with atomic_output(path) as tmp:
         stage = Usd.Stage.CreateNew(str(tmp))
         UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
@@ -47,7 +60,9 @@ def write_usd(traj: Trajectory, path: str | Path) -> Path:
         stage.SetStartTimeCode(0)
         stage.SetEndTimeCode(F - 1)
         meta = {k: (json.dumps(v) if not isinstance(v, (str, int, float)) else v) for k, v in traj.metadata.items()}
-        meta.update(frame_dt_s=float(traj.frame_dt), frames=int(F), worms=json.dumps([int(w) for w in traj.worms]))
+        meta.update(frame_dt_s=float(traj.frame_dt), frames=int(F), worms=json.dumps([int(w) for w in traj.worms]),
+                    layout=layout, radius_scale=json.dumps(radius_scales(radius_scale)),
+                    offsets_m=json.dumps({str(int(w)): [float(v) for v in o] for w, o in zip(traj.worms, offsets)}))
         stage.SetMetadata("customLayerData", {"warpworm": meta})
         stage.SetMetadata("comment", "warpworm rollout: " + ", ".join(f"{k}={v}" for k, v in meta.items()))
         world = UsdGeom.Xform.Define(stage, "/World")
@@ -58,29 +73,37 @@ def write_usd(traj: Trajectory, path: str | Path) -> Path:
                                       for r in worm.helix_rods])
         muscle_nodes = np.concatenate([np.arange(worm.model.rods[m.rod].nodes.start, worm.model.rods[m.rod].nodes.stop)
                                        for m in worm.muscles])
-        r_s, r_m = worm.config.structure_radius, worm.config.muscle_radius
+        true_s, true_m = worm.config.structure_radius, worm.config.muscle_radius
+        r_s, r_m, r_j = drawn["structure"], drawn["muscle"], drawn["junction"]
         ends = np.r_[np.nonzero(traj.episode[1:] != traj.episode[:-1])[0], F - 1]
         starts = np.r_[0, ends[:-1] + 1]
         for k, w in enumerate(traj.worms):
             base = f"/World/worm_{w}"
-            UsdGeom.Xform.Define(stage, base)
+            xform = UsdGeom.Xform.Define(stage, base)
+            offset = Gf.Vec3d(*map(float, offsets[k]))
+            xform.AddTranslateOp().Set(offset)
+            xform.GetPrim().CreateAttribute("warpworm:offset", Sdf.ValueTypeNames.Double3, custom=True).Set(offset)
             struct = UsdGeom.BasisCurves.Define(stage, f"{base}/structure")
             struct.CreateTypeAttr(UsdGeom.Tokens.linear)
             struct.CreateCurveVertexCountsAttr(Vt.IntArray(helix_counts))
             struct.CreateWidthsAttr(Vt.FloatArray([2 * r_s] * len(helix_nodes)))
             struct.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+            UsdGeom.PrimvarsAPI(struct).CreatePrimvar("radius", Sdf.ValueTypeNames.Float,
+                                                      UsdGeom.Tokens.constant).Set(float(true_s))
             struct.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*(c / 255.0 for c in STRUCTURE_RGB))]))
             musc = UsdGeom.BasisCurves.Define(stage, f"{base}/muscles")
             musc.CreateTypeAttr(UsdGeom.Tokens.linear)
             musc.CreateCurveVertexCountsAttr(Vt.IntArray(muscle_counts))
             musc.CreateWidthsAttr(Vt.FloatArray([2 * r_m] * len(muscle_nodes)))
             musc.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+            UsdGeom.PrimvarsAPI(musc).CreatePrimvar("radius", Sdf.ValueTypeNames.Float,
+                                                    UsdGeom.Tokens.constant).Set(float(true_m))
             colors = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
                                                               UsdGeom.Tokens.uniform)
             ceiling = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("ceiling", Sdf.ValueTypeNames.FloatArray,
                                                                UsdGeom.Tokens.uniform)
             junc = UsdGeom.Points.Define(stage, f"{base}/junctions")
-            junc.CreateWidthsAttr(Vt.FloatArray([3e-3] * len(worm.junctions)))
+            junc.CreateWidthsAttr(Vt.FloatArray([2 * r_j] * len(worm.junctions)))
             s_pts, m_pts, j_pts = struct.CreatePointsAttr(), musc.CreatePointsAttr(), junc.CreatePointsAttr()
             s_ext, m_ext, j_ext = struct.CreateExtentAttr(), musc.CreateExtentAttr(), junc.CreateExtentAttr()
             for f in range(F):
@@ -92,7 +115,7 @@ def write_usd(traj: Trajectory, path: str | Path) -> Path:
                 j_pts.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(jp, np.float32)), f)
                 s_ext.Set(_extent(sp, r_s), f)
                 m_ext.Set(_extent(mp, r_m), f)
-                j_ext.Set(_extent(jp, 1.5e-3), f)
+                j_ext.Set(_extent(jp, r_j), f)
                 rgb = activation_colors(traj.activation[f, k]).astype(np.float32) / 255.0
                 colors.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(rgb)), f)
                 ceiling.Set(Vt.FloatArray([float(v) for v in traj.ceiling[f, k]]), f)
