@@ -4,13 +4,13 @@ and element-pair couples (rotational springs), batched over worlds.
 Node pairs ``p`` join node ``a = pair_node_a[p]`` and node ``b = pair_node_b[p]`` of one world
 (of the same or different rods). Each pair carries
 
-- a penalty spring-damper (PyElastica's ``FreeJoint`` plus a rest offset; SPEC section 1):
+- a penalty spring-damper (PyElastica's ``FreeJoint`` plus a rest offset):
   ``F = k (d - d_hat) + nu (v_b - v_a)`` with ``d = x_b - x_a`` [N], lab frame;
 - optionally a muscle ``m = pair_muscle[p]`` (else -1): one pair per element of the muscle
   rod, carrying the active tension ``F_m = A lambda pi r^2`` [N] along that element,
   ``F += F_m (x_b - x_a) / |x_b - x_a|`` (node a pulled toward b, b back toward a). Summed over
   the muscle's elements, node 0 is pulled toward node 1 and the last node back toward the one
-  before it (SPEC section 2), and interior nodes feel the tension's resultant, which is zero
+  before it, and interior nodes feel the tension's resultant, which is zero
   for a straight muscle and straightens a kinked one (the contraction is a stress inside the
   fibre, so a muscle cannot buckle under its own pull).
 

@@ -9,7 +9,7 @@ Index spaces (per world; the static model arrays are shared by all worlds):
 All rods of a world are packed back to back: element ``e`` spans nodes ``elem_node0[e]``
 and ``elem_node0[e] + 1``. Kernels are launched with ``dim=(num_worlds, count)``.
 
-Formulas (hats are rest values; SPEC section 1):
+Formulas (hats are rest values):
 
     l = |x_{j+1} - x_j| + 1e-14,  t = (x_{j+1} - x_j) / l,  e = l / l_hat
     sigma = e Q t - (0, 0, 1),    n = S (sigma - sigma_hat)              [N, local]

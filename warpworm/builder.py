@@ -4,7 +4,7 @@ Describe rods, clamps and constant loads once, then :meth:`RodAssemblyBuilder.fi
 everything into a :class:`~warpworm.model.Model` replicated over ``num_worlds`` worlds.
 All quantities are SI: metres, kilograms, seconds, newtons, pascals.
 
-Material model per rod (PyElastica's, SPEC section 1):
+Material model per rod (PyElastica's):
 
 - cross-section area A = pi r^2, second moments I1 = I2 = pi r^4 / 4, I3 = 2 I1;
 - shear/stretch stiffness S = diag(alpha_c G A, alpha_c G A, E A) with alpha_c = 27/28;
@@ -162,7 +162,7 @@ class RodAssemblyBuilder:
                 ``AnalyticalLinearDamper``, ``translational_damping_constant``); 0 = none.
             rotational_damping: gamma_r [N m s], a number or ``(N,)``; default
                 ``damping * r^2 / 4`` per element, which damps bending rotation at the
-                translational rate (SPEC section 1, our choice).
+                translational rate (our choice).
             name: label for the rod (default ``rod<index>``).
         """
         x = np.asarray(nodes, dtype=np.float64)

@@ -1,6 +1,6 @@
 """RodSolver: advances every world of a Model by position-Verlet substeps.
 
-Launch order (SPEC section 1; PyElastica's ``PositionVerlet``) for ``step(k)``:
+Launch order (PyElastica's ``PositionVerlet``) for ``step(k)``:
 
     kinematic_half_step, then k times:
         substep_loads (elements + Voronoi points + joints/muscles) -> [element_pair_couples] -> dynamic_step

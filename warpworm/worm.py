@@ -1,4 +1,4 @@
-"""The parametric lattice worm (SPEC section 2): 2H helices, braided into a cylinder, with
+"""The parametric lattice worm: 2H helices, braided into a cylinder, with
 junction springs at every crossing and ring muscles between neighbouring junctions.
 
 Defaults come from ``assets/lattice_worm.toml`` (the paper's Table 1 plus our geometry); every

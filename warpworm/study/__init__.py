@@ -1,4 +1,4 @@
-"""The paper's study (SPEC section 4): many PPO agents, one batched simulation, and its figures."""
+"""The paper's study: many PPO agents, one batched simulation, and its figures."""
 
 from .runner import StudyConfig, read_results, run_study, study_timing
 

@@ -1,4 +1,4 @@
-"""``warpworm figures RUN_DIR``: every figure of the paper's study (SPEC section 4), PNG + PDF, and
+"""``warpworm figures RUN_DIR``: every figure of the paper's study, PNG + PDF, and
 ``results.md``.
 
 - ``training_curves``: per corner, the rolling-50 mean reward (unstable episodes excluded) of each

@@ -1,4 +1,4 @@
-"""The reaching task (SPEC section 3): rewards, muscle adaptation, Gymnasium environments and the
+"""The reaching task: rewards, muscle adaptation, Gymnasium environments and the
 Stable-Baselines3 adapter. Physics lives in the rest of :mod:`warpworm`; nothing here steps rods.
 
 Registered ids (on ``import warpworm``):

@@ -1,4 +1,4 @@
-"""Exercise-driven muscle adaptation between episodes (paper section 2.3; SPEC section 2).
+"""Exercise-driven muscle adaptation between episodes (paper section 2.3).
 
     lambda_i = min(alpha_i lambda_{i-1}, cap lambda_0),  alpha_i = 1 + beta |eps_{i-1}| + gamma |F_{i-1}|
 

@@ -1,4 +1,4 @@
-"""The reaching reward (paper eq. 1; SPEC section 3)."""
+"""The reaching reward (paper eq. 1)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """``WormReachVectorEnv``: the paper's reaching task for ``num_envs`` lattice worms stepped together in
-ONE batched simulation (SPEC section 3).
+ONE batched simulation.
 
 Episode (default, the paper's): the agent picks the activations A in [0, 1]^42 once; they are held
 for T seconds from the rest state; the reward is read at the end and the episode ends
