@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 from warpworm.task import WormReachVectorEnv
 from warpworm.task.sb3 import SB3WormVecEnv
 from warpworm.training import RunConfig, evaluate, read_episodes, train
+from warpworm.training import _MINI_BATCH_WARNING
 
 SHORT = dict(episode_duration=0.02)
 ROOT = Path(__file__).resolve().parent.parent
@@ -39,7 +41,9 @@ def test_sb3_adapter_conventions():
 
 def test_ppo_with_monitor_and_normalize_save_load_evaluate(tmp_path):
     venv = VecNormalize(VecMonitor(SB3WormVecEnv(WormReachVectorEnv(2, targets=8, **SHORT))))
-    model = PPO("MlpPolicy", venv, n_steps=2, seed=0, device="cpu")
+    with warnings.catch_warnings():  # the paper's n_steps=2 leaves SB3's default mini-batch of 64 truncated
+        warnings.filterwarnings("ignore", message=_MINI_BATCH_WARNING, category=UserWarning)
+        model = PPO("MlpPolicy", venv, n_steps=2, seed=0, device="cpu")
     model.learn(300)
     assert model.num_timesteps >= 300
     model.save(tmp_path / "ppo.zip")
