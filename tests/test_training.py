@@ -17,8 +17,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from warpworm.task import WormReachVectorEnv
 from warpworm.task.sb3 import SB3WormVecEnv
-from warpworm.training import RunConfig, evaluate, read_episodes, train
-from warpworm.training import _MINI_BATCH_WARNING
+from warpworm.training import _MINI_BATCH_WARNING, RunConfig, evaluate, read_episodes, train
 
 SHORT = dict(episode_duration=0.02)
 ROOT = Path(__file__).resolve().parent.parent
