@@ -91,20 +91,24 @@ def test_episode_path_matches_the_passes_on_the_cross_check_cases(name, device, 
         assert np.abs(x_e - x_p).max() <= POSITION_TOL_M[dtype]
 
 
+def _stepped(acts: np.ndarray, device: str, calls: int, substeps: int, **solver_kwargs) -> dict:
+    """Float32 worms under ``acts`` (written straight into the control, unchecked) after ``calls``
+    episode-path calls of ``substeps`` substeps."""
+    worm = build_lattice_worm(num_worlds=len(acts), dtype="float32", device=device)
+    state, control = worm.model.state(), worm.model.control()
+    wp.copy(control.activation, wp.array(acts.astype(np.float32), dtype=wp.float32, device=device))
+    solver = worm.solver(path="episode", **solver_kwargs)
+    for _ in range(calls):
+        solver.step(state, control, substeps)
+    return _state_arrays(state)
+
+
 def test_one_world_going_nonfinite_leaves_the_others_bitwise_unchanged(device):
     """A NaN activation in world 2 flags world 2 only; worlds 0, 1, 3 equal a run without it."""
     acts = np.random.default_rng(3).uniform(0.0, 1.0, (4, 42))
-    runs = []
-    for poison in (False, True):
-        worm = build_lattice_worm(num_worlds=4, dtype="float32", device=device)
-        state, control = worm.model.state(), worm.model.control()
-        a = acts.copy()
-        if poison:
-            a[2, 5] = np.nan  # written directly: the setter would refuse it
-        wp.copy(control.activation, wp.array(a.astype(np.float32), dtype=wp.float32, device=device))
-        worm.solver(path="episode").step(state, control, 300)
-        runs.append(_state_arrays(state))
-    clean, poisoned = runs
+    poisoned_acts = acts.copy()
+    poisoned_acts[2, 5] = np.nan  # the activation setter would refuse it
+    clean, poisoned = (_stepped(a, device, 1, 300) for a in (acts, poisoned_acts))
     np.testing.assert_array_equal(poisoned["nonfinite"], [False, False, True, False])
     assert not clean["nonfinite"].any()
     for name in ("x", "v", "Q", "omega", "strain"):
@@ -113,15 +117,7 @@ def test_one_world_going_nonfinite_leaves_the_others_bitwise_unchanged(device):
 
 def test_episode_graph_replay_equals_direct_launches(device):
     acts = np.random.default_rng(5).uniform(0, 1, (2, 42))
-    out = []
-    for use_graph in (True, False):
-        worm = build_lattice_worm(num_worlds=2, dtype="float32", device=device)
-        state, control = worm.model.state(), worm.model.control()
-        control.set_activations(acts)
-        solver = worm.solver(use_graph=use_graph, path="episode")
-        for _ in range(3):  # record, then replay
-            solver.step(state, control, 100)
-        out.append(_state_arrays(state))
+    out = [_stepped(acts, device, 3, 100, use_graph=use_graph) for use_graph in (True, False)]  # record, replay
     for name in out[0]:
         np.testing.assert_array_equal(out[0][name], out[1][name], err_msg=name)
 
