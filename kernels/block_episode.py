@@ -43,9 +43,10 @@ from .rod import rod_kernels
 
 #: Warp aligns every shared tile to 16 bytes.
 _TILE_ALIGN = 16
-#: static shared memory Warp's tile runtime reserves per block (its allocator base; measured in
-#: the generated PTX: 1,024 bytes) plus a margin for the block reduction's partials
-STATIC_SHARED_BYTES = 1024 + 256
+#: static shared memory of the compiled kernel on top of its tiles (Warp's allocator base, the block
+#: reduction's partials, the runtime's own; read from the compiled cubins of the worm's kernel with
+#: ``scripts/kernel_registers.py``: 2,384 bytes for sm_70, 3,408 for sm_90), rounded up
+STATIC_SHARED_BYTES = 4096
 
 
 def _tile_bytes(count: int, item_bytes: int) -> int:

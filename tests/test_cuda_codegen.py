@@ -58,4 +58,5 @@ def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dt
     meta = json.loads(next(tmp_path.glob("*.meta")).read_text())
     requested = [v for k, v in meta.items() if k.endswith("_cuda_kernel_forward_smem_bytes")]
     assert len(requested) == 1
-    assert requested[0] + 1024 <= episode_shared_bytes(worm.model) <= requested[0] + 2048
+    # the estimate adds STATIC_SHARED_BYTES (4 KB) for the kernel's static shared memory (2.4-3.4 KB measured)
+    assert requested[0] + 3408 <= episode_shared_bytes(worm.model) <= requested[0] + 4096
