@@ -150,11 +150,15 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
             valid = lane + it * stride < E_count
             n = rods.elem_node0[j]
             last = rods.elem_vor_next[j] < 0
-            x_start = drift_node(rods.x_rest, n, xs[n], vs[n], half_dt, rods.node_clamped[n])
+            x_start = zero
             x_end = zero
-            if last:
-                x_end = drift_node(rods.x_rest, n + 1, xs[n + 1], vs[n + 1], half_dt, rods.node_clamped[n + 1])
-            Q_new = drift_element(rods.Q_rest, j, Qs[j], oms[j], half_dt, rods.elem_clamped[j])
+            Q_new = rods.Q_rest[j]
+            if valid:  # a lane past the last element reads nothing that another lane writes
+                x_start = drift_node(rods.x_rest, n, xs[n], vs[n], half_dt, rods.node_clamped[n])
+                if last:
+                    x_end = drift_node(rods.x_rest, n + 1, xs[n + 1], vs[n + 1], half_dt,
+                                       rods.node_clamped[n + 1])
+                Q_new = drift_element(rods.Q_rest, j, Qs[j], oms[j], half_dt, rods.elem_clamped[j])
             wp.tile_scatter_masked(xs, n, x_start, valid)
             wp.tile_scatter_masked(xs, n + 1, x_end, valid and last)
             wp.tile_scatter_masked(Qs, j, Q_new, valid)
@@ -223,34 +227,40 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                 vp = rods.elem_vor_prev[j]
                 vn = rods.elem_vor_next[j]
                 n = rods.elem_node0[j]
-                stress = stress_t[j]
-                stress_prev = zero
-                if vp >= 0:
-                    stress_prev = stress_t[j - 1]
-                f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, pairs.node_offsets,
-                                pairs.node_items, pair_t, n)
-                v_start, x_start = kick_rod_node(rods, n, f, vs[n], xs[n], dt, drift)
                 last = vn < 0
+                v_start = zero
+                x_start = zero
                 v_end = zero
                 x_end = zero
-                if last:
-                    m = n + 1
-                    f_end = end_force(node_force_ext[w, m], stress, pairs.node_offsets, pairs.node_items, pair_t, m)
-                    v_end, x_end = kick_rod_node(rods, m, f_end, vs[m], xs[m], dt, drift)
-                bend_next = zero
-                twist_next = zero
-                bend_prev = zero
-                twist_prev = zero
-                if vn >= 0:
-                    bend_next = bend_t[vn]
-                    twist_next = twist_t[vn]
-                if vp >= 0:
-                    bend_prev = bend_t[vp]
-                    twist_prev = twist_t[vp]
-                c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, couple_t[j],
-                                 elem_couple_ext[w, j], springs.elem_offsets, springs.elem_items, spring_a_t,
-                                 spring_b_t, j)
-                om_new, Q_new = kick_rod_element(rods, j, c, oms[j], dil_t[j], Qs[j], dt, drift)
+                om_new = zero
+                Q_new = rods.Q_rest[j]
+                if valid:  # a lane past the last element reads nothing that another lane writes
+                    stress = stress_t[j]
+                    stress_prev = zero
+                    if vp >= 0:
+                        stress_prev = stress_t[j - 1]
+                    f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, pairs.node_offsets,
+                                    pairs.node_items, pair_t, n)
+                    v_start, x_start = kick_rod_node(rods, n, f, vs[n], xs[n], dt, drift)
+                    if last:
+                        m = n + 1
+                        f_end = end_force(node_force_ext[w, m], stress, pairs.node_offsets, pairs.node_items,
+                                          pair_t, m)
+                        v_end, x_end = kick_rod_node(rods, m, f_end, vs[m], xs[m], dt, drift)
+                    bend_next = zero
+                    twist_next = zero
+                    bend_prev = zero
+                    twist_prev = zero
+                    if vn >= 0:
+                        bend_next = bend_t[vn]
+                        twist_next = twist_t[vn]
+                    if vp >= 0:
+                        bend_prev = bend_t[vp]
+                        twist_prev = twist_t[vp]
+                    c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, couple_t[j],
+                                     elem_couple_ext[w, j], springs.elem_offsets, springs.elem_items, spring_a_t,
+                                     spring_b_t, j)
+                    om_new, Q_new = kick_rod_element(rods, j, c, oms[j], dil_t[j], Qs[j], dt, drift)
                 wp.tile_scatter_masked(vs, n, v_start, valid)
                 wp.tile_scatter_masked(xs, n, x_start, valid)
                 wp.tile_scatter_masked(vs, n + 1, v_end, valid and last)
@@ -259,7 +269,6 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                 wp.tile_scatter_masked(Qs, j, Q_new, valid)
 
         # sticky non-finite flag of the world (as ``flag_nonfinite``)
-        bad = int(0)
         for it in range(elem_trips):
             if lane + it * stride < E_count:
                 j = lane + it * stride
@@ -268,11 +277,7 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                 if rods.elem_vor_next[j] < 0:
                     ok = ok and wp.isfinite(xs[n + 1]) and wp.isfinite(vs[n + 1])
                 if not ok:
-                    bad = 1
-        any_bad = wp.tile_max(wp.tile(bad))
-        if lane == 0:
-            if any_bad[0] > 0:
-                nonfinite[w] = 1
+                    nonfinite[w] = 1  # lanes that see a bad value all write the same 1
 
         wp.tile_store(x[w], xs)
         wp.tile_store(v[w], vs)

@@ -2,7 +2,9 @@
 per-element passes (``path="passes"``, the reference), on every device present.
 
 On the CPU the same kernel runs one lane per block, walking the elements in order, and gives the
-passes' result to the last bit (asserted). On CUDA the order of operations per node and element is
+passes' result to the last bit (asserted); with Warp's cooperative CPU blocks
+(``wp.config.enable_cpu_blocks``) it runs as many lanes that interleave at the barriers, as GPU
+threads do, and still gives the passes' result to the last bit (asserted, at two block sizes). On CUDA the order of operations per node and element is
 the same, but the compiler may contract multiply-adds differently in the two kernels, so the
 bounds of the worm test apply: after one episode (T = 0.35 s, 1,750 substeps) over 64 random
 worlds, positions within 1e-12 m (float64) / 1e-6 m (float32). The bounds on the other state
@@ -182,3 +184,31 @@ def test_a_model_too_large_for_shared_memory_is_refused_with_the_reason():
         RodSolver(model, dt=1e-5, path="episode", check_stability=False)
     path, reason = choose_path(model)
     assert path == "per_rod"
+
+
+@pytest.mark.parametrize("block_dim", [128, 576])
+def test_the_episode_kernel_with_cooperating_cpu_lanes_equals_the_passes(dtype, block_dim):
+    """Warp's cooperative CPU blocks (``wp.config.enable_cpu_blocks``) run a block as ``block_dim``
+    lanes that switch only at barriers, as GPU threads would interleave: the episode kernel must
+    still give the passes' result to the last bit, with one element per lane (576) and with several
+    (128 lanes for 564 elements), joints, muscles, per-world ceilings and external loads included."""
+    previous = wp.config.enable_cpu_blocks
+    wp.config.enable_cpu_blocks = True
+    try:
+        out = {}
+        for path in ("episode", "passes"):
+            rng = np.random.default_rng(21)
+            worm = build_lattice_worm(num_worlds=3, dtype=dtype, device="cpu")
+            m = worm.model
+            state, control = m.state(), m.control()
+            control.set_activations(rng.uniform(0.0, 1.0, (3, m.muscle_count)))
+            control.set_force_ceilings(2000.0 * rng.uniform(1.0, 2.0, (3, m.muscle_count)))
+            control.set_element_couples(rng.normal(0.0, 1e-7, (3, m.element_count, 3)))
+            solver = worm.solver(path=path, block_dim=block_dim, use_graph=False)
+            for _ in range(2):
+                solver.step(state, control, 100)
+            out[path] = _state_arrays(state)
+    finally:
+        wp.config.enable_cpu_blocks = previous
+    for name in out["passes"]:
+        np.testing.assert_array_equal(out["episode"][name], out["passes"][name], err_msg=name)
