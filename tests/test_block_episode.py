@@ -186,29 +186,32 @@ def test_a_model_too_large_for_shared_memory_is_refused_with_the_reason():
     assert path == "per_rod"
 
 
-@pytest.mark.parametrize("block_dim", [128, 576])
-def test_the_episode_kernel_with_cooperating_cpu_lanes_equals_the_passes(dtype, block_dim):
-    """Warp's cooperative CPU blocks (``wp.config.enable_cpu_blocks``) run a block as ``block_dim``
-    lanes that switch only at barriers, as GPU threads would interleave: the episode kernel must
-    still give the passes' result to the last bit, with one element per lane (576) and with several
-    (128 lanes for 564 elements), joints, muscles, per-world ceilings and external loads included."""
-    previous = wp.config.enable_cpu_blocks
-    wp.config.enable_cpu_blocks = True
-    try:
-        out = {}
-        for path in ("episode", "passes"):
-            rng = np.random.default_rng(21)
-            worm = build_lattice_worm(num_worlds=3, dtype=dtype, device="cpu")
-            m = worm.model
-            state, control = m.state(), m.control()
-            control.set_activations(rng.uniform(0.0, 1.0, (3, m.muscle_count)))
-            control.set_force_ceilings(2000.0 * rng.uniform(1.0, 2.0, (3, m.muscle_count)))
-            control.set_element_couples(rng.normal(0.0, 1e-7, (3, m.element_count, 3)))
-            solver = worm.solver(path=path, block_dim=block_dim, use_graph=False)
-            for _ in range(2):
-                solver.step(state, control, 100)
-            out[path] = _state_arrays(state)
-    finally:
-        wp.config.enable_cpu_blocks = previous
-    for name in out["passes"]:
-        np.testing.assert_array_equal(out["episode"][name], out["passes"][name], err_msg=name)
+# Warp's cooperative CPU blocks came after 1.17 (the oldest Warp supported): the test exists where they do.
+if hasattr(wp.config, "enable_cpu_blocks"):
+
+    @pytest.mark.parametrize("block_dim", [128, 576])
+    def test_the_episode_kernel_with_cooperating_cpu_lanes_equals_the_passes(dtype, block_dim):
+        """Warp's cooperative CPU blocks (``wp.config.enable_cpu_blocks``) run a block as ``block_dim``
+        lanes that switch only at barriers, as GPU threads would interleave: the episode kernel must
+        still give the passes' result to the last bit, with one element per lane (576) and with several
+        (128 lanes for 564 elements), joints, muscles, per-world ceilings and external loads included."""
+        previous = wp.config.enable_cpu_blocks
+        wp.config.enable_cpu_blocks = True
+        try:
+            out = {}
+            for path in ("episode", "passes"):
+                rng = np.random.default_rng(21)
+                worm = build_lattice_worm(num_worlds=3, dtype=dtype, device="cpu")
+                m = worm.model
+                state, control = m.state(), m.control()
+                control.set_activations(rng.uniform(0.0, 1.0, (3, m.muscle_count)))
+                control.set_force_ceilings(2000.0 * rng.uniform(1.0, 2.0, (3, m.muscle_count)))
+                control.set_element_couples(rng.normal(0.0, 1e-7, (3, m.element_count, 3)))
+                solver = worm.solver(path=path, block_dim=block_dim, use_graph=False)
+                for _ in range(2):
+                    solver.step(state, control, 100)
+                out[path] = _state_arrays(state)
+        finally:
+            wp.config.enable_cpu_blocks = previous
+        for name in out["passes"]:
+            np.testing.assert_array_equal(out["episode"][name], out["passes"][name], err_msg=name)
