@@ -90,6 +90,10 @@ class LatticeWormConfig:
     """Explicit muscle layout as (junction_a, junction_b) pairs; None = the ring layout."""
     clamp_base: bool = True
     """Clamp every helix's base node and element (False: a free-floating worm)."""
+    atrophy_rate: float = 1.0e-4
+    """Atrophy from disuse, when switched on: fraction of an unused muscle's ceiling lost per episode."""
+    atrophy_floor: float = 0.5
+    """Atrophy from disuse, when switched on: the lowest ceiling it leads to [x lambda_0]."""
     sources: dict = field(default_factory=dict, compare=False, repr=False)
     """Per field: (unit, source, note) as read from the TOML file."""
 
@@ -117,7 +121,7 @@ class LatticeWormConfig:
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"{path}: unknown config fields {sorted(unknown)}")
-        missing = known - set(values) - {"muscle_pairs", "clamp_base"}
+        missing = known - set(values) - {"muscle_pairs", "clamp_base", "atrophy_rate", "atrophy_floor"}
         if missing:
             raise ValueError(f"{path}: missing config fields {sorted(missing)}")
         return cls(**_normalise(values), sources=sources).validated()

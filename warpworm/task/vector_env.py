@@ -69,6 +69,8 @@ class WormReachVectorEnv(VectorEnv):
         reward_radius: d [m] (1 mm).
         config: a :class:`~warpworm.worm.LatticeWormConfig` (default: the bundled one).
         seed: seed for random targets (also settable through ``reset(seed=...)``).
+        atrophy: atrophy from disuse between episodes (off by default; see
+            :mod:`warpworm.task.adaptation`; its rate and floor come from the config).
         solver_path: how the physics is stepped (:class:`~warpworm.RodSolver`'s ``path``; default:
             the device's, the one-launch episode kernel on CUDA). ``env.solver.path_reason`` says why.
     """
@@ -78,7 +80,7 @@ class WormReachVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, *, targets=1, adaptive=True, device: str = "cpu", dtype: str = "float32",
                  control_steps: int = 1, episode_duration: float | None = None, dt: float | None = None,
                  reward_radius: float = SUCCESS_RADIUS, config: LatticeWormConfig | None = None,
-                 seed: int | None = None, solver_path: str | None = None):
+                 seed: int | None = None, solver_path: str | None = None, atrophy: bool = False):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not isinstance(control_steps, (int, np.integer)) or control_steps < 1:
@@ -95,7 +97,7 @@ class WormReachVectorEnv(VectorEnv):
         self.solver = self.worm.solver(dt, path=solver_path)
         self.substeps_per_action = max(1, int(round(self.episode_duration / self.control_steps / self.solver.dt)))
         self.reward_radius = float(reward_radius)
-        self.adaptation = Adaptation.from_config(cfg)
+        self.adaptation = Adaptation.from_config(cfg, atrophy=atrophy)
         self.lambda0 = cfg.force_ceiling
         M, J = self.worm.muscle_count, len(self.worm.junctions)
         self.muscle_count, self.junction_count = M, J
@@ -122,6 +124,7 @@ class WormReachVectorEnv(VectorEnv):
         self.targets = np.zeros((self.num_envs, 3))
         self._step_in_episode = np.zeros(self.num_envs, dtype=np.int64)
         self._episode_force = np.zeros((self.num_envs, M))
+        self._episode_use = np.zeros((self.num_envs, M))  # sum of the episode's activations (atrophy)
         self._ceilings_on_device = None
         self.episodes_done = np.zeros(self.num_envs, dtype=np.int64)
         self.np_random = np.random.default_rng(seed)
@@ -165,6 +168,7 @@ class WormReachVectorEnv(VectorEnv):
             self.worm.model.reset_worlds(self.state, self._reset_mask)
         self._step_in_episode[mask] = 0
         self._episode_force[mask] = 0.0
+        self._episode_use[mask] = 0.0
 
     def _read(self):
         """One device-to-host copy: junction x, v; strain record; non-finite flag."""
@@ -220,6 +224,7 @@ class WormReachVectorEnv(VectorEnv):
         self.control.set_activations(a)
         self._upload_ceilings()
         self._episode_force = np.maximum(self._episode_force, a * self.ceilings)
+        self._episode_use += a
         self._simulate_action()
         jx, jv, strain, unstable = self._read()
         self._step_in_episode += 1
@@ -242,7 +247,8 @@ class WormReachVectorEnv(VectorEnv):
             infos["final_obs"] = np.array([final_obs[i] if mask[i] else None for i in range(self.num_envs)], dtype=object)
             infos["_final_obs"] = mask
             infos["final_info"] = {**record, **{f"_{k}": mask.copy() for k in record}}
-            self.ceilings = self.adaptation.update(self.ceilings, strain, self._episode_force,
+            use = self._episode_use / np.maximum(self._step_in_episode, 1)[:, None]
+            self.ceilings = self.adaptation.update(self.ceilings, strain, self._episode_force, use=use,
                                                    adaptive=self.adaptive & ended, stable=~unstable)
             self.episodes_done += ended
             self._reset_worlds(ended)
