@@ -79,3 +79,26 @@ def test_the_env_applies_it_after_each_episode():
         np.testing.assert_array_equal(env.ceilings, expected)
     idle, used = env.ceilings[:, 1::2], env.ceilings[:, ::2]
     assert np.all(idle < 2000.0) and np.all(used > 2000.0)
+
+
+def test_train_and_study_record_the_switch_and_use_it(tmp_path):
+    """`warpworm train --atrophy` / `study --atrophy` (through their configs): the switch is stored in
+    run.json / study.json (so a resume keeps it), and under it the least used muscles end below
+    lambda_0, which the paper's adaptation alone never does."""
+    import json
+
+    from warpworm.study import StudyConfig, run_study
+    from warpworm.training import RunConfig, train
+
+    ceilings = {}
+    for atrophy in (False, True):
+        cfg = RunConfig(episodes=8, episode_duration=0.02, checkpoint_every=4, seed=1, atrophy=atrophy)
+        run = tmp_path / f"run-{atrophy}"
+        train(cfg, run, progress=False)
+        assert json.loads((run / "run.json").read_text())["atrophy"] is atrophy
+        ceilings[atrophy] = np.load(run / "ceilings.npy")
+    assert ceilings[False].min() >= 2000.0 and ceilings[True].min() < 2000.0
+    study = tmp_path / "study"
+    run_study(StudyConfig(corners=[8], adaptive=[True], seeds=1, episodes=4, checkpoint_every=2, workers=1,
+                          episode_duration=0.02, atrophy=True), study, progress=False)
+    assert json.loads((study / "study.json").read_text())["config"]["atrophy"] is True

@@ -75,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--episode-duration", type=float, default=None,
                     help="T [s] an episode's activation is held (default: the worm config's, 0.35 s)")
     tr.add_argument("--normalize", action="store_true", help="wrap the env in SB3's VecNormalize")
+    tr.add_argument("--atrophy", action="store_true",
+                    help="atrophy from disuse between episodes (beyond the paper; rate and floor from the worm config)")
     tr.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (default 500)")
     tr.add_argument("--record-every", type=int, default=0,
                     help="record an evaluation rollout every N episodes into RUN/recordings (default off)")
@@ -122,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--workers", type=int, default=0, help="agent processes (default: one per core)")
     st.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (even)")
     st.add_argument("--episode-duration", type=float, default=None, help="T [s] (default 0.35)")
+    st.add_argument("--atrophy", action="store_true",
+                    help="atrophy from disuse between episodes for every worm (beyond the paper)")
     st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
     st.add_argument("--resume", action="store_true", help="continue the study in --out from its last checkpoint")
     st.add_argument("--backend", default="local", choices=["local", "ray"],
@@ -187,7 +191,7 @@ def _run(args: argparse.Namespace) -> int:
         cfg = StudyConfig(corners=_corner_list(args.corners), adaptive=modes, seeds=args.seeds,
                           episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
                           workers=args.workers, checkpoint_every=args.checkpoint_every,
-                          episode_duration=args.episode_duration)
+                          episode_duration=args.episode_duration, atrophy=args.atrophy)
         if args.backend == "ray":
             from .study.distributed import run_study_ray
 
@@ -232,7 +236,7 @@ def _run(args: argparse.Namespace) -> int:
                                      control_steps=args.control_steps, normalize=args.normalize,
                                      episode_duration=args.episode_duration, record_every=args.record_every,
                                      record_formats=args.record_format,
-                                     checkpoint_every=args.checkpoint_every)
+                                     checkpoint_every=args.checkpoint_every, atrophy=args.atrophy)
         out = args.out or training.default_run_dir(cfg)
         if args.out is None:
             _check_new_run_dir(out, "run", "run.json")

@@ -64,6 +64,8 @@ class RunConfig:
     torch_threads: int = 1
     """CPU threads for the policy (1: fastest for the paper's small MLP, and bitwise reproducible --
     the same as a study's agent processes)."""
+    atrophy: bool = False
+    """Atrophy from disuse between episodes (beyond the paper; see :mod:`warpworm.task.adaptation`)."""
 
     def validate(self) -> "RunConfig":
         if not 1 <= self.corner <= 8:
@@ -98,7 +100,7 @@ def _make_env(cfg: RunConfig):
 
     env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive, device=cfg.device,
                              dtype=cfg.dtype, control_steps=cfg.control_steps,
-                             episode_duration=cfg.episode_duration, seed=cfg.seed)
+                             episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy)
     venv = VecMonitor(SB3WormVecEnv(env))
     if cfg.normalize:
         venv = VecNormalize(venv)
@@ -325,7 +327,7 @@ def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: boo
     cfg = load_run_config(run_dir)
     env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive if adaptive is None else adaptive,
                              device=device or cfg.device, dtype=cfg.dtype, control_steps=cfg.control_steps,
-                             episode_duration=cfg.episode_duration, seed=cfg.seed)
+                             episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy)
     final = np.load(run_dir / "final_state.npz")
     env.set_state(dict(ceilings=final["ceilings"], prev_action=final["prev_action"]))
     model = PPO.load(str(run_dir / "model.zip"), device="cpu")

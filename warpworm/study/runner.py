@@ -59,6 +59,9 @@ class StudyConfig:
     policy_device: str = "cpu"
     agent_ids: list[int] | None = None
     """Run only these agents of the grid (global ids; a shard of a sharded study). None: all."""
+    atrophy: bool = False
+    """Atrophy from disuse between episodes for every worm (beyond the paper; see
+    :mod:`warpworm.task.adaptation`)."""
 
     def all_agents(self) -> list[dict]:
         """The whole grid: corner x adaptive x seed, numbered in that order."""
@@ -241,7 +244,7 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     (run_dir / "study.json").write_text(json.dumps(dict(config=dataclasses.asdict(cfg), agents=agents), indent=2))
     env = WormReachVectorEnv(N, targets=[a["corner"] for a in agents], adaptive=[a["adaptive"] for a in agents],
                              device=cfg.device, dtype=cfg.dtype, episode_duration=cfg.episode_duration,
-                             seed=cfg.base_seed)
+                             seed=cfg.base_seed, atrophy=cfg.atrophy)
     start = 0
     done_ckpts = _complete_checkpoints(run_dir) if resume else []
     if done_ckpts:
