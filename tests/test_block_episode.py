@@ -4,8 +4,9 @@ per-element passes (``path="passes"``, the reference), on every device present.
 On the CPU the same kernel runs one lane per block, walking the elements in order, and gives the
 passes' result to the last bit (asserted); with Warp's cooperative CPU blocks
 (``wp.config.enable_cpu_blocks``) it runs as many lanes that interleave at the barriers, as GPU
-threads do, and still gives the passes' result to the last bit (asserted, at two block sizes). On CUDA the order of operations per node and element is
-the same, but the compiler may contract multiply-adds differently in the two kernels, so the
+threads do, and still gives the passes' result to the last bit (asserted, at two block sizes).
+On CUDA the order of operations per node and element is the same, but the compiler may contract
+multiply-adds differently in the two kernels, so the
 bounds of the worm test apply: after one episode (T = 0.35 s, 1,750 substeps) over 64 random
 worlds, positions within 1e-12 m (float64) / 1e-6 m (float32). The bounds on the other state
 follow from the position bound (see ``_bounds``).
