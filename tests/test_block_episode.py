@@ -216,3 +216,20 @@ if hasattr(wp.config, "enable_cpu_blocks"):
             wp.config.enable_cpu_blocks = previous
         for name in out["passes"]:
             np.testing.assert_array_equal(out["episode"][name], out["passes"][name], err_msg=name)
+
+
+def test_the_episode_kernels_resources_are_read_from_the_driver(device):
+    """Registers, spills and shared memory of the loaded kernel (CUDA driver); on the CPU a clear
+    error. On CUDA the block's shared memory covers the tiles and one block fits a multiprocessor."""
+    from warpworm.kernel_resources import episode_kernel_resources
+
+    worm = build_lattice_worm(num_worlds=1, dtype="float32", device=device)
+    solver = worm.solver(path="episode")
+    solver.step(worm.model.state(), worm.model.control(), 1)
+    if wp.get_device(device).is_cpu:
+        with pytest.raises(ValueError, match="CUDA device"):
+            episode_kernel_resources(solver)
+        return
+    r = episode_kernel_resources(solver)
+    assert 0 < r["registers_per_thread"] <= 255 and r["blocks_per_sm"] >= 1 and r["block_dim"] == 576
+    assert r["shared_bytes_per_block"] >= episode_shared_bytes(worm.model) - 4096
