@@ -228,16 +228,21 @@ class RodSolver:
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
         self._joints, self._loads = kernels.joints, kernels.loads
-        W, E, V, dev = model.num_worlds, model.element_count, model.voronoi_count, model.device
+        E, V, dev = model.element_count, model.voronoi_count, model.device
+        # the intermediates of a substep in device memory: every world's for the passes, the pair
+        # forces and spring couples for the per-rod pass; the episode kernel keeps them in shared
+        # memory, so its solver holds one-world placeholders
+        W = model.num_worlds if self.path == "passes" else 1
+        Wc = model.num_worlds if self.path in ("passes", "per_rod") else 1
         self.elem_stress = wp.zeros((W, E), dtype=t.vec3, device=dev)
         self.elem_couple = wp.zeros((W, E), dtype=t.vec3, device=dev)
         self.elem_dilatation = wp.ones((W, E), dtype=t.scalar, device=dev)
         self.vor_bend = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
         self.vor_twist = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
         self.elem_length = wp.zeros((W, E), dtype=t.scalar, device=dev)  # unfused passes only
-        self.pair_force = wp.zeros((W, max(model.pair_count, 1)), dtype=t.vec3, device=dev)
-        self.spring_couple_a = wp.zeros((W, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
-        self.spring_couple_b = wp.zeros((W, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
+        self.pair_force = wp.zeros((Wc, max(model.pair_count, 1)), dtype=t.vec3, device=dev)
+        self.spring_couple_a = wp.zeros((Wc, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
+        self.spring_couple_b = wp.zeros((Wc, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
         h = model.host
         np_t = model.np_dtype
         self.node_damp_factor = wp.array(np.exp(-h.node_damping * self.dt / h.node_mass).astype(np_t),
