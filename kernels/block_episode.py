@@ -76,16 +76,13 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
-    rod_element_loads, rod_voronoi_loads, segment_length = (rod.rod_element_loads, rod.rod_voronoi_loads,
-                                                            rod.segment_length)
-    pair_force_value, chord_strain, spring_couples = joints.pair_force_value, joints.chord_strain, joints.spring_couples
-    drift_node, drift_element = integ.drift_node, integ.drift_element
-    kick_rod_node, kick_rod_element = integ.kick_rod_node, integ.kick_rod_element
+    element_and_voronoi_loads = rod.element_and_voronoi_loads
+    pair_load, spring_couples = joints.pair_load, joints.spring_couples
+    element_drift = integ.element_drift
     structs = model_structs(dtype)
     RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
     with_pairs, with_springs = pair_count > 0, spring_count > 0
-    sums = integ.load_sums[(with_pairs, with_springs)]
-    start_force, end_force, total_couple = sums.start_force, sums.end_force, sums.total_couple
+    element_kick = integ.element_kicks[(with_pairs, with_springs)]
 
     N, E, V = wp.constant(nodes), wp.constant(elements), wp.constant(max(voronoi, 1))
     P, S, M = wp.constant(max(pair_count, 1)), wp.constant(max(spring_count, 1)), wp.constant(max(muscles, 1))
@@ -154,11 +151,7 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
             x_end = zero
             Q_new = rods.Q_rest[j]
             if valid:  # a lane past the last element reads nothing that another lane writes
-                x_start = drift_node(rods.x_rest, n, xs[n], vs[n], half_dt, rods.node_clamped[n])
-                if last:
-                    x_end = drift_node(rods.x_rest, n + 1, xs[n + 1], vs[n + 1], half_dt,
-                                       rods.node_clamped[n + 1])
-                Q_new = drift_element(rods.Q_rest, j, Qs[j], oms[j], half_dt, rods.elem_clamped[j])
+                x_start, x_end, Q_new = element_drift(rods, j, half_dt, xs, vs, Qs, oms)
             wp.tile_scatter_masked(xs, n, x_start, valid)
             wp.tile_scatter_masked(xs, n + 1, x_end, valid and last)
             wp.tile_scatter_masked(Qs, j, Q_new, valid)
@@ -173,14 +166,7 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                 i = lane + it * stride
                 on_elem = i < E_count
                 j = wp.min(i, E_count - 1)
-                n0 = rods.elem_node0[j]
-                stress, couple, e, l = rod_element_loads(rods, j, xs[n0], xs[n0 + 1], vs[n0], vs[n0 + 1], Qs[j], oms[j])
-                k = rods.elem_vor_next[j]
-                bend = zero
-                twist = zero
-                if k >= 0:
-                    l_next = segment_length(xs[n0 + 1], xs[n0 + 2])
-                    bend, twist = rod_voronoi_loads(rods, k, Qs[j], Qs[j + 1], l, l_next)
+                stress, couple, e, k, bend, twist = element_and_voronoi_loads(rods, j, xs, vs, Qs, oms)
                 wp.tile_scatter_masked(stress_t, j, stress, on_elem)
                 wp.tile_scatter_masked(couple_t, j, couple, on_elem)
                 wp.tile_scatter_masked(dil_t, j, e, on_elem)
@@ -191,22 +177,11 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                     p = wp.min(i, P_count - 1)
                     f_pair = zero
                     m = int(-1)
-                    record = False
                     s_new = scalar(0.0)
                     if on_pair:
-                        a = pairs.node_a[p]
-                        b = pairs.node_b[p]
-                        m = pairs.muscle[p]
-                        f_pair = pair_force_value(xs[a], xs[b], vs[a], vs[b], pairs.stiffness[p], pairs.damping[p],
-                                                  pairs.rest_offset[p], m, act_w, ceiling_w, pairs.muscle_area)
-                        if m >= 0:
-                            if pairs.muscle_first_pair[m] == p:
-                                record = True
-                                s_new = wp.max(strain[m], chord_strain(xs[pairs.muscle_node_first[m]],
-                                                                       xs[pairs.muscle_node_last[m]],
-                                                                       pairs.muscle_rest_length[m]))
+                        f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain)
                     wp.tile_scatter_masked(pair_t, p, f_pair, on_pair)
-                    wp.tile_scatter_masked(strain, wp.max(m, 0), s_new, record)
+                    wp.tile_scatter_masked(strain, wp.max(m, 0), s_new, m >= 0)
                 if wp.static(with_springs):
                     on_spring = i < S_count
                     q = wp.min(i, S_count - 1)
@@ -224,10 +199,8 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
             for it in range(elem_trips):
                 j = wp.min(lane + it * stride, E_count - 1)
                 valid = lane + it * stride < E_count
-                vp = rods.elem_vor_prev[j]
-                vn = rods.elem_vor_next[j]
                 n = rods.elem_node0[j]
-                last = vn < 0
+                last = rods.elem_vor_next[j] < 0
                 v_start = zero
                 x_start = zero
                 v_end = zero
@@ -235,32 +208,9 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                 om_new = zero
                 Q_new = rods.Q_rest[j]
                 if valid:  # a lane past the last element reads nothing that another lane writes
-                    stress = stress_t[j]
-                    stress_prev = zero
-                    if vp >= 0:
-                        stress_prev = stress_t[j - 1]
-                    f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, pairs.node_offsets,
-                                    pairs.node_items, pair_t, n)
-                    v_start, x_start = kick_rod_node(rods, n, f, vs[n], xs[n], dt, drift)
-                    if last:
-                        m = n + 1
-                        f_end = end_force(node_force_ext[w, m], stress, pairs.node_offsets, pairs.node_items,
-                                          pair_t, m)
-                        v_end, x_end = kick_rod_node(rods, m, f_end, vs[m], xs[m], dt, drift)
-                    bend_next = zero
-                    twist_next = zero
-                    bend_prev = zero
-                    twist_prev = zero
-                    if vn >= 0:
-                        bend_next = bend_t[vn]
-                        twist_next = twist_t[vn]
-                    if vp >= 0:
-                        bend_prev = bend_t[vp]
-                        twist_prev = twist_t[vp]
-                    c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, couple_t[j],
-                                     elem_couple_ext[w, j], springs.elem_offsets, springs.elem_items, spring_a_t,
-                                     spring_b_t, j)
-                    om_new, Q_new = kick_rod_element(rods, j, c, oms[j], dil_t[j], Qs[j], dt, drift)
+                    v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
+                        rods, pairs, springs, j, dt, drift, node_force_ext[w], elem_couple_ext[w], xs, vs, Qs, oms,
+                        stress_t, couple_t, dil_t, bend_t, twist_t, pair_t, spring_a_t, spring_b_t)
                 wp.tile_scatter_masked(vs, n, v_start, valid)
                 wp.tile_scatter_masked(xs, n, x_start, valid)
                 wp.tile_scatter_masked(vs, n + 1, v_end, valid and last)

@@ -52,6 +52,19 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             return Q_rest[j]
         return rotate(Q, om, h)
 
+    @wp.func
+    def element_drift(rods: RodArrays, j: wp.int32, h: scalar, x: Any, v: Any, Q: Any, omega: Any):
+        """x += h v at element j's start node (and end node, for a rod's last element) and
+        Q <- exp(-h [omega]x) Q, clamps restored: returns (x_start, x_end, Q), x_end zero unless the
+        element is its rod's last. ``x``, ``v``, ``Q``, ``omega``: one world's rows."""
+        n = rods.elem_node0[j]
+        x_start = drift_node(rods.x_rest, n, x[n], v[n], h, rods.node_clamped[n])
+        x_end = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        if rods.elem_vor_next[j] < 0:
+            x_end = drift_node(rods.x_rest, n + 1, x[n + 1], v[n + 1], h, rods.node_clamped[n + 1])
+        Q_new = drift_element(rods.Q_rest, j, Q[j], omega[j], h, rods.elem_clamped[j])
+        return x_start, x_end, Q_new
+
     @wp.kernel(enable_backward=False, module=la.module)
     def kinematic_half_step(
         h: scalar,
@@ -63,11 +76,12 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     ):
         """x += h v and Q <- exp(-h [omega]x) Q, then clamped nodes/elements restored."""
         w, j = wp.tid()
+        x_start, x_end, Q_new = element_drift(rods, j, h, x[w], v[w], Q[w], omega[w])
         n = rods.elem_node0[j]
-        x[w, n] = drift_node(rods.x_rest, n, x[w, n], v[w, n], h, rods.node_clamped[n])
+        x[w, n] = x_start
         if rods.elem_vor_next[j] < 0:
-            x[w, n + 1] = drift_node(rods.x_rest, n + 1, x[w, n + 1], v[w, n + 1], h, rods.node_clamped[n + 1])
-        Q[w, j] = drift_element(rods.Q_rest, j, Q[w, j], omega[w, j], h, rods.elem_clamped[j])
+            x[w, n + 1] = x_end
+        Q[w, j] = Q_new
 
     @wp.func
     def gathered_pair_force(offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
@@ -188,6 +202,50 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 c = c + gathered_couple(spring_offsets, spring_items, spring_couple_a, spring_couple_b, j)
             return c
 
+        @wp.func
+        def element_kick(rods: RodArrays, pairs: PairArrays, springs: SpringArrays, j: wp.int32, dt: scalar, h: scalar,
+                         force_ext: Any, couple_ext: Any, x: Any, v: Any, Q: Any, omega: Any, stress: Any,
+                         couple: Any, dilatation: Any, bend: Any, twist: Any, pair_force: Any, spring_a: Any,
+                         spring_b: Any):
+            """Kick, clamp, damp and drift (by h) of element j, its start node and, for the last element
+            of a rod, its end node. Every argument after h is one world's row (an array view in the
+            passes, a shared tile in the episode kernel). Returns the new (v, x) of the start node,
+            (v, x) of the end node (zeros unless the element is its rod's last) and (omega, Q)."""
+            vp = rods.elem_vor_prev[j]
+            vn = rods.elem_vor_next[j]
+            n = rods.elem_node0[j]
+            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+
+            # nodes: f = Delta[Q^T n / e] + external + joints/muscles
+            s = stress[j]
+            s_prev = zero
+            if vp >= 0:
+                s_prev = stress[j - 1]
+            f = start_force(force_ext[n], s, s_prev, vp >= 0, pairs.node_offsets, pairs.node_items, pair_force, n)
+            v_start, x_start = kick_rod_node(rods, n, f, v[n], x[n], dt, h)
+            v_end = zero
+            x_end = zero
+            if vn < 0:
+                m = n + 1
+                f_end = end_force(force_ext[m], s, pairs.node_offsets, pairs.node_items, pair_force, m)
+                v_end, x_end = kick_rod_node(rods, m, f_end, v[m], x[m], dt, h)
+
+            # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
+            bend_next = zero
+            twist_next = zero
+            bend_prev = zero
+            twist_prev = zero
+            if vn >= 0:
+                bend_next = bend[vn]
+                twist_next = twist[vn]
+            if vp >= 0:
+                bend_prev = bend[vp]
+                twist_prev = twist[vp]
+            c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, couple[j], couple_ext[j],
+                             springs.elem_offsets, springs.elem_items, spring_a, spring_b, j)
+            om_new, Q_new = kick_rod_element(rods, j, c, omega[j], dilatation[j], Q[j], dt, h)
+            return v_start, x_start, v_end, x_end, om_new, Q_new
+
         @wp.kernel(enable_backward=False, module=la.module)
         def dynamic_step(
             dt: scalar,
@@ -216,43 +274,16 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             -gamma_r dt J^-1 per element axis (the factor is exp(e * rate)).
             """
             w, j = wp.tid()
-            vp = rods.elem_vor_prev[j]
-            vn = rods.elem_vor_next[j]
+            v_start, x_start, v_end, x_end, om, Qn = element_kick(
+                rods, pairs, springs, j, dt, h, node_force_ext[w], elem_couple_ext[w], x[w], v[w], Q[w], omega[w],
+                elem_stress[w], elem_couple[w], elem_dilatation[w], vor_bend[w], vor_twist[w], pair_force[w],
+                spring_couple_a[w], spring_couple_b[w])
             n = rods.elem_node0[j]
-            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-
-            # nodes: f = Delta[Q^T n / e] + external + joints/muscles
-            stress = elem_stress[w, j]
-            stress_prev = zero
-            if vp >= 0:
-                stress_prev = elem_stress[w, j - 1]
-            f = start_force(node_force_ext[w, n], stress, stress_prev, vp >= 0, pairs.node_offsets, pairs.node_items,
-                            pair_force[w], n)
-            vn_new, xn_new = kick_rod_node(rods, n, f, v[w, n], x[w, n], dt, h)
-            v[w, n] = vn_new
-            x[w, n] = xn_new
-            if vn < 0:
-                m = n + 1
-                f_end = end_force(node_force_ext[w, m], stress, pairs.node_offsets, pairs.node_items, pair_force[w], m)
-                v_end, x_end = kick_rod_node(rods, m, f_end, v[w, m], x[w, m], dt, h)
-                v[w, m] = v_end
-                x[w, m] = x_end
-
-            # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
-            bend_next = zero
-            twist_next = zero
-            bend_prev = zero
-            twist_prev = zero
-            if vn >= 0:
-                bend_next = vor_bend[w, vn]
-                twist_next = vor_twist[w, vn]
-            if vp >= 0:
-                bend_prev = vor_bend[w, vp]
-                twist_prev = vor_twist[w, vp]
-            c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, elem_couple[w, j],
-                             elem_couple_ext[w, j], springs.elem_offsets, springs.elem_items, spring_couple_a[w],
-                             spring_couple_b[w], j)
-            om, Qn = kick_rod_element(rods, j, c, omega[w, j], elem_dilatation[w, j], Q[w, j], dt, h)
+            v[w, n] = v_start
+            x[w, n] = x_start
+            if rods.elem_vor_next[j] < 0:
+                v[w, n + 1] = v_end
+                x[w, n + 1] = x_end
             omega[w, j] = om
             Q[w, j] = Qn
 
@@ -356,16 +387,14 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             v[w, m] = v_new
             x[w, m] = x_new
 
-        gathers = SimpleNamespace(start_force=start_force, end_force=end_force, total_couple=total_couple)
-        return dynamic_step, rod_substep, gathers
+        return dynamic_step, rod_substep, element_kick
 
     variants = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
     dynamic_steps = {key: kernels[0] for key, kernels in variants.items()}
     rod_substeps = {key: kernels[1] for key, kernels in variants.items()}
-    #: per (with_pairs, with_springs): the force and couple sums of a node/element, shared with
-    #: the one-launch episode kernel (:mod:`.block_episode`)
-    load_sums = {key: kernels[2] for key, kernels in variants.items()}
+    #: per (with_pairs, with_springs): the kick of one element and its nodes, shared with the
+    #: one-launch episode kernel (:mod:`.block_episode`)
+    element_kicks = {key: kernels[2] for key, kernels in variants.items()}
     return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_steps=dynamic_steps,
                            dynamic_step=dynamic_steps[(True, True)], rod_substeps=rod_substeps,
-                           load_sums=load_sums, drift_node=drift_node, drift_element=drift_element,
-                           kick_rod_node=kick_rod_node, kick_rod_element=kick_rod_element)
+                           element_kicks=element_kicks, element_drift=element_drift)

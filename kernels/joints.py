@@ -69,6 +69,27 @@ def joint_kernels(dtype) -> SimpleNamespace:
         return wp.abs(chord / rest_length - scalar(1.0))
 
     @wp.func
+    def pair_load(pairs: PairArrays, p: wp.int32, x: Any, v: Any, activation: Any, force_ceiling: Any,
+                  muscle_strain_max: Any):
+        """Pair p: the force on its node a (node b gets its negative) and, for the first pair of a
+        muscle, the muscle's new strain record max(old, chord strain). Returns (force, m, record):
+        m is the muscle whose record to store, or -1. The arguments after p are one world's rows."""
+        a = pairs.node_a[p]
+        b = pairs.node_b[p]
+        m = pairs.muscle[p]
+        f = pair_force_value(x[a], x[b], v[a], v[b], pairs.stiffness[p], pairs.damping[p], pairs.rest_offset[p], m,
+                             activation, force_ceiling, pairs.muscle_area)
+        recorded = int(-1)
+        record = scalar(0.0)
+        if m >= 0:
+            if pairs.muscle_first_pair[m] == p:
+                strain = chord_strain(x[pairs.muscle_node_first[m]], x[pairs.muscle_node_last[m]],
+                                      pairs.muscle_rest_length[m])
+                recorded = m
+                record = wp.max(muscle_strain_max[m], strain)
+        return f, recorded, record
+
+    @wp.func
     def pair_force(
         w: wp.int32,
         p: wp.int32,
@@ -80,18 +101,11 @@ def joint_kernels(dtype) -> SimpleNamespace:
         pair_force_out: wp.array2d(dtype=vec3),
         muscle_strain_max: wp.array2d(dtype=scalar),
     ):
-        """Force on node a of pair p (node b gets its negative); muscle strain tracking."""
-        a = pairs.node_a[p]
-        b = pairs.node_b[p]
-        m = pairs.muscle[p]
-        pair_force_out[w, p] = pair_force_value(x[w, a], x[w, b], v[w, a], v[w, b], pairs.stiffness[p],
-                                                pairs.damping[p], pairs.rest_offset[p], m, activation[w],
-                                                force_ceiling[w], pairs.muscle_area)
+        """:func:`pair_load` of pair p in world w, stored."""
+        f, m, record = pair_load(pairs, p, x[w], v[w], activation[w], force_ceiling[w], muscle_strain_max[w])
+        pair_force_out[w, p] = f
         if m >= 0:
-            if pairs.muscle_first_pair[m] == p:
-                strain = chord_strain(x[w, pairs.muscle_node_first[m]], x[w, pairs.muscle_node_last[m]],
-                                      pairs.muscle_rest_length[m])
-                muscle_strain_max[w, m] = wp.max(muscle_strain_max[w, m], strain)
+            muscle_strain_max[w, m] = record
 
     @wp.func
     def spring_couples(Qa: mat33, Qb: mat33, om_a: vec3, om_b: vec3, stiffness: scalar, damping: scalar,
@@ -126,5 +140,6 @@ def joint_kernels(dtype) -> SimpleNamespace:
         couple_a[w, s] = ca
         couple_b[w, s] = cb
 
-    return SimpleNamespace(pair_force=pair_force, pair_force_value=pair_force_value, chord_strain=chord_strain,
+    return SimpleNamespace(pair_force=pair_force, pair_load=pair_load, pair_force_value=pair_force_value,
+                           chord_strain=chord_strain,
                            spring_couples=spring_couples, element_pair_couples=element_pair_couples)

@@ -30,7 +30,8 @@ def load_kernels(dtype) -> SimpleNamespace:
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints = rod_kernels(dtype), joint_kernels(dtype)
-    element_load, voronoi_load, element_length = rod.element_load, rod.voronoi_load, rod.element_length
+    element_load, voronoi_load = rod.element_load, rod.voronoi_load
+    element_and_voronoi_loads = rod.element_and_voronoi_loads
     pair_force = joints.pair_force
     structs = model_structs(dtype)
     RodArrays, PairArrays = structs.RodArrays, structs.PairArrays
@@ -58,11 +59,13 @@ def load_kernels(dtype) -> SimpleNamespace:
     ):
         w, i = wp.tid()
         if i < element_count:
-            l = element_load(w, i, rods, x, v, Q, omega, elem_stress, elem_couple, elem_dilatation)
-            k = rods.elem_vor_next[i]
+            stress, couple, e, k, bend, twist = element_and_voronoi_loads(rods, i, x[w], v[w], Q[w], omega[w])
+            elem_stress[w, i] = stress
+            elem_couple[w, i] = couple
+            elem_dilatation[w, i] = e
             if k >= 0:
-                l_next = element_length(x, w, rods.elem_node0[i] + 1)
-                voronoi_load(w, k, i, l, l_next, rods, Q, vor_bend, vor_twist)
+                vor_bend[w, k] = bend
+                vor_twist[w, k] = twist
         if i < pair_count:
             pair_force(w, i, pairs, x, v, activation, force_ceiling, pair_force_out, muscle_strain_max)
 

@@ -31,6 +31,7 @@ per-Voronoi parts are ``@wp.func``s, launched together by :mod:`.loads`.
 
 import functools
 from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
@@ -135,6 +136,22 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return bend, twist
 
     @wp.func
+    def element_and_voronoi_loads(rods: RodArrays, j: wp.int32, x: Any, v: Any, Q: Any, omega: Any):
+        """Element j's loads and, where j has a successor in its rod, those of the Voronoi point k
+        between them (the successor's length recomputed from its nodes): returns (stress, couple,
+        dilatation, k, bend, twist), k = -1 and zero couples without a successor. ``x``, ``v``,
+        ``Q``, ``omega`` are one world's rows (array views or shared tiles)."""
+        n0 = rods.elem_node0[j]
+        stress, couple, e, l = rod_element_loads(rods, j, x[n0], x[n0 + 1], v[n0], v[n0 + 1], Q[j], omega[j])
+        k = rods.elem_vor_next[j]
+        bend = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        twist = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        if k >= 0:
+            l_next = segment_length(x[n0 + 1], x[n0 + 2])
+            bend, twist = rod_voronoi_loads(rods, k, Q[j], Q[j + 1], l, l_next)
+        return stress, couple, e, k, bend, twist
+
+    @wp.func
     def voronoi_load(
         w: wp.int32,
         k: wp.int32,
@@ -151,11 +168,6 @@ def rod_kernels(dtype) -> SimpleNamespace:
         bend, twist = rod_voronoi_loads(rods, k, Q[w, j], Q[w, j + 1], l_j, l_next)
         vor_bend[w, k] = bend
         vor_twist[w, k] = twist
-
-    @wp.func
-    def element_length(x: wp.array2d(dtype=vec3), w: wp.int32, n0: wp.int32):
-        """|x_{n0+1} - x_{n0}| + LENGTH_EPS, exactly as in ``element_geometry``."""
-        return segment_length(x[w, n0], x[w, n0 + 1])
 
     @wp.kernel(enable_backward=False, module=la.module)
     def element_strains(
@@ -190,9 +202,9 @@ def rod_kernels(dtype) -> SimpleNamespace:
         element_load_values=element_load_values,
         rod_element_loads=rod_element_loads,
         rod_voronoi_loads=rod_voronoi_loads,
+        element_and_voronoi_loads=element_and_voronoi_loads,
         voronoi_load_values=voronoi_load_values,
         voronoi_load=voronoi_load,
-        element_length=element_length,
         segment_length=segment_length,
         element_strains=element_strains,
         voronoi_strains=voronoi_strains,
