@@ -10,6 +10,7 @@ Files (one room each):
 - :mod:`.linalg`     -- vector/matrix types and the rotation maps (PyElastica's conventions)
 - :mod:`.rod`        -- Cosserat-rod geometry, strains, internal forces and couples
 - :mod:`.joints`     -- node-pair forces (spring-damper joints, muscles), rotational springs
+- :mod:`.fatigue`    -- muscle fatigue: the capacity that scales a muscle's tension, and its law
 - :mod:`.loads`      -- the fused per-substep load pass (elements + Voronoi points + pairs)
 - :mod:`.integrate`  -- position-Verlet half steps, boundary conditions, analytic damping
 - :mod:`.observe`    -- per-world reductions (the finite-state check)
@@ -24,6 +25,7 @@ top-level ``kernels/`` folder is attached under that name by ``warpworm/__init__
 from types import SimpleNamespace
 
 from .episode import episode_kernels
+from .fatigue import fatigue_kernels
 from .integrate import integrate_kernels
 from .joints import joint_kernels
 from .loads import load_kernels
@@ -36,10 +38,10 @@ def all_kernels(dtype) -> SimpleNamespace:
     """Define every kernel of one precision before any is launched, so that precision's Warp
     module is hashed and compiled once (defining a kernel later would force a rebuild)."""
     return SimpleNamespace(
-        rod=rod_kernels(dtype), joints=joint_kernels(dtype), loads=load_kernels(dtype),
+        rod=rod_kernels(dtype), joints=joint_kernels(dtype), fatigue=fatigue_kernels(dtype), loads=load_kernels(dtype),
         integrate=integrate_kernels(dtype),
         observe=observe_kernels(dtype), episode=episode_kernels(dtype),
     )
 
 
-__all__ = ["all_kernels", "episode_kernels", "integrate_kernels", "joint_kernels", "linalg_funcs", "load_kernels", "observe_kernels", "rod_kernels", "wp_dtype"]
+__all__ = ["all_kernels", "episode_kernels", "fatigue_kernels", "integrate_kernels", "joint_kernels", "linalg_funcs", "load_kernels", "observe_kernels", "rod_kernels", "wp_dtype"]

@@ -35,6 +35,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from ..compat import kernel_launch_bounds_supported
+from .fatigue import fatigue_kernels
 from .integrate import integrate_kernels
 from .joints import joint_kernels
 from .linalg import linalg_funcs
@@ -55,30 +56,33 @@ def _tile_bytes(count: int, item_bytes: int) -> int:
 
 
 def block_episode_shared_bytes(scalar_bytes: int, nodes: int, elements: int, voronoi: int, pairs: int,
-                               springs: int, muscles: int) -> int:
+                               springs: int, muscles: int, fatigue: bool = False) -> int:
     """Shared memory [bytes] one block of the episode kernel requests: the state tiles (x, v on
-    nodes; Q, omega on elements; the muscle strain record) and the intermediates (element stress,
-    couple and dilatation; Voronoi bend and twist couples; pair forces; spring couples), each
-    padded to 16 bytes, plus Warp's static reservation."""
+    nodes; Q, omega on elements; the muscle strain record and, with ``fatigue``, the capacities)
+    and the intermediates (element stress, couple and dilatation; Voronoi bend and twist couples;
+    pair forces; spring couples), each padded to 16 bytes, plus Warp's static reservation."""
     v3, m33, s = 3 * scalar_bytes, 9 * scalar_bytes, scalar_bytes
-    tiles = [(nodes, v3), (nodes, v3), (elements, m33), (elements, v3), (muscles, s),
-             (elements, v3), (elements, v3), (elements, s), (voronoi, v3), (voronoi, v3), (pairs, v3),
-             (springs, v3), (springs, v3)]
+    tiles = [(nodes, v3), (nodes, v3), (elements, m33), (elements, v3), (muscles, s)] + [(muscles, s)] * bool(fatigue)
+    tiles += [(elements, v3), (elements, v3), (elements, s), (voronoi, v3), (voronoi, v3), (pairs, v3),
+              (springs, v3), (springs, v3)]
     return sum(_tile_bytes(n, b) for n, b in tiles) + STATIC_SHARED_BYTES
 
 
 @functools.cache
 def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_count: int, spring_count: int,
-                         muscles: int, block_dim: int):
+                         muscles: int, block_dim: int, fatigue: bool = False):
     """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
     compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
-    block_dim=block_dim)``; on the CPU a block runs as one lane (the same kernel, serial)."""
+    block_dim=block_dim)``; on the CPU a block runs as one lane (the same kernel, serial).
+    ``fatigue``: compile in the muscles' capacity (a shared tile, advanced after every kick phase
+    by :func:`.fatigue.fatigue_kernels`' ``capacity_after``); without it the kernel is unchanged."""
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
     element_and_voronoi_loads = rod.element_and_voronoi_loads
     pair_load, spring_couples = joints.pair_load, joints.spring_couples
     element_drift = integ.element_drift
+    capacity_after = fatigue_kernels(dtype).capacity_after
     structs = model_structs(dtype)
     RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
     with_pairs, with_springs = pair_count > 0, spring_count > 0
@@ -87,7 +91,8 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
     N, E, V = wp.constant(nodes), wp.constant(elements), wp.constant(max(voronoi, 1))
     P, S, M = wp.constant(max(pair_count, 1)), wp.constant(max(spring_count, 1)), wp.constant(max(muscles, 1))
     has_muscles = muscles > 0
-    E_count, P_count, S_count = elements, pair_count, spring_count
+    with_fatigue = bool(fatigue) and has_muscles
+    E_count, P_count, S_count, M_count = elements, pair_count, spring_count, muscles
     load_count = max(elements, pair_count, spring_count)
 
     kernel_options = dict(enable_backward=False, module="unique")
@@ -111,6 +116,7 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
         Q: wp.array2d(dtype=mat33),
         omega: wp.array2d(dtype=vec3),
         muscle_strain_max: wp.array2d(dtype=scalar),
+        capacity: wp.array2d(dtype=scalar),
         nonfinite: wp.array(dtype=wp.int32),
     ):
         w, lane = wp.tid()
@@ -126,6 +132,9 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
             strain = wp.tile_load(muscle_strain_max[w], shape=M, storage="shared")
         else:
             strain = wp.tile_zeros(shape=M, dtype=scalar, storage="shared")
+        cap_t = strain  # read by pair_load only where fatigue is on
+        if wp.static(with_fatigue):
+            cap_t = wp.tile_load(capacity[w], shape=M, storage="shared")
         # the intermediates of one substep
         stress_t = wp.tile_zeros(shape=E, dtype=vec3, storage="shared")
         couple_t = wp.tile_zeros(shape=E, dtype=vec3, storage="shared")
@@ -139,6 +148,7 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
         act_w = activation[w]
         ceiling_w = force_ceiling[w]
         elem_trips = (E_count + stride - 1) // stride
+        muscle_trips = (M_count + stride - 1) // stride
         load_trips = (load_count + stride - 1) // stride
 
         # opening half drift: x += dt/2 v, Q <- exp(-dt/2 [omega]x) Q, clamps restored
@@ -179,7 +189,7 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                     m = int(-1)
                     s_new = scalar(0.0)
                     if on_pair:
-                        f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain)
+                        f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, cap_t)
                     wp.tile_scatter_masked(pair_t, p, f_pair, on_pair)
                     wp.tile_scatter_masked(strain, wp.max(m, 0), s_new, m >= 0)
                 if wp.static(with_springs):
@@ -218,6 +228,16 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                 wp.tile_scatter_masked(oms, j, om_new, valid)
                 wp.tile_scatter_masked(Qs, j, Q_new, valid)
 
+            if wp.static(with_fatigue):  # the muscles' capacities, one substep on (read after the loads)
+                for it in range(muscle_trips):
+                    mi = wp.min(lane + it * stride, M_count - 1)
+                    on_muscle = lane + it * stride < M_count
+                    c_new = scalar(1.0)
+                    if on_muscle:
+                        c_new = capacity_after(cap_t[mi], act_w[mi], pairs.inv_fatigue_time, pairs.inv_recovery_time,
+                                               dt)
+                    wp.tile_scatter_masked(cap_t, mi, c_new, on_muscle)
+
         # sticky non-finite flag of the world (as ``flag_nonfinite``)
         for it in range(elem_trips):
             if lane + it * stride < E_count:
@@ -235,6 +255,8 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
         wp.tile_store(omega[w], oms)
         if wp.static(has_muscles):
             wp.tile_store(muscle_strain_max[w], strain)
+        if wp.static(with_fatigue):
+            wp.tile_store(capacity[w], cap_t)
 
     return block_episode
 

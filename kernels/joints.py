@@ -7,7 +7,8 @@ Node pairs ``p`` join node ``a = pair_node_a[p]`` and node ``b = pair_node_b[p]`
 - a penalty spring-damper (PyElastica's ``FreeJoint`` plus a rest offset):
   ``F = k (d - d_hat) + nu (v_b - v_a)`` with ``d = x_b - x_a`` [N], lab frame;
 - optionally a muscle ``m = pair_muscle[p]`` (else -1): one pair per element of the muscle
-  rod, carrying the active tension ``F_m = A lambda pi r^2`` [N] along that element,
+  rod, carrying the active tension ``F_m = A lambda pi r^2`` [N] along that element (times the
+  muscle's capacity f at the substep's midpoint when fatigue is on, :mod:`.fatigue`),
   ``F += F_m (x_b - x_a) / |x_b - x_a|`` (node a pulled toward b, b back toward a). Summed over
   the muscle's elements, node 0 is pulled toward node 1 and the last node back toward the one
   before it, and interior nodes feel the tension's resultant, which is zero
@@ -35,6 +36,7 @@ from typing import Any
 
 import warp as wp
 
+from .fatigue import fatigue_kernels
 from .linalg import linalg_funcs
 from .model_arrays import model_structs
 
@@ -45,21 +47,23 @@ def joint_kernels(dtype) -> SimpleNamespace:
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     inv_rotate = la.inv_rotate
+    capacity_after = fatigue_kernels(dtype).capacity_after
     structs = model_structs(dtype)
     PairArrays, SpringArrays = structs.PairArrays, structs.SpringArrays
 
     @wp.func
     def pair_force_value(
         xa: vec3, xb: vec3, va: vec3, vb: vec3, stiffness: scalar, damping: scalar, rest_offset: vec3,
-        m: wp.int32, activation: Any, force_ceiling: Any, muscle_area: wp.array(dtype=scalar),
+        m: wp.int32, activation: scalar, force_ceiling: scalar, muscle_area: scalar,
     ):
         """Force [N] on node a of a pair (node b gets its negative) from the nodes' positions and
-        velocities: the spring-damper, plus the muscle tension of muscle ``m`` (if ``m >= 0``).
-        ``activation`` and ``force_ceiling`` are one world's rows (indexed by muscle)."""
+        velocities: the spring-damper, plus, if ``m >= 0``, the tension A lambda pi r^2 of muscle m
+        (``activation`` A, already scaled by the capacity where fatigue is on; ``force_ceiling``
+        lambda [Pa]; ``muscle_area`` pi r^2 [m^2])."""
         d = xb - xa
         f = stiffness * (d - rest_offset) + damping * (vb - va)
         if m >= 0:
-            f = f + (activation[m] * force_ceiling[m] * muscle_area[m] / wp.length(d)) * d
+            f = f + (activation * force_ceiling * muscle_area / wp.length(d)) * d
         return f
 
     @wp.func
@@ -70,15 +74,26 @@ def joint_kernels(dtype) -> SimpleNamespace:
 
     @wp.func
     def pair_load(pairs: PairArrays, p: wp.int32, x: Any, v: Any, activation: Any, force_ceiling: Any,
-                  muscle_strain_max: Any):
+                  muscle_strain_max: Any, capacity: Any):
         """Pair p: the force on its node a (node b gets its negative) and, for the first pair of a
         muscle, the muscle's new strain record max(old, chord strain). Returns (force, m, record):
-        m is the muscle whose record to store, or -1. The arguments after p are one world's rows."""
+        m is the muscle whose record to store, or -1. The arguments after p are one world's rows;
+        ``capacity`` (the muscles' capacities at the substep's start) is read only with fatigue on."""
         a = pairs.node_a[p]
         b = pairs.node_b[p]
         m = pairs.muscle[p]
+        act = scalar(0.0)
+        ceiling = scalar(0.0)
+        area = scalar(0.0)
+        if m >= 0:
+            act = activation[m]
+            ceiling = force_ceiling[m]
+            area = pairs.muscle_area[m]
+            if pairs.fatigue_on != 0:  # the capacity at the substep's midpoint, where the loads are taken
+                act = act * capacity_after(capacity[m], act, pairs.inv_fatigue_time, pairs.inv_recovery_time,
+                                           scalar(0.5) * pairs.fatigue_dt)
         f = pair_force_value(x[a], x[b], v[a], v[b], pairs.stiffness[p], pairs.damping[p], pairs.rest_offset[p], m,
-                             activation, force_ceiling, pairs.muscle_area)
+                             act, ceiling, area)
         recorded = int(-1)
         record = scalar(0.0)
         if m >= 0:
@@ -100,9 +115,11 @@ def joint_kernels(dtype) -> SimpleNamespace:
         force_ceiling: wp.array2d(dtype=scalar),
         pair_force_out: wp.array2d(dtype=vec3),
         muscle_strain_max: wp.array2d(dtype=scalar),
+        capacity: wp.array2d(dtype=scalar),
     ):
         """:func:`pair_load` of pair p in world w, stored."""
-        f, m, record = pair_load(pairs, p, x[w], v[w], activation[w], force_ceiling[w], muscle_strain_max[w])
+        f, m, record = pair_load(pairs, p, x[w], v[w], activation[w], force_ceiling[w], muscle_strain_max[w],
+                                 capacity[w])
         pair_force_out[w, p] = f
         if m >= 0:
             muscle_strain_max[w, m] = record

@@ -56,6 +56,7 @@ def load_kernels(dtype) -> SimpleNamespace:
         vor_twist: wp.array2d(dtype=vec3),
         pair_force_out: wp.array2d(dtype=vec3),
         muscle_strain_max: wp.array2d(dtype=scalar),
+        capacity: wp.array2d(dtype=scalar),
     ):
         w, i = wp.tid()
         if i < element_count:
@@ -67,7 +68,7 @@ def load_kernels(dtype) -> SimpleNamespace:
                 vor_bend[w, k] = bend
                 vor_twist[w, k] = twist
         if i < pair_count:
-            pair_force(w, i, pairs, x, v, activation, force_ceiling, pair_force_out, muscle_strain_max)
+            pair_force(w, i, pairs, x, v, activation, force_ceiling, pair_force_out, muscle_strain_max, capacity)
 
     @wp.kernel(enable_backward=False, module=la.module)
     def element_loads(
@@ -107,10 +108,11 @@ def load_kernels(dtype) -> SimpleNamespace:
         force_ceiling: wp.array2d(dtype=scalar),
         pair_force_out: wp.array2d(dtype=vec3),
         muscle_strain_max: wp.array2d(dtype=scalar),
+        capacity: wp.array2d(dtype=scalar),
     ):
         """Unfused pass 3 of 3: node-pair forces."""
         w, p = wp.tid()
-        pair_force(w, p, pairs, x, v, activation, force_ceiling, pair_force_out, muscle_strain_max)
+        pair_force(w, p, pairs, x, v, activation, force_ceiling, pair_force_out, muscle_strain_max, capacity)
 
     return SimpleNamespace(substep_loads=substep_loads, element_loads=element_loads, voronoi_loads=voronoi_loads,
                            pair_forces=pair_forces)

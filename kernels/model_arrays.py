@@ -6,7 +6,7 @@ substep kernel reads them, so they travel as three arguments instead of ~40:
 - ``RodArrays``    -- nodes, elements, Voronoi points and rods: topology, rest values, stiffness,
   inertia, mass, clamps; and the analytic damping factors of the solver's dt.
 - ``PairArrays``   -- node pairs (spring-damper joints, muscle tension) and muscles, with the
-  per-node list of the pairs acting on each node.
+  per-node list of the pairs acting on each node, and the fatigue law's constants.
 - ``SpringArrays`` -- element pairs (rotational springs), with the per-element list.
 
 The host fills them from :attr:`warpworm.Model.arrays` (:func:`warpworm.solver.pack_model_arrays`).
@@ -67,6 +67,10 @@ def model_structs(dtype) -> SimpleNamespace:
         muscle_node_last: wp.array(dtype=wp.int32)
         node_offsets: wp.array(dtype=wp.int32)  # pairs acting on node n: items[offsets[n]:offsets[n+1]]
         node_items: wp.array(dtype=wp.int32)  # 2 p (node a of pair p) or 2 p + 1 (node b)
+        fatigue_on: wp.int32  # 1: the tension is scaled by the muscle's capacity (:mod:`.fatigue`)
+        inv_fatigue_time: scalar  # 1 / tau_f [1/s]
+        inv_recovery_time: scalar  # 1 / tau_r [1/s]
+        fatigue_dt: scalar  # the solver's substep [s]
 
     @wp.struct
     class SpringArrays:

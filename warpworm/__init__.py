@@ -51,6 +51,7 @@ def _attach_source_kernels() -> None:
 _attach_source_kernels()
 
 from .builder import RodAssemblyBuilder  # noqa: E402
+from .fatigue import MuscleFatigue  # noqa: E402
 from .geometry import helix_nodes, straight_rod_nodes  # noqa: E402
 from .model import Control, Model, State  # noqa: E402
 from .solver import RodSolver  # noqa: E402
@@ -62,6 +63,7 @@ __all__ = [
     "LatticeWorm",
     "LatticeWormConfig",
     "Model",
+    "MuscleFatigue",
     "RodAssemblyBuilder",
     "RodSolver",
     "State",

@@ -64,6 +64,9 @@ class State:
             :meth:`warpworm.RodSolver.step`; cleared only by :meth:`clear_nonfinite`.
         muscle_strain_max: largest |strain| of each muscle's end-to-end chord seen at any
             substep since the last :meth:`reset_muscle_strain`, ``(W, muscles)`` [-].
+        muscle_capacity: each muscle's capacity f in (0, 1] (its tension is A f lambda pi r^2), 1 at
+            the start and changed only by a solver with fatigue on (:mod:`warpworm.fatigue`),
+            ``(W, muscles)`` [-]; back to 1 by :meth:`reset_muscle_capacity`.
     """
 
     x: wp.array
@@ -72,6 +75,7 @@ class State:
     omega: wp.array
     nonfinite: wp.array
     muscle_strain_max: wp.array
+    muscle_capacity: wp.array
 
     def positions(self) -> np.ndarray:
         """Node positions as NumPy, ``(W, nodes, 3)`` [m] (a view on CPU, a copy from CUDA)."""
@@ -97,6 +101,14 @@ class State:
         """Largest |strain| per world and muscle since the last reset, ``(W, muscles)``."""
         return _to_numpy(self.muscle_strain_max)
 
+    def muscle_capacities(self) -> np.ndarray:
+        """Each muscle's capacity f per world, ``(W, muscles)`` [-]."""
+        return _to_numpy(self.muscle_capacity)
+
+    def reset_muscle_capacity(self) -> None:
+        """Every muscle of every world fully rested again (f = 1)."""
+        self.muscle_capacity.fill_(1.0)
+
     def reset_muscle_strain(self) -> None:
         """Start a new strain record (all muscles of all worlds back to 0)."""
         self.muscle_strain_max.zero_()
@@ -117,7 +129,7 @@ class State:
             wp.copy(getattr(self, name), getattr(other, name))
 
 
-_STATE_FIELDS = ("x", "v", "Q", "omega", "nonfinite", "muscle_strain_max")
+_STATE_FIELDS = ("x", "v", "Q", "omega", "nonfinite", "muscle_strain_max", "muscle_capacity")
 
 
 @dataclass
@@ -270,6 +282,7 @@ class Model:
             nonfinite=wp.zeros(self.num_worlds, dtype=wp.int32, device=self.device),
             muscle_strain_max=wp.zeros((self.num_worlds, self.muscle_count), dtype=t.scalar,
                                        device=self.device),
+            muscle_capacity=wp.ones((self.num_worlds, self.muscle_count), dtype=t.scalar, device=self.device),
         )
 
     def control(self) -> Control:

@@ -38,6 +38,7 @@ import warp as wp
 
 from .kernels import all_kernels
 from .kernels.block_episode import block_episode_kernel, block_episode_shared_bytes
+from .fatigue import MuscleFatigue
 from .kernels.model_arrays import model_structs
 from .model import Control, Model, State
 
@@ -61,14 +62,16 @@ def episode_block_dim(model: Model) -> int:
     return min(MAX_BLOCK_DIM, (work + 31) // 32 * 32)
 
 
-def episode_shared_bytes(model: Model) -> int:
+def episode_shared_bytes(model: Model, *, fatigue: bool = False) -> int:
     """Shared memory [bytes] one block of the episode kernel needs for ``model`` (state and
-    intermediates of one world; see :func:`warpworm.kernels.block_episode.block_episode_shared_bytes`)."""
+    intermediates of one world, with the muscles' capacities where ``fatigue``; see
+    :func:`warpworm.kernels.block_episode.block_episode_shared_bytes`)."""
     return block_episode_shared_bytes(np.dtype(model.np_dtype).itemsize, model.node_count, model.element_count,
-                                      model.voronoi_count, model.pair_count, model.spring_count, model.muscle_count)
+                                      model.voronoi_count, model.pair_count, model.spring_count, model.muscle_count,
+                                      fatigue and model.muscle_count > 0)
 
 
-def choose_path(model: Model, requested: str | None = None) -> tuple[str, str]:
+def choose_path(model: Model, requested: str | None = None, *, fatigue: bool = False) -> tuple[str, str]:
     """``(path, reason)``: how :class:`RodSolver` steps ``model`` on its device.
 
     ``requested=None`` picks the default: on CUDA the episode kernel where one world's tiles fit the
@@ -78,7 +81,7 @@ def choose_path(model: Model, requested: str | None = None) -> tuple[str, str]:
     if requested is not None and requested not in PATHS:
         raise ValueError(f"path must be one of {', '.join(PATHS)} or None, got {requested!r}")
     device = wp.get_device(model.device)
-    need = episode_shared_bytes(model)
+    need = episode_shared_bytes(model, fatigue=fatigue)
     if device.is_cuda:
         limit = int(getattr(device, "max_shared_memory_per_block", 0) or 0)
         where = f"{device.name} ({device.alias}) allows {limit} B per block"
@@ -101,9 +104,11 @@ def choose_path(model: Model, requested: str | None = None) -> tuple[str, str]:
 _CPU_SHARED_BYTES = 256 * 1024
 
 
-def pack_model_arrays(model: Model, node_damp_factor: wp.array, elem_damp_rate: wp.array) -> tuple:
+def pack_model_arrays(model: Model, node_damp_factor: wp.array, elem_damp_rate: wp.array, *, dt: float = 0.0,
+                      fatigue: MuscleFatigue | None = None) -> tuple:
     """The model's constant arrays as the kernels' three struct arguments (:mod:`warpworm.kernels.model_arrays`):
-    rods (with the damping factors of the solver's dt), node pairs and muscles, rotational springs."""
+    rods (with the damping factors of the solver's dt), node pairs and muscles (with the fatigue
+    law's constants, ``fatigue_on = 0`` where ``fatigue`` is None), rotational springs."""
     structs = model_structs(model.dtype)
     a = model.arrays
     rods = structs.RodArrays()
@@ -121,6 +126,11 @@ def pack_model_arrays(model: Model, node_damp_factor: wp.array, elem_damp_rate: 
                         ("muscle_node_last", "muscle_node_last"), ("node_offsets", "node_pair_offsets"),
                         ("node_items", "node_pair_items")):
         setattr(pairs, field, getattr(a, name))
+    scalar = model.types.scalar
+    pairs.fatigue_on = wp.int32(0 if fatigue is None else 1)
+    pairs.inv_fatigue_time = scalar(0.0 if fatigue is None else 1.0 / fatigue.fatigue_time)
+    pairs.inv_recovery_time = scalar(0.0 if fatigue is None else 1.0 / fatigue.recovery_time)
+    pairs.fatigue_dt = scalar(dt)
     springs = structs.SpringArrays()
     for field, name in (("elem_a", "spring_elem_a"), ("elem_b", "spring_elem_b"), ("stiffness", "spring_stiffness"),
                         ("damping", "spring_damping"), ("rest_rotation", "spring_rest_rotation"),
@@ -187,11 +197,17 @@ class RodSolver:
             :attr:`path_reason` say what was chosen and why. ``per_rod=True/False`` is the older
             spelling of ``"per_rod"``/``"passes"``.
         block_dim: threads per block of the episode kernel (default :func:`episode_block_dim`).
+        fatigue: a :class:`~warpworm.fatigue.MuscleFatigue` to scale every muscle's tension by its
+            capacity ``state.muscle_capacity`` and advance the capacity every substep (all paths,
+            the same law); None (default): no fatigue, the capacity is neither read nor changed.
     """
 
     def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True,
                  fused_loads: bool | None = None, per_rod: bool | None = None, path: str | None = None,
-                 block_dim: int | None = None):
+                 block_dim: int | None = None, fatigue: MuscleFatigue | None = None):
+        if fatigue is not None and not isinstance(fatigue, MuscleFatigue):
+            raise TypeError(f"fatigue must be a warpworm.MuscleFatigue or None, got {type(fatigue).__name__}")
+        self.fatigue = fatigue if model.muscle_count else None
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         self.model = model
@@ -214,7 +230,7 @@ class RodSolver:
             if path is not None and path != legacy:
                 raise ValueError(f"per_rod={per_rod!r} contradicts path={path!r}")
             path = legacy
-        self.path, self.path_reason = choose_path(model, path)
+        self.path, self.path_reason = choose_path(model, path, fatigue=self.fatigue is not None)
         self.per_rod = self.path == "per_rod"
         self.block_dim = episode_block_dim(model) if block_dim is None else int(block_dim)
         if not 1 <= self.block_dim <= MAX_BLOCK_DIM:
@@ -223,11 +239,11 @@ class RodSolver:
         if self.path == "episode":
             self._episode = block_episode_kernel(
                 model.dtype, model.node_count, model.element_count, model.voronoi_count, model.pair_count,
-                model.spring_count, model.muscle_count, self.block_dim)
+                model.spring_count, model.muscle_count, self.block_dim, self.fatigue is not None)
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
-        self._joints, self._loads = kernels.joints, kernels.loads
+        self._joints, self._loads, self._fatigue = kernels.joints, kernels.loads, kernels.fatigue
         E, V, dev = model.element_count, model.voronoi_count, model.device
         # the intermediates of a substep in device memory: every world's for the passes, the pair
         # forces and spring couples for the per-rod pass; the episode kernel keeps them in shared
@@ -249,7 +265,8 @@ class RodSolver:
                                          dtype=t.scalar, device=dev)
         damp_rate = -h.elem_rot_damping[:, None] * self.dt / h.inertia_diag
         self.elem_damp_rate = wp.array(damp_rate.astype(np_t), dtype=t.vec3, device=dev)
-        self._rods, self._pairs, self._springs = pack_model_arrays(model, self.node_damp_factor, self.elem_damp_rate)
+        self._rods, self._pairs, self._springs = pack_model_arrays(model, self.node_damp_factor, self.elem_damp_rate,
+                                                                   dt=self.dt, fatigue=self.fatigue)
         self._graphs: dict = {}
 
     # ---------------------------------------------------------------- stepping
@@ -263,7 +280,7 @@ class RodSolver:
             raise ValueError("control: shapes do not match this solver's model (use model.control())")
         if control.activation.shape != (m.num_worlds, m.muscle_count) or state.muscle_strain_max.shape != (
             m.num_worlds, m.muscle_count
-        ):
+        ) or state.muscle_capacity.shape != (m.num_worlds, m.muscle_count):
             raise ValueError("state/control: muscle arrays do not match this solver's model")
         if state.x.device != wp.get_device(m.device) or control.node_forces.device != wp.get_device(m.device):
             raise ValueError(f"state/control must live on the model's device {m.device}")
@@ -278,9 +295,13 @@ class RodSolver:
         if self.per_rod:
             self._launch_connections(state, control)
             self._launch_rod_substep(state, control, drift)
-            return
-        self._launch_loads(state, control)
-        self._launch_dynamic(state, control, drift)
+        else:
+            self._launch_loads(state, control)
+            self._launch_dynamic(state, control, drift)
+        if self.fatigue is not None:
+            m = self.model
+            wp.launch(self._fatigue.advance_capacity, dim=(m.num_worlds, m.muscle_count), device=m.device,
+                      inputs=[self._pairs, control.activation, state.muscle_capacity])
 
     def _launch_connections(self, state: State, control: Control) -> None:
         """Node-pair forces and rotational-spring couples at the midpoint (per-rod path)."""
@@ -293,7 +314,7 @@ class RodSolver:
         if m.pair_count:
             wp.launch(self._loads.pair_forces, dim=(m.num_worlds, m.pair_count), device=m.device, inputs=[
                 self._pairs, state.x, state.v, control.activation, control.force_ceiling, self.pair_force,
-                state.muscle_strain_max])
+                state.muscle_strain_max, state.muscle_capacity])
 
     def _launch_spring_couples(self, state: State) -> None:
         """Rotational-spring couples of every element pair (none launched for a model without springs)."""
@@ -320,7 +341,7 @@ class RodSolver:
             wp.launch(self._loads.substep_loads, dim=(W, max(E, m.pair_count)), device=dev, inputs=[
                 wp.int32(E), wp.int32(m.pair_count), self._rods, self._pairs, state.x, state.v, state.Q, state.omega,
                 control.activation, control.force_ceiling, self.elem_stress, self.elem_couple, self.elem_dilatation,
-                self.vor_bend, self.vor_twist, self.pair_force, state.muscle_strain_max])
+                self.vor_bend, self.vor_twist, self.pair_force, state.muscle_strain_max, state.muscle_capacity])
         else:
             L = self._loads
             wp.launch(L.element_loads, dim=(W, E), device=dev, inputs=[
@@ -355,7 +376,7 @@ class RodSolver:
         wp.launch_tiled(self._episode, dim=(m.num_worlds,), block_dim=self.block_dim, device=m.device, inputs=[
             wp.int32(num_substeps), scalar(self.dt), scalar(0.5 * self.dt), self._rods, self._pairs, self._springs,
             control.node_forces, control.element_couples, control.activation, control.force_ceiling,
-            state.x, state.v, state.Q, state.omega, state.muscle_strain_max, state.nonfinite])
+            state.x, state.v, state.Q, state.omega, state.muscle_strain_max, state.muscle_capacity, state.nonfinite])
 
     def _run(self, state: State, control: Control, num_substeps: int) -> None:
         if self.path == "episode":

@@ -94,6 +94,12 @@ class LatticeWormConfig:
     """Atrophy from disuse, when switched on: fraction of an unused muscle's ceiling lost per episode."""
     atrophy_floor: float = 0.5
     """Atrophy from disuse, when switched on: the lowest ceiling it leads to [x lambda_0]."""
+    fatigue_time: float = 10.0
+    """Muscle fatigue, when switched on: tau_f [s], a fully active muscle's capacity decays as exp(-t / tau_f)."""
+    recovery_time: float = 3.333
+    """Muscle fatigue, when switched on: tau_r [s], a resting muscle recovers as 1 - (1 - f) exp(-t / tau_r)."""
+    rest_interval: float = 1.0
+    """Muscle fatigue, when switched on: the rest between two episodes of the task [s]."""
     sources: dict = field(default_factory=dict, compare=False, repr=False)
     """Per field: (unit, source, note) as read from the TOML file."""
 
@@ -121,7 +127,9 @@ class LatticeWormConfig:
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"{path}: unknown config fields {sorted(unknown)}")
-        missing = known - set(values) - {"muscle_pairs", "clamp_base", "atrophy_rate", "atrophy_floor"}
+        optional = {"muscle_pairs", "clamp_base", "atrophy_rate", "atrophy_floor", "fatigue_time", "recovery_time",
+                    "rest_interval"}
+        missing = known - set(values) - optional
         if missing:
             raise ValueError(f"{path}: missing config fields {sorted(missing)}")
         return cls(**_normalise(values), sources=sources).validated()
@@ -160,7 +168,7 @@ class LatticeWormConfig:
         positive = (
             "turns", "height", "diameter", "structure_radius", "structure_youngs_modulus", "structure_density",
             "muscle_radius", "muscle_youngs_modulus", "muscle_density", "connection_stiffness", "dt",
-            "episode_duration", "force_ceiling_cap",
+            "episode_duration", "force_ceiling_cap", "fatigue_time", "recovery_time",
         )
         for name in positive:
             v = getattr(self, name)
@@ -168,7 +176,7 @@ class LatticeWormConfig:
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
         non_negative = ("structure_damping", "muscle_damping", "force_ceiling", "connection_damping",
                         "strain_coefficient", "force_coefficient", "target_half_width_x", "target_half_width_y",
-                        "target_z_near", "target_z_far")
+                        "target_z_near", "target_z_far", "rest_interval")
         for name in non_negative:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

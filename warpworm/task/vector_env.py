@@ -9,7 +9,8 @@ for T / K, the reward (zero before) comes with the last one.
 - Observation (float32): ``[x_a (J x 3) m, v_a (J x 3) m/s, A_prev (M), lambda / lambda_0 (M),
   x_t (3) m]`` -- junction positions and velocities at the start of the action (the rest shape
   and zero at an episode's start), the previous action (persists across episodes: with one
-  action per episode it is the previous episode's), the normalised ceilings and the target.
+  action per episode it is the previous episode's), the normalised ceilings and the target;
+  with fatigue on, followed by the muscles' capacities f (M) at the start of the action.
 - Action: Box [0, 1]^M; values outside are clipped to [0, 1] (NaN becomes 0).
 - Reward: R = -n^2 + phi(n) with n = |x_terminus - x_target| [m], phi = 2.0 (n < d), 0.5
   (d <= n < 2d), else 0, d = 1 mm; a worm that goes non-finite gets R = -2, its episode ends and
@@ -20,6 +21,11 @@ for T / K, the reward (zero before) comes with the last one.
   ``reward``, ``lambda`` (ceilings used, Pa), ``strain`` (largest |strain| per muscle),
   ``force`` (A lambda per muscle, Pa; the largest over the episode's actions), ``activation``,
   ``terminus`` [m]. The returned observation of such an env is already that of the next episode.
+- Fatigue (off by default; :mod:`warpworm.fatigue`): each muscle's tension is A f lambda pi r^2,
+  its capacity f falling with use and recovering with rest within every substep, and recovering
+  at rest over the config's ``rest_interval`` between episodes; f starts at 1 with every new
+  experiment and persists across episodes like the ceilings. The episode's record then also holds
+  ``capacity`` (f at the episode's end), and ``force`` is A f lambda with f at the action's start.
 - Adaptation (:mod:`.adaptation`) runs for every adaptive env when its episode ends; the ceilings
   persist across resets (an unseeded ``reset()`` keeps them and ``A_prev``; a seeded one starts
   a new experiment at lambda_0); ``get_state()`` / ``set_state()`` save and restore them.
@@ -36,6 +42,7 @@ import numpy as np
 import warp as wp
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from ..fatigue import MuscleFatigue
 from ..kernels import all_kernels
 from ..model import upload
 from ..worm import LatticeWormConfig, build_lattice_worm
@@ -73,6 +80,8 @@ class WormReachVectorEnv(VectorEnv):
             :mod:`warpworm.task.adaptation`; its rate and floor come from the config).
         solver_path: how the physics is stepped (:class:`~warpworm.RodSolver`'s ``path``; default:
             the device's, the one-launch episode kernel on CUDA). ``env.solver.path_reason`` says why.
+        fatigue: muscle fatigue within and between episodes (off by default; its times and the rest
+            interval come from the config, see :mod:`warpworm.fatigue`); adds f to the observation.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -80,7 +89,8 @@ class WormReachVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, *, targets=1, adaptive=True, device: str = "cpu", dtype: str = "float32",
                  control_steps: int = 1, episode_duration: float | None = None, dt: float | None = None,
                  reward_radius: float = SUCCESS_RADIUS, config: LatticeWormConfig | None = None,
-                 seed: int | None = None, solver_path: str | None = None, atrophy: bool = False):
+                 seed: int | None = None, solver_path: str | None = None, atrophy: bool = False,
+                 fatigue: bool = False):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not isinstance(control_steps, (int, np.integer)) or control_steps < 1:
@@ -94,7 +104,8 @@ class WormReachVectorEnv(VectorEnv):
         self.device = self.worm.model.device
         self.control_steps = int(control_steps)
         self.episode_duration = cfg.episode_duration if episode_duration is None else float(episode_duration)
-        self.solver = self.worm.solver(dt, path=solver_path)
+        self.fatigue = MuscleFatigue.from_config(cfg) if fatigue else None
+        self.solver = self.worm.solver(dt, path=solver_path, fatigue=self.fatigue)
         self.substeps_per_action = max(1, int(round(self.episode_duration / self.control_steps / self.solver.dt)))
         self.reward_radius = float(reward_radius)
         self.adaptation = Adaptation.from_config(cfg, atrophy=atrophy)
@@ -103,7 +114,7 @@ class WormReachVectorEnv(VectorEnv):
         self.muscle_count, self.junction_count = M, J
         self._target_spec = [self._check_target(t) for t in _per_env(targets, self.num_envs, "targets")]
         self.adaptive = np.array([bool(a) for a in _per_env(adaptive, self.num_envs, "adaptive")])
-        obs_dim = 6 * J + 2 * M + 3
+        obs_dim = 6 * J + 2 * M + 3 + (M if self.fatigue is not None else 0)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
         self.single_action_space = gym.spaces.Box(0.0, 1.0, (M,), np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
@@ -125,6 +136,8 @@ class WormReachVectorEnv(VectorEnv):
         self._step_in_episode = np.zeros(self.num_envs, dtype=np.int64)
         self._episode_force = np.zeros((self.num_envs, M))
         self._episode_use = np.zeros((self.num_envs, M))  # sum of the episode's activations (atrophy)
+        self.capacity = np.ones((self.num_envs, M))  # host copy of state.muscle_capacity (fatigue)
+        self._fatigue_kernels = all_kernels(model.dtype).fatigue
         self._ceilings_on_device = None
         self.episodes_done = np.zeros(self.num_envs, dtype=np.int64)
         self.np_random = np.random.default_rng(seed)
@@ -166,6 +179,13 @@ class WormReachVectorEnv(VectorEnv):
         if mask.any():
             upload(self._reset_mask, mask.astype(np.int32))
             self.worm.model.reset_worlds(self.state, self._reset_mask)
+            if self.fatigue is not None:  # the rest between two episodes
+                scalar = self.worm.model.types.scalar
+                wp.launch(self._fatigue_kernels.rest_capacity, dim=(self.num_envs, self.muscle_count),
+                          device=self.device, inputs=[self._reset_mask, scalar(self.fatigue.rest_interval),
+                                                      scalar(1.0 / self.fatigue.recovery_time),
+                                                      self.state.muscle_capacity])
+                self.capacity = self.state.muscle_capacities().astype(np.float64)
         self._step_in_episode[mask] = 0
         self._episode_force[mask] = 0.0
         self._episode_use[mask] = 0.0
@@ -194,7 +214,9 @@ class WormReachVectorEnv(VectorEnv):
             self._obs[idx, 3 * J: 6 * J] = jv[idx].reshape(len(idx), -1)
         self._obs[idx, 6 * J: 6 * J + M] = self.prev_action[idx]
         self._obs[idx, 6 * J + M: 6 * J + 2 * M] = self.ceilings[idx] / self.lambda0
-        self._obs[idx, 6 * J + 2 * M:] = self.targets[idx]
+        self._obs[idx, 6 * J + 2 * M: 6 * J + 2 * M + 3] = self.targets[idx]
+        if self.fatigue is not None:
+            self._obs[idx, 6 * J + 2 * M + 3:] = self.capacity[idx]
 
     # ---------------------------------------------------------------- API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -210,6 +232,8 @@ class WormReachVectorEnv(VectorEnv):
         if options.get("reset_muscles") or (seed is not None and not options.get("keep_muscles")):
             self.ceilings[:] = self.lambda0
             self.prev_action[:] = 0.0
+            if self.fatigue is not None:
+                self.state.reset_muscle_capacity()
         everyone = np.ones(self.num_envs, bool)
         self._reset_worlds(everyone)
         self._draw_targets(everyone)
@@ -223,10 +247,13 @@ class WormReachVectorEnv(VectorEnv):
         a = np.clip(np.nan_to_num(a, nan=0.0), 0.0, 1.0)
         self.control.set_activations(a)
         self._upload_ceilings()
-        self._episode_force = np.maximum(self._episode_force, a * self.ceilings)
+        produced = a * self.ceilings if self.fatigue is None else a * self.capacity * self.ceilings
+        self._episode_force = np.maximum(self._episode_force, produced)
         self._episode_use += a
         self._simulate_action()
         jx, jv, strain, unstable = self._read()
+        if self.fatigue is not None:
+            self.capacity = self.state.muscle_capacities().astype(np.float64)
         self._step_in_episode += 1
         self.prev_action = a
         ended = unstable | (self._step_in_episode >= self.control_steps)
@@ -243,6 +270,8 @@ class WormReachVectorEnv(VectorEnv):
                           unstable=unstable.copy(), reward=rewards.copy(), **{"lambda": self.ceilings.copy()},
                           strain=strain, force=self._episode_force.copy(), activation=a.copy(), terminus=terminus,
                           target=self.targets.copy())
+            if self.fatigue is not None:
+                record["capacity"] = self.capacity.copy()
             mask = ended.copy()
             infos["final_obs"] = np.array([final_obs[i] if mask[i] else None for i in range(self.num_envs)], dtype=object)
             infos["_final_obs"] = mask
@@ -287,9 +316,13 @@ class WormReachVectorEnv(VectorEnv):
 
     # ------------------------------------------------------- save / restore
     def get_state(self) -> dict:
-        """The task state that outlives episodes: ceilings [Pa], previous action, episode counts."""
-        return dict(ceilings=self.ceilings.copy(), prev_action=self.prev_action.copy(),
-                    episodes_done=self.episodes_done.copy(), adaptive=self.adaptive.copy())
+        """The task state that outlives episodes: ceilings [Pa], previous action, episode counts
+        and, with fatigue on, the muscles' capacities."""
+        state = dict(ceilings=self.ceilings.copy(), prev_action=self.prev_action.copy(),
+                     episodes_done=self.episodes_done.copy(), adaptive=self.adaptive.copy())
+        if self.fatigue is not None:
+            state["capacity"] = self.state.muscle_capacities().astype(np.float64)
+        return state
 
     def set_state(self, state: dict) -> None:
         """Restore what :meth:`get_state` returned (shapes are checked); call ``reset()`` after."""
@@ -303,6 +336,12 @@ class WormReachVectorEnv(VectorEnv):
         self.prev_action = np.clip(act, 0.0, 1.0)
         if "episodes_done" in state:
             self.episodes_done = np.asarray(state["episodes_done"], dtype=np.int64).copy()
+        if self.fatigue is not None and "capacity" in state:
+            cap = np.asarray(state["capacity"], dtype=np.float64)
+            if cap.shape != self.ceilings.shape or not np.all((cap > 0) & (cap <= 1)):
+                raise ValueError(f"capacity: expected {self.ceilings.shape} values in (0, 1], got {cap.shape}")
+            upload(self.state.muscle_capacity, cap)
+            self.capacity = self.state.muscle_capacities().astype(np.float64)
 
     def close(self, **kwargs) -> None:
         pass
