@@ -156,3 +156,65 @@ def test_off_the_env_is_bitwise_what_it_was():
     for x, y in zip(ra[:3], rb[:3]):
         np.testing.assert_array_equal(x, y)
     assert "capacity" not in ra[4]["final_info"] and "capacity" not in rb[4]["final_info"]
+
+
+def test_recordings_show_the_capacity_only_with_fatigue_on(tmp_path):
+    from pxr import Usd, UsdGeom
+
+    from warpworm.cli import main
+    from warpworm.recording.record import rollout_for
+    from warpworm.recording.rerun_export import read_rrd_entities, write_rrd
+    from warpworm.recording.usd_export import validate_usd, write_usd
+
+    kw = dict(corner=6, worms=1, episodes=2, frame_stride=25, episode_duration=0.05)
+    on = rollout_for(activation="side", fatigue=True, **kw)
+    off = rollout_for(activation="side", **kw)
+    assert on.capacity.shape == (on.frame_count, 1, 42) and off.capacity.size == 0
+    side = on.activation[1, 0] > 0
+    assert np.all(np.diff(on.capacity[:11, 0, side], axis=0) < 0)  # used muscles tire within the episode
+    assert np.all(on.capacity[:, 0, ~side] == 1.0)
+    assert on.capacity[11, 0, side].min() > on.capacity[10, 0, side].max()  # and rest before the next one
+    ents = read_rrd_entities(write_rrd(on, tmp_path / "on.rrd"))
+    assert "/plots/worm0/capacity" in ents
+    assert "/plots/worm0/capacity" not in read_rrd_entities(write_rrd(off, tmp_path / "off.rrd"))
+    path = write_usd(on, tmp_path / "on.usdc")
+    assert validate_usd(path) == []
+    stage = Usd.Stage.Open(str(path))
+    muscles = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/worm_0/muscles"))
+    cap = UsdGeom.PrimvarsAPI(muscles).GetPrimvar("capacity")
+    assert cap.GetInterpolation() == UsdGeom.Tokens.uniform
+    np.testing.assert_allclose(np.array(cap.Get(7)), on.capacity[7, 0], rtol=1e-6)
+    stage_off = Usd.Stage.Open(str(write_usd(off, tmp_path / "off.usdc")))
+    assert not UsdGeom.PrimvarsAPI(stage_off.GetPrimAtPath("/World/worm_0/muscles")).HasPrimvar("capacity")
+    assert main(["record", "--activation", "all", "--fatigue", "--usd", str(tmp_path / "cli.usdc"), "--stride", "175",
+                 "--no-progress"]) == 0
+
+
+def test_train_and_study_record_the_switch_resume_with_it_and_evaluate(tmp_path):
+    """`warpworm train --fatigue` / `study --fatigue` (through their configs and the CLI parser):
+    stored in run.json / study.json, the capacity saved with the final state and the checkpoints,
+    a resume and an evaluation restoring it (the policy sees the capacity in its observation)."""
+    import json
+
+    from warpworm.cli import build_parser
+    from warpworm.study import StudyConfig, run_study
+    from warpworm.training import RunConfig, evaluate, train
+
+    parser = build_parser()
+    assert parser.parse_args(["train", "--fatigue"]).fatigue and parser.parse_args(["study", "--fatigue"]).fatigue
+    assert not parser.parse_args(["train"]).fatigue
+    cfg = RunConfig(episodes=8, episode_duration=0.02, checkpoint_every=4, seed=1, fatigue=True)
+    run = tmp_path / "run"
+    train(cfg, run, progress=False)
+    assert json.loads((run / "run.json").read_text())["fatigue"] is True
+    final = np.load(run / "final_state.npz")
+    assert final["capacity"].shape == (1, 42) and final["capacity"].min() < 1.0
+    train(RunConfig(**{**json.loads((run / "run.json").read_text()), "episodes": 12}), run, resume=True,
+          progress=False)
+    assert np.load(run / "final_state.npz")["capacity"].min() <= final["capacity"].min() + 0.05
+    assert evaluate(run, episodes=2)["episodes"] == 2
+    study = tmp_path / "study"
+    run_study(StudyConfig(corners=[8], adaptive=[True], seeds=1, episodes=4, checkpoint_every=2, workers=1,
+                          episode_duration=0.02, fatigue=True), study, progress=False)
+    assert json.loads((study / "study.json").read_text())["config"]["fatigue"] is True
+    assert np.load(study / "hub" / "final_state.npz")["capacity"].min() < 1.0

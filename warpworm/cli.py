@@ -77,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--normalize", action="store_true", help="wrap the env in SB3's VecNormalize")
     tr.add_argument("--atrophy", action="store_true",
                     help="atrophy from disuse between episodes (beyond the paper; rate and floor from the worm config)")
+    tr.add_argument("--fatigue", action="store_true",
+                    help="muscle fatigue within and rest between episodes (beyond the paper; tau_f, tau_r and the rest "
+                         "interval from the worm config's [fatigue]); adds each muscle's capacity to the observation")
     tr.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (default 500)")
     tr.add_argument("--record-every", type=int, default=0,
                     help="record an evaluation rollout every N episodes into RUN/recordings (default off)")
@@ -100,6 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--worms", type=int, default=1, help="worms for --activation (default 1)")
     rec.add_argument("--include", default=None, help="comma-separated worm indices to record (default all)")
     rec.add_argument("--corner", type=int, default=8, help="target corner for --activation (default 8)")
+    rec.add_argument("--fatigue", action="store_true",
+                     help="--activation: with muscle fatigue (the capacity f is plotted and written as a USD "
+                          "primvar); a --run records with its own setting")
     rec.add_argument("--layout", default="grid", choices=["grid", "overlay"],
                      help="how several worms are drawn: grid = side by side (display offsets only; the data stay "
                           "physical), overlay = all where they are simulated, on top of each other (default grid)")
@@ -126,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--episode-duration", type=float, default=None, help="T [s] (default 0.35)")
     st.add_argument("--atrophy", action="store_true",
                     help="atrophy from disuse between episodes for every worm (beyond the paper)")
+    st.add_argument("--fatigue", action="store_true",
+                    help="muscle fatigue within and rest between episodes for every worm (beyond the paper)")
     st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
     st.add_argument("--resume", action="store_true", help="continue the study in --out from its last checkpoint")
     st.add_argument("--backend", default="local", choices=["local", "ray"],
@@ -191,7 +199,8 @@ def _run(args: argparse.Namespace) -> int:
         cfg = StudyConfig(corners=_corner_list(args.corners), adaptive=modes, seeds=args.seeds,
                           episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
                           workers=args.workers, checkpoint_every=args.checkpoint_every,
-                          episode_duration=args.episode_duration, atrophy=args.atrophy)
+                          episode_duration=args.episode_duration, atrophy=args.atrophy,
+                          fatigue=args.fatigue)
         if args.backend == "ray":
             from .study.distributed import run_study_ray
 
@@ -212,7 +221,7 @@ def _run(args: argparse.Namespace) -> int:
         res = record(args.run, args.activation, rrd=args.rrd, usd=args.usd, corner=args.corner, worms=args.worms,
                      episodes=args.episodes, frame_stride=args.stride, include=_index_list(args.include),
                      device=args.device, progress=not args.no_progress, layout=args.layout, spacing=args.spacing,
-                     radius_scale=args.radius_scale)
+                     radius_scale=args.radius_scale, fatigue=args.fatigue)
         print(f"recorded {res['frames']} frames x {res['worms']} worms in {res['simulate_s']:.1f} s")
         for kind in ("rrd", "usd"):
             if kind in res:
@@ -236,7 +245,8 @@ def _run(args: argparse.Namespace) -> int:
                                      control_steps=args.control_steps, normalize=args.normalize,
                                      episode_duration=args.episode_duration, record_every=args.record_every,
                                      record_formats=args.record_format,
-                                     checkpoint_every=args.checkpoint_every, atrophy=args.atrophy)
+                                     checkpoint_every=args.checkpoint_every, atrophy=args.atrophy,
+                                     fatigue=args.fatigue)
         out = args.out or training.default_run_dir(cfg)
         if args.out is None:
             _check_new_run_dir(out, "run", "run.json")

@@ -66,6 +66,8 @@ class RunConfig:
     the same as a study's agent processes)."""
     atrophy: bool = False
     """Atrophy from disuse between episodes (beyond the paper; see :mod:`warpworm.task.adaptation`)."""
+    fatigue: bool = False
+    """Muscle fatigue within and rest between episodes (beyond the paper; see :mod:`warpworm.fatigue`)."""
 
     def validate(self) -> "RunConfig":
         if not 1 <= self.corner <= 8:
@@ -100,7 +102,7 @@ def _make_env(cfg: RunConfig):
 
     env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive, device=cfg.device,
                              dtype=cfg.dtype, control_steps=cfg.control_steps,
-                             episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy)
+                             episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue)
     venv = VecMonitor(SB3WormVecEnv(env))
     if cfg.normalize:
         venv = VecNormalize(venv)
@@ -165,8 +167,8 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
     if ckpts:
         start, npz = ckpts[-1]
         data = np.load(npz)
-        env.set_state(dict(ceilings=data["ceilings"], prev_action=data["prev_action"],
-                           episodes_done=data["episodes_done"]))
+        env.set_state({k: data[k] for k in ("ceilings", "prev_action", "episodes_done", "capacity")
+                       if k in data.files})
         if cfg.normalize:
             venv = VecNormalize.load(str(npz.with_suffix(".vecnormalize.pkl")), venv.venv)
         model = PPO.load(str(npz.with_suffix(".zip")), env=venv, device=cfg.policy_device,
@@ -213,9 +215,10 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
         if recorder["env"] is None:
             recorder["env"] = WormReachVectorEnv(1, targets=cfg.corner, adaptive=False, device=cfg.device,
                                                  dtype=cfg.dtype, control_steps=cfg.control_steps,
-                                                 episode_duration=cfg.episode_duration)
+                                                 episode_duration=cfg.episode_duration, fatigue=cfg.fatigue)
         rec_env = recorder["env"]
-        rec_env.set_state(dict(ceilings=env.ceilings[:1], prev_action=env.prev_action[:1]))
+        now = env.get_state()
+        rec_env.set_state({k: now[k][:1] for k in ("ceilings", "prev_action", "capacity") if k in now})
         venv_now = model.get_env()
 
         def policy(obs):
@@ -327,9 +330,9 @@ def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: boo
     cfg = load_run_config(run_dir)
     env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive if adaptive is None else adaptive,
                              device=device or cfg.device, dtype=cfg.dtype, control_steps=cfg.control_steps,
-                             episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy)
+                             episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue)
     final = np.load(run_dir / "final_state.npz")
-    env.set_state(dict(ceilings=final["ceilings"], prev_action=final["prev_action"]))
+    env.set_state({k: final[k] for k in ("ceilings", "prev_action", "capacity") if k in final.files})
     model = PPO.load(str(run_dir / "model.zip"), device="cpu")
     norm = None
     if (run_dir / "vecnormalize.pkl").exists():
@@ -356,7 +359,8 @@ def evaluate(run_dir: str | Path, episodes: int = 20, *, device: str | None = No
     cfg = dataclasses.replace(cfg, device=device or cfg.device, adaptive=False, normalize=False)
     env, venv = _make_env(cfg)
     lam = np.load(run_dir / "ceilings.npy")
-    env.set_state(dict(ceilings=lam, prev_action=np.load(run_dir / "final_state.npz")["prev_action"]))
+    final = np.load(run_dir / "final_state.npz")
+    env.set_state({"ceilings": lam, **{k: final[k] for k in ("prev_action", "capacity") if k in final.files}})
     if (run_dir / "vecnormalize.pkl").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
         venv.training, venv.norm_reward = False, False

@@ -33,9 +33,11 @@ def load_activation(spec: str, worm, worms: int) -> np.ndarray:
 
 def rollout_for(run: str | Path | None = None, activation: str | None = None, *, corner=8, worms: int = 1,
                 episodes: int = 1, frame_stride: int = 10, include=None, device: str | None = None,
-                dtype: str = "float32", episode_duration: float | None = None, progress: bool = False) -> Trajectory:
-    """Record a trajectory of a trained run (its policy, final ceilings and settings) or of a fixed
-    activation pattern applied to ``worms`` worms aiming at ``corner``."""
+                dtype: str = "float32", episode_duration: float | None = None, progress: bool = False,
+                fatigue: bool = False) -> Trajectory:
+    """Record a trajectory of a trained run (its policy, final ceilings and settings, fatigue
+    included) or of a fixed activation pattern applied to ``worms`` worms aiming at ``corner``
+    (with muscle fatigue where ``fatigue``)."""
     if (run is None) == (activation is None):
         raise ValueError("give exactly one of --run RUN_DIR or --activation PATTERN|FILE")
     if run is not None:
@@ -45,7 +47,7 @@ def rollout_for(run: str | Path | None = None, activation: str | None = None, *,
         meta = dict(run=str(run), seed=cfg.seed, corner=cfg.corner, adaptive=cfg.adaptive, source="policy")
     else:
         env = WormReachVectorEnv(worms, targets=corner, adaptive=False, device=device or "cpu", dtype=dtype,
-                                 episode_duration=episode_duration)
+                                 episode_duration=episode_duration, fatigue=fatigue)
         acts = load_activation(activation, env.worm, worms)
         policy = lambda obs: acts  # noqa: E731
         meta = dict(run=f"activation:{activation}", seed=0, corner=corner, adaptive=False, source="activation")

@@ -16,7 +16,8 @@ and ``episode``:
   (points), ``.../trail`` (the terminus' path in the current episode, 3 UI points wide whatever
   the zoom), ``.../target`` (a sphere of the success radius, green);
 - ``plots/worm<w>/distance_mm``, ``.../reward`` (at each episode's end), ``.../activation``,
-  ``.../lambda`` and ``.../strain`` (42 series each).
+  ``.../lambda`` and ``.../strain`` (42 series each), and ``.../capacity`` (f, 42 series) where
+  the env had fatigue on.
 
 The file opens with a default blueprint: the 3D view, its eye framing every worm and target box of
 the layout, beside the distance, reward and muscle plots.
@@ -63,9 +64,10 @@ def eye_for(lo, hi, *, direction=EYE_DIRECTION, fov_y_deg: float = FOV_Y_DEG, ma
     return dict(position=tuple(centre + distance * d), look_target=tuple(centre), eye_up=(0.0, 0.0, 1.0))
 
 
-def blueprint(worms: list[int], eye: dict | None = None):
+def blueprint(worms: list[int], eye: dict | None = None, capacity: bool = False):
     """The default blueprint: the 3D view of ``/world`` (its eye from :func:`eye_for` where
-    given) beside the distance, reward and (first worm's) muscle plots."""
+    given) beside the distance, reward and (first worm's) muscle plots, with the capacity plot
+    where the recording has one (``capacity``)."""
     import rerun.blueprint as rrb
 
     controls = None if eye is None else rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, **eye)
@@ -78,6 +80,8 @@ def blueprint(worms: list[int], eye: dict | None = None):
                 rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/reward" for w in worms], name="reward"),
                 rrb.TimeSeriesView(origin=f"/plots/worm{worms[0]}/activation", name=f"worm {worms[0]}: activation"),
                 rrb.TimeSeriesView(origin=f"/plots/worm{worms[0]}/lambda", name=f"worm {worms[0]}: lambda [Pa]"),
+                *([rrb.TimeSeriesView(origin=f"/plots/worm{worms[0]}/capacity", name=f"worm {worms[0]}: capacity f")]
+                  if capacity else []),
             ),
             column_shares=[3, 2],
         ),
@@ -111,7 +115,8 @@ def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warp
                 offsets_m={int(w): [round(float(v), 6) for v in o] for w, o in zip(traj.worms, offsets)})
     with atomic_output(path) as tmp:
         rec = rr.RecordingStream(application_id)
-        rec.save(str(tmp), default_blueprint=blueprint([int(w) for w in traj.worms], eye))
+        rec.save(str(tmp), default_blueprint=blueprint([int(w) for w in traj.worms], eye,
+                                                                  capacity=bool(traj.capacity.size)))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log("info", rr.TextDocument("\n".join(f"{k}: {v}" for k, v in info.items())), static=True)
         for k, w in enumerate(traj.worms):
@@ -155,8 +160,10 @@ def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warp
                        rr.TimeColumn("episode", sequence=traj.episode[ends])]
             rewards = np.array([np.nan if r is None else r for r in traj.rewards[:, k]], dtype=np.float64)
             rec.send_columns(f"{plots}/reward", indexes=end_idx, columns=rr.Scalars.columns(scalars=rewards))
-            for name, values in (("activation", traj.activation[:, k]), ("lambda", traj.ceiling[:, k]),
-                                 ("strain", traj.strain[:, k])):
+            series = [("activation", traj.activation[:, k]), ("lambda", traj.ceiling[:, k]), ("strain", traj.strain[:, k])]
+            if traj.capacity.size:
+                series.append(("capacity", traj.capacity[:, k]))
+            for name, values in series:
                 rec.send_columns(f"{plots}/{name}", indexes=idx,
                                  columns=rr.Scalars.columns(scalars=values.astype(np.float64).reshape(-1)).partition([n_musc] * F))
         rec.flush()

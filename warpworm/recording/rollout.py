@@ -115,6 +115,8 @@ class Trajectory:
         episode: episode index of each frame, ``(F,)``.
         positions: node positions [m], ``(F, W, nodes, 3)`` float32.
         activation, ceiling, strain: per frame and muscle, ``(F, W, M)`` (ceiling in Pa).
+        capacity: each muscle's capacity f per frame, ``(F, W, M)``, where the env has fatigue on;
+            else empty ``(0,)``.
         terminus: ``(F, W, 3)`` [m]; distance: to the target, ``(F, W)`` [m].
         targets: ``(E, W, 3)`` [m]; rewards, final_distance: ``(E, W)``; unstable: ``(E, W)`` bool.
         metadata: run name, seed, corner... (written into the files).
@@ -129,6 +131,7 @@ class Trajectory:
     activation: list = field(default_factory=list)
     ceiling: list = field(default_factory=list)
     strain: list = field(default_factory=list)
+    capacity: list = field(default_factory=list)
     terminus: list = field(default_factory=list)
     distance: list = field(default_factory=list)
     targets: list = field(default_factory=list)
@@ -139,8 +142,8 @@ class Trajectory:
 
     def finish(self) -> "Trajectory":
         """Stack the frame lists into arrays (idempotent)."""
-        for name in ("time", "episode", "positions", "activation", "ceiling", "strain", "terminus", "distance",
-                     "targets", "rewards", "final_distance", "unstable"):
+        for name in ("time", "episode", "positions", "activation", "ceiling", "strain", "capacity", "terminus",
+                     "distance", "targets", "rewards", "final_distance", "unstable"):
             setattr(self, name, np.asarray(getattr(self, name)))
         self.positions = self.positions.astype(np.float32)
         return self
@@ -193,6 +196,8 @@ def record_rollout(env: WormReachVectorEnv, policy: Callable[[np.ndarray], np.nd
         traj.activation.append(clock["action"][worms].copy())
         traj.ceiling.append(e.ceilings[worms].copy())
         traj.strain.append(np.array(e.state.muscle_strains()[worms], dtype=np.float64))
+        if e.fatigue is not None:
+            traj.capacity.append(np.array(e.state.muscle_capacities()[worms], dtype=np.float64))
         traj.terminus.append(term)
         traj.distance.append(np.linalg.norm(term - e.targets[worms], axis=1))
 

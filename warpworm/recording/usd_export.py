@@ -14,7 +14,8 @@ naming the run, seed, corner(s), dt and frame spacing, and the display ``layout`
   ``primvars:radius`` = the true radius [m] (constant), purple ``displayColor``;
 - ``/World/worm_<w>/muscles``: ``BasisCurves``, one curve per muscle, time-sampled ``points``,
   ``extent`` and per-curve ``displayColor`` (uniform primvar; white at A = 0 to red at A = 1),
-  ``primvars:ceiling`` (lambda [Pa], per curve, time-sampled), drawn ``widths`` and the true
+  ``primvars:ceiling`` (lambda [Pa], per curve, time-sampled), ``primvars:capacity`` (f, per
+  curve, time-sampled; only where the env had fatigue on), drawn ``widths`` and the true
   ``primvars:radius`` as for the structure;
 - ``/World/worm_<w>/junctions``: ``Points`` (markers a little thicker than the drawn rods);
   ``/World/worm_<w>/target_<e>``: a ``Sphere`` of the success radius at episode e's target,
@@ -102,6 +103,10 @@ def write_usd(traj: Trajectory, path: str | Path, *, layout: str = "grid", spaci
                                                               UsdGeom.Tokens.uniform)
             ceiling = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("ceiling", Sdf.ValueTypeNames.FloatArray,
                                                                UsdGeom.Tokens.uniform)
+            capacity = None
+            if traj.capacity.size:
+                capacity = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("capacity", Sdf.ValueTypeNames.FloatArray,
+                                                                    UsdGeom.Tokens.uniform)
             junc = UsdGeom.Points.Define(stage, f"{base}/junctions")
             junc.CreateWidthsAttr(Vt.FloatArray([2 * r_j] * len(worm.junctions)))
             s_pts, m_pts, j_pts = struct.CreatePointsAttr(), musc.CreatePointsAttr(), junc.CreatePointsAttr()
@@ -119,6 +124,8 @@ def write_usd(traj: Trajectory, path: str | Path, *, layout: str = "grid", spaci
                 rgb = activation_colors(traj.activation[f, k]).astype(np.float32) / 255.0
                 colors.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(rgb)), f)
                 ceiling.Set(Vt.FloatArray([float(v) for v in traj.ceiling[f, k]]), f)
+                if capacity is not None:
+                    capacity.Set(Vt.FloatArray([float(v) for v in traj.capacity[f, k]]), f)
             for e, (s0, s1) in enumerate(zip(starts, ends)):
                 sphere = UsdGeom.Sphere.Define(stage, f"{base}/target_{e}")
                 sphere.CreateRadiusAttr(1e-3)

@@ -62,6 +62,9 @@ class StudyConfig:
     atrophy: bool = False
     """Atrophy from disuse between episodes for every worm (beyond the paper; see
     :mod:`warpworm.task.adaptation`)."""
+    fatigue: bool = False
+    """Muscle fatigue within and rest between episodes for every worm (beyond the paper; see
+    :mod:`warpworm.fatigue`)."""
 
     def all_agents(self) -> list[dict]:
         """The whole grid: corner x adaptive x seed, numbered in that order."""
@@ -244,7 +247,7 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     (run_dir / "study.json").write_text(json.dumps(dict(config=dataclasses.asdict(cfg), agents=agents), indent=2))
     env = WormReachVectorEnv(N, targets=[a["corner"] for a in agents], adaptive=[a["adaptive"] for a in agents],
                              device=cfg.device, dtype=cfg.dtype, episode_duration=cfg.episode_duration,
-                             seed=cfg.base_seed, atrophy=cfg.atrophy)
+                             seed=cfg.base_seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue)
     start = 0
     done_ckpts = _complete_checkpoints(run_dir) if resume else []
     if done_ckpts:
