@@ -4,6 +4,7 @@
     python scripts/figures.py reaching --run runs/quickstart --out out/reaching.png   # paper Fig. 1
     python scripts/figures.py reaching --activation side --corner 6 --out out/reaching_side.png
     python scripts/figures.py animation --corner 8 --out docs/worm_reaching.gif   # ~1 min on 2 CPU cores
+    python scripts/figures.py fatigue --out docs/fatigue.png   # capacity of muscles at A = 1, 0.5, 0 over 30 episodes
 
 ``animation`` finds the 42 activations that bring the terminus to the corner's target by direct
 search (``warpworm.reach``, at lambda_0, as ``scripts/reach_targets.py``), unless ``--activation`` or
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warpworm.plotting import save_lattice_figure, save_reaching_animation, save_reaching_figure
+from warpworm.plotting import save_fatigue_figure, save_lattice_figure, save_reaching_animation, save_reaching_figure
 from warpworm.reach import reach_targets
 from warpworm.recording.record import rollout_for
 from warpworm.worm import build_lattice_worm
@@ -53,7 +54,22 @@ def main() -> None:
     ani.add_argument("--corner", type=int, default=8, help="target corner 1-8 (default 8)")
     ani.add_argument("--stride", type=int, default=35, help="substeps between frames (default 35 = 7 ms)")
     ani.add_argument("--out", type=Path, default=Path("out/worm_reaching.gif"))
+    fat = sub.add_parser("fatigue", help="capacity of three muscles (A = 1, 0.5, 0) over consecutive episodes, "
+                                          "with the worm config's [fatigue] defaults")
+    fat.add_argument("--episodes", type=int, default=30)
+    fat.add_argument("--out", type=Path, default=Path("out/fatigue.png"))
     args = p.parse_args()
+    if args.figure == "fatigue":
+        from warpworm.recording.rollout import record_rollout
+        from warpworm.task import WormReachVectorEnv
+
+        env = WormReachVectorEnv(1, targets=8, adaptive=False, fatigue=True)
+        action = np.zeros((1, env.muscle_count))
+        action[0, 7], action[0, 20] = 1.0, 0.5  # muscle 33 stays at rest
+        traj = record_rollout(env, lambda obs: action, episodes=args.episodes, frame_stride=50)
+        path = save_fatigue_figure(traj, args.out, muscles=[7, 20, 33], fatigue=env.fatigue)
+        print(f"wrote {path}; capacity after {args.episodes} episodes: "
+              + ", ".join(f"muscle {m} {traj.capacity[-1, 0, m]:.3f}" for m in (7, 20, 33)))
     if args.figure == "animation":
         activation = args.activation
         if args.run is None and activation is None:

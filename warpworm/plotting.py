@@ -207,3 +207,42 @@ def save_reaching_animation(traj, path: str | Path, *, worm_index: int = 0, epis
     anim.save(path, writer=PillowWriter(fps=fps), dpi=dpi)
     plt.close(fig)
     return path
+
+
+def save_fatigue_figure(traj, path: str | Path, *, muscles, worm_index: int = 0, fatigue=None) -> Path:
+    """Capacity f of the given muscles over a recording made with fatigue on (``traj.capacity``),
+    against the episodes' activation time, the rest between episodes marked by the jumps; where
+    ``fatigue`` (a :class:`~warpworm.fatigue.MuscleFatigue`) is given, the closed-form law through
+    the same episodes is drawn dashed for comparison."""
+    plt = _pyplot()
+    path = Path(path)
+    if not np.size(traj.capacity):
+        raise ValueError("the recording has no capacity: record it from an env with fatigue on")
+    cap = traj.capacity[:, worm_index]
+    act = traj.activation[:, worm_index]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    t = np.asarray(traj.time, dtype=np.float64)
+    starts = np.nonzero(np.r_[True, np.diff(traj.episode) != 0])[0]
+    for k, m in enumerate(muscles):
+        a = float(act[min(1, len(act) - 1), m])
+        line, = ax.plot(t, cap[:, m], lw=1.5, label=f"muscle {m}: A = {a:.2f}")
+        if fatigue is not None:
+            model, f = [], 1.0
+            for i, s in enumerate(starts):
+                end = starts[i + 1] if i + 1 < len(starts) else len(t)
+                f = fatigue.after_rest(f) if i > 0 else f
+                seg = t[s:end] - t[s]
+                model.extend(fatigue.capacity_after(f, a, seg))
+                f = float(fatigue.capacity_after(f, a, t[end - 1] - t[s]))
+            ax.plot(t, model, ls="--", lw=1.0, color=line.get_color())
+    for s in starts[1:]:
+        ax.axvline(t[s], color="0.85", lw=0.6, zorder=0)
+    ax.set_xlabel("activation time over the episodes [s] (grey: an episode starts after the rest interval)")
+    ax.set_ylabel("capacity f [-]")
+    ax.set_title("muscle fatigue in the simulator (solid) and its closed form (dashed)")
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
