@@ -6,7 +6,7 @@ end of one episode (the activation held for ``duration`` seconds from rest), as 
 
 Method: a box-constrained Gauss-Newton / Broyden search over the activations A in
 [0, 1]^muscles. The Jacobian d(terminus)/dA is first estimated from single-muscle activations
-(one batched simulation of muscles + 1 worlds per force-ceiling level), then every iteration
+(one batched simulation of (muscles + 1) x ceiling levels worlds), then every iteration
 solves the regularised bounded least-squares step ``min |J A - b|^2 + mu |A - A_k|^2`` with
 SciPy's ``lsq_linear``, simulates all problems' candidates in one batch, and applies a
 Broyden rank-one update to each problem's Jacobian. The best activation seen is kept.
@@ -60,14 +60,16 @@ def reach_targets(targets: np.ndarray, ceilings: list[float], *, worm: LatticeWo
     kw = dict(config=worm.config, dtype=dtype, device=device)
     M = worm.muscle_count
     targets = np.atleast_2d(np.asarray(targets, dtype=float))
-    # Jacobians from single-muscle activations, one batch per ceiling level
+    # Jacobians from single-muscle activations: every ceiling level's probes in one batch
     probes = np.vstack([np.zeros(M), np.eye(M)])
+    C = len(ceilings)
+    out = episode_termini(kw, np.tile(probes, (C, 1)), np.repeat(np.asarray(ceilings, float), M + 1)[:, None]
+                          * np.ones((1, M)), duration).reshape(C, M + 1, 3)
     problems = []  # (ceiling index, target index, J, A, best)
     base_by_c = []
-    for ci, lam in enumerate(ceilings):
-        out = episode_termini(kw, probes, np.full(M, lam), duration)
-        base = out[0]
-        J = (out[1:] - base).T  # (3, M)
+    for ci in range(C):
+        base = out[ci, 0]
+        J = (out[ci, 1:] - base).T  # (3, M)
         base_by_c.append(base)
         for ti in range(len(targets)):
             problems.append(dict(c=ci, t=ti, J=J.copy(), A=np.zeros(M), y=base.copy(), best=None, history=[]))
@@ -86,10 +88,8 @@ def reach_targets(targets: np.ndarray, ceilings: list[float], *, worm: LatticeWo
             br = np.concatenate([b, np.sqrt(mu) * p["A"]])
             cands.append(np.clip(lsq_linear(Jr, br, bounds=(0.0, 1.0)).x, 0.0, 1.0))
         cands = np.array(cands)
-        ys = np.empty((len(problems), 3))
-        for ci, lam in enumerate(ceilings):
-            idx = [i for i, p in enumerate(problems) if p["c"] == ci]
-            ys[idx] = episode_termini(kw, cands[idx], np.full(M, lam), duration)
+        lam = np.array([ceilings[p["c"]] for p in problems], dtype=float)[:, None] * np.ones((1, M))
+        ys = episode_termini(kw, cands, lam, duration)  # every problem's candidate in one batch
         for p, a, y in zip(problems, cands, ys):
             if not np.all(np.isfinite(y)):
                 p["history"].append(float("nan"))
