@@ -140,6 +140,23 @@ def build_parser() -> argparse.ArgumentParser:
     fg.add_argument("--device", default="cpu",
                     help="Warp device that builds the worm geometry of the heatmap (default cpu; "
                          "cuda:0 where no CPU compiler is installed)")
+    cd = sub.add_parser("codesign", parents=[common],
+                        help="rank the muscles from a study's successful agents, build worms with only the top k, "
+                             "and measure their reach (direct search) against random k-subsets")
+    cd.add_argument("run", metavar="STUDY_DIR", help="study directory (with its per-episode results/*.parquet)")
+    cd.add_argument("--k", default="6,12,20,30", help="comma-separated numbers of muscles to keep (default 6,12,20,30)")
+    cd.add_argument("--corners", default=None, help="comma-separated corners (default: the study's)")
+    cd.add_argument("--random-subsets", type=int, default=20,
+                    help="random k-subsets per k, the baseline (default 20)")
+    cd.add_argument("--seed", type=int, default=0, help="seed of the random subsets (default 0)")
+    cd.add_argument("--last", type=int, default=500,
+                    help="episodes at the end of each agent's run that the score looks at (default 500)")
+    cd.add_argument("--iterations", type=int, default=12, help="direct-search iterations per design (default 12)")
+    cd.add_argument("--episode-duration", type=float, default=None, help="T [s] (default: the study's, else 0.35)")
+    cd.add_argument("--device", default="cpu", help='Warp device, "cpu" or "cuda:0" (default cpu)')
+    cd.add_argument("--dtype", default="float32", choices=["float32", "float64"])
+    cd.add_argument("--out", default=None, help="output folder (default STUDY_DIR/codesign)")
+    cd.add_argument("--no-progress", action="store_true")
     pg = sub.add_parser("progress", parents=[common],
                         help="how far a study (running or stopped) is: episodes on disk, measured "
                              "rate, time left (from RUN_DIR/hub/progress.jsonl; quick, no figures)")
@@ -150,6 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return _run(args)
     except USER_ERRORS as err:
@@ -206,6 +224,8 @@ def _run(args: argparse.Namespace) -> int:
               f"I/O {summary['io_s']:.0f} s; {summary['workers']} agent processes)")
         print(f"results: {args.out}/results/*.parquet; figures: warpworm figures {args.out}")
         return 0
+    if args.command == "codesign":
+        return _codesign(args)
     if args.command == "record":
         from .recording.record import record
 
@@ -259,6 +279,28 @@ def _run(args: argparse.Namespace) -> int:
         rows = run_demo(worlds=args.worlds, device=args.device, dtype=args.dtype, progress=not args.no_progress)
         return 0 if all(abs(r["error"]) < 0.01 and not r["nonfinite"] for r in rows) else 1
     return 2
+
+
+def _codesign(args: argparse.Namespace) -> int:
+    import shlex
+
+    from .codesign.run import parse_ks, run_codesign
+
+    out = Path(args.out) if args.out is not None else Path(args.run) / "codesign"
+    rec = run_codesign(args.run, out, ks=parse_ks(args.k), corners=None if args.corners is None else
+                       _corner_list(args.corners), random_subsets=args.random_subsets, seed=args.seed, last=args.last,
+                       iterations=args.iterations, episode_duration=args.episode_duration, dtype=args.dtype,
+                       device=args.device, progress=not args.no_progress,
+                       command="python -m warpworm " + shlex.join(args.argv))
+    lam0 = f"{rec['settings']['ceilings'][0]:g}"
+    for c in rec["settings"]["corners"]:
+        sk = rec["summary"][lam0][str(c)]["smallest_k"]
+        ranked = sk["ranked"] if rec["ranking"]["corners"][str(c)]["order"] else "no ranking"
+        print(f"corner {c}: smallest k within 1 mm at lambda_0: ranked {ranked or 'none'}, "
+              f"random (half the subsets) {sk['random_median'] or 'none'}")
+    print(f"outputs: {out}/results.md, {out}/reach_vs_k.png, {out}/ranking.png, {out}/codesign.json, "
+          f"{out}/designs/*.toml and *.png")
+    return 0
 
 
 def _progress(args: argparse.Namespace) -> int:
@@ -527,6 +569,32 @@ def _check_figures(args) -> None:
         raise ValueError(f"--agent {args.agent}: the study's agents are 0..{agents - 1}")
 
 
+def _check_codesign(args) -> None:
+    from .codesign.run import parse_ks
+
+    info = _study_info(args.run)
+    p = Path(args.run)
+    if not any(p.glob("results/part-*.parquet")) and not any(p.glob("shards/*/results/part-*.parquet")):
+        raise FileNotFoundError(f"{args.run}: the study holds no per-episode results (results/part-*.parquet); "
+                                "codesign ranks the muscles from them")
+    parse_ks(args.k)
+    if args.corners is not None:
+        have = sorted({int(a["corner"]) for a in info.get("agents", [])})
+        for c in _corner_list(args.corners):
+            if c not in have:
+                raise ValueError(f"--corners {args.corners}: the study has no agents for corner {c} "
+                                 f"(its corners: {','.join(map(str, have))})")
+    _at_least(args.random_subsets, 0, "--random-subsets")
+    _at_least(args.seed, 0, "--seed")
+    _at_least(args.last, 1, "--last")
+    _at_least(args.iterations, 1, "--iterations")
+    _positive(args.episode_duration, "--episode-duration")
+    out = Path(args.out) if args.out is not None else p / "codesign"
+    _check_writable_dir(out, "--out")
+    if (out / "codesign.json").exists():
+        raise FileExistsError(f"--out {out} already holds a codesign (codesign.json); choose another --out")
+
+
 def _progress_logs(run: str) -> list[Path]:
     p = _check_folder(run, "study")
     logs = sorted(p.glob("hub/progress.jsonl")) + sorted(p.glob("shards/*/hub/progress.jsonl"))
@@ -544,7 +612,7 @@ def _check_progress(args) -> None:
 
 
 _CHECKS = dict(demo=_check_demo, worm=_check_worm, train=_check_train, eval=_check_eval, record=_check_record,
-               study=_check_study, figures=_check_figures, progress=_check_progress)
+               study=_check_study, figures=_check_figures, progress=_check_progress, codesign=_check_codesign)
 
 
 def _default_patterns():

@@ -10,6 +10,7 @@ STRUCTURE_COLOUR = "#7b3fa0"  # purple, as in the paper's Fig. 2
 MUSCLE_COLOUR = "#d62728"
 JUNCTION_COLOUR = "black"
 TARGET_COLOUR = "#2ca02c"
+PRUNED_COLOUR = "#b0b0b0"  # grey: a muscle a pruned design leaves out
 
 
 def _pyplot():
@@ -21,19 +22,25 @@ def _pyplot():
     return plt
 
 
-def draw_lattice(worm, positions: np.ndarray | None = None, ax=None, *, targets: bool = True, element_dots: bool = True):
+def draw_lattice(worm, positions: np.ndarray | None = None, ax=None, *, targets: bool = True, element_dots: bool = True,
+                 pruned=()):
     """Draw one worm in 3D: structural rods purple, muscles red, junctions black, targets green
     and numbered (the paper's Fig. 2). ``positions``: node positions ``(nodes, 3)`` [m]
-    (default: the rest shape). Axes are in mm."""
+    (default: the rest shape). ``pruned``: muscle indices drawn grey and thin (a design without
+    them). Axes are in mm."""
     plt = _pyplot()
     if ax is None:
         fig = plt.figure(figsize=(6.5, 7.5))
         ax = fig.add_subplot(projection="3d")
     x = (worm.model.host.x_rest if positions is None else np.asarray(positions)) * 1e3
     muscle_rods = {m.rod for m in worm.muscles}
+    pruned_rods = {worm.muscles[i].rod for i in pruned}
     for r, rod in enumerate(worm.model.rods):
         pts = x[rod.nodes]
         is_muscle = r in muscle_rods
+        if r in pruned_rods:
+            ax.plot(*pts.T, color=PRUNED_COLOUR, lw=0.9, alpha=0.7)
+            continue
         colour = MUSCLE_COLOUR if is_muscle else STRUCTURE_COLOUR
         ax.plot(*pts.T, color=colour, lw=1.6 if is_muscle else 1.2)
         if element_dots:
@@ -83,6 +90,62 @@ def save_lattice_figure(worm, path: str | Path, *, with_target_inset: bool = Tru
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
+def draw_unwrapped_lattice(worm, ax, *, pruned=(), labels: bool = True):
+    """The lattice unwrapped onto the plane (arc length around the axis x height, mm): helices
+    purple, muscles red and numbered, ``pruned`` muscles grey and dashed."""
+    x0 = worm.model.host.x_rest
+    R = 0.5 * worm.config.diameter
+    period = 2 * np.pi * R * 1e3
+
+    def unwrap(p):
+        theta = np.unwrap(np.arctan2(p[:, 1], p[:, 0]))
+        return theta * R * 1e3, p[:, 2] * 1e3
+
+    for r in worm.helix_rods:
+        u, z = unwrap(x0[worm.model.rods[r].nodes])
+        for shift in (-period, 0.0, period):
+            ax.plot(u + shift, z, color=STRUCTURE_COLOUR, lw=0.8, alpha=0.6)
+    pruned = set(int(i) for i in pruned)
+    for m in worm.muscles:
+        u, z = unwrap(x0[worm.model.rods[m.rod].nodes])
+        off = m.index in pruned
+        for shift in (-period, 0.0, period):
+            ax.plot(u + shift, z, color=PRUNED_COLOUR if off else MUSCLE_COLOUR, lw=1.0 if off else 3.0,
+                    ls="--" if off else "-", alpha=0.8 if off else 1.0)
+        if labels:
+            uc = float(np.mean(u)) % period
+            ax.text(uc, float(np.mean(z)) + 2.0, str(m.index), fontsize=6, ha="center",
+                    color="#707070" if off else "black", weight="normal" if off else "bold")
+    ax.set_xlim(0, period)
+    ax.set_xlabel("around the worm [mm]")
+    ax.set_ylabel("height [mm]")
+    return ax
+
+
+def save_design_figure(worm, kept, path: str | Path, *, title: str = "") -> Path:
+    """A pruned design drawn on the full worm (``worm``): the 3D lattice as in the lattice figure
+    and the unwrapped lattice with every muscle numbered; the ``kept`` muscles red, the others
+    grey. PNG/PDF by the extension of ``path``."""
+    plt = _pyplot()
+    path = Path(path)
+    kept = set(int(i) for i in kept)
+    pruned = [m.index for m in worm.muscles if m.index not in kept]
+    fig = plt.figure(figsize=(12, 6))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    draw_lattice(worm, ax=ax, targets=False, element_dots=False, pruned=pruned)
+    ax.set_title(f"{len(kept)} of {worm.muscle_count} muscles (grey: left out)", fontsize=9)
+    ax2 = fig.add_subplot(1, 2, 2)
+    draw_unwrapped_lattice(worm, ax2, pruned=pruned)
+    ax2.set_title("unwrapped lattice, muscle indices of the full worm", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 

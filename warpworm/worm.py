@@ -52,6 +52,17 @@ def asset_path(name: str) -> Path:
     raise FileNotFoundError(f"asset {name!r} not found beside {here}")
 
 
+_SECTION_PREFIXES = {"structure": "structure_", "muscle": "muscle_", "targets": "target_", "connections": "connection_"}
+_RENAMES = {"muscle_force_ceiling": "force_ceiling", "muscle_layout": "muscle_pairs"}
+
+
+def toml_field_name(section: str, key: str) -> str:
+    """The :class:`LatticeWormConfig` field of entry ``key`` of TOML table ``[section]``
+    (``[muscle] force_ceiling`` -> ``force_ceiling``, ``[structure] radius`` -> ``structure_radius``)."""
+    name = _SECTION_PREFIXES.get(section, "") + key
+    return _RENAMES.get(name, name)
+
+
 @dataclass(frozen=True)
 class LatticeWormConfig:
     """All parameters of the lattice worm, SI units (see ``assets/lattice_worm.toml`` for the
@@ -100,17 +111,17 @@ class LatticeWormConfig:
     # ------------------------------------------------------------ construction
     @classmethod
     def from_toml(cls, path: str | Path | None = None) -> "LatticeWormConfig":
-        """Read a config file (default: the bundled ``lattice_worm.toml``)."""
+        """Read a config file (default: the bundled ``lattice_worm.toml``). A ``[fabrication]``
+        table (the parts list that ``warpworm codesign`` writes beside the layout) is not read."""
         path = Path(path) if path is not None else asset_path(_ASSET)
         with open(path, "rb") as f:
             raw = tomllib.load(f)
-        prefixes = {"structure": "structure_", "muscle": "muscle_", "targets": "target_", "connections": "connection_"}
-        renames = {"muscle_force_ceiling": "force_ceiling", "muscle_layout": "muscle_pairs"}
         values, sources = {}, {}
         for section, entries in raw.items():
+            if section == "fabrication":
+                continue  # a pruned design's parts list (warpworm.codesign), for the fabricator; the layout builds
             for key, entry in entries.items():
-                name = prefixes.get(section, "") + key
-                name = renames.get(name, name)
+                name = toml_field_name(section, key)
                 if not isinstance(entry, dict) or "value" not in entry:
                     raise ValueError(f"{path}: [{section}] {key} must be {{ value = ..., unit = ..., source = ... }}")
                 values[name] = entry["value"]
