@@ -1,0 +1,223 @@
+"""Co-design: ranking from a study's successful agents, pruned worm TOMLs that build, the direct
+search on pruned worms, bad k, and ``warpworm codesign`` end to end on a small synthetic study."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from warpworm.cli import main
+from warpworm.codesign.design import (Design, check_muscles, config_toml, pruned_config, read_design,
+                                      write_design)
+from warpworm.codesign.ranking import rank_muscles, read_study_tail
+from warpworm.codesign.run import parse_ks
+from warpworm.codesign.verify import random_designs, reach_design
+from warpworm.reach import episode_termini
+from warpworm.study.runner import MUSCLE_COLUMNS, _write_part
+from warpworm.worm import LatticeWormConfig, build_lattice_worm
+
+ROOT = Path(__file__).resolve().parents[1]
+EPISODES = 40
+USED = [3, 9, 15]
+"""The muscles the successful synthetic agent drives hard in its successful episodes."""
+
+
+def _synthetic_study(path: Path) -> Path:
+    """Four agents in the study runner's schema: corner 2 (two agents, neither ever reaches) and
+    corner 8 (agent 2 reaches in the even episodes from 20 on, driving muscles 3, 9, 15 hard;
+    agent 3 never reaches). Parts of 20 episodes."""
+    (path / "results").mkdir(parents=True)
+    agents = [dict(agent=0, corner=2, adaptive=True, seed=101), dict(agent=1, corner=2, adaptive=False, seed=101),
+              dict(agent=2, corner=8, adaptive=True, seed=101), dict(agent=3, corner=8, adaptive=False, seed=101)]
+    cfg = dict(corners=[2, 8], adaptive=[True, False], seeds=1, episodes=EPISODES, episode_duration=0.02)
+    (path / "study.json").write_text(json.dumps(dict(config=cfg, agents=agents)))
+    rng = np.random.default_rng(0)
+    rows = {k: [] for k in ("episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m",
+                            "success_tier", "unstable", *MUSCLE_COLUMNS)}
+    for e in range(EPISODES):
+        for a in agents:
+            A = rng.uniform(0.0, 0.1, 42)
+            lam = np.full(42, 2000.0) * (1.0 + 0.01 * e * a["adaptive"])
+            tier = 0
+            if a["agent"] == 2 and e >= 20:
+                A[USED] = [1.0, 0.8, 0.6]
+                tier = 2 if e % 2 == 0 else 1
+            for k, v in (("episode", e), ("agent", a["agent"]), ("corner", a["corner"]),
+                         ("adaptive", a["adaptive"]), ("seed", a["seed"]), ("reward", 0.0), ("distance_m", 2e-3),
+                         ("success_tier", tier), ("unstable", False)):
+                rows[k].append(v)
+            rows["A"].append(A)
+            rows["lambda"].append(lam)
+            rows["force"].append(A * lam)
+            rows["strain"].append(np.zeros(42))
+        if (e + 1) % 20 == 0:
+            _write_part(path, rows, e + 1 - 20, e + 1)
+            rows = {k: [] for k in rows}
+    return path
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    return _synthetic_study(tmp_path_factory.mktemp("codesign") / "study")
+
+
+def test_ranking_scores_the_successful_episodes_of_successful_agents(study):
+    r = rank_muscles(study, last=20)
+    c8, c2 = r.corners[8], r.corners[2]
+    assert c8.successful_agents == [2] and c8.episodes == 10
+    assert list(r.order(8)[:3]) == USED and r.top(3, 8) == USED
+    # the score is the mean A*lambda over agent 2's successful episodes among its last 20 (20, 22, ..., 38)
+    data = read_study_tail(study, 20)
+    rows = (data["agent"] == 2) & (data["success_tier"] == 2)
+    assert sorted(data["episode"][rows]) == list(range(20, 40, 2))
+    np.testing.assert_array_equal(c8.scores, data["force"][rows].mean(axis=0))
+    np.testing.assert_allclose(c8.scores[3], np.mean([2000.0 * (1 + 0.01 * e) for e in range(20, 40, 2)]),
+                               rtol=1e-6)
+    # no successful agent: no ranking, said clearly; the overall ranking is corner 8's share alone
+    assert not c2.ranked and c2.scores is None and "none of its 2 agents reached the target" in c2.reason
+    with pytest.raises(ValueError, match="corner 2 has no ranking"):
+        r.order(2)
+    assert r.overall_corners == [8]
+    np.testing.assert_allclose(r.overall, c8.scores / c8.scores.sum())
+    # a shorter window sees fewer successful episodes; one before the success sees none
+    assert rank_muscles(study, last=10).corners[8].episodes == 5
+    with pytest.raises(ValueError, match="corner 5 is not in the study"):
+        rank_muscles(study, corners=[5])
+
+
+def test_pruned_design_toml_builds_a_worm_with_exactly_k_muscles(study, tmp_path):
+    base = LatticeWormConfig.from_toml()
+    full = build_lattice_worm(base)
+    r = rank_muscles(study, last=20)
+    for k in (1, 6, 30):
+        keep = r.top(k, 8)
+        path = write_design(tmp_path / f"corner8-k{k}.toml", base, Design(f"corner8-k{k}", keep, "ranked", corner=8),
+                            full, scores=r.corners[8].scores)
+        cfg, parts = read_design(path)
+        assert cfg == pruned_config(base, keep)
+        worm = build_lattice_worm(LatticeWormConfig.from_toml(path))
+        assert worm.muscle_count == k and len(worm.model.rods) == 12 + k
+        ring = base.ring_pairs()
+        assert [(m.junction_a, m.junction_b) for m in worm.muscles] == [ring[i] for i in keep]
+        assert [p["full_index"] for p in parts] == keep and [p["muscle"] for p in parts] == list(range(k))
+        for p in parts:
+            m = full.muscles[p["full_index"]]
+            assert p["level"] == m.level and (p["junction_a"], p["junction_b"]) == (m.junction_a, m.junction_b)
+            np.testing.assert_allclose(p["position_a_m"], full.junctions[m.junction_a].rest_position, atol=1e-9)
+            np.testing.assert_allclose(p["length_m"], 0.0375, atol=1e-9)  # a ring chord: 2 R sin(pi / 6)
+        np.testing.assert_array_equal(worm.rest_terminus, full.rest_terminus)
+    # the bundled config round-trips through the writer, and a parts list that disagrees is refused
+    (tmp_path / "full.toml").write_text(config_toml(base))
+    assert LatticeWormConfig.from_toml(tmp_path / "full.toml") == base
+    text = (tmp_path / "corner8-k6.toml").read_text()
+    broken = tmp_path / "broken.toml"
+    broken.write_text(text.rsplit("[[fabrication.muscle]]", 1)[0])  # the last muscle's entry dropped
+    with pytest.raises(ValueError, match="does not match the layout"):
+        read_design(broken)
+
+
+def test_direct_search_on_a_pruned_worm():
+    base = LatticeWormConfig.from_toml()
+    lam0 = base.force_ceiling
+    res = reach_design(base, USED, [8, 1], [lam0, 2 * lam0], duration=0.02, iterations=2, dtype="float64")
+    d = np.array(res["distance"])
+    assert d.shape == (2, 2) and np.all(np.isfinite(d)) and np.all(d > 0)
+    # the distance found is the distance of the activation found, on the pruned worm
+    cfg = pruned_config(base, USED)
+    worm = build_lattice_worm(cfg)
+    for ci, lam in enumerate((lam0, 2 * lam0)):
+        for ti, corner in enumerate((8, 1)):
+            a = np.array(res["activation"][ci][ti])
+            assert a.shape == (3,) and np.all((a >= 0) & (a <= 1))
+            y = episode_termini(dict(config=cfg, dtype="float64", device="cpu"), a, np.full(3, lam), 0.02)[0]
+            assert np.linalg.norm(y - worm.targets[corner - 1]) == pytest.approx(d[ci, ti], abs=1e-12)
+    # more muscles reach at least as close on this setting: the full worm beats three muscles
+    full = reach_design(base, list(range(42)), [8], [lam0], duration=0.02, iterations=2, dtype="float64")
+    assert full["distance"][0][0] < d[0, 0]
+
+
+def test_random_subsets_are_seeded_and_distinct_muscles():
+    a, b = random_designs([3, 6], 20, 42, seed=7), random_designs([3, 6], 20, 42, seed=7)
+    assert [d.muscles for d in a] == [d.muscles for d in b]
+    assert [d.k for d in a] == [3] * 20 + [6] * 20
+    assert all(len(set(d.muscles)) == d.k and d.muscles == sorted(d.muscles) for d in a)
+    assert [d.muscles for d in random_designs([3, 6], 20, 42, seed=8)] != [d.muscles for d in a]
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("0", "0 muscles is not a design"), ("43", "43 muscles is not a design"), ("6,12,6", "6 given more than once"),
+    ("6.5", "'6.5' is not a whole number"), ("six", "'six' is not a whole number"), ("", "is not a whole number"),
+])
+def test_bad_k_is_a_clear_error(text, needle):
+    with pytest.raises(ValueError, match=needle):
+        parse_ks(text)
+
+
+def test_bad_muscle_sets_are_refused():
+    for muscles, needle in (([], "at least one"), ([3, 3], "repeat"), ([42], "not a muscle"), ([1.0], "integers")):
+        with pytest.raises(ValueError, match=needle):
+            check_muscles(muscles, 42)
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    return subprocess.run([sys.executable, "-m", "warpworm", "codesign", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--k", "0"], "--k '0'"), (["--k", "43"], "43 muscles"), (["--k", "6,6"], "more than once"),
+    (["--k", "6,x"], "'x' is not a whole number"), (["--corners", "3"], "no agents for corner 3"),
+    (["--random-subsets", "-1"], "--random-subsets"), (["--last", "0"], "--last"),
+])
+def test_cli_bad_input_is_one_line_exit_2(study, extra, needle):
+    res = _cli(str(study), *extra)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2 and "Traceback" not in res.stderr and len(lines) == 1, res.stderr
+    assert lines[0].startswith("warpworm codesign: error:") and needle in lines[0], lines[0]
+
+
+def test_cli_without_per_episode_results(tmp_path):
+    (tmp_path / "study.json").write_text(json.dumps(dict(config={}, agents=[])))
+    res = _cli(str(tmp_path))
+    assert res.returncode == 2 and "no per-episode results" in res.stderr
+
+
+def test_codesign_end_to_end(study, tmp_path, capsys):
+    out = tmp_path / "cd"
+    assert main(["codesign", str(study), "--k", "3,6", "--random-subsets", "2", "--seed", "1", "--last", "20",
+                 "--iterations", "2", "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "corner 2: smallest k within 1 mm at lambda_0: ranked no ranking" in printed
+    rec = json.loads((out / "codesign.json").read_text())
+    names = [d["name"] for d in rec["designs"]]
+    assert names == ["full-k42", "overall-k3", "corner8-k3", "overall-k6", "corner8-k6", "random-k3-000",
+                     "random-k3-001", "random-k6-000", "random-k6-001"]
+    assert rec["settings"]["ceilings"] == [2000.0, 4000.0] and rec["settings"]["episode_duration"] == 0.02
+    for d in rec["designs"]:
+        for lam in ("2000", "4000"):
+            assert set(d["distance_m"][lam]) == {"2", "8"}
+            assert all(np.isfinite(v) and v > 0 for v in d["distance_m"][lam].values())
+    assert rec["ranking"]["corners"]["2"]["order"] is None and rec["ranking"]["corners"]["8"]["order"][:3] == USED
+    for lam in ("2000", "4000"):
+        for c in ("2", "8"):
+            e = rec["summary"][lam][c]
+            assert set(e["by_k"]) == {"3", "6"} and set(e["smallest_k"]) == {"ranked", "overall", "random_median",
+                                                                             "random_any"}
+    for name in ("overall-k3", "corner8-k3", "overall-k6", "corner8-k6"):
+        assert build_lattice_worm(LatticeWormConfig.from_toml(out / "designs" / f"{name}.toml")).muscle_count == int(
+            name[-1])
+        assert (out / "designs" / f"{name}.png").stat().st_size > 0
+    for png in ("reach_vs_k.png", "ranking.png"):
+        assert (out / png).stat().st_size > 0
+    md = (out / "results.md").read_text()
+    assert "## Smallest k that still reaches within 1 mm" in md and "| 2 | lambda_0 |" in md
+    assert "no ranking: none of its 2 agents reached the target" in md and "| 8 | 2 lambda_0 | 6 |" in md
+    assert "python -m warpworm codesign" in md
+    # the same output folder is not overwritten
+    res = _cli(str(study), "--out", str(out))
+    assert res.returncode == 2 and "already holds a codesign" in res.stderr
