@@ -143,20 +143,22 @@ def read_study_tail(study_dir: str | Path, last: int = DEFAULT_LAST) -> dict:
                                 "its per-episode results are needed, not only its figures")
     scalars = ["agent", "corner", "adaptive", "episode", "success_tier", "unstable"]
     muscles = ["A", "lambda", "force"]
-    tables = []
     for p in parts:
-        t = pq.read_table(p)
-        missing = [c for c in scalars + muscles if c not in t.column_names]
+        missing = [c for c in scalars + muscles if c not in pq.read_schema(p).names]
         if missing:
             raise ValueError(f"{p}: not a study result part (no column {', '.join(missing)})")
-        tables.append(t.select(scalars + muscles))
+    # first pass: where each agent's episodes end; second: only the rows of its last ``last``
+    ids = [pq.read_table(p, columns=["agent", "episode"]) for p in parts]
+    agent_all = np.concatenate([t.column("agent").to_numpy() for t in ids])
+    episode_all = np.concatenate([t.column("episode").to_numpy() for t in ids])
+    end = np.zeros(int(agent_all.max()) + 1, dtype=np.int64)
+    np.maximum.at(end, agent_all, episode_all + 1)
+    tables = []
+    for p, t in zip(parts, ids):
+        keep = t.column("episode").to_numpy() >= end[t.column("agent").to_numpy()] - last
+        if keep.any():
+            tables.append(pq.read_table(p, columns=scalars + muscles).filter(pa.array(keep)))
     table = pa.concat_tables(tables)
-    agent = table.column("agent").to_numpy()
-    episode = table.column("episode").to_numpy()
-    end = np.zeros(int(agent.max()) + 1, dtype=np.int64)
-    np.maximum.at(end, agent, episode + 1)
-    keep = episode >= end[agent] - last
-    table = table.filter(pa.array(keep))
     out = dict(agents=info.get("agents", []), config=info.get("config", {}), episodes_per_agent=end)
     for k in scalars:
         out[k] = table.column(k).to_numpy(zero_copy_only=False)

@@ -156,6 +156,10 @@ def results_markdown(record: dict) -> str:
     ]
     if record.get("command"):
         lines += ["```bash", record["command"], "```", ""]
+    if record.get("timing"):
+        t = record["timing"]
+        lines += [f"Wall time {t['wall_s']:.0f} s, of which the direct search of the {t['searched_designs']} "
+                  f"distinct designs {t['search_s']:.0f} s.", ""]
     lines += [
         "## The score", "",
         f"Per corner, muscle i scores the mean force per unit area A lambda [Pa] that the corner's successful "

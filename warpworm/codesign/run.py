@@ -72,12 +72,15 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
                  episode_duration: float | None = None, dtype: str = "float32", device: str = "cpu",
                  progress: bool = True, command: str = "") -> dict:
     """Rank, prune, verify and report (see the module docstring); returns the JSON record."""
+    import time
+
+    t_start = time.perf_counter()
     study_dir, out = Path(study_dir), Path(out)
     base = LatticeWormConfig.from_toml()
     ranking = rank_muscles(study_dir, last=last, corners=corners, lambda0=base.force_ceiling)
     corners = sorted(ranking.corners)
     M = ranking.muscles
-    full = build_lattice_worm(base)
+    full = build_lattice_worm(base, device=device)  # its rest geometry: the drawings and parts lists
     if full.muscle_count != M:
         raise ValueError(f"{study_dir}: the study's worms have {M} muscles, the bundled worm {full.muscle_count}; "
                          "codesign ranks the bundled worm's muscles")
@@ -115,8 +118,10 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
             bar.update(1)
     if bar is not None:
         bar.close()
+    t_search = time.perf_counter()
     reach = reach_designs(base, designs, corners, ceilings, duration=episode_duration, iterations=iterations,
                           dtype=dtype, device=device, progress=progress)
+    search_s = time.perf_counter() - t_search
     record = dict(
         study=str(study_dir), command=command, date=datetime.date.today().isoformat(),
         machine=f"{platform.machine()} {platform.system()}, {_cpu_count()} CPU cores", device=device,
@@ -137,6 +142,7 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
 
     ranking_figure(ranking, full, out / "ranking.png")
     reach_figure(record, out / "reach_vs_k.png")
+    record["timing"] = dict(search_s=search_s, searched_designs=len(reach), wall_s=time.perf_counter() - t_start)
     (out / "results.md").write_text(results_markdown(record))
     (out / "codesign.json").write_text(json.dumps(record, indent=1))
     return record
