@@ -11,6 +11,8 @@ from ..plotting import MUSCLE_COLOUR, PRUNED_COLOUR, STRUCTURE_COLOUR, _pyplot
 RANKED_COLOUR = MUSCLE_COLOUR
 OVERALL_COLOUR = "#ff7f0e"
 RANDOM_COLOUR = "#555555"
+FLOOR_MM = 1e-3
+"""Distances below 1 um are drawn at 1 um (the log axis)."""
 
 
 def ranking_figure(ranking, worm, path: Path) -> Path:
@@ -98,12 +100,15 @@ def reach_figure(record: dict, path: Path) -> Path:
             def series(key):
                 return np.array([np.nan if rows[str(k)][key] is None else 1e3 * rows[str(k)][key] for k in ks])
 
-            top.fill_between(ks, series("random_min"), series("random_max"), color=RANDOM_COLOUR,
+            def floored(key):  # the log axis shows distances under 1 um at 1 um
+                return np.maximum(series(key), FLOOR_MM)
+
+            top.fill_between(ks, floored("random_min"), floored("random_max"), color=RANDOM_COLOUR,
                              alpha=0.12 if ls == "-" else 0.06, lw=0)
-            top.plot(ks, series("random_median"), ls, color=RANDOM_COLOUR, marker=".", label=f"random, {label}")
-            top.plot(ks, series("overall"), ls, color=OVERALL_COLOUR, marker="s", ms=3, label=f"overall, {label}")
-            top.plot(ks, series("ranked"), ls, color=RANKED_COLOUR, marker="o", ms=3, label=f"corner {c}, {label}")
-            top.scatter([M], [1e3 * summ[lam][str(c)]["full"]], color="black", marker="*" if ls == "-" else "x",
+            top.plot(ks, floored("random_median"), ls, color=RANDOM_COLOUR, marker=".", label=f"random, {label}")
+            top.plot(ks, floored("overall"), ls, color=OVERALL_COLOUR, marker="s", ms=3, label=f"overall, {label}")
+            top.plot(ks, floored("ranked"), ls, color=RANKED_COLOUR, marker="o", ms=3, label=f"the corner's ranking, {label}")
+            top.scatter([M], [max(1e3 * summ[lam][str(c)]["full"], FLOOR_MM)], color="black", marker="*" if ls == "-" else "x",
                         zorder=5, label=f"all {M}, {label}")
             frac = np.array([rows[str(k)]["random_reaching"] / max(rows[str(k)]["random_subsets"], 1) for k in ks])
             bottom.plot(ks, frac, ls, color=RANDOM_COLOUR, marker=".")
@@ -114,17 +119,17 @@ def reach_figure(record: dict, path: Path) -> Path:
         top.axhline(d_mm, color="#2ca02c", lw=0.8)
         top.set_yscale("log")
         top.set_title(f"corner {c}")
-        top.set_ylabel("best distance [mm]")
+        top.set_ylabel("best distance [mm] (>= 1 um shown)")
         bottom.set_ylim(-0.05, 1.05)
         for ax in (top, bottom):
             ax.set_xlim(0, M + 2)
         bottom.set_xlabel("muscles kept, k")
         bottom.set_ylabel("within 1 mm")
-        if i == 0:
-            top.legend(fontsize=5.5, loc="upper right")
     fig.suptitle(f"direct search on pruned worms, ranked vs {s['random_subsets']} random subsets per k\n"
                  f"(solid: lambda_0, dashed: the cap; green: d = {d_mm:g} mm; bottom: fraction within d)", fontsize=9)
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.1 / blocks, 1, 1))
     path = Path(path)
     fig.savefig(path, dpi=120)
     plt.close(fig)
