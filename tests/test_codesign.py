@@ -221,3 +221,23 @@ def test_codesign_end_to_end(study, tmp_path, capsys):
     # the same output folder is not overwritten
     res = _cli(str(study), "--out", str(out))
     assert res.returncode == 2 and "already holds a codesign" in res.stderr
+
+
+def test_codesign_trains_ppo_on_the_pruned_worms(study, tmp_path):
+    """--train-episodes: a study of the full worm and of each overall design, with its worm config."""
+    from warpworm.study import read_results
+
+    out = tmp_path / "cd"
+    assert main(["codesign", str(study), "--k", "3", "--corners", "8", "--random-subsets", "0", "--last", "20",
+                 "--iterations", "1", "--train-episodes", "4", "--out", str(out), "--no-progress"]) == 0
+    rec = json.loads((out / "codesign.json").read_text())
+    assert list(rec["training"]) == ["full-k42", "overall-k3"]
+    for name, k in (("full-k42", 42), ("overall-k3", 3)):
+        run = out / "train" / name
+        assert (run / "worm.toml").read_text() == (out / "designs" / f"{name}.toml").read_text()
+        t = read_results(run)
+        assert t.num_rows == 2 * 4 and t.schema.field("A").type.list_size == k
+        cells = rec["training"][name]["cells"]
+        assert sorted(cells) == ["8-adaptive", "8-fixed"] and all(len(c["agents"]) == 1 for c in cells.values())
+        assert rec["training"][name]["episodes"] == 4
+    assert "## PPO on the pruned worms" in (out / "results.md").read_text()

@@ -126,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--episode-duration", type=float, default=None, help="T [s] (default 0.35)")
     st.add_argument("--atrophy", action="store_true",
                     help="atrophy from disuse between episodes for every worm (beyond the paper)")
+    st.add_argument("--worm-config", default=None, metavar="TOML",
+                    help="a worm config for every worm, e.g. a design of warpworm codesign (default: the bundled worm)")
     st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
     st.add_argument("--resume", action="store_true", help="continue the study in --out from its last checkpoint")
     st.add_argument("--backend", default="local", choices=["local", "ray"],
@@ -155,6 +157,11 @@ def build_parser() -> argparse.ArgumentParser:
     cd.add_argument("--episode-duration", type=float, default=None, help="T [s] (default: the study's, else 0.35)")
     cd.add_argument("--device", default="cpu", help='Warp device, "cpu" or "cuda:0" (default cpu)')
     cd.add_argument("--dtype", default="float32", choices=["float32", "float64"])
+    cd.add_argument("--train-episodes", type=int, default=0,
+                    help="also train PPO agents (a study per design) on the full worm and each overall top-k "
+                         "design for this many episodes (default 0: skip)")
+    cd.add_argument("--train-seeds", type=int, default=1, help="PPO seeds per corner and mode (default 1)")
+    cd.add_argument("--workers", type=int, default=0, help="agent processes of the PPO studies (default: one per core)")
     cd.add_argument("--out", default=None, help="output folder (default STUDY_DIR/codesign)")
     cd.add_argument("--no-progress", action="store_true")
     pg = sub.add_parser("progress", parents=[common],
@@ -209,7 +216,8 @@ def _run(args: argparse.Namespace) -> int:
         cfg = StudyConfig(corners=_corner_list(args.corners), adaptive=modes, seeds=args.seeds,
                           episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
                           workers=args.workers, checkpoint_every=args.checkpoint_every,
-                          episode_duration=args.episode_duration, atrophy=args.atrophy)
+                          episode_duration=args.episode_duration, atrophy=args.atrophy,
+                          worm_config=args.worm_config)
         if args.backend == "ray":
             from .study.distributed import run_study_ray
 
@@ -291,7 +299,8 @@ def _codesign(args: argparse.Namespace) -> int:
                        _corner_list(args.corners), random_subsets=args.random_subsets, seed=args.seed, last=args.last,
                        iterations=args.iterations, episode_duration=args.episode_duration, dtype=args.dtype,
                        device=args.device, progress=not args.no_progress,
-                       command="python -m warpworm " + shlex.join(args.argv))
+                       command="python -m warpworm " + shlex.join(args.argv), train_episodes=args.train_episodes,
+                       train_seeds=args.train_seeds, train_workers=args.workers)
     lam0 = f"{rec['settings']['ceilings'][0]:g}"
     for c in rec["settings"]["corners"]:
         sk = rec["summary"][lam0][str(c)]["smallest_k"]
@@ -534,6 +543,13 @@ def _check_study(args) -> None:
     _at_least(args.workers, 0, "--workers")
     _at_least(args.shards, 1, "--shards")
     _positive(args.episode_duration, "--episode-duration")
+    if args.worm_config is not None:
+        from .worm import LatticeWormConfig
+
+        try:
+            LatticeWormConfig.from_toml(args.worm_config)
+        except FileNotFoundError:
+            raise FileNotFoundError(f"--worm-config {args.worm_config}: no such file") from None
     from .study.runner import StudyConfig
 
     n_steps = StudyConfig.n_steps
@@ -588,6 +604,9 @@ def _check_codesign(args) -> None:
     _at_least(args.seed, 0, "--seed")
     _at_least(args.last, 1, "--last")
     _at_least(args.iterations, 1, "--iterations")
+    _at_least(args.train_episodes, 0, "--train-episodes")
+    _at_least(args.train_seeds, 1, "--train-seeds")
+    _at_least(args.workers, 0, "--workers")
     _positive(args.episode_duration, "--episode-duration")
     out = Path(args.out) if args.out is not None else p / "codesign"
     _check_writable_dir(out, "--out")

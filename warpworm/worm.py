@@ -120,6 +120,8 @@ class LatticeWormConfig:
         for section, entries in raw.items():
             if section == "fabrication":
                 continue  # a pruned design's parts list (warpworm.codesign), for the fabricator; the layout builds
+            if not isinstance(entries, dict):
+                raise ValueError(f"{path}: {section} must be a table ([{section}] with entries), got {entries!r}")
             for key, entry in entries.items():
                 name = toml_field_name(section, key)
                 if not isinstance(entry, dict) or "value" not in entry:

@@ -213,6 +213,22 @@ def results_markdown(record: dict) -> str:
                        if e["random_median"] is not None else "-")
                 lines.append(f"| {c} | {names[lam]} | {k} | {_mm(e['ranked'])} | {_mm(e['overall'])} | {rnd} | "
                              f"{e['random_reaching']} of {e['random_subsets']} |")
+    if record.get("training"):
+        lines += ["", "## PPO on the pruned worms", "",
+                  f"The full worm and each overall top-k design, trained as studies of their own "
+                  f"(`train/<design>/`; `warpworm figures` draws each): {s['train_episodes']} episodes per agent, "
+                  f"{s['train_seeds']} seed(s) per corner and mode. Max reward: each agent's largest rolling-50 mean "
+                  "(mean +- sd over seeds); success: agents with an episode within 1 mm among their last episodes "
+                  "(the last min(500, episodes)), and their mean success rate there.", "",
+                  "| design | k | corner | mode | max reward | agents succeeding | success rate, last episodes |",
+                  "|---|---:|---:|---|---:|---:|---:|"]
+        for name, t in record["training"].items():
+            for cell in t["cells"].values():
+                lines.append(f"| {name} | {t['k']} | {cell['corner']} | "
+                             f"{'adaptive' if cell['adaptive'] else 'non-adaptive'} | "
+                             f"{cell['max_reward_mean']:.3f} +- {cell['max_reward_sd']:.3f} | "
+                             f"{cell['agents_succeeding']} of {len(cell['agents'])} | "
+                             f"{100 * cell['success_rate_mean']:.0f}% |")
     lines += ["", "## Files", "",
               "- `designs/<name>.toml`: each ranked design as a worm config (`LatticeWormConfig.from_toml`), with its "
               "`[fabrication]` parts list; `designs/<name>.png`: the lattice with the left-out muscles grey;",

@@ -4,7 +4,7 @@ random k-subsets, and write the designs, a figure, ``results.md`` and ``codesign
 Output folder (``--out``):
 
 - ``designs/<name>.toml`` and ``designs/<name>.png`` for every ranked design: ``corner<c>-k<k>``
-  (corner c's top k) and ``overall-k<k>`` (the top k over the corners); each TOML is a worm config
+  (corner c's top k) and ``overall-k<k>`` (the top k over the corners), and ``full-k42``; each TOML is a worm config
   that ``LatticeWormConfig.from_toml`` / ``build_lattice_worm`` read, with its ``[fabrication]``
   parts list; each PNG draws the full lattice with the left-out muscles grey;
 - ``ranking.png``: the per-corner and overall scores on the unwrapped lattice;
@@ -12,7 +12,9 @@ Output folder (``--out``):
   designs within 1 mm, against k, ranked vs random, at lambda_0 and at the cap;
 - ``results.md``: the settings, the rankings, the smallest k per corner that still reaches within
   1 mm (ranked vs random, at both ceilings), and every distance;
-- ``codesign.json``: every number (scores, designs, distances, activations, settings).
+- ``codesign.json``: every number (scores, designs, distances, activations, settings);
+- with ``train_episodes`` > 0, ``train/<design>/``: a PPO study of the full worm and of each
+  overall top-k design (:mod:`.train`), summarised in ``results.md`` and ``codesign.json``.
 """
 
 from __future__ import annotations
@@ -70,7 +72,8 @@ def build_designs(ranking: MuscleRanking, ks: list[int], corners: list[int], sub
 def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corners: list[int] | None = None,
                  random_subsets: int = 20, seed: int = 0, last: int = DEFAULT_LAST, iterations: int = 12,
                  episode_duration: float | None = None, dtype: str = "float32", device: str = "cpu",
-                 progress: bool = True, command: str = "") -> dict:
+                 progress: bool = True, command: str = "", train_episodes: int = 0, train_seeds: int = 1,
+                 train_workers: int = 0) -> dict:
     """Rank, prune, verify and report (see the module docstring); returns the JSON record."""
     import time
 
@@ -89,6 +92,9 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
         raise ValueError(f"ks must be distinct numbers of muscles in 1-{M}, got {ks}")
     if not isinstance(random_subsets, int) or random_subsets < 0:
         raise ValueError(f"random_subsets must be an integer >= 0, got {random_subsets!r}")
+    for name, v, low in (("train_episodes", train_episodes, 0), ("train_seeds", train_seeds, 1)):
+        if not isinstance(v, int) or v < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
     study_cfg = json.loads((study_dir / "study.json").read_text()).get("config", {})
     if episode_duration is None:
         episode_duration = study_cfg.get("episode_duration") or base.episode_duration
@@ -98,15 +104,16 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
     files = {}
     from ..plotting import save_design_figure
 
-    written = [d for d in designs if d.kind in ("overall", "ranked")]
+    written = [d for d in designs if d.kind in ("full", "overall", "ranked")]
     bar = None
     if progress and written:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(written), desc="design files", unit="design")
     for d in written:
-        scores = ranking.overall if d.kind == "overall" else ranking.corners[d.corner].scores
-        what = "the top k over all ranked corners" if d.kind == "overall" else f"corner {d.corner}'s top k"
+        scores = ranking.corners[d.corner].scores if d.kind == "ranked" else ranking.overall
+        what = {"full": "the full worm, the reference", "overall": "the top k over all ranked corners",
+                "ranked": f"corner {d.corner}'s top k"}[d.kind]
         header = (f"warpworm codesign: design {d.name}, {d.k} of {M} muscles ({what}),\n"
                   f"ranked from the study {study_dir} (score: {_score_words(ranking)}).\n"
                   "Build it with warpworm.worm.build_lattice_worm(LatticeWormConfig.from_toml(this file)).")
@@ -142,6 +149,19 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
 
     ranking_figure(ranking, full, out / "ranking.png")
     reach_figure(record, out / "reach_vs_k.png")
+    if train_episodes:
+        from .train import train_design
+
+        t_train = time.perf_counter()
+        record["settings"].update(train_episodes=train_episodes, train_seeds=train_seeds)
+        trained = [d for d in designs if d.kind in ("full", "overall")]
+        record["training"] = {}
+        for d in trained:
+            record["training"][d.name] = dict(k=d.k, **train_design(
+                out / files[d.name]["toml"], out / "train" / d.name, corners=corners, episodes=train_episodes,
+                seeds=train_seeds, device=device, dtype=dtype, episode_duration=episode_duration,
+                workers=train_workers, progress=progress))
+        record["timing_train_s"] = time.perf_counter() - t_train
     record["timing"] = dict(search_s=search_s, searched_designs=len(reach), wall_s=time.perf_counter() - t_start)
     (out / "results.md").write_text(results_markdown(record))
     (out / "codesign.json").write_text(json.dumps(record, indent=1))

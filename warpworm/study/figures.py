@@ -347,7 +347,12 @@ def make_all(run_dir: str | Path, *, agent: int | None = None, device: str = "cp
     paths += training_curves(data, out)
     paths += max_reward_figure(data, out)
     paths += adaptation_history(data, out, agent)
-    paths += activation_heatmap(data, out, device=device)
+    worm = None
+    if (run_dir / "worm.toml").exists():  # a study of another worm (e.g. a pruned design): draw that one
+        from ..worm import LatticeWormConfig, build_lattice_worm
+
+        worm = build_lattice_worm(LatticeWormConfig.from_toml(run_dir / "worm.toml"), device=device)
+    paths += activation_heatmap(data, out, worm=worm, device=device)
     md = out / "results.md"
     md.write_text(results_table(data) + agent_table(data) + timing_section(run_dir))
     return paths + [md]

@@ -9,9 +9,12 @@ once and sends every agent its observation, reward and episode record.
 Run directory:
 
 - ``study.json``        -- settings and the agent table (agent, corner, adaptive, seed);
+- ``worm.toml``         -- the worm config of a study run with ``worm_config`` (its copy; absent
+  for the bundled worm);
 - ``results/part-<a>-<b>.parquet`` -- episodes [a, b) of every agent, columnar (pyarrow):
   episode, agent, corner, adaptive, seed, reward, distance_m, success_tier, unstable, and per
-  muscle A, lambda [Pa], force [Pa], strain (fixed-size lists of 42 float32);
+  muscle A, lambda [Pa], force [Pa], strain (fixed-size lists of float32, one per muscle: 42 for
+  the bundled worm);
 - ``agents/agent<id>_ep<n>.zip`` -- each agent's PPO (policy + optimiser) at checkpoint n,
   ``agent<id>_final.zip``;
 - ``hub/state_<n>.npz`` -- ceilings and previous actions at checkpoint n; ``hub/complete_<n>``
@@ -62,6 +65,9 @@ class StudyConfig:
     atrophy: bool = False
     """Atrophy from disuse between episodes for every worm (beyond the paper; see
     :mod:`warpworm.task.adaptation`)."""
+    worm_config: str | None = None
+    """A worm config TOML for every worm (e.g. a pruned design of ``warpworm codesign``); None:
+    the bundled ``assets/lattice_worm.toml``. The study keeps a copy as ``RUN_DIR/worm.toml``."""
 
     def all_agents(self) -> list[dict]:
         """The whole grid: corner x adaptive x seed, numbered in that order."""
@@ -208,6 +214,24 @@ def _episodes_on_disk(run_dir: Path) -> int:
     return end
 
 
+def study_worm_config(cfg: StudyConfig, run_dir: Path, *, resume: bool = False):
+    """The worm config of a study: None for the bundled worm, else the config read from
+    ``cfg.worm_config`` (copied to ``RUN_DIR/worm.toml``), or on ``resume`` from that copy."""
+    import shutil
+
+    from ..worm import LatticeWormConfig
+
+    copy = Path(run_dir) / "worm.toml"
+    if resume and copy.exists():
+        return LatticeWormConfig.from_toml(copy)
+    if cfg.worm_config is None:
+        return None
+    worm_config = LatticeWormConfig.from_toml(cfg.worm_config)
+    if not (copy.exists() and copy.samefile(cfg.worm_config)):
+        shutil.copyfile(cfg.worm_config, copy)
+    return worm_config
+
+
 def read_results(run_dir: str | Path):
     """All episodes of a study as one pyarrow Table, sorted by (agent, episode)."""
     import pyarrow.parquet as pq
@@ -241,10 +265,11 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     N = len(agents)
     for sub in ("results", "agents", "hub"):
         (run_dir / sub).mkdir(parents=True, exist_ok=True)
+    worm_config = study_worm_config(cfg, run_dir, resume=resume)
     (run_dir / "study.json").write_text(json.dumps(dict(config=dataclasses.asdict(cfg), agents=agents), indent=2))
     env = WormReachVectorEnv(N, targets=[a["corner"] for a in agents], adaptive=[a["adaptive"] for a in agents],
                              device=cfg.device, dtype=cfg.dtype, episode_duration=cfg.episode_duration,
-                             seed=cfg.base_seed, atrophy=cfg.atrophy)
+                             seed=cfg.base_seed, atrophy=cfg.atrophy, config=worm_config)
     start = 0
     done_ckpts = _complete_checkpoints(run_dir) if resume else []
     if done_ckpts:
