@@ -241,3 +241,10 @@ def test_codesign_trains_ppo_on_the_pruned_worms(study, tmp_path):
         assert sorted(cells) == ["8-adaptive", "8-fixed"] and all(len(c["agents"]) == 1 for c in cells.values())
         assert rec["training"][name]["episodes"] == 4
     assert "## PPO on the pruned worms" in (out / "results.md").read_text()
+
+
+def test_config_file_with_an_entry_outside_a_table_is_a_clear_error(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("layout = 1\n")
+    with pytest.raises(ValueError, match="layout must be a table"):
+        LatticeWormConfig.from_toml(path)
