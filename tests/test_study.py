@@ -115,6 +115,68 @@ def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
     assert "study: episode 40/40 (4 agents)" in resumed.stdout
 
 
+def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
+    """The same tiny study with ``learner="batched"``: the same schema and files; the first rollout
+    (episodes 0 and 1, before any update) bitwise the SB3 workers' (same seeds, same random
+    streams), every later action within float32 rounding of theirs (the batched value head sums in
+    another order: tests/test_batched_ppo.py)."""
+    out_sb3, _ = tiny_study
+    out = tmp_path / "batched"
+    summary = run_study(StudyConfig(**{**TINY, "learner": "batched"}), out, progress=False)
+    assert summary["learner"] == "batched" and summary["learner_device"] == "cpu" and summary["agents_s"] > 0
+    assert json.loads((out / "study.json").read_text())["config"]["learner"] == "batched"
+    ref, t = read_results(out_sb3), read_results(out)
+    assert t.column_names == SCHEMA and t.num_rows == 4 * 30
+    for col in ("episode", "agent", "corner", "adaptive", "seed"):
+        assert t.column(col).to_pylist() == ref.column(col).to_pylist()
+    a_ref = np.asarray(ref.column("A").to_pylist(), dtype=np.float32).reshape(4, 30, 42)
+    a = np.asarray(t.column("A").to_pylist(), dtype=np.float32).reshape(4, 30, 42)
+    np.testing.assert_array_equal(a[:, :2], a_ref[:, :2])
+    np.testing.assert_allclose(a, a_ref, rtol=0, atol=1e-5)
+    np.testing.assert_array_equal(np.asarray(t.column("reward").to_pylist()).reshape(4, 30)[:, :2],
+                                  np.asarray(ref.column("reward").to_pylist()).reshape(4, 30)[:, :2])
+    assert sorted(p.name for p in (out / "hub").glob("complete_*")) == ["complete_0000010", "complete_0000020"]
+    for a_id in range(4):
+        assert (out / "agents" / f"agent{a_id:03d}_final.zip").exists()
+    from stable_baselines3 import PPO
+
+    PPO.load(str(out / "agents" / "agent002_final.zip"), device="cpu")
+
+
+def test_killed_batched_study_resumes_to_exactly_the_full_set(tmp_path):
+    """SIGKILL a ``--learner batched`` study after a complete checkpoint, resume it: every (agent,
+    episode) exactly once, and the results equal an uninterrupted batched study's bitwise (the
+    checkpoint holds the random streams)."""
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "warpworm", "study", "--corners", "2,7", "--seeds", "1", "--episodes", "40",
+           "--checkpoint-every", "10", "--episode-duration", "0.02", "--learner", "batched", "--out", str(out),
+           "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 180
+    while time.time() < deadline:  # kill once a checkpoint is complete and more episodes ran
+        if len(list((out / "hub").glob("complete_*"))) >= 1 and len(list((out / "results").glob("part-*"))) >= 2:
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = study_timing(out)
+    assert 10 <= partial["episodes_done"] < 40
+    resumed = subprocess.run(cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True,
+                             timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "study: episode 40/40 (4 agents)" in resumed.stdout and "batched learner on cpu" in resumed.stdout
+    t = read_results(out)
+    pairs = sorted(zip(t.column("agent").to_pylist(), t.column("episode").to_pylist()))
+    assert pairs == [(a, e) for a in range(4) for e in range(40)]
+    timing = study_timing(out)
+    assert len(timing["segments"]) == 2 and timing["episodes_done"] == 40 and timing["segments"][1]["start"] >= 10
+    whole = tmp_path / "whole"
+    run_study(StudyConfig(**{**TINY, "episodes": 40, "learner": "batched"}), whole, progress=False)
+    ref = read_results(whole)
+    for col in ("reward", "distance_m", "A", "lambda"):
+        assert t.column(col).to_pylist() == ref.column(col).to_pylist(), col
+
+
 def _progress(out, lines, parts):
     (out / "hub").mkdir(parents=True)
     (out / "results").mkdir()

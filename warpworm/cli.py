@@ -127,7 +127,12 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--episodes", type=int, default=None, help="episodes per agent (default 8,500)")
     st.add_argument("--device", default="cpu")
     st.add_argument("--dtype", default="float32", choices=["float32", "float64"])
-    st.add_argument("--workers", type=int, default=0, help="agent processes (default: one per core)")
+    st.add_argument("--learner", default=None, choices=["sb3", "batched"],
+                    help="sb3: each agent SB3's own PPO in --workers processes (the reference; default); batched: "
+                         "all agents' PPO in this process as batched tensor ops (SB3's update for update; on the "
+                         "study's CUDA device with --device cuda:N); --resume keeps the study's learner")
+    st.add_argument("--workers", type=int, default=0,
+                    help="agent processes of the sb3 learner (default: one per core)")
     st.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (even)")
     st.add_argument("--episode-duration", type=float, default=None, help="T [s] (default 0.35)")
     st.add_argument("--atrophy", action="store_true",
@@ -198,7 +203,7 @@ def _run(args: argparse.Namespace) -> int:
         modes = {"both": [True, False], "adaptive": [True], "fixed": [False]}[args.adaptive]
         cfg = StudyConfig(corners=_corner_list(args.corners), adaptive=modes, seeds=args.seeds,
                           episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
-                          workers=args.workers, checkpoint_every=args.checkpoint_every,
+                          workers=args.workers, checkpoint_every=args.checkpoint_every, learner=args.learner or "sb3",
                           episode_duration=args.episode_duration, atrophy=args.atrophy,
                           fatigue=args.fatigue)
         if args.backend == "ray":
@@ -210,9 +215,11 @@ def _run(args: argparse.Namespace) -> int:
             print(f"results: {args.out}/shards/*/results/*.parquet; figures: warpworm figures {args.out}")
             return 0
         summary = run_study(cfg, args.out, resume=args.resume, progress=not args.no_progress)
+        learners = (f"batched learner on {summary['learner_device']}" if summary["learner"] == "batched"
+                    else f"{summary['workers']} agent processes")
         print(f"study {args.out}: {summary['agents']} agents x {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
-              f"(simulation {summary['simulate_s']:.0f} s, waiting for agents {summary['agents_s']:.0f} s, "
-              f"I/O {summary['io_s']:.0f} s; {summary['workers']} agent processes)")
+              f"(simulation {summary['simulate_s']:.0f} s, learners {summary['agents_s']:.0f} s, "
+              f"I/O {summary['io_s']:.0f} s; {learners})")
         print(f"results: {args.out}/results/*.parquet; figures: warpworm figures {args.out}")
         return 0
     if args.command == "record":
@@ -513,6 +520,10 @@ def _check_study(args) -> None:
         if not (Path(args.out) / "study.json").exists():
             raise FileNotFoundError(f"--resume: {args.out} holds no study (no study.json); "
                                     "give the --out of an earlier warpworm study")
+        stored = json.loads((Path(args.out) / "study.json").read_text()).get("config", {}).get("learner", "sb3")
+        if args.learner is not None and args.learner != stored:
+            raise ValueError(f"--learner {args.learner}: the study in {args.out} runs the {stored} learner (its "
+                             f"checkpoints are that learner's); resume without --learner or with --learner {stored}")
         _check_writable_dir(args.out, "--out")
     else:
         _check_new_run_dir(args.out, "study", "study.json")

@@ -320,7 +320,7 @@ def _timing_lines(run_dir: Path, heading: str) -> str:
         kind = ("First part only, start-up included (an upper bound)" if t["rate_includes_startup"]
                 else "Steady state")
         lines.append(f"{kind}: {t['s_per_tick']:.4f} s per lockstep tick ({t['agents']} agents, one episode each; "
-                     f"simulation {t['simulate_s_per_tick']:.4f} s, waiting for the agents {t['agents_s_per_tick']:.4f} s); "
+                     f"simulation {t['simulate_s_per_tick']:.4f} s, learners {t['agents_s_per_tick']:.4f} s); "
                      f"set-up {t['setup_s']:.0f} s, start-up {t['startup_s']:.0f} s.")
     if "measured_wall_s" in t:
         lines.append(f"Measured wall time of the whole study: {t['measured_wall_s']:.0f} s over "

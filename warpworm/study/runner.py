@@ -1,10 +1,17 @@
 """``warpworm study``: the paper's 80-agent experiment -- 8 corners x {adaptive, non-adaptive} x 5
 seeds, one SB3 PPO agent per worm -- with ALL worms in one batched simulation, in lockstep.
 
-Processes: this one (the hub) owns the simulation (:class:`~warpworm.task.WormReachVectorEnv`
-over every agent's worm); ``workers`` agent processes (:mod:`.agents`) own the PPO agents and run
-their updates in parallel. Each tick the hub gathers one action per agent, steps all worms at
-once and sends every agent its observation, reward and episode record.
+Learners (``learner``):
+
+- ``"sb3"`` (the reference): this process (the hub) owns the simulation
+  (:class:`~warpworm.task.WormReachVectorEnv` over every agent's worm); ``workers`` agent processes
+  (:mod:`.agents`) own the PPO agents, each SB3's own ``model.learn``, and run their updates in
+  parallel. Each tick the hub gathers one action per agent, steps all worms at once and sends every
+  agent its observation, reward and episode record.
+- ``"batched"``: the same agents as one :class:`~warpworm.learners.BatchedPPO` in the hub process
+  (on the study's CUDA device when it runs on CUDA, else the CPU): every agent keeps its own
+  parameters, Adam state, buffer and random streams, and its PPO is SB3's update for update; the
+  forward passes and updates of all agents are batched tensor ops, so no worker processes.
 
 Run directory:
 
@@ -12,17 +19,23 @@ Run directory:
 - ``results/part-<a>-<b>.parquet`` -- episodes [a, b) of every agent, columnar (pyarrow):
   episode, agent, corner, adaptive, seed, reward, distance_m, success_tier, unstable, and per
   muscle A, lambda [Pa], force [Pa], strain (fixed-size lists of 42 float32);
-- ``agents/agent<id>_ep<n>.zip`` -- each agent's PPO (policy + optimiser) at checkpoint n,
-  ``agent<id>_final.zip``;
+- ``agents/agent<id>_ep<n>.zip`` -- each agent's PPO (policy + optimiser) at checkpoint n
+  (``sb3``), ``agents/batched_ep<n>.pt`` -- every agent's stacked parameters, Adam state, buffers,
+  counters and random streams at checkpoint n (``batched``, written atomically);
+  ``agent<id>_final.zip`` -- each agent's final PPO (both learners; SB3's ``PPO.load`` reads it);
 - ``hub/state_<n>.npz`` -- ceilings and previous actions at checkpoint n; ``hub/complete_<n>``
   marks a checkpoint whose every file is written;
 - ``hub/progress.jsonl`` -- one line per written result part: episode reached, seconds since this
   run (or resumed segment) started and where they went, so a stopped study still tells its rate
   (:func:`study_timing`);
-- ``summary.json``       -- counts and where the wall time went (simulation, agents, I/O).
+- ``summary.json``       -- counts, the learner and where the wall time went: ``simulate_s``
+  (stepping the worms), ``agents_s`` (the learners: waiting for the SB3 worker processes, or the
+  batched learner's acting and updates), ``io_s`` (results, checkpoints).
 
 ``--resume`` restarts from the newest complete checkpoint: result parts beyond it are dropped
 and every agent and worm continues from there, so each (agent, episode) appears exactly once.
+(``sb3`` agents reload their PPO and are reseeded with seed + episode; ``batched`` agents restore
+their random streams, so a resumed batched study goes on as if it had not stopped.)
 """
 
 from __future__ import annotations
@@ -38,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 MUSCLE_COLUMNS = ("A", "lambda", "force", "strain")
+LEARNERS = ("sb3", "batched")
 
 
 @dataclass
@@ -65,6 +79,10 @@ class StudyConfig:
     fatigue: bool = False
     """Muscle fatigue within and rest between episodes for every worm (beyond the paper; see
     :mod:`warpworm.fatigue`)."""
+    learner: str = "sb3"
+    """``"sb3"``: SB3's own PPO per agent in worker processes (the reference); ``"batched"``: all
+    agents as one :class:`~warpworm.learners.BatchedPPO` in this process (SB3's PPO update for
+    update, batched tensor ops)."""
 
     def all_agents(self) -> list[dict]:
         """The whole grid: corner x adaptive x seed, numbered in that order."""
@@ -86,6 +104,8 @@ class StudyConfig:
             raise ValueError(f"corners must be numbers 1..8, got {self.corners}")
         if self.seeds < 1 or self.episodes < 1:
             raise ValueError("seeds and episodes must be >= 1")
+        if self.learner not in LEARNERS:
+            raise ValueError(f"learner must be one of {', '.join(LEARNERS)}, got {self.learner!r}")
         if self.checkpoint_every < 1 or self.checkpoint_every % self.n_steps:
             raise ValueError(f"checkpoint_every must be a positive multiple of n_steps={self.n_steps} "
                              f"(checkpoints fall on PPO update boundaries), got {self.checkpoint_every}")
@@ -133,7 +153,7 @@ def _log_progress(run_dir: Path, *, episode: int, cfg: "StudyConfig", agents: in
         ticks = max(episode - ref["episode"], 1)
         per_tick = (wall_s - ref["wall_s"]) / ticks
         print(f"study: episode {episode:,}/{cfg.episodes:,} ({agents} agents), {wall_s:.0f} s, {per_tick:.3f} s per "
-              f"tick (simulation {(timing['simulate_s'] - ref['simulate_s']) / ticks:.3f}, agents "
+              f"tick (simulation {(timing['simulate_s'] - ref['simulate_s']) / ticks:.3f}, learners "
               f"{(timing['agents_s'] - ref['agents_s']) / ticks:.3f}{'' if previous else '; incl. start-up'}), "
               f"ETA {per_tick * (cfg.episodes - episode) / 60:.1f} min", flush=True)
     return line
@@ -224,12 +244,29 @@ def read_results(run_dir: str | Path):
     return table.sort_by([("agent", "ascending"), ("episode", "ascending")])
 
 
+def _new_rows() -> dict[str, list]:
+    return {k: [] for k in ("episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m", "success_tier",
+                            "unstable", *MUSCLE_COLUMNS)}
+
+
+def _append_rows(rows: dict, episode: int, agents: list[dict], rew: np.ndarray, final_info: dict) -> None:
+    """One tick's episode records (one per agent) onto the columns of the next result part."""
+    N = len(agents)
+    rows["episode"] += [episode] * N
+    for k in ("agent", "corner", "adaptive", "seed"):
+        rows[k] += [a[k] for a in agents]
+    rows["reward"] += rew.tolist()
+    rows["distance_m"] += final_info["distance"].tolist()
+    rows["success_tier"] += final_info["success_tier"].astype(int).tolist()
+    rows["unstable"] += final_info["unstable"].tolist()
+    for k, src in zip(MUSCLE_COLUMNS, ("activation", "lambda", "force", "strain")):
+        rows[k] += list(np.asarray(final_info[src], dtype=np.float32))
+
+
 def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True) -> dict:
     """Run (or resume) a study; returns its summary."""
     t_call = time.perf_counter()
     from ..task import WormReachVectorEnv
-    from ..task.sb3 import sb3_infos
-    from .agents import worker_main
 
     run_dir = Path(run_dir)
     if resume:
@@ -244,7 +281,8 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     N = len(agents)
     for sub in ("results", "agents", "hub"):
         (run_dir / sub).mkdir(parents=True, exist_ok=True)
-    (run_dir / "study.json").write_text(json.dumps(dict(config=dataclasses.asdict(cfg), agents=agents), indent=2))
+    (run_dir / "study.json").write_text(json.dumps(dict(config=dataclasses.asdict(cfg), learner=cfg.learner,
+                                                        agents=agents), indent=2))
     env = WormReachVectorEnv(N, targets=[a["corner"] for a in agents], adaptive=[a["adaptive"] for a in agents],
                              device=cfg.device, dtype=cfg.dtype, episode_duration=cfg.episode_duration,
                              seed=cfg.base_seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue)
@@ -258,6 +296,65 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
         if int(part.name.split("-")[1]) >= start:
             part.unlink()  # episodes past the checkpoint are run again
     obs, _ = env.reset(options={"keep_muscles": True})
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=N * cfg.episodes, initial=N * start, unit="episode", desc=f"study ({N} agents)",
+                   smoothing=0.05)
+    run = _run_batched if cfg.learner == "batched" else _run_sb3_workers
+    try:
+        timing, extra = run(cfg, run_dir, env, agents, obs, start, bar, t_call)
+    finally:
+        if bar is not None:
+            bar.close()
+    np.savez(run_dir / "hub" / "final_state.npz", **env.get_state())
+    summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, learner=cfg.learner, **extra,
+                   setup_s=timing.pop("setup_s"), wall_s=timing.pop("wall_s"), **timing, device=str(env.device))
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+class _Parts:
+    """The hub's bookkeeping shared by both learners: result rows, parts, the progress log."""
+
+    def __init__(self, cfg: StudyConfig, run_dir: Path, agents: list[dict], start: int, bar, t_call: float):
+        self.cfg, self.run_dir, self.agents, self.start, self.bar = cfg, run_dir, agents, start, bar
+        self.rows = _new_rows()
+        self.timing = dict(simulate_s=0.0, agents_s=0.0, io_s=0.0)
+        self.part_start, self.logged = start, None
+        self.t_start = time.perf_counter()
+        self.setup_s = self.t_start - t_call
+
+    def record(self, episode: int, rew: np.ndarray, final_info: dict, t0: float) -> bool:
+        """Append tick ``episode``'s records; at a checkpoint or the end write the part and the
+        progress line. Returns True when a checkpoint falls after this tick (not at the end)."""
+        _append_rows(self.rows, episode, self.agents, rew, final_info)
+        n = episode + 1
+        if self.bar is not None:
+            self.bar.update(len(self.agents))
+        if n % self.cfg.checkpoint_every and n != self.cfg.episodes:
+            return False
+        _write_part(self.run_dir, self.rows, self.part_start, n)
+        now = time.perf_counter()
+        self.logged = _log_progress(self.run_dir, episode=n, cfg=self.cfg, agents=len(self.agents),
+                                    segment_start=self.start, setup_s=self.setup_s, wall_s=now - self.t_start,
+                                    timing=dict(self.timing, io_s=self.timing["io_s"] + now - t0),
+                                    echo=self.bar is None, previous=self.logged)
+        self.rows = _new_rows()
+        self.part_start = n
+        return n < self.cfg.episodes
+
+    def finish(self) -> dict:
+        return dict(self.timing, setup_s=self.setup_s, wall_s=time.perf_counter() - self.t_start)
+
+
+def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call):
+    """The ``sb3`` learner: SB3 PPO agents in worker processes (:mod:`.agents`), in lockstep."""
+    from ..task.sb3 import sb3_infos
+    from .agents import worker_main
+
+    N = len(agents)
     workers = cfg.workers or max(1, min(os.cpu_count() or 1, N))
     workers = min(workers, N)
     groups = [list(range(w, N, workers)) for w in range(workers)]
@@ -273,23 +370,10 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
         child.close()
         conns.append(parent)
         procs.append(p)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=N * cfg.episodes, initial=N * start, unit="episode", desc=f"study ({N} agents)",
-                   smoothing=0.05)
-    rows: dict[str, list] = {k: [] for k in ("episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m",
-                                             "success_tier", "unstable", *MUSCLE_COLUMNS)}
-    timing = dict(simulate_s=0.0, agents_s=0.0, io_s=0.0)
-    episode, part_start, pending, logged = start, start, {}, None
-    global_ids = [a["agent"] for a in agents]
-    local = {aid: i for i, aid in enumerate(global_ids)}
-    corner = np.array([a["corner"] for a in agents])
-    adaptive = np.array([a["adaptive"] for a in agents])
-    seed = np.array([a["seed"] for a in agents])
-    t_start = time.perf_counter()
-    setup_s = t_start - t_call
+    parts = _Parts(cfg, run_dir, agents, start, bar, t_call)
+    timing = parts.timing
+    episode, pending = start, {}
+    local = {a["agent"]: i for i, a in enumerate(agents)}
     try:
         while True:
             t0 = time.perf_counter()
@@ -324,43 +408,72 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
                 c.send(("results", {agents[i]["agent"]: (obs[i], float(rew[i]), bool(term[i] or trunc[i]), per_agent[i])
                                     for i in g}))
             t0 = time.perf_counter()
-            fi = infos["final_info"]
-            rows["episode"] += [episode] * N
-            rows["agent"] += global_ids
-            rows["corner"] += corner.tolist()
-            rows["adaptive"] += adaptive.tolist()
-            rows["seed"] += seed.tolist()
-            rows["reward"] += rew.tolist()
-            rows["distance_m"] += fi["distance"].tolist()
-            rows["success_tier"] += fi["success_tier"].astype(int).tolist()
-            rows["unstable"] += fi["unstable"].tolist()
-            for k, src in zip(MUSCLE_COLUMNS, ("activation", "lambda", "force", "strain")):
-                rows[k] += list(np.asarray(fi[src], dtype=np.float32))
+            if parts.record(episode, rew, infos["final_info"], t0):
+                np.savez(run_dir / "hub" / f"state_{episode + 1:07d}.npz", **env.get_state())
+                pending[episode + 1] = True
             episode += 1
-            if bar is not None:
-                bar.update(N)
-            if episode % cfg.checkpoint_every == 0 or episode == cfg.episodes:
-                _write_part(run_dir, rows, part_start, episode)
-                now = time.perf_counter()
-                logged = _log_progress(run_dir, episode=episode, cfg=cfg, agents=N, segment_start=start,
-                                       setup_s=setup_s, wall_s=now - t_start,
-                                       timing=dict(timing, io_s=timing["io_s"] + now - t0), echo=bar is None,
-                                       previous=logged)
-                rows = {k: [] for k in rows}
-                part_start = episode
-                if episode < cfg.episodes:
-                    np.savez(run_dir / "hub" / f"state_{episode:07d}.npz", **env.get_state())
-                    pending[episode] = True
             timing["io_s"] += time.perf_counter() - t0
     finally:
-        if bar is not None:
-            bar.close()
         for p in procs:
             p.join(timeout=30)
             if p.is_alive():
                 p.terminate()
-    np.savez(run_dir / "hub" / "final_state.npz", **env.get_state())
-    summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, workers=workers, setup_s=setup_s,
-                   wall_s=time.perf_counter() - t_start, **timing, device=str(env.device))
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+    return parts.finish(), dict(workers=workers)
+
+
+def _run_batched(cfg, run_dir, env, agents, obs, start, bar, t_call):
+    """The ``batched`` learner: every agent's SB3 PPO as one :class:`~warpworm.learners.BatchedPPO`
+    in this process, stepping with the simulation in lockstep (the same transitions, the same
+    stop and checkpoint points as the ``sb3`` workers' ``model.learn``)."""
+    import torch
+
+    device = str(env.device) if str(env.device).startswith("cuda") else "cpu"
+    threads = torch.get_num_threads()
+    # one torch thread, as in the SB3 workers: the agents' ops are small, and torch's thread pool
+    # waiting on cores the simulation holds makes every op a scheduler time slice
+    torch.set_num_threads(1)
+    try:
+        return _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device):
+    from ..learners import BatchedPPO
+    from .agents import _spaces
+
+    obs_space, act_space = _spaces(obs.shape[1], env.muscle_count)
+    ckpt_dir = run_dir / "agents"
+    # SB3's learn(total_timesteps=episodes + n_steps) from a fresh start sets the schedules' progress
+    learner = BatchedPPO(obs_space, act_space, [a["seed"] for a in agents], device=device,
+                         total_timesteps=cfg.episodes + cfg.n_steps, ppo_kwargs=dict(n_steps=cfg.n_steps))
+    if start:
+        learner.load(ckpt_dir / f"batched_ep{start:07d}.pt")
+        learner.total_timesteps = cfg.episodes + cfg.n_steps
+    learner.reset(obs)
+    parts = _Parts(cfg, run_dir, agents, start, bar, t_call)
+    timing = parts.timing
+    for episode in range(start, cfg.episodes):
+        t0 = time.perf_counter()
+        actions = learner.act().astype(np.float64)
+        timing["agents_s"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        obs, rew, term, trunc, infos = env.step(actions)
+        timing["simulate_s"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if episode + 1 < cfg.episodes:  # SB3's callback stops learn() at the last episode, before storing it
+            learner.observe(obs, rew, term | trunc, timeouts=trunc & ~term, terminal_obs=infos.get("final_obs"))
+        timing["agents_s"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if parts.record(episode, rew, infos["final_info"], t0):
+            n = episode + 1
+            learner.save(ckpt_dir / f"batched_ep{n:07d}.pt")
+            np.savez(run_dir / "hub" / f"state_{n:07d}.npz", **env.get_state())
+            (run_dir / "hub" / f"complete_{n:07d}").write_text(json.dumps(dict(episode=n)))
+        timing["io_s"] += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    learner.save(ckpt_dir / "batched_final.pt")
+    for i, a in enumerate(agents):
+        learner.sb3_model(i).save(str(ckpt_dir / f"agent{a['agent']:03d}_final.zip"))
+    timing["io_s"] += time.perf_counter() - t0
+    return parts.finish(), dict(workers=0, learner_device=device)
