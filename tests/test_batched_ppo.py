@@ -107,8 +107,25 @@ def _sb3_train(refs: list, learner: BatchedPPO) -> None:
     np.random.set_state(saved)
 
 
-@pytest.mark.parametrize("kwargs", [STUDY, OPTIONS], ids=["study", "options"])
-def test_fifty_updates_equal_sb3_train(kwargs):
+def _sync(refs: list, learner: BatchedPPO) -> None:
+    """Give each SB3 model the learner's parameters and Adam state (via :meth:`BatchedPPO.sb3_model`)."""
+    for i, m in enumerate(refs):
+        src = learner.sb3_model(i)
+        m.policy.load_state_dict(src.policy.state_dict())
+        if learner.adam_step:
+            m.policy.optimizer.load_state_dict(src.policy.optimizer.state_dict())
+
+
+@pytest.mark.parametrize("kwargs,free_running", [(STUDY, True), (OPTIONS, False)], ids=["study", "options"])
+def test_fifty_updates_equal_sb3_train(kwargs, free_running):
+    """The study's PPO: 50 consecutive updates of both sides from the same initial parameters, never
+    re-aligned (measured worst case ~5e-7). The options (value clipping, schedules, entropy, a
+    truncated minibatch of one): 50 consecutive updates, each SB3 update starting from the batched
+    learner's state before it. Not free-running there because the clipped terms are
+    discontinuous: over many updates a rounding-level difference can land an element on the other
+    side of a clip boundary and give one minibatch a different gradient term, as it can between any two float32 computations
+    that round differently (measured free-running: one jump to 1.2e-4 in one agent's exp_avg at
+    update 17, decaying after); each single update is within ~2e-6."""
     total = 50 * kwargs["n_steps"] + 7
     learner = BatchedPPO(OBS, ACT, SEEDS, total_timesteps=total, ppo_kwargs=kwargs)
     refs = [make_sb3_ppo(OBS, ACT, s, **kwargs) for s in SEEDS]
@@ -118,6 +135,8 @@ def test_fifty_updates_equal_sb3_train(kwargs):
         assert torch.equal(learner.flat[i], torch.cat([p.detach().reshape(-1) for p in m.policy.parameters()]))
     rng = np.random.default_rng(7)
     for update in range(50):
+        if not free_running:
+            _sync(refs, learner)
         _fill(learner, refs, rng, total)
         for i, m in enumerate(refs):
             np.testing.assert_allclose(learner.buffer["advantages"][i].numpy(), m.rollout_buffer.advantages[:, 0],

@@ -254,6 +254,7 @@ class BatchedPPO:
         """(N, P) Adam's second moments."""
         self.adam_step = 0
         """Adam steps taken (the same for every agent: they update in lockstep)."""
+        self._scratch = (torch.empty(N, P, device=self.device), torch.empty(N, P, device=self.device))
         template = copy.deepcopy(ref).to(self.device)
         template.optimizer = None
         self._template = template
@@ -431,7 +432,7 @@ class BatchedPPO:
         total_norm = torch.linalg.vector_norm(norms, 2.0, dim=1)
         clip_coef = st.max_grad_norm / (total_norm + 1e-6)
         clip_coef_clamped = torch.clamp(clip_coef, max=1.0)
-        g = torch.cat([x.reshape(N, -1) for x in grads], dim=1)
+        g = torch.cat([x.reshape(N, -1) for x in grads], dim=1, out=self._scratch[0])
         g.mul_(clip_coef_clamped[:, None])
         beta1, beta2 = st.betas
         self.adam_step += 1
@@ -442,7 +443,7 @@ class BatchedPPO:
         bias_correction2 = 1 - beta2 ** step
         step_size = lr / bias_correction1
         bias_correction2_sqrt = bias_correction2 ** 0.5
-        denom = (self.exp_avg_sq.sqrt() / bias_correction2_sqrt).add_(st.eps)
+        denom = torch.sqrt(self.exp_avg_sq, out=self._scratch[1]).div_(bias_correction2_sqrt).add_(st.eps)
         self.flat.addcdiv_(self.exp_avg, denom, value=-step_size)
 
     # -- state --------------------------------------------------------------------------------------
@@ -467,6 +468,7 @@ class BatchedPPO:
             raise ValueError("BatchedPPO.load_state_dict: another set of agents or another policy layout")
         dev = lambda t: t.to(self.device).clone()
         self.flat, self.exp_avg, self.exp_avg_sq = dev(sd["flat"]), dev(sd["exp_avg"]), dev(sd["exp_avg_sq"])
+        self._scratch = (torch.empty_like(self.flat), torch.empty_like(self.flat))
         self.adam_step, self.pos, self.n_updates = int(sd["adam_step"]), int(sd["pos"]), int(sd["n_updates"])
         self.buffer = {k: dev(v) for k, v in sd["buffer"].items()}
         self.last_obs, self.last_episode_starts = dev(sd["last_obs"]), dev(sd["last_episode_starts"])

@@ -1,0 +1,181 @@
+"""Benchmark the study's learners: seconds per lockstep tick spent in the PPO agents, for N agents.
+
+    python scripts/bench_learners.py --agents 8,80 --json out/bench_learners_cpu.json       # CPU
+    python scripts/bench_learners.py --agents 80 --device cuda:0 --json out/bench_learners_gpu.json
+
+Per tick every agent acts once on its observation and stores the transition; every ``n_steps = 2``
+ticks every agent runs its PPO update (the study's agent: ``MlpPolicy``, ``n_steps=2``, SB3's
+defaults otherwise: 10 epochs of one 2-sample minibatch). Two learners, the same work:
+
+- ``sb3_loop``: SB3's own code per agent, one agent after the other in this process -- the policy
+  forward of ``collect_rollouts``, ``RolloutBuffer.add``, and at a rollout's end ``predict_values``,
+  ``compute_returns_and_advantage`` and ``PPO.train``. This is the compute the study's ``sb3``
+  worker processes share out (without their pipes and thread hand-overs);
+- ``batched``: :class:`warpworm.learners.BatchedPPO` (``act`` + ``observe``), all agents at once.
+
+Observations, rewards and dones are synthetic (standard-normal observations of the study's size,
+standard-normal rewards, every episode one step, as in the study); the simulation is not run.
+Timed over ``--ticks`` ticks after ``--warmup`` ticks; ``--threads`` torch threads (default 1, as
+the study's learners use). The JSON records the platform, CPU count, torch / SB3 versions, the date
+and the command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def study_obs_dim() -> int:
+    """The study's observation size, from the bundled worm (one CPU env)."""
+    import warp as wp
+
+    wp.config.quiet = True
+    from warpworm.task import WormReachVectorEnv
+
+    env = WormReachVectorEnv(1, targets=[1], device="cpu")
+    return int(env.single_observation_space.shape[0])
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
+
+
+def bench_sb3_loop(n: int, obs_dim: int, device: str, ticks: int, warmup: int) -> dict:
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import obs_as_tensor
+
+    from warpworm.learners.batched_ppo import make_sb3_ppo
+    from warpworm.study.agents import _spaces
+
+    obs_space, act_space = _spaces(obs_dim, 42)
+    models = []
+    for i in range(n):
+        m = make_sb3_ppo(obs_space, act_space, 101 + i, n_steps=2)
+        m.policy.to(device)
+        m.device = torch.device(device)
+        m.rollout_buffer.device = torch.device(device)
+        m.set_logger(configure(None, []))
+        m._last_obs = np.zeros((1, obs_dim), np.float32)
+        m._last_episode_starts = np.ones(1, bool)
+        models.append(m)
+    rng = np.random.default_rng(0)
+    low, high = act_space.low, act_space.high
+
+    def tick():
+        new_obs = rng.standard_normal((n, 1, obs_dim)).astype(np.float32)
+        rewards = rng.standard_normal((n, 1)).astype(np.float32)
+        dones = np.ones(1, bool)
+        for i, m in enumerate(models):
+            with torch.no_grad():
+                actions, values, log_probs = m.policy(obs_as_tensor(m._last_obs, m.device))
+            actions = actions.cpu().numpy()
+            np.clip(actions, low, high)
+            m.num_timesteps += 1
+            m.rollout_buffer.add(m._last_obs, actions, rewards[i], m._last_episode_starts, values, log_probs)
+            m._last_obs, m._last_episode_starts = new_obs[i], dones
+            if m.rollout_buffer.full:
+                with torch.no_grad():
+                    last = m.policy.predict_values(obs_as_tensor(new_obs[i], m.device))
+                m.rollout_buffer.compute_returns_and_advantage(last_values=last, dones=dones)
+                m.train()
+                m.rollout_buffer.reset()
+
+    return _time(tick, device, ticks, warmup)
+
+
+def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int) -> dict:
+    from warpworm.learners import BatchedPPO
+    from warpworm.study.agents import _spaces
+
+    obs_space, act_space = _spaces(obs_dim, 42)
+    learner = BatchedPPO(obs_space, act_space, [101 + i for i in range(n)], total_timesteps=10 ** 9, device=device,
+                         ppo_kwargs=dict(n_steps=2))
+    learner.reset(np.zeros((n, obs_dim), np.float32))
+    rng = np.random.default_rng(0)
+    dones = np.ones(n, bool)
+
+    def tick():
+        learner.act()
+        learner.observe(rng.standard_normal((n, obs_dim)).astype(np.float32),
+                        rng.standard_normal(n).astype(np.float32), dones)
+
+    return _time(tick, device, ticks, warmup)
+
+
+def _time(tick, device: str, ticks: int, warmup: int) -> dict:
+    for _ in range(warmup):
+        tick()
+    _sync(device)
+    t0 = time.perf_counter()
+    for _ in range(ticks):
+        tick()
+    _sync(device)
+    wall = time.perf_counter() - t0
+    return dict(ticks=ticks, warmup=warmup, wall_s=wall, s_per_tick=wall / ticks)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--agents", default="80", help="comma-separated agent counts (default 80)")
+    ap.add_argument("--device", default="cpu", help="torch device of the learners: cpu or cuda:N (default cpu)")
+    ap.add_argument("--ticks", type=int, default=40, help="timed ticks (default 40: 20 PPO updates)")
+    ap.add_argument("--warmup", type=int, default=4, help="untimed ticks first (default 4)")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the study's learners)")
+    ap.add_argument("--learners", default="sb3_loop,batched", help="which to time (default both)")
+    ap.add_argument("--obs-dim", type=int, default=None, help="observation size (default: the study's worm)")
+    ap.add_argument("--json", default=None, help="also write the results here")
+    args = ap.parse_args(argv)
+    if args.ticks < 1 or args.warmup < 0 or args.threads < 1:
+        ap.error("--ticks >= 1, --warmup >= 0, --threads >= 1")
+    if args.ticks % 2:
+        ap.error("--ticks must be even (one PPO update every 2 ticks)")
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        ap.error(f"--device {args.device}: torch sees no CUDA device")
+    torch.set_num_threads(args.threads)
+    warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+    obs_dim = args.obs_dim or study_obs_dim()
+    import stable_baselines3
+
+    out = dict(date=datetime.date.today().isoformat(), command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+               platform=platform.platform(), machine=platform.machine(), processor=platform.processor(),
+               cpu_count=os.cpu_count(), torch=torch.__version__, stable_baselines3=stable_baselines3.__version__,
+               device=args.device, gpu=torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else None,
+               threads=args.threads, obs_dim=obs_dim, act_dim=42, n_steps=2, rows=[])
+    fns = dict(sb3_loop=bench_sb3_loop, batched=bench_batched)
+    for n in (int(x) for x in args.agents.split(",")):
+        for name in args.learners.split(","):
+            r = fns[name](n, obs_dim, args.device, args.ticks, args.warmup)
+            row = dict(agents=n, learner=name, **r)
+            out["rows"].append(row)
+            print(f"{name:9s} {n:4d} agents on {args.device}: {r['s_per_tick'] * 1e3:8.2f} ms per tick", flush=True)
+    by = {(r["agents"], r["learner"]): r["s_per_tick"] for r in out["rows"]}
+    print(f"\n{out['date']}, torch {out['torch']}, SB3 {out['stable_baselines3']}, {out['platform']}, "
+          f"{out['cpu_count']} CPUs, {args.threads} torch thread(s), device {args.device}")
+    print("| agents | SB3 per-agent loop [ms/tick] | batched [ms/tick] | ratio |\n|---:|---:|---:|---:|")
+    for n in sorted({r["agents"] for r in out["rows"]}):
+        a, b = by.get((n, "sb3_loop")), by.get((n, "batched"))
+        ratio = f"{a / b:.1f}x" if a and b else "-"
+        print(f"| {n} | {a * 1e3:.2f} | {b * 1e3:.2f} | {ratio} |" if a and b else f"| {n} | {a} | {b} | - |")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
