@@ -1,6 +1,7 @@
 """The command line's embedded jobs run and fail loudly on bad input; a user's mistake is one line
 on stderr (``warpworm <command>: error: ...``) and exit code 2, found before anything is simulated."""
 
+import json
 import os
 import subprocess
 import sys
@@ -78,6 +79,12 @@ def test_missing_folders_are_one_line_errors(tmp_path):
     _assert_user_error(_cli("progress", str(tmp_path)), "progress", "study.json")
     _assert_user_error(_cli("progress", missing), "progress", "no such folder")
     _assert_user_error(_cli("study", "--resume", "--out", str(tmp_path)), "study", "study.json")
+
+
+def test_a_study_resumes_with_its_own_learner(tmp_path):
+    (tmp_path / "study.json").write_text(json.dumps(dict(config=dict(learner="batched"))))
+    _assert_user_error(_cli("study", "--resume", "--learner", "sb3", "--out", str(tmp_path)), "study",
+                       "--learner sb3", "batched learner")
 
 
 def test_unwritable_output_is_a_one_line_error(tmp_path):
