@@ -253,6 +253,10 @@ def test_rollouts_equal_sb3_learn_with_the_same_seeds():
         _close(learner.flat[i], torch.cat([p.detach().reshape(-1) for p in sb3[i].policy.parameters()]),
                f"agent {i}: parameters after learn")
     assert learner.num_timesteps == sb3[0].num_timesteps == T
+    obs = learner.last_obs.numpy()
+    greedy = learner.act(deterministic=True)  # SB3's predict(deterministic=True): the mean, clipped to the Box
+    for i, m in enumerate(sb3):
+        _close(torch.as_tensor(greedy[i]), torch.as_tensor(m.predict(obs[i], deterministic=True)[0]), "deterministic")
 
 
 def test_state_dict_round_trip_continues_exactly(tmp_path):
