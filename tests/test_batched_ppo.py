@@ -219,6 +219,7 @@ class _ToyEnv(VecEnv):
         return [False]
 
 
+@pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")  # the study's n_steps=2 vs batch_size 64
 def test_rollouts_equal_sb3_learn_with_the_same_seeds():
     """SB3's own ``PPO.learn`` per agent vs the batched learner's act/observe loop on the same toy
     envs: the first rollout's sampled actions bitwise (each agent's noise from its own generator
