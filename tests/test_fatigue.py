@@ -218,3 +218,20 @@ def test_train_and_study_record_the_switch_resume_with_it_and_evaluate(tmp_path)
                           episode_duration=0.02, fatigue=True), study, progress=False)
     assert json.loads((study / "study.json").read_text())["config"]["fatigue"] is True
     assert np.load(study / "hub" / "final_state.npz")["capacity"].min() < 1.0
+    from warpworm.study import read_results
+    from warpworm.study.figures import load, make_all
+
+    table = read_results(study)
+    assert "capacity" in table.column_names and "capacity" not in read_results_without_fatigue(tmp_path)
+    data = load(study)
+    assert data["capacity"].shape == (1, 4, 42) and np.nanmin(data["capacity"]) < 1.0
+    assert any(p.name == "adaptation_history.png" for p in make_all(study))
+
+
+def read_results_without_fatigue(tmp_path):
+    from warpworm.study import StudyConfig, read_results, run_study
+
+    plain = tmp_path / "plain"
+    run_study(StudyConfig(corners=[8], adaptive=[True], seeds=1, episodes=2, checkpoint_every=2, workers=1,
+                          episode_duration=0.02), plain, progress=False)
+    return read_results(plain).column_names

@@ -45,7 +45,9 @@ def load(run_dir: str | Path) -> dict:
         arr = np.full((N, E), np.nan)
         arr[agent, episode] = t.column(k).to_numpy(zero_copy_only=False).astype(float)
         out[k] = arr
-    for k in ("A", "lambda", "force", "strain"):
+    for k in ("A", "lambda", "force", "strain", "capacity"):
+        if k not in t.column_names:  # capacity: only a study with fatigue on has it
+            continue
         col = t.column(k).combine_chunks()
         flat = col.values.to_numpy().reshape(len(col), -1)
         arr = np.full((N, E, flat.shape[1]), np.nan)
@@ -160,14 +162,22 @@ def adaptation_history(data, out: Path, agent: int | None = None) -> list[Path]:
     rows = -(-M // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(2.2 * cols, 1.6 * rows), sharex=True, sharey=True, squeeze=False)
     x = np.arange(lam.shape[0]) + 1
+    capacity = data["capacity"][agent] if "capacity" in data else None
     for i in range(M):
         ax = axes[i // cols, i % cols]
         ax.plot(x, lam[:, i], color="#1f77b4", lw=1.0)
         ax.scatter(x, force[:, i], color="#d62728", s=0.5)
+        if capacity is not None:  # f on its own axis, 0..1
+            twin = ax.twinx()
+            twin.plot(x, capacity[:, i], color="#2ca02c", lw=0.8)
+            twin.set_ylim(0.0, 1.05)
+            twin.tick_params(labelsize=5)
         ax.set_title(f"muscle {i}", fontsize=7)
         ax.tick_params(labelsize=6)
     a = data["agents"][agent]
-    fig.suptitle(f"adaptation: ceiling lambda (blue) and force A lambda (red) [Pa] per episode -- agent {agent} "
+    what = "ceiling lambda (blue) and force (red) [Pa]" + (", capacity f (green, right axis)" if capacity is not None else "")
+    force_name = "A f lambda" if capacity is not None else "A lambda"
+    fig.suptitle(f"adaptation: {what} per episode, force = {force_name} -- agent {agent} "
                  f"(corner {a['corner']}, {'adaptive' if a['adaptive'] else 'non-adaptive'}, seed {a['seed']})")
     return _save(fig, out, "adaptation_history")
 

@@ -130,7 +130,7 @@ def _write_part(run_dir: Path, rows: dict, start: int, end: int) -> None:
         return
     cols = {}
     for k, v in rows.items():
-        if k in MUSCLE_COLUMNS:
+        if k in MUSCLE_COLUMNS or k == "capacity":
             flat = np.asarray(v, dtype=np.float32)
             cols[k] = pa.FixedSizeListArray.from_arrays(pa.array(flat.reshape(-1)), flat.shape[1])
         else:
@@ -268,9 +268,10 @@ def read_results(run_dir: str | Path):
     return table.sort_by([("agent", "ascending"), ("episode", "ascending")])
 
 
-def _new_rows() -> dict[str, list]:
+def _new_rows(fatigue: bool = False) -> dict[str, list]:
+    """Empty result columns; with ``fatigue`` also ``capacity`` (f per muscle at the episode's end)."""
     return {k: [] for k in ("episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m", "success_tier",
-                            "unstable", *MUSCLE_COLUMNS)}
+                            "unstable", *MUSCLE_COLUMNS, *(("capacity",) if fatigue else ()))}
 
 
 def _append_rows(rows: dict, episode: int, agents: list[dict], rew: np.ndarray, final_info: dict) -> None:
@@ -285,6 +286,8 @@ def _append_rows(rows: dict, episode: int, agents: list[dict], rew: np.ndarray, 
     rows["unstable"] += final_info["unstable"].tolist()
     for k, src in zip(MUSCLE_COLUMNS, ("activation", "lambda", "force", "strain")):
         rows[k] += list(np.asarray(final_info[src], dtype=np.float32))
+    if "capacity" in rows:
+        rows["capacity"] += list(np.asarray(final_info["capacity"], dtype=np.float32))
 
 
 def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True) -> dict:
@@ -345,7 +348,7 @@ class _Parts:
 
     def __init__(self, cfg: StudyConfig, run_dir: Path, agents: list[dict], start: int, bar, t_call: float):
         self.cfg, self.run_dir, self.agents, self.start, self.bar = cfg, run_dir, agents, start, bar
-        self.rows = _new_rows()
+        self.rows = _new_rows(cfg.fatigue)
         self.timing = dict(simulate_s=0.0, agents_s=0.0, io_s=0.0)
         self.part_start, self.logged = start, None
         self.t_start = time.perf_counter()
@@ -366,7 +369,7 @@ class _Parts:
                                     segment_start=self.start, setup_s=self.setup_s, wall_s=now - self.t_start,
                                     timing=dict(self.timing, io_s=self.timing["io_s"] + now - t0),
                                     echo=self.bar is None, previous=self.logged)
-        self.rows = _new_rows()
+        self.rows = _new_rows(self.cfg.fatigue)
         self.part_start = n
         return n < self.cfg.episodes
 
