@@ -61,6 +61,13 @@ def test_rrd_round_trip(traj, tmp_path):
         assert abs(times[f].total_seconds() if hasattr(times[f], "total_seconds") else times[f] * 1e-9) >= 0
     muscles = ents["/world/worm0/muscles"][0].column("LineStrips3D:strips").to_pylist()
     assert len(muscles[3]) == 42 and all(len(s) == 3 for s in muscles[3])
+
+    def static(entity, column):  # the value of a static (no timeline) component
+        return next(b.column(column).to_pylist()[0] for b in ents[entity] if column in b.schema.names)
+
+    assert static("/plots/worm1/distance_mm", "SeriesLines:names") == ["worm 1"]
+    assert static("/plots/worm1/reward", "SeriesPoints:names") == ["worm 1"]  # one value an episode: markers
+    assert static("/plots/worm0/lambda", "SeriesLines:names") == [f"muscle {i}" for i in range(42)]
     verify = subprocess.run([_rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stderr[-1000:]
 

@@ -71,16 +71,21 @@ def blueprint(worms: list[int], eye: dict | None = None, capacity: bool = False)
     import rerun.blueprint as rrb
 
     controls = None if eye is None else rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, **eye)
+    whole = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+    shared = dict(axis_x=rrb.TimeAxis(view_range=whole))  # every plot spans the whole timeline
+    muscles = dict(shared, plot_legend=rrb.PlotLegend(visible=False))  # 42 series: names show on hover
+    w0 = worms[0]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="/world", name="lattice worms", eye_controls=controls),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/distance_mm" for w in worms],
-                                   name="terminus - target [mm]"),
-                rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/reward" for w in worms], name="reward"),
-                rrb.TimeSeriesView(origin=f"/plots/worm{worms[0]}/activation", name=f"worm {worms[0]}: activation"),
-                rrb.TimeSeriesView(origin=f"/plots/worm{worms[0]}/lambda", name=f"worm {worms[0]}: lambda [Pa]"),
-                *([rrb.TimeSeriesView(origin=f"/plots/worm{worms[0]}/capacity", name=f"worm {worms[0]}: capacity f")]
+                                   name="terminus - target [mm]", **shared),
+                rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/reward" for w in worms], name="reward",
+                                   **shared),
+                rrb.TimeSeriesView(origin=f"/plots/worm{w0}/activation", name=f"worm {w0}: activation", **muscles),
+                rrb.TimeSeriesView(origin=f"/plots/worm{w0}/lambda", name=f"worm {w0}: lambda [Pa]", **muscles),
+                *([rrb.TimeSeriesView(origin=f"/plots/worm{w0}/capacity", name=f"worm {w0}: capacity f", **muscles)]
                   if capacity else []),
             ),
             column_shares=[3, 2],
@@ -154,16 +159,21 @@ def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warp
                 positions=traj.targets[:, k], radii=np.full(len(first), 1e-3, np.float32),
                 colors=np.tile(np.array(TARGET_RGB, np.uint8), (len(first), 1))))
             plots = f"plots/worm{w}"
+            rec.log(f"{plots}/distance_mm", rr.SeriesLines(names=f"worm {w}"), static=True)
             rec.send_columns(f"{plots}/distance_mm", indexes=idx,
                              columns=rr.Scalars.columns(scalars=1e3 * traj.distance[:, k]))
             end_idx = [rr.TimeColumn("sim_time", duration=traj.time[ends]),
                        rr.TimeColumn("episode", sequence=traj.episode[ends])]
             rewards = np.array([np.nan if r is None else r for r in traj.rewards[:, k]], dtype=np.float64)
+            rec.log(f"{plots}/reward", rr.SeriesPoints(names=f"worm {w}", markers="circle", marker_sizes=4.0),
+                    static=True)  # one value per episode: markers, not a line
             rec.send_columns(f"{plots}/reward", indexes=end_idx, columns=rr.Scalars.columns(scalars=rewards))
             series = [("activation", traj.activation[:, k]), ("lambda", traj.ceiling[:, k]), ("strain", traj.strain[:, k])]
             if traj.capacity.size:
                 series.append(("capacity", traj.capacity[:, k]))
+            muscle_names = [f"muscle {i}" for i in range(n_musc)]
             for name, values in series:
+                rec.log(f"{plots}/{name}", rr.SeriesLines(names=muscle_names), static=True)
                 rec.send_columns(f"{plots}/{name}", indexes=idx,
                                  columns=rr.Scalars.columns(scalars=values.astype(np.float64).reshape(-1)).partition([n_musc] * F))
         rec.flush()
