@@ -132,7 +132,6 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
             strain = wp.tile_load(muscle_strain_max[w], shape=M, storage="shared")
         else:
             strain = wp.tile_zeros(shape=M, dtype=scalar, storage="shared")
-        cap_t = strain  # read by pair_load only where fatigue is on
         if wp.static(with_fatigue):
             cap_t = wp.tile_load(capacity[w], shape=M, storage="shared")
         # the intermediates of one substep
@@ -189,7 +188,10 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                     m = int(-1)
                     s_new = scalar(0.0)
                     if on_pair:
-                        f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, cap_t)
+                        if wp.static(with_fatigue):
+                            f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, cap_t)
+                        else:  # the capacity is not read: the device row stands in
+                            f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, capacity[w])
                     wp.tile_scatter_masked(pair_t, p, f_pair, on_pair)
                     wp.tile_scatter_masked(strain, wp.max(m, 0), s_new, m >= 0)
                 if wp.static(with_springs):
