@@ -46,7 +46,7 @@ from .rod import rod_kernels
 _TILE_ALIGN = 16
 #: static shared memory of the compiled kernel on top of its tiles (Warp's allocator base, the block
 #: reduction's partials, the runtime's own; read from the compiled cubins of the worm's kernel with
-#: ``scripts/kernel_registers.py``: 2,384 bytes for sm_70, 3,408 for sm_90), rounded up
+#: ``scripts/kernel_registers.py``: 2,304 bytes for sm_70, 3,328 for sm_90), rounded up
 STATIC_SHARED_BYTES = 4096
 
 
