@@ -175,10 +175,13 @@ def adaptation_history(data, out: Path, agent: int | None = None) -> list[Path]:
         ax.set_title(f"muscle {i}", fontsize=7)
         ax.tick_params(labelsize=6)
     a = data["agents"][agent]
-    what = "ceiling lambda (blue) and force (red) [Pa]" + (", capacity f (green, right axis)" if capacity is not None else "")
-    force_name = "A f lambda" if capacity is not None else "A lambda"
-    fig.suptitle(f"adaptation: {what} per episode, force = {force_name} -- agent {agent} "
-                 f"(corner {a['corner']}, {'adaptive' if a['adaptive'] else 'non-adaptive'}, seed {a['seed']})")
+    if capacity is None:
+        what = "ceiling lambda (blue) and force A lambda (red) [Pa] per episode"
+    else:
+        what = "lambda (blue), force A f lambda (red) [Pa], capacity f (green, right axis) per episode"
+    fig.suptitle(f"adaptation: {what} -- agent {agent} "
+                 f"(corner {a['corner']}, {'adaptive' if a['adaptive'] else 'non-adaptive'}, seed {a['seed']})",
+                 fontsize=10 if capacity is not None else None)
     return _save(fig, out, "adaptation_history")
 
 
