@@ -27,6 +27,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from warpworm.learners.batched_ppo import BatchedPPO, make_sb3_ppo
+from warpworm.task.sb3 import OneEnvMethods
 
 O, A = 9, 6
 OBS = gym.spaces.Box(-np.inf, np.inf, (O,), np.float32)
@@ -171,7 +172,7 @@ def test_one_agents_data_leaves_the_others_bitwise_unchanged():
     assert not torch.equal(a.flat[1], b.flat[1])
 
 
-class _ToyEnv(VecEnv):
+class _ToyEnv(OneEnvMethods, VecEnv):
     """One env: observations a deterministic function of the step and the last action, reward
     -|a - 0.3|^2; an episode ends every 3rd step, every 2nd such end is a time-limit truncation
     (SB3's ``TimeLimit.truncated`` with ``terminal_observation``)."""
@@ -202,21 +203,6 @@ class _ToyEnv(VecEnv):
             info = {"terminal_observation": self._obs(), "TimeLimit.truncated": self.t % 6 == 3}
             self.a = np.zeros(A, np.float32)
         return self._obs()[None], reward, np.array([done]), [info]
-
-    def close(self):
-        pass
-
-    def get_attr(self, attr_name, indices=None):
-        return [getattr(self, attr_name)]
-
-    def set_attr(self, attr_name, value, indices=None):
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name, *args, indices=None, **kwargs):
-        return [getattr(self, method_name)(*args, **kwargs)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None):
-        return [False]
 
 
 @pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")  # the study's n_steps=2 vs batch_size 64

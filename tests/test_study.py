@@ -85,19 +85,25 @@ def test_lockstep_agent_equals_the_same_agent_trained_alone(tmp_path):
         np.testing.assert_array_equal(b, alone[col].astype(np.float32))
 
 
+def _kill_after_a_checkpoint(cmd: list[str], out, poll: float) -> None:
+    """Run the study command ``cmd`` and SIGKILL it once a checkpoint is complete and more episodes
+    ran (at most 180 s)."""
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 180
+    while time.time() < deadline:
+        if len(list((out / "hub").glob("complete_*"))) >= 1 and len(list((out / "results").glob("part-*"))) >= 2:
+            break
+        time.sleep(poll)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+
+
 def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "warpworm", "study", "--corners", "2,7", "--seeds", "1", "--episodes", "40",
            "--checkpoint-every", "10", "--episode-duration", "0.02", "--workers", "2", "--out", str(out),
            "--no-progress"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 180
-    while time.time() < deadline:  # kill once a checkpoint is complete and more episodes ran
-        if len(list((out / "hub").glob("complete_*"))) >= 1 and len(list((out / "results").glob("part-*"))) >= 2:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    _kill_after_a_checkpoint(cmd, out, poll=0.05)
     time.sleep(1.0)  # the orphaned workers notice the closed pipe and exit
     partial = study_timing(out)
     assert 10 <= partial["episodes_done"] < 40 and "measured_wall_s" not in partial
@@ -151,14 +157,7 @@ def test_killed_batched_study_resumes_to_exactly_the_full_set(tmp_path):
     cmd = [sys.executable, "-m", "warpworm", "study", "--corners", "2,7", "--seeds", "1", "--episodes", "40",
            "--checkpoint-every", "10", "--episode-duration", "0.02", "--learner", "batched", "--out", str(out),
            "--no-progress"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 180
-    while time.time() < deadline:  # kill once a checkpoint is complete and more episodes ran
-        if len(list((out / "hub").glob("complete_*"))) >= 1 and len(list((out / "results").glob("part-*"))) >= 2:
-            break
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    _kill_after_a_checkpoint(cmd, out, poll=0.02)
     partial = study_timing(out)
     assert 10 <= partial["episodes_done"] < 40
     resumed = subprocess.run(cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True,

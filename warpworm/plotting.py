@@ -94,16 +94,23 @@ def save_lattice_figure(worm, path: str | Path, *, with_target_inset: bool = Tru
     return path
 
 
-def draw_unwrapped_lattice(worm, ax, *, pruned=(), labels: bool = True):
-    """The lattice unwrapped onto the plane (arc length around the axis x height, mm): helices
-    purple, muscles red and numbered, ``pruned`` muscles grey and dashed."""
-    x0 = worm.model.host.x_rest
+def lattice_unwrapping(worm):
+    """``(unwrap, period)``: ``unwrap(points (n, 3) [m]) -> (arc length around the axis, height)``
+    in mm on the worm's cylinder, and the cylinder's circumference [mm] (where the arc wraps)."""
     R = 0.5 * worm.config.diameter
-    period = 2 * np.pi * R * 1e3
 
     def unwrap(p):
         theta = np.unwrap(np.arctan2(p[:, 1], p[:, 0]))
         return theta * R * 1e3, p[:, 2] * 1e3
+
+    return unwrap, 2 * np.pi * R * 1e3
+
+
+def draw_unwrapped_lattice(worm, ax, *, pruned=(), labels: bool = True):
+    """The lattice unwrapped onto the plane (arc length around the axis x height, mm): helices
+    purple, muscles red and numbered, ``pruned`` muscles grey and dashed."""
+    x0 = worm.model.host.x_rest
+    unwrap, period = lattice_unwrapping(worm)
 
     for r in worm.helix_rods:
         u, z = unwrap(x0[worm.model.rods[r].nodes])

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..plotting import MUSCLE_COLOUR, PRUNED_COLOUR, STRUCTURE_COLOUR, _pyplot
+from ..plotting import MUSCLE_COLOUR, PRUNED_COLOUR, STRUCTURE_COLOUR, _pyplot, lattice_unwrapping
 
 RANKED_COLOUR = MUSCLE_COLOUR
 OVERALL_COLOUR = "#ff7f0e"
@@ -27,12 +27,7 @@ def ranking_figure(ranking, worm, path: Path) -> Path:
     for k in range(n, rows * cols):
         axes[k // cols, k % cols].axis("off")
     x0 = worm.model.host.x_rest
-    R = 0.5 * worm.config.diameter
-    period = 2 * np.pi * R * 1e3
-
-    def unwrap(p):
-        theta = np.unwrap(np.arctan2(p[:, 1], p[:, 0]))
-        return theta * R * 1e3, p[:, 2] * 1e3
+    unwrap, period = lattice_unwrapping(worm)
 
     for k, (c, s) in enumerate(panels):
         ax = axes[k // cols, k % cols]

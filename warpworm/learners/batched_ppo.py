@@ -117,7 +117,9 @@ def _spaces_only_env(observation_space, action_space):
     """A one-env SB3 ``VecEnv`` that only carries the spaces (SB3's ``PPO`` needs an env to build)."""
     from stable_baselines3.common.vec_env import VecEnv
 
-    class SpacesOnly(VecEnv):
+    from ..task.sb3 import OneEnvMethods
+
+    class SpacesOnly(OneEnvMethods, VecEnv):
         render_mode = None
 
         def reset(self):
@@ -128,21 +130,6 @@ def _spaces_only_env(observation_space, action_space):
 
         def step_wait(self):
             raise RuntimeError("spaces only")
-
-        def close(self):
-            pass
-
-        def get_attr(self, attr_name, indices=None):
-            return [getattr(self, attr_name)]
-
-        def set_attr(self, attr_name, value, indices=None):
-            setattr(self, attr_name, value)
-
-        def env_method(self, method_name, *args, indices=None, **kwargs):
-            return [getattr(self, method_name)(*args, **kwargs)]
-
-        def env_is_wrapped(self, wrapper_class, indices=None):
-            return [False]
 
     return SpacesOnly(1, observation_space, action_space)
 

@@ -39,7 +39,9 @@ def make_view_class():
     """The :class:`LockstepView` class (built lazily so the hub process need not import SB3 early)."""
     from stable_baselines3.common.vec_env import VecEnv
 
-    class LockstepView(VecEnv):
+    from ..task.sb3 import OneEnvMethods
+
+    class LockstepView(OneEnvMethods, VecEnv):
         """One agent's window on the batched simulation (an SB3 ``VecEnv`` with one env)."""
 
         render_mode = None
@@ -78,21 +80,6 @@ def make_view_class():
             self.restore_rng()
             self._obs = obs[None].astype(np.float32)
             return self._obs.copy(), np.array([reward], np.float32), np.array([done]), [info]
-
-        def close(self):
-            pass
-
-        def get_attr(self, attr_name, indices=None):
-            return [getattr(self, attr_name)]
-
-        def set_attr(self, attr_name, value, indices=None):
-            setattr(self, attr_name, value)
-
-        def env_method(self, method_name, *args, indices=None, **kwargs):
-            return [getattr(self, method_name)(*args, **kwargs)]
-
-        def env_is_wrapped(self, wrapper_class, indices=None):
-            return [False]
 
     return LockstepView
 

@@ -21,6 +21,26 @@ from stable_baselines3.common.vec_env import VecEnv
 from .vector_env import WormReachVectorEnv
 
 
+class OneEnvMethods:
+    """The bookkeeping methods of a one-env SB3 ``VecEnv`` whose env is the object itself (attributes
+    and methods looked up on it); put it before ``VecEnv`` in the bases."""
+
+    def close(self):
+        pass
+
+    def get_attr(self, attr_name, indices=None):
+        return [getattr(self, attr_name)]
+
+    def set_attr(self, attr_name, value, indices=None):
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name, *args, indices=None, **kwargs):
+        return [getattr(self, method_name)(*args, **kwargs)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False]
+
+
 def sb3_infos(infos: dict, terminated: np.ndarray, truncated: np.ndarray) -> list[dict[str, Any]]:
     """Gymnasium vector infos -> SB3's list of per-env dicts: for finished envs only,
     ``terminal_observation``, ``TimeLimit.truncated`` and the episode record."""
