@@ -595,9 +595,10 @@ def _study_info(run: str) -> dict:
 
 
 def _check_figures(args) -> None:
+    from .study.runner import result_parts
+
     info = _study_info(args.run)
-    p = Path(args.run)
-    if not any(p.glob("results/part-*.parquet")) and not any(p.glob("shards/*/results/part-*.parquet")):
+    if not result_parts(args.run):
         raise FileNotFoundError(f"{args.run}: the study has written no results yet; try again after its first "
                                 "checkpoint (warpworm progress shows how far it is)")
     agents = len(info.get("agents", []))
@@ -607,10 +608,10 @@ def _check_figures(args) -> None:
 
 def _check_codesign(args) -> None:
     from .codesign.run import parse_ks
+    from .study.runner import result_parts
 
     info = _study_info(args.run)
-    p = Path(args.run)
-    if not any(p.glob("results/part-*.parquet")) and not any(p.glob("shards/*/results/part-*.parquet")):
+    if not result_parts(args.run):
         raise FileNotFoundError(f"{args.run}: the study holds no per-episode results (results/part-*.parquet); "
                                 "codesign ranks the muscles from them")
     parse_ks(args.k)

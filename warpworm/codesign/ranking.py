@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..study.runner import result_parts
+
 DEFAULT_LAST = 500
 """Episodes at the end of each agent's run that the score looks at."""
 
@@ -117,12 +119,6 @@ class MuscleRanking:
         )
 
 
-def study_parts(study_dir: str | Path) -> list[Path]:
-    """The study's result parts (a local study's and a Ray-sharded one's)."""
-    d = Path(study_dir)
-    return sorted(d.glob("results/part-*.parquet")) + sorted(d.glob("shards/*/results/part-*.parquet"))
-
-
 def read_study_tail(study_dir: str | Path, last: int = DEFAULT_LAST) -> dict:
     """The last ``last`` episodes of every agent of a study: its agent table (``study.json``) and,
     per row, agent, corner, adaptive, episode, success_tier, unstable and the per-muscle A,
@@ -137,7 +133,7 @@ def read_study_tail(study_dir: str | Path, last: int = DEFAULT_LAST) -> dict:
         raise FileNotFoundError(f"{study_dir}: not a warpworm study (no study.json); give a folder written by "
                                 "warpworm study --out")
     info = json.loads(info_path.read_text())
-    parts = study_parts(study_dir)
+    parts = result_parts(study_dir)
     if not parts:
         raise FileNotFoundError(f"{study_dir}: the study has written no results yet (no results/part-*.parquet); "
                                 "its per-episode results are needed, not only its figures")
@@ -219,4 +215,4 @@ def rank_muscles(study_dir: str | Path | dict, *, last: int = DEFAULT_LAST, corn
     return MuscleRanking(M, int(last), per_corner, overall, ranked, float(lambda0))
 
 
-__all__ = ["CornerScore", "DEFAULT_LAST", "MuscleRanking", "rank_muscles", "read_study_tail", "study_parts"]
+__all__ = ["CornerScore", "DEFAULT_LAST", "MuscleRanking", "rank_muscles", "read_study_tail"]

@@ -255,13 +255,18 @@ def study_worm_config(cfg: StudyConfig, run_dir: Path, *, resume: bool = False):
     return worm_config
 
 
+def result_parts(run_dir: str | Path) -> list[Path]:
+    """The study's per-episode result files (its own parts, then its Ray shards'), sorted."""
+    run_dir = Path(run_dir)
+    return sorted(run_dir.glob("results/part-*.parquet")) + sorted(run_dir.glob("shards/*/results/part-*.parquet"))
+
+
 def read_results(run_dir: str | Path):
     """All episodes of a study as one pyarrow Table, sorted by (agent, episode)."""
     import pyarrow.parquet as pq
     import pyarrow as pa
 
-    run_dir = Path(run_dir)
-    parts = sorted(run_dir.glob("results/part-*.parquet")) + sorted(run_dir.glob("shards/*/results/part-*.parquet"))
+    parts = result_parts(run_dir)
     if not parts:
         raise FileNotFoundError(f"{run_dir}: no results yet")
     table = pa.concat_tables([pq.read_table(p) for p in parts])
