@@ -39,14 +39,15 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def study_obs_dim() -> int:
-    """The study's observation size, from the bundled worm (one CPU env)."""
+def study_obs_dim(device: str) -> int:
+    """The study's observation size, from the bundled worm: one env on ``device`` (the learners'
+    CUDA device, else the CPU), so that a GPU host needs no CPU compiler for it."""
     import warp as wp
 
     wp.config.quiet = True
     from warpworm.task import WormReachVectorEnv
 
-    env = WormReachVectorEnv(1, targets=[1], device="cpu")
+    env = WormReachVectorEnv(1, targets=[1], device=device if device.startswith("cuda") else "cpu")
     return int(env.single_observation_space.shape[0])
 
 
@@ -148,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--device {args.device}: torch sees no CUDA device")
     torch.set_num_threads(args.threads)
     warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
-    obs_dim = args.obs_dim or study_obs_dim()
+    obs_dim = args.obs_dim or study_obs_dim(args.device)
     import stable_baselines3
 
     out = dict(date=datetime.date.today().isoformat(), command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
