@@ -1,7 +1,8 @@
 """Benchmark the study's learners: seconds per lockstep tick spent in the PPO agents, for N agents.
 
     python scripts/bench_learners.py --agents 8,80 --json out/bench_learners_cpu.json       # CPU
-    python scripts/bench_learners.py --agents 80 --device cuda:0 --json out/bench_learners_gpu.json
+    python scripts/bench_learners.py --agents 80 --device cuda:0 --learners sb3_loop,batched,batched_eager \
+        --json out/bench_learners_gpu.json
 
 Per tick every agent acts once on its observation and stores the transition; every ``n_steps = 2``
 ticks every agent runs its PPO update (the study's agent: ``MlpPolicy``, ``n_steps=2``, SB3's
@@ -11,7 +12,9 @@ defaults otherwise: 10 epochs of one 2-sample minibatch). Two learners, the same
   forward of ``collect_rollouts``, ``RolloutBuffer.add``, and at a rollout's end ``predict_values``,
   ``compute_returns_and_advantage`` and ``PPO.train``. This is the compute the study's ``sb3``
   worker processes share out (without their pipes and thread hand-overs);
-- ``batched``: :class:`warpworm.learners.BatchedPPO` (``act`` + ``observe``), all agents at once.
+- ``batched``: :class:`warpworm.learners.BatchedPPO` (``act`` + ``observe``), all agents at once;
+  on CUDA its update is replayed as a captured CUDA graph (the study's default there);
+- ``batched_eager``: the same on CUDA with the update launched op by op (``cuda_graph=False``).
 
 Observations, rewards and dones are synthetic (standard-normal observations of the study's size,
 standard-normal rewards, every episode one step, as in the study); the simulation is not run.
@@ -99,13 +102,13 @@ def bench_sb3_loop(n: int, obs_dim: int, device: str, ticks: int, warmup: int) -
     return _time(tick, device, ticks, warmup)
 
 
-def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int) -> dict:
+def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int, cuda_graph: bool | None = None) -> dict:
     from warpworm.learners import BatchedPPO
     from warpworm.study.agents import _spaces
 
     obs_space, act_space = _spaces(obs_dim, 42)
     learner = BatchedPPO(obs_space, act_space, [101 + i for i in range(n)], total_timesteps=10 ** 9, device=device,
-                         ppo_kwargs=dict(n_steps=2))
+                         ppo_kwargs=dict(n_steps=2), cuda_graph=cuda_graph)
     learner.reset(np.zeros((n, obs_dim), np.float32))
     rng = np.random.default_rng(0)
     dones = np.ones(n, bool)
@@ -130,6 +133,9 @@ def _time(tick, device: str, ticks: int, warmup: int) -> dict:
     return dict(ticks=ticks, warmup=warmup, wall_s=wall, s_per_tick=wall / ticks)
 
 
+LEARNERS = ("sb3_loop", "batched", "batched_eager")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--agents", default="80", help="comma-separated agent counts (default 80)")
@@ -137,12 +143,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ticks", type=int, default=40, help="timed ticks (default 40: 20 PPO updates)")
     ap.add_argument("--warmup", type=int, default=4, help="untimed ticks first (default 4)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the study's learners)")
-    ap.add_argument("--learners", default="sb3_loop,batched", help="which to time (default both)")
+    ap.add_argument("--learners", default="sb3_loop,batched",
+                    help="comma-separated: sb3_loop, batched (on CUDA its update replayed as a CUDA graph), "
+                         "batched_eager (the same, launched op by op); default sb3_loop,batched")
     ap.add_argument("--obs-dim", type=int, default=None, help="observation size (default: the study's worm)")
     ap.add_argument("--json", default=None, help="also write the results here")
     args = ap.parse_args(argv)
     if args.ticks < 1 or args.warmup < 0 or args.threads < 1:
         ap.error("--ticks >= 1, --warmup >= 0, --threads >= 1")
+    unknown = sorted(set(args.learners.split(",")) - set(LEARNERS))
+    if unknown:
+        ap.error(f"--learners: unknown {', '.join(unknown)} (choose from {', '.join(LEARNERS)})")
     if args.ticks % 2:
         ap.error("--ticks must be even (one PPO update every 2 ticks)")
     if args.device.startswith("cuda") and not torch.cuda.is_available():
@@ -157,7 +168,8 @@ def main(argv: list[str] | None = None) -> int:
                cpu_count=os.cpu_count(), torch=torch.__version__, stable_baselines3=stable_baselines3.__version__,
                device=args.device, gpu=torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else None,
                threads=args.threads, obs_dim=obs_dim, act_dim=42, n_steps=2, rows=[])
-    fns = dict(sb3_loop=bench_sb3_loop, batched=bench_batched)
+    fns = dict(sb3_loop=bench_sb3_loop, batched=bench_batched,
+               batched_eager=lambda *a: bench_batched(*a, cuda_graph=False))  # on CUDA: without the captured update
     for n in (int(x) for x in args.agents.split(",")):
         for name in args.learners.split(","):
             r = fns[name](n, obs_dim, args.device, args.ticks, args.warmup)
@@ -167,11 +179,16 @@ def main(argv: list[str] | None = None) -> int:
     by = {(r["agents"], r["learner"]): r["s_per_tick"] for r in out["rows"]}
     print(f"\n{out['date']}, torch {out['torch']}, SB3 {out['stable_baselines3']}, {out['platform']}, "
           f"{out['cpu_count']} CPUs, {args.threads} torch thread(s), device {args.device}")
-    print("| agents | SB3 per-agent loop [ms/tick] | batched [ms/tick] | ratio |\n|---:|---:|---:|---:|")
+    names = args.learners.split(",")
+    ms = lambda v: "-" if v is None else f"{v * 1e3:.2f}"
+    ratio = "sb3_loop" in names and "batched" in names
+    print("| agents | " + " | ".join(f"{k} [ms/tick]" for k in names) + (" | sb3_loop / batched |" if ratio else " |"))
+    print("|---:|" + "---:|" * (len(names) + ratio))
     for n in sorted({r["agents"] for r in out["rows"]}):
-        a, b = by.get((n, "sb3_loop")), by.get((n, "batched"))
-        ratio = f"{a / b:.1f}x" if a and b else "-"
-        print(f"| {n} | {a * 1e3:.2f} | {b * 1e3:.2f} | {ratio} |" if a and b else f"| {n} | {a} | {b} | - |")
+        cells = [ms(by.get((n, k))) for k in names]
+        if ratio:
+            cells.append(f"{by[(n, 'sb3_loop')] / by[(n, 'batched')]:.1f}x")
+        print(f"| {n} | " + " | ".join(cells) + " |")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2))

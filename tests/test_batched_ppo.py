@@ -268,3 +268,33 @@ def test_state_dict_round_trip_continues_exactly(tmp_path):
     b.load(tmp_path / "ckpt.pt")
     last_a, last_b = run(a, 4), run(b, 4)
     assert np.array_equal(last_a, last_b) and torch.equal(a.flat, b.flat) and torch.equal(a.exp_avg, b.exp_avg)
+
+
+@pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
+def test_the_update_replayed_as_a_cuda_graph_equals_the_eager_update(device):
+    """On CUDA, where it is the default, the update captured as a CUDA graph gives the eager
+    update's parameters and Adam moments bitwise over 20 updates with schedules and value clipping
+    (their values change from update to update) and a state round trip half-way, which the graph
+    must survive. On the CPU there is no graph, and asking for one is refused."""
+    if not device.startswith("cuda"):
+        assert BatchedPPO(OBS, ACT, SEEDS, total_timesteps=100, device=device).cuda_graph is False
+        with pytest.raises(ValueError, match="needs a CUDA device"):
+            BatchedPPO(OBS, ACT, SEEDS, total_timesteps=100, device=device, cuda_graph=True)
+        return
+    runs = []
+    for graph in (True, False):
+        learner = BatchedPPO(OBS, ACT, SEEDS, total_timesteps=200, device=device, cuda_graph=graph,
+                             ppo_kwargs=OPTIONS)
+        rng = np.random.default_rng(5)
+        learner.reset(rng.normal(size=(len(SEEDS), O)).astype(np.float32))
+        updates = 0
+        while updates < 20:
+            learner.act()
+            updates += learner.observe(rng.normal(size=(len(SEEDS), O)).astype(np.float32),
+                                       rng.normal(size=len(SEEDS)).astype(np.float32), rng.uniform(size=len(SEEDS)) < 0.3)
+            if updates == 10 and learner.pos == 0:
+                learner.load_state_dict(learner.state_dict())
+        assert learner.cuda_graph is graph and learner.adam_step == 20 * 10 * 3
+        runs.append([t.cpu() for t in (learner.flat, learner.exp_avg, learner.exp_avg_sq)])
+    for name, a, b in zip(("parameters", "exp_avg", "exp_avg_sq"), *runs):
+        assert torch.equal(a, b), f"{name}: max |graph - eager| {float((a - b).abs().max()):.3g}"

@@ -240,8 +240,9 @@ def _run(args: argparse.Namespace) -> int:
             print(f"results: {args.out}/shards/*/results/*.parquet; figures: warpworm figures {args.out}")
             return 0
         summary = run_study(cfg, args.out, resume=args.resume, progress=not args.no_progress)
-        learners = (f"batched learner on {summary['learner_device']}" if summary["learner"] == "batched"
-                    else f"{summary['workers']} agent processes")
+        learners = (f"batched learner on {summary['learner_device']}"
+                    + (", its update replayed as a CUDA graph" if summary.get("learner_cuda_graph") else "")
+                    if summary["learner"] == "batched" else f"{summary['workers']} agent processes")
         print(f"study {args.out}: {summary['agents']} agents x {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
               f"(simulation {summary['simulate_s']:.0f} s, learners {summary['agents_s']:.0f} s, "
               f"I/O {summary['io_s']:.0f} s; {learners})")

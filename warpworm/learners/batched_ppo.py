@@ -23,8 +23,15 @@ agents' data. Per agent the algorithm is SB3's ``PPO`` as the study builds it
   ``batch_size`` (the last one truncated); advantage normalisation per minibatch (skipped for a
   minibatch of one, as SB3 does); SB3's clipped surrogate, optional value clipping, value and
   entropy terms; ``clip_grad_norm_`` over that agent's parameters only; torch's Adam arithmetic
-  (``lerp_``, ``addcmul_``, bias corrections in Python floats, SB3's ``eps=1e-5``) on that agent's
-  moments.
+  (``lerp_``, ``addcmul_``, SB3's ``eps=1e-5``; the bias corrections computed in Python floats and
+  handed to the update as tensors, as torch's ``capturable`` Adam does) on that agent's moments.
+
+On CUDA the whole update (every epoch and minibatch of :meth:`train`) is captured once as a CUDA
+graph and replayed (``cuda_graph``, on by default there): a PPO update of two-sample buffers is
+~4,000 small tensor ops, and launched one by one from Python they, not the arithmetic, set its time.
+What changes from update to update (the minibatch permutations, the clip bounds, the Adam step
+sizes) is copied into fixed tensors before each replay, so the captured update and the eager one
+are the same function (:meth:`_update`), which the CPU tests check against SB3.
 
 Why ``torch.func`` (``stack_module_state`` layout, ``functional_call``, ``vmap``, ``grad``) and not
 TorchRL's ensembles: the agents ARE SB3 policies. ``functional_call`` runs SB3's own modules and
@@ -199,11 +206,18 @@ class BatchedPPO:
     """
 
     def __init__(self, observation_space, action_space, seeds: list[int], *, total_timesteps: int,
-                 device: str | torch.device = "cpu", ppo_kwargs: dict | None = None):
+                 device: str | torch.device = "cpu", ppo_kwargs: dict | None = None,
+                 cuda_graph: bool | None = None):
         """``seeds``: one per agent (SB3's ``PPO(seed=...)``); ``total_timesteps``: what the agents'
         ``learn`` would be given (the progress schedules use it); ``ppo_kwargs``: passed to SB3's
-        ``PPO`` (the study: ``n_steps``)."""
+        ``PPO`` (the study: ``n_steps``); ``cuda_graph``: replay the update as a captured CUDA
+        graph (default: on a CUDA device; refused elsewhere)."""
         self.device = torch.device(device)
+        if cuda_graph and self.device.type != "cuda":
+            raise ValueError(f"BatchedPPO(cuda_graph=True) needs a CUDA device, not {self.device}")
+        self.cuda_graph = self.device.type == "cuda" if cuda_graph is None else bool(cuda_graph)
+        """Whether :meth:`train` replays a captured CUDA graph (False after a failed capture)."""
+        self._graph = None
         self.observation_space, self.action_space = observation_space, action_space
         self.seeds = [int(s) for s in seeds]
         self.n = N = len(self.seeds)
@@ -266,6 +280,15 @@ class BatchedPPO:
         self._low = torch.as_tensor(action_space.low, device=self.device)
         self._high = torch.as_tensor(action_space.high, device=self.device)
         self._agents = torch.arange(N, device=self.device)
+        st = self.settings
+        self._minibatches = [(a, min(a + st.batch_size, S)) for a in range(0, S, st.batch_size)]
+        self._perm = torch.zeros(st.n_epochs, N, S, dtype=torch.int64, device=self.device)
+        """(n_epochs, N, S) each agent's minibatch shuffles of the update (filled by :meth:`train`)."""
+        self._clip = torch.zeros(4, device=self.device)
+        """(4,) the update's clip bounds: 1 - clip, 1 + clip, -clip_vf, clip_vf."""
+        self._adam = torch.zeros(st.n_epochs * len(self._minibatches), 2, device=self.device)
+        """(steps, 2) per Adam step of the update: -lr / (1 - beta1^t), sqrt(1 - beta2^t)."""
+        self._per_agent_grad = vmap(grad(self._loss()))
 
     # -- parameters ---------------------------------------------------------------------------------
     def params(self) -> dict[str, torch.Tensor]:
@@ -360,12 +383,13 @@ class BatchedPPO:
             delta = b["rewards"][:, step] + gamma * next_values * next_non_terminal - b["values"][:, step]
             last_gae_lam = delta + gamma * lam * next_non_terminal * last_gae_lam
             b["advantages"][:, step] = last_gae_lam
-        b["returns"] = b["advantages"] + b["values"]
+        torch.add(b["advantages"], b["values"], out=b["returns"])
 
     # -- update -------------------------------------------------------------------------------------
-    def _loss(self, clip_range: float, clip_range_vf: float | None):
-        """One agent's PPO loss on one minibatch, SB3's ``PPO.train`` body line by line."""
-        st = self.settings
+    def _loss(self):
+        """One agent's PPO loss on one minibatch, SB3's ``PPO.train`` body line by line; the clip
+        bounds come from :attr:`_clip`."""
+        st, bounds = self.settings, self._clip
         import torch.nn.functional as F
 
         def loss(params, obs, actions, old_values, old_log_prob, advantages, returns):
@@ -375,12 +399,12 @@ class BatchedPPO:
                 advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
             ratio = torch.exp(log_prob - old_log_prob)
             policy_loss_1 = advantages * ratio
-            policy_loss_2 = advantages * torch.clamp(ratio, 1 - clip_range, 1 + clip_range)
+            policy_loss_2 = advantages * torch.clamp(ratio, bounds[0], bounds[1])
             policy_loss = -torch.min(policy_loss_1, policy_loss_2).mean()
-            if clip_range_vf is None:
+            if st.clip_range_vf is None:
                 values_pred = values
             else:
-                values_pred = old_values + torch.clamp(values - old_values, -clip_range_vf, clip_range_vf)
+                values_pred = old_values + torch.clamp(values - old_values, bounds[2], bounds[3])
             value_loss = F.mse_loss(returns, values_pred)
             if entropy is None:
                 entropy_loss = -torch.mean(-log_prob)
@@ -391,29 +415,73 @@ class BatchedPPO:
         return loss
 
     def train(self) -> None:
-        """SB3's ``PPO.train`` for every agent on its full rollout buffer (see the module docstring)."""
-        st, b, N = self.settings, self.buffer, self.n
-        lr = st.lr_schedule(self.progress_remaining)
-        clip_range = st.clip_range(self.progress_remaining)
-        clip_range_vf = None if st.clip_range_vf is None else st.clip_range_vf(self.progress_remaining)
-        per_agent_grad = vmap(grad(self._loss(clip_range, clip_range_vf)))
-        size = st.n_steps
-        for _ in range(st.n_epochs):
-            perm = np.stack([rs.permutation(size) for rs in self.np_rngs])  # SB3: np.random.permutation
-            perm_t = torch.as_tensor(perm, device=self.device)
-            for start in range(0, size, st.batch_size):
-                idx = perm_t[:, start:start + st.batch_size]
-                rows = self._agents[:, None]
+        """SB3's ``PPO.train`` for every agent on its full rollout buffer (see the module docstring):
+        the update's shuffles, clip bounds and Adam step sizes into :attr:`_perm`, :attr:`_clip` and
+        :attr:`_adam`, then :meth:`_update` (replayed as a CUDA graph where :attr:`cuda_graph`)."""
+        st, N = self.settings, self.n
+        pr = self.progress_remaining
+        lr, clip = st.lr_schedule(pr), st.clip_range(pr)
+        clip_vf = 0.0 if st.clip_range_vf is None else st.clip_range_vf(pr)
+        perm = np.stack([np.stack([rs.permutation(st.n_steps) for rs in self.np_rngs])  # SB3: np.random.permutation
+                         for _ in range(st.n_epochs)])
+        t = self.adam_step + 1 + np.arange(len(self._adam), dtype=np.float64)
+        beta1, beta2 = st.betas
+        adam = np.array([[-(lr / (1 - beta1 ** k)), (1 - beta2 ** k) ** 0.5] for k in t.tolist()])  # torch's Python floats
+        self._perm.copy_(torch.from_numpy(perm))
+        self._clip.copy_(torch.tensor([1 - clip, 1 + clip, -clip_vf, clip_vf], dtype=torch.float32))
+        self._adam.copy_(torch.from_numpy(adam.astype(np.float32)))
+        if self.cuda_graph:
+            self._replay_update()
+        else:
+            self._update()
+        self.adam_step += len(self._adam)
+        self.n_updates += st.n_epochs
+
+    def _update(self) -> None:
+        """Every epoch and minibatch of one update on the fixed tensors: per-agent gradients, clip and
+        Adam step. Reads the buffers, :attr:`_perm`, :attr:`_clip` and :attr:`_adam`; writes only
+        :attr:`flat`, the Adam moments and the scratch tensors (so it can be captured as a graph)."""
+        b, rows, step = self.buffer, self._agents[:, None], 0
+        for epoch in range(self.settings.n_epochs):
+            for a, z in self._minibatches:
+                idx = self._perm[epoch, :, a:z]
                 batch = (b["observations"][rows, idx], b["actions"][rows, idx], b["values"][rows, idx],
                          b["log_probs"][rows, idx], b["advantages"][rows, idx], b["returns"][rows, idx])
                 with _no_distribution_validation():
-                    grads = per_agent_grad(self.params(), *batch)
-                self._clip_and_step([grads[f"policy.{k}"] for k in self._names], lr)
-            self.n_updates += 1
+                    grads = self._per_agent_grad(self.params(), *batch)
+                self._clip_and_step([grads[f"policy.{k}"] for k in self._names], self._adam[step])
+                step += 1
+
+    def _replay_update(self) -> None:
+        """:meth:`_update` as a CUDA graph: captured at the first call (after one eager warm-up run on
+        a side stream, whose effect is undone), replayed after. A capture that fails warns and leaves
+        the learner eager."""
+        if self._graph is None:
+            kept = [t.clone() for t in (self.flat, self.exp_avg, self.exp_avg_sq)]
+            side = torch.cuda.Stream(self.device)
+            side.wait_stream(torch.cuda.current_stream(self.device))
+            with torch.cuda.stream(side):
+                self._update()  # warm-up: cuBLAS handles and first-use allocations outside the capture
+            torch.cuda.current_stream(self.device).wait_stream(side)
+            for t, k in zip((self.flat, self.exp_avg, self.exp_avg_sq), kept):
+                t.copy_(k)
+            graph = torch.cuda.CUDAGraph()
+            try:
+                with torch.cuda.graph(graph):
+                    self._update()
+            except Exception as e:  # noqa: BLE001 -- any capture failure: go on eagerly, said once
+                warnings.warn(f"BatchedPPO: capturing the PPO update as a CUDA graph failed "
+                              f"({type(e).__name__}: {e}); the update runs eagerly", RuntimeWarning, stacklevel=3)
+                self.cuda_graph = False
+                self._update()
+                return
+            self._graph = graph
+        self._graph.replay()
 
     @torch.no_grad()
-    def _clip_and_step(self, grads: list[torch.Tensor], lr: float) -> None:
-        """``clip_grad_norm_`` per agent, then torch's single-tensor Adam step per agent."""
+    def _clip_and_step(self, grads: list[torch.Tensor], adam: torch.Tensor) -> None:
+        """``clip_grad_norm_`` per agent, then torch's Adam step per agent; ``adam`` (2,): this step's
+        -lr / (1 - beta1^t) and sqrt(1 - beta2^t)."""
         st, N = self.settings, self.n
         norms = torch.stack([torch.linalg.vector_norm(g.reshape(N, -1), 2.0, dim=1) for g in grads], dim=1)
         total_norm = torch.linalg.vector_norm(norms, 2.0, dim=1)
@@ -422,16 +490,11 @@ class BatchedPPO:
         g = torch.cat([x.reshape(N, -1) for x in grads], dim=1, out=self._scratch[0])
         g.mul_(clip_coef_clamped[:, None])
         beta1, beta2 = st.betas
-        self.adam_step += 1
-        step = float(self.adam_step)
         self.exp_avg.lerp_(g, 1 - beta1)
         self.exp_avg_sq.mul_(beta2).addcmul_(g, g, value=1 - beta2)
-        bias_correction1 = 1 - beta1 ** step
-        bias_correction2 = 1 - beta2 ** step
-        step_size = lr / bias_correction1
-        bias_correction2_sqrt = bias_correction2 ** 0.5
-        denom = torch.sqrt(self.exp_avg_sq, out=self._scratch[1]).div_(bias_correction2_sqrt).add_(st.eps)
-        self.flat.addcdiv_(self.exp_avg, denom, value=-step_size)
+        denom = torch.sqrt(self.exp_avg_sq, out=self._scratch[1]).div_(adam[1]).add_(st.eps)
+        # torch's addcdiv_(exp_avg, denom, value=-step_size), (value * exp_avg) / denom, with the value a tensor
+        self.flat.add_(torch.mul(self.exp_avg, adam[0], out=self._scratch[0]).div_(denom))
 
     # -- state --------------------------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -454,10 +517,11 @@ class BatchedPPO:
         if list(sd["seeds"]) != self.seeds or list(sd["names"]) != self._names:
             raise ValueError("BatchedPPO.load_state_dict: another set of agents or another policy layout")
         dev = lambda t: t.to(self.device).clone()
-        self.flat, self.exp_avg, self.exp_avg_sq = dev(sd["flat"]), dev(sd["exp_avg"]), dev(sd["exp_avg_sq"])
-        self._scratch = (torch.empty_like(self.flat), torch.empty_like(self.flat))
+        for name in ("flat", "exp_avg", "exp_avg_sq"):  # in place: a captured update keeps its tensors
+            getattr(self, name).copy_(sd[name])
         self.adam_step, self.pos, self.n_updates = int(sd["adam_step"]), int(sd["pos"]), int(sd["n_updates"])
-        self.buffer = {k: dev(v) for k, v in sd["buffer"].items()}
+        for k, v in sd["buffer"].items():
+            self.buffer[k].copy_(v)
         self.last_obs, self.last_episode_starts = dev(sd["last_obs"]), dev(sd["last_episode_starts"])
         self.num_timesteps, self.total_timesteps = int(sd["num_timesteps"]), int(sd["total_timesteps"])
         self.progress_remaining = float(sd["progress_remaining"])
