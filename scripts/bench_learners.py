@@ -19,7 +19,8 @@ defaults otherwise: 10 epochs of one 2-sample minibatch). Two learners, the same
 Observations, rewards and dones are synthetic (standard-normal observations of the study's size,
 standard-normal rewards, every episode one step, as in the study); the simulation is not run.
 Timed over ``--ticks`` ticks after ``--warmup`` ticks; ``--threads`` torch threads (default 1, as
-the study's learners use). The JSON records the platform, CPU count, torch / SB3 versions, the date
+the study's learners use). For the batched learner run op by op it also counts the tensor ops of two
+ticks (one update), which on CUDA are what an eager tick's time goes to. The JSON records the platform, CPU count, torch / SB3 versions, the date
 and the command.
 """
 
@@ -118,7 +119,32 @@ def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int, cu
         learner.observe(rng.standard_normal((n, obs_dim)).astype(np.float32),
                         rng.standard_normal(n).astype(np.float32), dones)
 
-    return _time(tick, device, ticks, warmup)
+    out = _time(tick, device, ticks, warmup)
+    if not learner.cuda_graph:  # a replayed graph dispatches no ops to count
+        out.update(count_ops(tick))
+    return out
+
+
+def count_ops(tick) -> dict:
+    """The tensor ops that two ticks (one PPO update) dispatch, counted below autograd and
+    ``torch.func`` (each is a kernel launch on CUDA unless it only makes a view); the same on
+    every device."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    class _Count(TorchDispatchMode):
+        views = kernels = 0
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            if func.is_view or func is torch.ops.aten._unsafe_view.default:
+                _Count.views += 1
+            else:
+                _Count.kernels += 1
+            return func(*args, **(kwargs or {}))
+
+    with _Count():
+        tick()
+        tick()
+    return dict(ops_per_two_ticks=_Count.views + _Count.kernels, view_ops_per_two_ticks=_Count.views)
 
 
 def _time(tick, device: str, ticks: int, warmup: int) -> dict:
@@ -175,7 +201,9 @@ def main(argv: list[str] | None = None) -> int:
             r = fns[name](n, obs_dim, args.device, args.ticks, args.warmup)
             row = dict(agents=n, learner=name, **r)
             out["rows"].append(row)
-            print(f"{name:9s} {n:4d} agents on {args.device}: {r['s_per_tick'] * 1e3:8.2f} ms per tick", flush=True)
+            ops = (f" ({r['ops_per_two_ticks']} tensor ops per two ticks, {r['view_ops_per_two_ticks']} of them views)"
+                   if "ops_per_two_ticks" in r else "")
+            print(f"{name:13s} {n:4d} agents on {args.device}: {r['s_per_tick'] * 1e3:8.2f} ms per tick{ops}", flush=True)
     by = {(r["agents"], r["learner"]): r["s_per_tick"] for r in out["rows"]}
     print(f"\n{out['date']}, torch {out['torch']}, SB3 {out['stable_baselines3']}, {out['platform']}, "
           f"{out['cpu_count']} CPUs, {args.threads} torch thread(s), device {args.device}")
