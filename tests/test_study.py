@@ -130,6 +130,7 @@ def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
     out = tmp_path / "batched"
     summary = run_study(StudyConfig(**{**TINY, "learner": "batched"}), out, progress=False)
     assert summary["learner"] == "batched" and summary["learner_device"] == "cpu" and summary["agents_s"] > 0
+    assert summary["learner_cuda_graph"] is False  # CUDA graphs are for CUDA devices
     assert json.loads((out / "study.json").read_text())["config"]["learner"] == "batched"
     ref, t = read_results(out_sb3), read_results(out)
     assert t.column_names == SCHEMA and t.num_rows == 4 * 30
