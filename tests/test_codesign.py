@@ -229,9 +229,10 @@ def test_codesign_trains_ppo_on_the_pruned_worms(study, tmp_path):
 
     out = tmp_path / "cd"
     assert main(["codesign", str(study), "--k", "3", "--corners", "8", "--random-subsets", "0", "--last", "20",
-                 "--iterations", "1", "--train-episodes", "4", "--out", str(out), "--no-progress"]) == 0
+                 "--iterations", "1", "--train-episodes", "4", "--learner", "batched", "--out", str(out),
+                 "--no-progress"]) == 0
     rec = json.loads((out / "codesign.json").read_text())
-    assert list(rec["training"]) == ["full-k42", "overall-k3"]
+    assert list(rec["training"]) == ["full-k42", "overall-k3"] and rec["settings"]["train_learner"] == "batched"
     for name, k in (("full-k42", 42), ("overall-k3", 3)):
         run = out / "train" / name
         assert (run / "worm.toml").read_text() == (out / "designs" / f"{name}.toml").read_text()
@@ -240,6 +241,7 @@ def test_codesign_trains_ppo_on_the_pruned_worms(study, tmp_path):
         cells = rec["training"][name]["cells"]
         assert sorted(cells) == ["8-adaptive", "8-fixed"] and all(len(c["agents"]) == 1 for c in cells.values())
         assert rec["training"][name]["episodes"] == 4
+        assert json.loads((run / "summary.json").read_text())["learner"] == "batched"
     assert "## PPO on the pruned worms" in (out / "results.md").read_text()
 
 

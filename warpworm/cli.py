@@ -174,7 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also train PPO agents (a study per design) on the full worm and each overall top-k "
                          "design for this many episodes (default 0: skip)")
     cd.add_argument("--train-seeds", type=int, default=1, help="PPO seeds per corner and mode (default 1)")
-    cd.add_argument("--workers", type=int, default=0, help="agent processes of the PPO studies (default: one per core)")
+    cd.add_argument("--learner", choices=["sb3", "batched"], default="sb3",
+                    help="the PPO studies' learner, as for warpworm study (default sb3)")
+    cd.add_argument("--workers", type=int, default=0, help="agent processes of the sb3 learner (default: one per core)")
     cd.add_argument("--out", default=None, help="output folder (default STUDY_DIR/codesign)")
     cd.add_argument("--no-progress", action="store_true")
     pg = sub.add_parser("progress", parents=[common],
@@ -317,7 +319,7 @@ def _codesign(args: argparse.Namespace) -> int:
                        iterations=args.iterations, episode_duration=args.episode_duration, dtype=args.dtype,
                        device=args.device, progress=not args.no_progress,
                        command="python -m warpworm " + shlex.join(args.argv), train_episodes=args.train_episodes,
-                       train_seeds=args.train_seeds, train_workers=args.workers)
+                       train_seeds=args.train_seeds, train_workers=args.workers, train_learner=args.learner)
     lam0 = f"{rec['settings']['ceilings'][0]:g}"
     for c in rec["settings"]["corners"]:
         sk = rec["summary"][lam0][str(c)]["smallest_k"]

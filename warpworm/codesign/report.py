@@ -212,7 +212,8 @@ def results_markdown(record: dict) -> str:
         lines += ["", "## PPO on the pruned worms", "",
                   f"The full worm and each overall top-k design, trained as studies of their own "
                   f"(`train/<design>/`; `warpworm figures` draws each): {s['train_episodes']} episodes per agent, "
-                  f"{s['train_seeds']} seed(s) per corner and mode. Max reward: each agent's largest rolling-50 mean "
+                  f"{s['train_seeds']} seed(s) per corner and mode, the {s.get('train_learner', 'sb3')} learner. "
+                  "Max reward: each agent's largest rolling-50 mean "
                   "(mean +- sd over seeds); success: agents with an episode within 1 mm among their last episodes "
                   "(the last min(500, episodes)), and their mean success rate there.", "",
                   "| design | k | corner | mode | max reward | agents succeeding | success rate, last episodes |",

@@ -73,7 +73,7 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
                  random_subsets: int = 20, seed: int = 0, last: int = DEFAULT_LAST, iterations: int = 12,
                  episode_duration: float | None = None, dtype: str = "float32", device: str = "cpu",
                  progress: bool = True, command: str = "", train_episodes: int = 0, train_seeds: int = 1,
-                 train_workers: int = 0) -> dict:
+                 train_workers: int = 0, train_learner: str = "sb3") -> dict:
     """Rank, prune, verify and report (see the module docstring); returns the JSON record."""
     import time
 
@@ -95,6 +95,8 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
     for name, v, low in (("train_episodes", train_episodes, 0), ("train_seeds", train_seeds, 1)):
         if not isinstance(v, int) or v < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+    if train_learner not in ("sb3", "batched"):
+        raise ValueError(f"train_learner must be 'sb3' or 'batched', got {train_learner!r}")
     study_cfg = json.loads((study_dir / "study.json").read_text()).get("config", {})
     if episode_duration is None:
         episode_duration = study_cfg.get("episode_duration") or base.episode_duration
@@ -153,14 +155,14 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
         from .train import train_design
 
         t_train = time.perf_counter()
-        record["settings"].update(train_episodes=train_episodes, train_seeds=train_seeds)
+        record["settings"].update(train_episodes=train_episodes, train_seeds=train_seeds, train_learner=train_learner)
         trained = [d for d in designs if d.kind in ("full", "overall")]
         record["training"] = {}
         for d in trained:
             record["training"][d.name] = dict(k=d.k, **train_design(
                 out / files[d.name]["toml"], out / "train" / d.name, corners=corners, episodes=train_episodes,
                 seeds=train_seeds, device=device, dtype=dtype, episode_duration=episode_duration,
-                workers=train_workers, progress=progress))
+                workers=train_workers, learner=train_learner, progress=progress))
         record["timing_train_s"] = time.perf_counter() - t_train
     record["timing"] = dict(search_s=search_s, searched_designs=len(reach), wall_s=time.perf_counter() - t_start)
     (out / "results.md").write_text(results_markdown(record))

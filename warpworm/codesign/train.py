@@ -29,11 +29,11 @@ def _checkpoint_every(episodes: int) -> int:
 
 def train_design(toml: str | Path, run_dir: str | Path, *, corners: list[int], episodes: int, seeds: int = 1,
                  device: str = "cpu", dtype: str = "float32", episode_duration: float | None = None,
-                 workers: int = 0, progress: bool = True) -> dict:
-    """Train PPO agents on the worm of design file ``toml`` (a study in ``run_dir``); returns
-    :func:`training_summary` of it."""
+                 workers: int = 0, learner: str = "sb3", progress: bool = True) -> dict:
+    """Train PPO agents on the worm of design file ``toml`` (a study in ``run_dir``, with the study's
+    ``learner``: "sb3" worker processes or "batched"); returns :func:`training_summary` of it."""
     cfg = StudyConfig(corners=list(corners), adaptive=[True, False], seeds=seeds, episodes=episodes, device=device,
-                      dtype=dtype, workers=workers, checkpoint_every=_checkpoint_every(episodes),
+                      dtype=dtype, workers=workers, learner=learner, checkpoint_every=_checkpoint_every(episodes),
                       episode_duration=episode_duration, worm_config=str(toml))
     summary = run_study(cfg, run_dir, progress=progress)
     out = training_summary(run_dir)
