@@ -46,7 +46,9 @@ def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dt
     from warpworm.solver import episode_shared_bytes
     from warpworm.worm import build_lattice_worm
 
-    worm = build_lattice_worm(num_worlds=1, dtype=dtype)
+    # the model's arrays on the CPU, or on a GPU where this Warp has no CPU compiler (a GPU-only install)
+    device = "cpu" if wp.is_cpu_available() else str(wp.get_cuda_devices()[0])
+    worm = build_lattice_worm(num_worlds=1, dtype=dtype, device=device)
     solver = worm.solver(path="episode")
     module = solver._episode.module
     module.options["block_dim"] = solver.block_dim
