@@ -389,11 +389,11 @@ class BatchedPPO:
     def _loss(self):
         """One agent's PPO loss on one minibatch, SB3's ``PPO.train`` body line by line; the clip
         bounds come from :attr:`_clip`."""
-        st, bounds = self.settings, self._clip
+        st, bounds, evaluate = self.settings, self._clip, self._evaluate_mod  # no reference to self: no cycle
         import torch.nn.functional as F
 
         def loss(params, obs, actions, old_values, old_log_prob, advantages, returns):
-            values, log_prob, entropy = functional_call(self._evaluate_mod, params, (obs, actions))
+            values, log_prob, entropy = functional_call(evaluate, params, (obs, actions))
             values = values.flatten()
             if st.normalize_advantage and len(advantages) > 1:
                 advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
@@ -453,30 +453,52 @@ class BatchedPPO:
                 step += 1
 
     def _replay_update(self) -> None:
-        """:meth:`_update` as a CUDA graph: captured at the first call (after one eager warm-up run on
-        a side stream, whose effect is undone), replayed after. A capture that fails warns and leaves
-        the learner eager."""
-        if self._graph is None:
-            kept = [t.clone() for t in (self.flat, self.exp_avg, self.exp_avg_sq)]
-            side = torch.cuda.Stream(self.device)
-            side.wait_stream(torch.cuda.current_stream(self.device))
-            with torch.cuda.stream(side):
-                self._update()  # warm-up: cuBLAS handles and first-use allocations outside the capture
-            torch.cuda.current_stream(self.device).wait_stream(side)
-            for t, k in zip((self.flat, self.exp_avg, self.exp_avg_sq), kept):
+        """:meth:`_update` as a CUDA graph. At the first call: one eager warm-up run on the learner's
+        own side stream (its effect undone), the capture on that stream, then a check that the
+        first replay gives what the eager update gives from the same state (the eager result is kept
+        either way). A capture that fails, or a replay that disagrees, warns once and leaves the
+        learner eager."""
+        if self._graph is not None:
+            self._graph.replay()
+            return
+        state = (self.flat, self.exp_avg, self.exp_avg_sq)
+        kept = [t.clone() for t in state]
+
+        def restore():
+            for t, k in zip(state, kept):
                 t.copy_(k)
-            graph = torch.cuda.CUDAGraph()
-            try:
-                with torch.cuda.graph(graph):
-                    self._update()
-            except Exception as e:  # noqa: BLE001 -- any capture failure: go on eagerly, said once
-                warnings.warn(f"BatchedPPO: capturing the PPO update as a CUDA graph failed "
-                              f"({type(e).__name__}: {e}); the update runs eagerly", RuntimeWarning, stacklevel=3)
-                self.cuda_graph = False
+
+        current = torch.cuda.current_stream(self.device)
+        side = torch.cuda.Stream(self.device)
+        side.wait_stream(current)
+        with torch.cuda.stream(side):
+            self._update()  # warm-up: cuBLAS handles and first-use allocations outside the capture
+        current.wait_stream(side)
+        restore()
+        graph = torch.cuda.CUDAGraph()
+        try:
+            with torch.cuda.graph(graph, stream=side):
                 self._update()
-                return
-            self._graph = graph
-        self._graph.replay()
+        except Exception as e:  # noqa: BLE001 -- any capture failure: go on eagerly, said once
+            torch.cuda.set_stream(current)  # a failed capture_end leaves the capture stream current
+            cause = e.__context__ or e
+            self._go_eager(f"capturing it as a CUDA graph failed ({type(cause).__name__}: {cause})")
+            restore()
+            self._update()
+            return
+        graph.replay()
+        replayed = [t.clone() for t in state]
+        restore()
+        self._update()
+        worst = max(float((r - t).abs().max() / t.abs().max().clamp_min(1e-30)) for r, t in zip(replayed, state))
+        if not worst <= 1e-6:
+            self._go_eager(f"its CUDA-graph replay differs from the eager update by {worst:.3g} (relative)")
+            return
+        self._graph = graph
+
+    def _go_eager(self, why: str) -> None:
+        warnings.warn(f"BatchedPPO: the PPO update runs eagerly: {why}", RuntimeWarning, stacklevel=4)
+        self.cuda_graph = False
 
     @torch.no_grad()
     def _clip_and_step(self, grads: list[torch.Tensor], adam: torch.Tensor) -> None:
