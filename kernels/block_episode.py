@@ -70,12 +70,14 @@ def block_episode_shared_bytes(scalar_bytes: int, nodes: int, elements: int, vor
 
 @functools.cache
 def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_count: int, spring_count: int,
-                         muscles: int, block_dim: int, fatigue: bool = False):
+                         muscles: int, block_dim: int, fatigue: bool = False, blocks_per_sm: int = 1):
     """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
     compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
     block_dim=block_dim)``; on the CPU a block runs as one lane (the same kernel, serial).
     ``fatigue``: compile in the muscles' capacity (a shared tile, advanced after every kick phase
-    by :func:`.fatigue.fatigue_kernels`' ``capacity_after``); without it the kernel is unchanged."""
+    by :func:`.fatigue.fatigue_kernels`' ``capacity_after``); without it the kernel is unchanged.
+    ``blocks_per_sm``: the resident blocks per multiprocessor the CUDA compiler budgets registers
+    for (``__launch_bounds__(block_dim, blocks_per_sm)``); 1 leaves the block size's own cap."""
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
@@ -96,8 +98,8 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
     load_count = max(elements, pair_count, spring_count)
 
     kernel_options = dict(enable_backward=False, module="unique")
-    if kernel_launch_bounds_supported():  # registers capped for the block size
-        kernel_options["launch_bounds"] = block_dim
+    if kernel_launch_bounds_supported():  # registers capped for the block size (and blocks per SM)
+        kernel_options["launch_bounds"] = (block_dim, blocks_per_sm) if blocks_per_sm > 1 else block_dim
 
     @wp.kernel(**kernel_options)
     def block_episode(

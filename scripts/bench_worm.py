@@ -16,7 +16,9 @@ pyelastica_measured, paths{path: {s_per_substep, worm_substeps_per_s}}}], kernel
 episode_kernel (registers, spills, shared memory and resident blocks of the episode kernel, read from
 the driver). ``--paths`` times several solver paths side by side in the same run (default: the
 device's own path, and on CUDA also the per-element passes); the first one fills the top-level
-numbers. ``--block-dims 576,288`` also times the episode kernel at other block sizes.
+numbers. ``--block-dims 576,288`` also times the episode kernel at other block sizes, and
+``--blocks-per-sm 2`` with the CUDA compiler's registers budgeted for 2 resident blocks per
+multiprocessor.
 Episodes/s = worlds / (seconds per substep x substeps per episode), physics only.
 """
 
@@ -39,21 +41,22 @@ from warpworm.worm import LatticeWormConfig, build_lattice_worm  # noqa: E402
 
 
 def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng, path: str | None = None,
-                  block_dim: int | None = None) -> float:
+                  block_dim: int | None = None, blocks_per_sm: int = 1) -> float:
     """Wall seconds per substep, in calls of 250 substeps (graph replay) after a warm-up call."""
     worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
-    solver = worm.solver(path=path, block_dim=block_dim)
+    budget = {"blocks_per_sm": blocks_per_sm} if path == "episode" else {}
+    solver = worm.solver(path=path, block_dim=block_dim, **budget)
     state, control = worm.model.state(), worm.model.control()
     control.set_activations(rng.uniform(0.0, 1.0, (worlds, worm.muscle_count)))
     return solver.time_per_substep(state, control, substeps, chunk=250)
 
 
-def episode_resources(device: str, dtype: str, block_dim: int | None = None) -> dict:
+def episode_resources(device: str, dtype: str, block_dim: int | None = None, blocks_per_sm: int = 1) -> dict:
     """The episode kernel's registers, spills, shared memory and occupancy (CUDA driver)."""
     from warpworm.kernel_resources import episode_kernel_resources
 
     worm = build_lattice_worm(num_worlds=1, device=device, dtype=dtype)
-    solver = worm.solver(path="episode", block_dim=block_dim)
+    solver = worm.solver(path="episode", block_dim=block_dim, blocks_per_sm=blocks_per_sm)
     solver.step(worm.model.state(), worm.model.control(), 1)
     return episode_kernel_resources(solver)
 
@@ -137,6 +140,9 @@ def main() -> None:
     p.add_argument("--paths", default="", help="comma-separated solver paths to time side by side (default: the "
                    "device's own, plus the passes on CUDA)")
     p.add_argument("--block-dims", default="", help="comma-separated block sizes to also time the episode kernel at")
+    p.add_argument("--blocks-per-sm", default="",
+                   help="comma-separated resident-block budgets (>= 2) to also time the episode kernel at "
+                        "(RodSolver(blocks_per_sm=...): the CUDA compiler's register budget)")
     p.add_argument("--pyelastica-s-per-step", type=float, default=None,
                    help="use this measured PyElastica time per step [s] of one worm (e.g. from the CPU host) "
                         "instead of timing it here")
@@ -152,14 +158,15 @@ def main() -> None:
     dev = wp.get_device(args.device)
     default_path = build_lattice_worm(num_worlds=1, device=args.device, dtype=args.dtype).solver().path
     paths = [q for q in args.paths.split(",") if q] or ([default_path] + (["passes"] if dev.is_cuda else []))
-    variants = [(q, None) for q in paths] + [("episode", int(b)) for b in args.block_dims.split(",") if b]
+    variants = ([(q, None, 1) for q in paths] + [("episode", int(b), 1) for b in args.block_dims.split(",") if b]
+                + [("episode", None, int(n)) for n in args.blocks_per_sm.split(",") if n])
     cases = []
     for worlds in [int(w) for w in args.worlds.split(",")]:
         substeps = max(50, int((2000 if args.quick else 10000) / max(1.0, worlds / 8)))
         timed = {}
-        for path, block_dim in variants:
-            label = path if block_dim is None else f"{path}@{block_dim}"
-            t = time_warpworm(worlds, substeps, args.device, args.dtype, rng, path, block_dim)
+        for path, block_dim, per_sm in variants:
+            label = path + ("" if block_dim is None else f"@{block_dim}") + ("" if per_sm == 1 else f"@{per_sm}/SM")
+            t = time_warpworm(worlds, substeps, args.device, args.dtype, rng, path, block_dim, per_sm)
             timed[label] = dict(s_per_substep=t, worm_substeps_per_s=worlds / t)
             print(f"  {worlds:5d} worlds, {label:>12}: {t * 1e6:9.2f} us/substep, {worlds / t:.3g} worm-substeps/s",
                   flush=True)
@@ -173,15 +180,16 @@ def main() -> None:
     print(f"  captured graph == plain launches (8 worlds, 2 x 300 substeps): {same}", flush=True)
     breakdown = {int(w): kernel_breakdown(int(w), args.device, args.dtype) for w in args.breakdown.split(",") if w}
     resources = {}
-    if dev.is_cuda and any(q == "episode" for q, _ in variants):
-        for _, block_dim in [v for v in variants if v[0] == "episode"]:
+    if dev.is_cuda and any(v[0] == "episode" for v in variants):
+        for _, block_dim, per_sm in [v for v in variants if v[0] == "episode"]:
             try:
-                r = episode_resources(args.device, args.dtype, block_dim)
+                r = episode_resources(args.device, args.dtype, block_dim, per_sm)
             except Exception as exc:  # a driver query that fails must not cost the timings above
-                resources[str(block_dim)] = dict(error=repr(exc))
-                print(f"episode kernel resources (block {block_dim}): {exc!r}")
+                resources[f"{block_dim}x{per_sm}"] = dict(error=repr(exc))
+                print(f"episode kernel resources (block {block_dim}, {per_sm}/SM): {exc!r}")
                 continue
-            resources[str(r["block_dim"])] = r
+            r["blocks_per_sm_budget"] = per_sm
+            resources[str(r["block_dim"]) + ("" if per_sm == 1 else f"x{per_sm}")] = r
     result = dict(device=str(dev), device_name=dev.name, host=platform.processor() or platform.machine(),
                   dtype=args.dtype, dt=dt, warp=wp.__version__, date=time.strftime("%Y-%m-%d"), quick=args.quick,
                   command=" ".join(["python"] + sys.argv), cases=cases, kernel_breakdown_s=breakdown,
@@ -200,7 +208,8 @@ def main() -> None:
             f"{c['paths'][q]['s_per_substep'] * 1e6:.2f} | {c['paths'][q]['worm_substeps_per_s']:.3g}" for q in labels)
             + " |")
     for r in (r for r in resources.values() if "error" not in r):
-        print(f"episode kernel, block {r['block_dim']}: {r['registers_per_thread']} registers/thread, "
+        budget = "" if r.get("blocks_per_sm_budget", 1) == 1 else f" (budget {r['blocks_per_sm_budget']}/SM)"
+        print(f"episode kernel, block {r['block_dim']}{budget}: {r['registers_per_thread']} registers/thread, "
               f"{r['local_bytes_per_thread']} B local (spills)/thread, {r['shared_bytes_per_block']} B shared/block, "
               f"{r['blocks_per_sm']} blocks ({r['warps_per_sm']} warps)/SM; fits a V100: shared "
               f"{r['fits_v100_shared']}, registers {r['fits_v100_registers']}")

@@ -30,10 +30,13 @@ def main() -> None:
     p.add_argument("--substeps", type=int, default=200, help="substeps of the profiled call")
     p.add_argument("--path", default="episode", choices=["episode", "passes", "per_rod"])
     p.add_argument("--block-dim", type=int, default=None, help="threads per block of the episode kernel")
+    p.add_argument("--blocks-per-sm", type=int, default=1,
+                   help="resident blocks per multiprocessor the compiler budgets registers for (episode kernel)")
     args = p.parse_args()
     wp.config.quiet = True
     worm = build_lattice_worm(num_worlds=args.worlds, device=args.device, dtype=args.dtype)
-    solver = worm.solver(path=args.path, use_graph=False, block_dim=args.block_dim)
+    budget = {"blocks_per_sm": args.blocks_per_sm} if args.path == "episode" else {}
+    solver = worm.solver(path=args.path, use_graph=False, block_dim=args.block_dim, **budget)
     state, control = worm.model.state(), worm.model.control()
     control.set_activations(np.random.default_rng(0).uniform(0.0, 1.0, (args.worlds, worm.muscle_count)))
     solver.step(state, control, args.substeps)

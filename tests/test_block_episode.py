@@ -40,7 +40,8 @@ def _state_arrays(state) -> dict:
                 strain=state.muscle_strains(), nonfinite=state.nonfinite_worlds())
 
 
-def _worm_episode(path: str, dtype: str, device: str, worlds: int = 64, seed: int = 11, loads: bool = True):
+def _worm_episode(path: str, dtype: str, device: str, worlds: int = 64, seed: int = 11, loads: bool = True,
+                  **solver_options):
     """One episode of ``worlds`` worms with random activations, per-world ceilings in [lambda0,
     2 lambda0] and (``loads``) random node forces and element couples; returns (terminus, state
     arrays, solver)."""
@@ -55,7 +56,7 @@ def _worm_episode(path: str, dtype: str, device: str, worlds: int = 64, seed: in
         base = control.node_forces.numpy().astype(np.float64)
         control.set_node_forces(base + rng.normal(0.0, 1e-4, base.shape))  # ~0.1 mN per node
         control.set_element_couples(rng.normal(0.0, 1e-7, (worlds, m.element_count, 3)))  # ~0.1 uN m
-    solver = worm.solver(path=path)
+    solver = worm.solver(path=path, **solver_options)
     solver.advance(state, control, cfg.episode_duration)
     return worm.terminus(state), _state_arrays(state), solver
 
@@ -67,6 +68,18 @@ def _assert_close(a: dict, b: dict, bounds: dict, exact: bool) -> None:
         else:
             err = np.abs(a[name].astype(np.float64) - b[name].astype(np.float64)).max()
             assert err <= bounds[name], f"{name}: max difference {err:.3e} > {bounds[name]:.3e}"
+
+
+def test_a_blocks_per_sm_launch_bound_changes_no_physics(device):
+    """``blocks_per_sm=2`` only re-budgets the CUDA compiler's registers: after one episode over 8
+    random worlds (float32) the state equals the default kernel's, bitwise on the CPU (the same
+    code) and within the float32 bound on CUDA (another register allocation)."""
+    tip_1, st_1, _ = _worm_episode("episode", "float32", device, worlds=8)
+    tip_2, st_2, solver = _worm_episode("episode", "float32", device, worlds=8, blocks_per_sm=2)
+    assert solver.blocks_per_sm == 2 and solver.path == "episode"
+    exact = not device.startswith("cuda")
+    _assert_close(st_2, st_1, _bounds("float32", solver.dt_estimate), exact)
+    np.testing.assert_array_less(np.linalg.norm(tip_2 - tip_1, axis=1), POSITION_TOL_M["float32"] + 1e-300)
 
 
 def test_episode_path_matches_the_passes_after_one_episode(device, dtype):

@@ -62,3 +62,23 @@ def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dt
     assert len(requested) == 1
     # the estimate adds STATIC_SHARED_BYTES (4 KB) for the kernel's static shared memory (2.4-3.4 KB measured)
     assert requested[0] + 3408 <= episode_shared_bytes(worm.model) <= requested[0] + 4096
+
+
+@pytest.mark.parametrize("arch", ARCHS)
+def test_the_episode_kernel_takes_a_blocks_per_sm_launch_bound(arch, tmp_path):
+    """``RodSolver(blocks_per_sm=2)``: the episode kernel's PTX asks the compiler for 2 resident
+    blocks per multiprocessor besides the block size (``.minnctapersm 2``); the default asks for none."""
+    from warpworm.worm import build_lattice_worm
+
+    device = "cpu" if wp.is_cpu_available() else str(wp.get_cuda_devices()[0])
+    worm = build_lattice_worm(num_worlds=1, device=device)
+    texts = {}
+    for blocks in (1, 2):
+        solver = worm.solver(path="episode", blocks_per_sm=blocks)
+        module = solver._episode.module
+        module.options["block_dim"] = solver.block_dim
+        out = tmp_path / f"b{blocks}"
+        paths = wp.compile_aot_module(module, arch=arch, module_dir=out, use_ptx=True)
+        texts[blocks] = next(p for p in paths if p.suffix == ".ptx").read_text()
+        assert f".maxntid {solver.block_dim}, 1, 1" in texts[blocks]
+    assert ".minnctapersm 2" in texts[2] and ".minnctapersm" not in texts[1]

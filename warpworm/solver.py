@@ -197,6 +197,10 @@ class RodSolver:
             :attr:`path_reason` say what was chosen and why. ``per_rod=True/False`` is the older
             spelling of ``"per_rod"``/``"passes"``.
         block_dim: threads per block of the episode kernel (default :func:`episode_block_dim`).
+        blocks_per_sm: resident blocks per multiprocessor that the CUDA compiler budgets the episode
+            kernel's registers for (``__launch_bounds__(block_dim, blocks_per_sm)``, 1-32; default 1:
+            the block size's own cap). A tuning hint for CUDA: more resident blocks, fewer registers
+            per thread and more spills; the physics is the same (on the CPU it changes nothing).
         fatigue: a :class:`~warpworm.fatigue.MuscleFatigue` to scale every muscle's tension by its
             capacity ``state.muscle_capacity`` and advance the capacity every substep (all paths,
             the same law); None (default): no fatigue, the capacity is neither read nor changed.
@@ -204,7 +208,7 @@ class RodSolver:
 
     def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True,
                  fused_loads: bool | None = None, per_rod: bool | None = None, path: str | None = None,
-                 block_dim: int | None = None, fatigue: MuscleFatigue | None = None):
+                 block_dim: int | None = None, fatigue: MuscleFatigue | None = None, blocks_per_sm: int = 1):
         if fatigue is not None and not isinstance(fatigue, MuscleFatigue):
             raise TypeError(f"fatigue must be a warpworm.MuscleFatigue or None, got {type(fatigue).__name__}")
         self.fatigue = fatigue if model.muscle_count else None
@@ -235,11 +239,15 @@ class RodSolver:
         self.block_dim = episode_block_dim(model) if block_dim is None else int(block_dim)
         if not 1 <= self.block_dim <= MAX_BLOCK_DIM:
             raise ValueError(f"block_dim must be 1..{MAX_BLOCK_DIM} threads, got {block_dim!r}")
+        whole = isinstance(blocks_per_sm, (int, np.integer)) and not isinstance(blocks_per_sm, bool)
+        if not (whole and 1 <= blocks_per_sm <= 32):
+            raise ValueError(f"blocks_per_sm must be a whole number of blocks in 1..32, got {blocks_per_sm!r}")
+        self.blocks_per_sm = int(blocks_per_sm)
         self._episode = None
         if self.path == "episode":
             self._episode = block_episode_kernel(
                 model.dtype, model.node_count, model.element_count, model.voronoi_count, model.pair_count,
-                model.spring_count, model.muscle_count, self.block_dim, self.fatigue is not None)
+                model.spring_count, model.muscle_count, self.block_dim, self.fatigue is not None, self.blocks_per_sm)
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
