@@ -20,8 +20,8 @@ Observations, rewards and dones are synthetic (standard-normal observations of t
 standard-normal rewards, every episode one step, as in the study); the simulation is not run.
 Timed over ``--ticks`` ticks after ``--warmup`` ticks; ``--threads`` torch threads (default 1, as
 the study's learners use). For the batched learner run op by op it also counts the tensor ops of two
-ticks (one update), which on CUDA are what an eager tick's time goes to. The JSON records the platform, CPU count, torch / SB3 versions, the date
-and the command.
+ticks (one update), which on CUDA are what an eager tick's time goes to. The JSON records the
+platform, CPU count, torch / SB3 versions, the date and the command.
 """
 
 from __future__ import annotations

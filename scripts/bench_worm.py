@@ -44,8 +44,7 @@ def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng, path
                   block_dim: int | None = None, blocks_per_sm: int = 1) -> float:
     """Wall seconds per substep, in calls of 250 substeps (graph replay) after a warm-up call."""
     worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
-    budget = {"blocks_per_sm": blocks_per_sm} if path == "episode" else {}
-    solver = worm.solver(path=path, block_dim=block_dim, **budget)
+    solver = worm.solver(path=path, block_dim=block_dim, blocks_per_sm=blocks_per_sm)
     state, control = worm.model.state(), worm.model.control()
     control.set_activations(rng.uniform(0.0, 1.0, (worlds, worm.muscle_count)))
     return solver.time_per_substep(state, control, substeps, chunk=250)

@@ -35,8 +35,7 @@ def main() -> None:
     args = p.parse_args()
     wp.config.quiet = True
     worm = build_lattice_worm(num_worlds=args.worlds, device=args.device, dtype=args.dtype)
-    budget = {"blocks_per_sm": args.blocks_per_sm} if args.path == "episode" else {}
-    solver = worm.solver(path=args.path, use_graph=False, block_dim=args.block_dim, **budget)
+    solver = worm.solver(path=args.path, use_graph=False, block_dim=args.block_dim, blocks_per_sm=args.blocks_per_sm)
     state, control = worm.model.state(), worm.model.control()
     control.set_activations(np.random.default_rng(0).uniform(0.0, 1.0, (args.worlds, worm.muscle_count)))
     solver.step(state, control, args.substeps)

@@ -21,6 +21,12 @@ from warpworm.kernels import all_kernels, linalg_funcs
 ARCHS = ([70] if cuda_toolkit_version() < (13, 0) else []) + [75, 90]
 
 
+def _build_device() -> str:
+    """Where to build the worm whose kernel is compiled: the CPU, or a GPU where this Warp has no
+    CPU compiler (a GPU-only install)."""
+    return "cpu" if wp.is_cpu_available() else str(wp.get_cuda_devices()[0])
+
+
 @pytest.mark.parametrize("arch", ARCHS)
 def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
     all_kernels(dtype)
@@ -46,9 +52,7 @@ def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dt
     from warpworm.solver import episode_shared_bytes
     from warpworm.worm import build_lattice_worm
 
-    # the model's arrays on the CPU, or on a GPU where this Warp has no CPU compiler (a GPU-only install)
-    device = "cpu" if wp.is_cpu_available() else str(wp.get_cuda_devices()[0])
-    worm = build_lattice_worm(num_worlds=1, dtype=dtype, device=device)
+    worm = build_lattice_worm(num_worlds=1, dtype=dtype, device=_build_device())
     solver = worm.solver(path="episode")
     module = solver._episode.module
     module.options["block_dim"] = solver.block_dim
@@ -70,8 +74,7 @@ def test_the_episode_kernel_takes_a_blocks_per_sm_launch_bound(arch, tmp_path):
     blocks per multiprocessor besides the block size (``.minnctapersm 2``); the default asks for none."""
     from warpworm.worm import build_lattice_worm
 
-    device = "cpu" if wp.is_cpu_available() else str(wp.get_cuda_devices()[0])
-    worm = build_lattice_worm(num_worlds=1, device=device)
+    worm = build_lattice_worm(num_worlds=1, device=_build_device())
     texts = {}
     for blocks in (1, 2):
         solver = worm.solver(path="episode", blocks_per_sm=blocks)

@@ -418,15 +418,14 @@ class BatchedPPO:
         """SB3's ``PPO.train`` for every agent on its full rollout buffer (see the module docstring):
         the update's shuffles, clip bounds and Adam step sizes into :attr:`_perm`, :attr:`_clip` and
         :attr:`_adam`, then :meth:`_update` (replayed as a CUDA graph where :attr:`cuda_graph`)."""
-        st, N = self.settings, self.n
-        pr = self.progress_remaining
+        st, pr = self.settings, self.progress_remaining
         lr, clip = st.lr_schedule(pr), st.clip_range(pr)
         clip_vf = 0.0 if st.clip_range_vf is None else st.clip_range_vf(pr)
         perm = np.stack([np.stack([rs.permutation(st.n_steps) for rs in self.np_rngs])  # SB3: np.random.permutation
                          for _ in range(st.n_epochs)])
-        t = self.adam_step + 1 + np.arange(len(self._adam), dtype=np.float64)
         beta1, beta2 = st.betas
-        adam = np.array([[-(lr / (1 - beta1 ** k)), (1 - beta2 ** k) ** 0.5] for k in t.tolist()])  # torch's Python floats
+        steps = (float(t) for t in range(self.adam_step + 1, self.adam_step + 1 + len(self._adam)))
+        adam = np.array([[-(lr / (1 - beta1 ** t)), (1 - beta2 ** t) ** 0.5] for t in steps])  # torch's Python floats
         self._perm.copy_(torch.from_numpy(perm))
         self._clip.copy_(torch.tensor([1 - clip, 1 + clip, -clip_vf, clip_vf], dtype=torch.float32))
         self._adam.copy_(torch.from_numpy(adam.astype(np.float32)))
