@@ -2,6 +2,9 @@
 
     python scripts/compare_studies.py runs/adapt runs/atrophy runs/fatigue --out docs/muscle-options --figure
 
+A run may also be the ``comparison.json`` of an earlier comparison: its rows are taken as they are
+(a study summarised where its per-episode results are, compared where the others are).
+
 For each study and corner (adaptive agents): the best rolling mean reward (100 episodes) and the
 agents that reached the target (an episode within d = 1 mm) with their mean first-success episode;
 at each agent's last episode the ceilings (mean lambda / lambda_0, the muscles below lambda_0 and at
@@ -98,14 +101,16 @@ def figure(rows: list[dict], path: Path) -> Path:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("runs", nargs="+", type=Path, help="study directories")
+    p.add_argument("runs", nargs="+", type=Path,
+                   help="study directories, or the comparison.json of an earlier comparison (its rows as they are)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--figure", action="store_true", help="also draw comparison.png")
     args = p.parse_args()
-    missing = [str(r) for r in args.runs if not (r / "study.json").exists()]
+    missing = [str(r) for r in args.runs if not (r.suffix == ".json" and r.is_file()) and not (r / "study.json").exists()]
     if missing:
-        raise SystemExit(f"compare_studies.py: error: not a study directory (study.json missing): {', '.join(missing)}")
-    rows = [summarise(r) for r in args.runs]
+        raise SystemExit(f"compare_studies.py: error: neither a study directory (study.json missing) nor a "
+                         f"comparison.json: {', '.join(missing)}")
+    rows = [row for r in args.runs for row in (json.loads(r.read_text()) if r.suffix == ".json" else [summarise(r)])]
     args.out.mkdir(parents=True, exist_ok=True)
     md = table(rows)
     (args.out / "comparison.md").write_text(md)

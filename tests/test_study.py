@@ -248,3 +248,23 @@ def test_results_table_says_how_many_agents_a_first_success_mean_is_over():
                 unstable=np.zeros((6, E)), success_tier=tier)
     row = next(line for line in results_table(data).splitlines() if line.startswith("| 1 |"))
     assert "| 4 +- 1 (2 of 3) | never (0 of 3) |" in row
+
+
+def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
+    """``scripts/compare_studies.py`` takes a study directory or an earlier ``comparison.json``:
+    the same rows, the same table; anything else is refused with the reason."""
+    study, _ = tiny_study
+    script = [sys.executable, str(ROOT / "scripts" / "compare_studies.py")]
+    first = subprocess.run([*script, str(study), "--out", str(tmp_path / "a")], capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    again = subprocess.run([*script, str(tmp_path / "a" / "comparison.json"), str(study), "--out",
+                            str(tmp_path / "b")], capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    rows_a = json.loads((tmp_path / "a" / "comparison.json").read_text())
+    rows_b = json.loads((tmp_path / "b" / "comparison.json").read_text())
+    assert rows_b == rows_a + rows_a
+    table = (tmp_path / "a" / "comparison.md").read_text().splitlines()
+    assert (tmp_path / "b" / "comparison.md").read_text().splitlines() == table + table[2:]
+    bad = subprocess.run([*script, str(tmp_path / "nothing"), "--out", str(tmp_path / "c")], capture_output=True,
+                         text=True)
+    assert bad.returncode != 0 and "neither a study directory" in bad.stderr
