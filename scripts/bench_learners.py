@@ -13,8 +13,8 @@ defaults otherwise: 10 epochs of one 2-sample minibatch). Two learners, the same
   ``compute_returns_and_advantage`` and ``PPO.train``. This is the compute the study's ``sb3``
   worker processes share out (without their pipes and thread hand-overs);
 - ``batched``: :class:`warpworm.learners.BatchedPPO` (``act`` + ``observe``), all agents at once;
-  on CUDA its update is replayed as a captured CUDA graph (the study's default there);
-- ``batched_eager``: the same on CUDA with the update launched op by op (``cuda_graph=False``).
+  on CUDA its update and rollout step are replayed as captured CUDA graphs (the study's default there);
+- ``batched_eager``: the same on CUDA launched op by op (``cuda_graph=False``).
 
 Observations, rewards and dones are synthetic (standard-normal observations of the study's size,
 standard-normal rewards, every episode one step, as in the study); the simulation is not run.
@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=4, help="untimed ticks first (default 4)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the study's learners)")
     ap.add_argument("--learners", default="sb3_loop,batched",
-                    help="comma-separated: sb3_loop, batched (on CUDA its update replayed as a CUDA graph), "
+                    help="comma-separated: sb3_loop, batched (on CUDA its update and rollout step replayed as CUDA graphs), "
                          "batched_eager (the same, launched op by op); default sb3_loop,batched")
     ap.add_argument("--obs-dim", type=int, default=None, help="observation size (default: the study's worm)")
     ap.add_argument("--json", default=None, help="also write the results here")
@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
                device=args.device, gpu=torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else None,
                threads=args.threads, obs_dim=obs_dim, act_dim=42, n_steps=2, rows=[])
     fns = dict(sb3_loop=bench_sb3_loop, batched=bench_batched,
-               batched_eager=lambda *a: bench_batched(*a, cuda_graph=False))  # on CUDA: without the captured update
+               batched_eager=lambda *a: bench_batched(*a, cuda_graph=False))  # on CUDA: without the captured graphs
     for n in (int(x) for x in args.agents.split(",")):
         for name in args.learners.split(","):
             r = fns[name](n, obs_dim, args.device, args.ticks, args.warmup)

@@ -270,12 +270,19 @@ def test_state_dict_round_trip_continues_exactly(tmp_path):
     assert np.array_equal(last_a, last_b) and torch.equal(a.flat, b.flat) and torch.equal(a.exp_avg, b.exp_avg)
 
 
+def test_observations_of_the_wrong_shape_are_refused():
+    learner = BatchedPPO(OBS, ACT, SEEDS, total_timesteps=100)
+    with pytest.raises(ValueError, match=r"expected \(3, "):
+        learner.reset(np.zeros((len(SEEDS), O + 1), np.float32))
+
+
 @pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
-def test_the_update_replayed_as_a_cuda_graph_equals_the_eager_update(device):
-    """On CUDA, where it is the default, the update captured as a CUDA graph gives the eager
-    update's parameters and Adam moments bitwise over 20 updates with schedules and value clipping
-    (their values change from update to update) and a state round trip half-way, which the graph
-    must survive. On the CPU there is no graph, and asking for one is refused."""
+def test_the_update_and_rollout_step_replayed_as_cuda_graphs_equal_the_eager_ones(device):
+    """On CUDA, where they are the default, the update and the rollout step captured as CUDA graphs
+    give the eager learner's actions at every tick and its parameters and Adam moments, bitwise,
+    over 20 updates with schedules and value clipping (their values change from update to update)
+    and a state round trip half-way, which the graphs must survive; deterministic actions at the
+    end too, replayed. On the CPU there is no graph, and asking for one is refused."""
     if not device.startswith("cuda"):
         assert BatchedPPO(OBS, ACT, SEEDS, total_timesteps=100, device=device).cuda_graph is False
         with pytest.raises(ValueError, match="needs a CUDA device"):
@@ -287,14 +294,19 @@ def test_the_update_replayed_as_a_cuda_graph_equals_the_eager_update(device):
                              ppo_kwargs=OPTIONS)
         rng = np.random.default_rng(5)
         learner.reset(rng.normal(size=(len(SEEDS), O)).astype(np.float32))
-        updates = 0
+        updates, actions = 0, []
         while updates < 20:
-            learner.act()
+            actions.append(learner.act())
             updates += learner.observe(rng.normal(size=(len(SEEDS), O)).astype(np.float32),
                                        rng.normal(size=len(SEEDS)).astype(np.float32), rng.uniform(size=len(SEEDS)) < 0.3)
             if updates == 10 and learner.pos == 0:
                 learner.load_state_dict(learner.state_dict())
-        assert learner.cuda_graph is graph and learner.adam_step == 20 * 10 * 3
-        runs.append([t.cpu() for t in (learner.flat, learner.exp_avg, learner.exp_avg_sq)])
-    for name, a, b in zip(("parameters", "exp_avg", "exp_avg_sq"), *runs):
+        for _ in range(3):  # the first call captures (and returns the eager result), the others replay
+            actions.append(learner.act(deterministic=True))
+        assert learner.cuda_graph is graph and learner.adam_step == 20 * 10 * 3 and learner.eager_fallbacks == {}
+        assert set(learner._graphs) == ({"update", ("rollout", False), ("rollout", True)} if graph else set())
+        runs.append((np.stack(actions), [t.cpu() for t in (learner.flat, learner.exp_avg, learner.exp_avg_sq)]))
+    (acts_graph, state_graph), (acts_eager, state_eager) = runs
+    assert np.array_equal(acts_graph, acts_eager), f"actions: max |graph - eager| {np.abs(acts_graph - acts_eager).max():.3g}"
+    for name, a, b in zip(("parameters", "exp_avg", "exp_avg_sq"), state_graph, state_eager):
         assert torch.equal(a, b), f"{name}: max |graph - eager| {float((a - b).abs().max()):.3g}"

@@ -243,7 +243,8 @@ def _run(args: argparse.Namespace) -> int:
             return 0
         summary = run_study(cfg, args.out, resume=args.resume, progress=not args.no_progress)
         learners = (f"batched learner on {summary['learner_device']}"
-                    + (", its update replayed as a CUDA graph" if summary.get("learner_cuda_graph") else "")
+                    + (", its update and rollout step replayed as CUDA graphs" if summary.get("learner_cuda_graph") else "")
+                    + "".join(f"; eager after all: {k} ({why})" for k, why in summary.get("learner_eager_fallbacks", {}).items())
                     if summary["learner"] == "batched" else f"{summary['workers']} agent processes")
         print(f"study {args.out}: {summary['agents']} agents x {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
               f"(simulation {summary['simulate_s']:.0f} s, learners {summary['agents_s']:.0f} s, "

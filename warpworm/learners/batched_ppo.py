@@ -26,12 +26,14 @@ agents' data. Per agent the algorithm is SB3's ``PPO`` as the study builds it
   (``lerp_``, ``addcmul_``, SB3's ``eps=1e-5``; the bias corrections computed in Python floats and
   handed to the update as tensors, as torch's ``capturable`` Adam does) on that agent's moments.
 
-On CUDA the whole update (every epoch and minibatch of :meth:`train`) is captured once as a CUDA
-graph and replayed (``cuda_graph``, on by default there): a PPO update of two-sample buffers is
-~4,000 small tensor ops, and launched one by one from Python they, not the arithmetic, set its time.
-What changes from update to update (the minibatch permutations, the clip bounds, the Adam step
-sizes) is copied into fixed tensors before each replay, so the captured update and the eager one
-are the same function (:meth:`_update`), which the CPU tests check against SB3.
+On CUDA the whole update (every epoch and minibatch of :meth:`train`) and the policy's rollout
+step of :meth:`act` are each captured once as a CUDA graph and replayed (``cuda_graph``, on by
+default there): a PPO update of two-sample buffers is ~3,700 small tensor ops and a rollout step
+~270, and launched one by one from Python they, not the arithmetic, set the time. What changes
+from call to call (the minibatch permutations, the clip bounds, the Adam step sizes; the
+observations and the action noise) is copied into fixed tensors before each replay, so a captured
+function and its eager run are the same function (:meth:`_update`, :meth:`_rollout`), which the CPU
+tests check against SB3.
 
 Why ``torch.func`` (``stack_module_state`` layout, ``functional_call``, ``vmap``, ``grad``) and not
 TorchRL's ensembles: the agents ARE SB3 policies. ``functional_call`` runs SB3's own modules and
@@ -210,14 +212,19 @@ class BatchedPPO:
                  cuda_graph: bool | None = None):
         """``seeds``: one per agent (SB3's ``PPO(seed=...)``); ``total_timesteps``: what the agents'
         ``learn`` would be given (the progress schedules use it); ``ppo_kwargs``: passed to SB3's
-        ``PPO`` (the study: ``n_steps``); ``cuda_graph``: replay the update as a captured CUDA
-        graph (default: on a CUDA device; refused elsewhere)."""
+        ``PPO`` (the study: ``n_steps``); ``cuda_graph``: replay the update and the rollout step
+        as captured CUDA graphs (default: on a CUDA device; refused elsewhere)."""
         self.device = torch.device(device)
         if cuda_graph and self.device.type != "cuda":
             raise ValueError(f"BatchedPPO(cuda_graph=True) needs a CUDA device, not {self.device}")
         self.cuda_graph = self.device.type == "cuda" if cuda_graph is None else bool(cuda_graph)
-        """Whether :meth:`train` replays a captured CUDA graph (False after a failed capture)."""
-        self._graph = None
+        """Whether :meth:`train` and :meth:`act` replay captured CUDA graphs (each part falls back
+        to eager on its own, see :attr:`eager_fallbacks`)."""
+        self._graphs: dict = {}
+        """The captured graphs: ``"update"`` and ``("rollout", deterministic)``."""
+        self.eager_fallbacks: dict[str, str] = {}
+        """The parts whose capture failed or whose replay disagreed with the eager run, and why;
+        they run eagerly from then on, the others stay graphs."""
         self.observation_space, self.action_space = observation_space, action_space
         self.seeds = [int(s) for s in seeds]
         self.n = N = len(self.seeds)
@@ -289,6 +296,13 @@ class BatchedPPO:
         self._adam = torch.zeros(st.n_epochs * len(self._minibatches), 2, device=self.device)
         """(steps, 2) per Adam step of the update: -lr / (1 - beta1^t), sqrt(1 - beta2^t)."""
         self._per_agent_grad = vmap(grad(self._loss()))
+        self._rollout_in = (torch.zeros(N, O, **z), torch.zeros(N, 1, A, **z))
+        """The fixed inputs of :meth:`_rollout`: observations (N, O) and action noise (N, 1, A)."""
+        self._rollout_out = (torch.zeros(N, A, **z), torch.zeros(N, **z), torch.zeros(N, **z))
+        """The fixed outputs of :meth:`_rollout`: unclipped actions (N, A), values (N,), log-probs (N,)."""
+        self._noise_host = torch.empty(N, 1, A, dtype=torch.float32)
+        if self.cuda_graph:  # page-locked: the noise goes over without waiting for the GPU
+            self._noise_host = self._noise_host.pin_memory()
 
     # -- parameters ---------------------------------------------------------------------------------
     def params(self) -> dict[str, torch.Tensor]:
@@ -308,23 +322,45 @@ class BatchedPPO:
     # -- rollout ------------------------------------------------------------------------------------
     def reset(self, obs) -> None:
         """The first observation of every agent (N, O), as SB3's ``learn`` takes it from ``env.reset()``."""
-        self.last_obs = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device).clone()
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape != (self.n, self.obs_dim):
+            raise ValueError(f"BatchedPPO.reset: observations of shape {obs.shape}, expected {(self.n, self.obs_dim)}")
+        self.last_obs = torch.as_tensor(obs, device=self.device).clone()
 
     def _noise(self) -> torch.Tensor:
-        """(N, 1, A) each agent's draw of SB3's ``_standard_normal((1, A))`` from its own generator."""
-        eps = torch.stack([torch.empty((1, self.act_dim), dtype=torch.float32).normal_(generator=g)
-                           for g in self.torch_rngs])
-        return eps.to(self.device)
+        """(N, 1, A) each agent's draw of SB3's ``_standard_normal((1, A))`` from its own generator
+        (on the CPU, where the generators are; the tensor is reused by the next call)."""
+        return torch.stack([torch.empty((1, self.act_dim), dtype=torch.float32).normal_(generator=g)
+                            for g in self.torch_rngs], out=self._noise_host)
 
     def act(self, deterministic: bool = False) -> np.ndarray:
         """Every agent's action for its current observation, clipped to the action Box: (N, A)
         float32 on the host. The unclipped action, value and log-prob wait for :meth:`observe`."""
-        eps = self._noise() if not deterministic else torch.zeros(self.n, 1, self.act_dim, device=self.device)
-        with torch.no_grad():
-            actions, values, log_prob = self._call(self._rollout_mod[deterministic], self.last_obs[:, None], eps)
-        actions, values, log_prob = actions.reshape(self.n, -1), values.reshape(self.n), log_prob.reshape(self.n)
+        obs, eps = self._rollout_in
+        obs.copy_(self.last_obs)
+        if deterministic:
+            eps.zero_()
+        else:  # the host buffer is not drawn into again before the .cpu() below has waited for this copy
+            eps.copy_(self._noise(), non_blocking=True)
+        if self.cuda_graph:
+            self._replay(("rollout", bool(deterministic)), lambda: self._rollout(deterministic), self._rollout_out)
+        else:
+            self._rollout(deterministic)
+        actions, values, log_prob = (t.clone() for t in self._rollout_out)
         self._pending = (actions, values, log_prob)
         return torch.clamp(actions, self._low, self._high).cpu().numpy()
+
+    @torch.no_grad()
+    def _rollout(self, deterministic: bool) -> None:
+        """SB3's rollout step (``ActorCriticPolicy.forward`` with the agents' own noise) for every
+        agent on the fixed tensors: reads :attr:`_rollout_in` and the parameters, writes only
+        :attr:`_rollout_out` (so it can be captured as a graph)."""
+        obs, eps = self._rollout_in
+        actions, values, log_prob = self._call(self._rollout_mod[deterministic], obs[:, None], eps)
+        out_actions, out_values, out_log_prob = self._rollout_out
+        out_actions.copy_(actions.reshape(self.n, -1))
+        out_values.copy_(values.reshape(self.n))
+        out_log_prob.copy_(log_prob.reshape(self.n))
 
     def observe(self, new_obs, rewards, dones, *, timeouts=None, terminal_obs=None) -> bool:
         """Store the transition of the last :meth:`act` (SB3's ``collect_rollouts`` after
@@ -430,7 +466,7 @@ class BatchedPPO:
         self._clip.copy_(torch.tensor([1 - clip, 1 + clip, -clip_vf, clip_vf], dtype=torch.float32))
         self._adam.copy_(torch.from_numpy(adam.astype(np.float32)))
         if self.cuda_graph:
-            self._replay_update()
+            self._replay("update", self._update, (self.flat, self.exp_avg, self.exp_avg_sq))
         else:
             self._update()
         self.adam_step += len(self._adam)
@@ -451,16 +487,18 @@ class BatchedPPO:
                 self._clip_and_step([grads[f"policy.{k}"] for k in self._names], self._adam[step])
                 step += 1
 
-    def _replay_update(self) -> None:
-        """:meth:`_update` as a CUDA graph. At the first call: one eager warm-up run on the learner's
-        own side stream (its effect undone), the capture on that stream, then a check that the
-        first replay gives what the eager update gives from the same state (the eager result is kept
-        either way). A capture that fails, or a replay that disagrees, warns once and leaves the
-        learner eager."""
-        if self._graph is not None:
-            self._graph.replay()
+    def _replay(self, key, fn: Callable[[], None], state: tuple[torch.Tensor, ...]) -> None:
+        """``fn()`` (a function of fixed tensors that writes only ``state`` and scratch tensors) as
+        the CUDA graph ``key``. At its first call: one eager warm-up run on the learner's own side
+        stream (its effect undone), the capture on that stream, then a check that the first replay
+        gives what the eager run gives from the same state (the eager result is kept either way). A
+        capture that fails, or a replay that disagrees, warns once and leaves the learner eager."""
+        if key in self._graphs:
+            self._graphs[key].replay()
             return
-        state = (self.flat, self.exp_avg, self.exp_avg_sq)
+        if str(key) in self.eager_fallbacks:
+            fn()
+            return
         kept = [t.clone() for t in state]
 
         def restore():
@@ -471,33 +509,35 @@ class BatchedPPO:
         side = torch.cuda.Stream(self.device)
         side.wait_stream(current)
         with torch.cuda.stream(side):
-            self._update()  # warm-up: cuBLAS handles and first-use allocations outside the capture
+            fn()  # warm-up: cuBLAS handles and first-use allocations outside the capture
         current.wait_stream(side)
         restore()
         graph = torch.cuda.CUDAGraph()
         try:
             with torch.cuda.graph(graph, stream=side):
-                self._update()
+                fn()
         except Exception as e:  # noqa: BLE001 -- any capture failure: go on eagerly, said once
             torch.cuda.set_stream(current)  # a failed capture_end leaves the capture stream current
             cause = e.__context__ or e
-            self._go_eager(f"capturing it as a CUDA graph failed ({type(cause).__name__}: {cause})")
+            self._go_eager(key, f"capturing it as a CUDA graph failed ({type(cause).__name__}: {cause})")
             restore()
-            self._update()
+            fn()
             return
         graph.replay()
         replayed = [t.clone() for t in state]
         restore()
-        self._update()
+        fn()
         worst = max(float((r - t).abs().max() / t.abs().max().clamp_min(1e-30)) for r, t in zip(replayed, state))
         if not worst <= 1e-6:
-            self._go_eager(f"its CUDA-graph replay differs from the eager update by {worst:.3g} (relative)")
+            self._go_eager(key, f"its CUDA-graph replay differs from the eager run by {worst:.3g} (relative)")
             return
-        self._graph = graph
+        self._graphs[key] = graph
 
-    def _go_eager(self, why: str) -> None:
-        warnings.warn(f"BatchedPPO: the PPO update runs eagerly: {why}", RuntimeWarning, stacklevel=4)
-        self.cuda_graph = False
+    def _go_eager(self, key, why: str) -> None:
+        what = "the PPO update" if key == "update" else f"the rollout step (deterministic={key[1]})"
+        self.eager_fallbacks[str(key)] = why
+        warnings.warn(f"BatchedPPO: {what} runs eagerly from now on: {why}", RuntimeWarning,
+                      stacklevel=5 if key == "update" else 4)
 
     @torch.no_grad()
     def _clip_and_step(self, grads: list[torch.Tensor], adam: torch.Tensor) -> None:

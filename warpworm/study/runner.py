@@ -509,4 +509,5 @@ def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device):
     for i, a in enumerate(agents):
         learner.sb3_model(i).save(str(ckpt_dir / f"agent{a['agent']:03d}_final.zip"))
     timing["io_s"] += time.perf_counter() - t0
-    return parts.finish(), dict(workers=0, learner_device=device, learner_cuda_graph=learner.cuda_graph)
+    return parts.finish(), dict(workers=0, learner_device=device, learner_cuda_graph=learner.cuda_graph,
+                                 learner_eager_fallbacks=dict(learner.eager_fallbacks))
