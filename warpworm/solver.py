@@ -201,6 +201,8 @@ class RodSolver:
             kernel's registers for (``__launch_bounds__(block_dim, blocks_per_sm)``, 1-32; default 1:
             the block size's own cap). A tuning hint for CUDA: more resident blocks, fewer registers
             per thread and more spills; the physics is the same (on the CPU it changes nothing).
+            On an H100 the default worm with 2 runs 5 % faster at 4,096 worlds and 53 % slower
+            at 1-80 (docs/performance.md).
         fatigue: a :class:`~warpworm.fatigue.MuscleFatigue` to scale every muscle's tension by its
             capacity ``state.muscle_capacity`` and advance the capacity every substep (all paths,
             the same law); None (default): no fatigue, the capacity is neither read nor changed.
