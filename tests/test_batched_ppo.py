@@ -304,7 +304,7 @@ def test_the_update_and_rollout_step_replayed_as_cuda_graphs_equal_the_eager_one
         for _ in range(3):  # the first call captures (and returns the eager result), the others replay
             actions.append(learner.act(deterministic=True))
         assert learner.cuda_graph is graph and learner.adam_step == 20 * 10 * 3 and learner.eager_fallbacks == {}
-        assert set(learner._graphs) == ({"update", ("rollout", False), ("rollout", True)} if graph else set())
+        assert set(learner._graphs) == ({"update", "rollout", "rollout (deterministic)"} if graph else set())
         runs.append((np.stack(actions), [t.cpu() for t in (learner.flat, learner.exp_avg, learner.exp_avg_sq)]))
     (acts_graph, state_graph), (acts_eager, state_eager) = runs
     assert np.array_equal(acts_graph, acts_eager), f"actions: max |graph - eager| {np.abs(acts_graph - acts_eager).max():.3g}"

@@ -221,7 +221,7 @@ class BatchedPPO:
         """Whether :meth:`train` and :meth:`act` replay captured CUDA graphs (each part falls back
         to eager on its own, see :attr:`eager_fallbacks`)."""
         self._graphs: dict = {}
-        """The captured graphs: ``"update"`` and ``("rollout", deterministic)``."""
+        """The captured graphs by part: ``"update"``, ``"rollout"`` and ``"rollout (deterministic)"``."""
         self.eager_fallbacks: dict[str, str] = {}
         """The parts whose capture failed or whose replay disagreed with the eager run, and why;
         they run eagerly from then on, the others stay graphs."""
@@ -342,10 +342,8 @@ class BatchedPPO:
             eps.zero_()
         else:  # the host buffer is not drawn into again before the .cpu() below has waited for this copy
             eps.copy_(self._noise(), non_blocking=True)
-        if self.cuda_graph:
-            self._replay(("rollout", bool(deterministic)), lambda: self._rollout(deterministic), self._rollout_out)
-        else:
-            self._rollout(deterministic)
+        self._replay("rollout (deterministic)" if deterministic else "rollout", lambda: self._rollout(deterministic),
+                     self._rollout_out)
         actions, values, log_prob = (t.clone() for t in self._rollout_out)
         self._pending = (actions, values, log_prob)
         return torch.clamp(actions, self._low, self._high).cpu().numpy()
@@ -465,10 +463,7 @@ class BatchedPPO:
         self._perm.copy_(torch.from_numpy(perm))
         self._clip.copy_(torch.tensor([1 - clip, 1 + clip, -clip_vf, clip_vf], dtype=torch.float32))
         self._adam.copy_(torch.from_numpy(adam.astype(np.float32)))
-        if self.cuda_graph:
-            self._replay("update", self._update, (self.flat, self.exp_avg, self.exp_avg_sq))
-        else:
-            self._update()
+        self._replay("update", self._update, (self.flat, self.exp_avg, self.exp_avg_sq))
         self.adam_step += len(self._adam)
         self.n_updates += st.n_epochs
 
@@ -487,16 +482,17 @@ class BatchedPPO:
                 self._clip_and_step([grads[f"policy.{k}"] for k in self._names], self._adam[step])
                 step += 1
 
-    def _replay(self, key, fn: Callable[[], None], state: tuple[torch.Tensor, ...]) -> None:
-        """``fn()`` (a function of fixed tensors that writes only ``state`` and scratch tensors) as
-        the CUDA graph ``key``. At its first call: one eager warm-up run on the learner's own side
-        stream (its effect undone), the capture on that stream, then a check that the first replay
-        gives what the eager run gives from the same state (the eager result is kept either way). A
-        capture that fails, or a replay that disagrees, warns once and leaves the learner eager."""
-        if key in self._graphs:
-            self._graphs[key].replay()
+    def _replay(self, part: str, fn: Callable[[], None], state: tuple[torch.Tensor, ...]) -> None:
+        """``fn()`` (a function of fixed tensors that writes only ``state`` and scratch tensors),
+        eagerly or, where :attr:`cuda_graph`, as the CUDA graph of ``part``. At its first call: one
+        eager warm-up run on the learner's own side stream (its effect undone), the capture on that
+        stream, then a check that the first replay gives what the eager run gives from the same
+        state (the eager result is kept either way). A capture that fails, or a replay that
+        disagrees, warns once and leaves that part eager."""
+        if part in self._graphs:
+            self._graphs[part].replay()
             return
-        if str(key) in self.eager_fallbacks:
+        if not self.cuda_graph or part in self.eager_fallbacks:
             fn()
             return
         kept = [t.clone() for t in state]
@@ -519,7 +515,7 @@ class BatchedPPO:
         except Exception as e:  # noqa: BLE001 -- any capture failure: go on eagerly, said once
             torch.cuda.set_stream(current)  # a failed capture_end leaves the capture stream current
             cause = e.__context__ or e
-            self._go_eager(key, f"capturing it as a CUDA graph failed ({type(cause).__name__}: {cause})")
+            self._go_eager(part, f"capturing it as a CUDA graph failed ({type(cause).__name__}: {cause})")
             restore()
             fn()
             return
@@ -529,15 +525,14 @@ class BatchedPPO:
         fn()
         worst = max(float((r - t).abs().max() / t.abs().max().clamp_min(1e-30)) for r, t in zip(replayed, state))
         if not worst <= 1e-6:
-            self._go_eager(key, f"its CUDA-graph replay differs from the eager run by {worst:.3g} (relative)")
+            self._go_eager(part, f"its CUDA-graph replay differs from the eager run by {worst:.3g} (relative)")
             return
-        self._graphs[key] = graph
+        self._graphs[part] = graph
 
-    def _go_eager(self, key, why: str) -> None:
-        what = "the PPO update" if key == "update" else f"the rollout step (deterministic={key[1]})"
-        self.eager_fallbacks[str(key)] = why
-        warnings.warn(f"BatchedPPO: {what} runs eagerly from now on: {why}", RuntimeWarning,
-                      stacklevel=5 if key == "update" else 4)
+    def _go_eager(self, part: str, why: str) -> None:
+        self.eager_fallbacks[part] = why
+        warnings.warn(f"BatchedPPO: its {part} runs eagerly from now on: {why}", RuntimeWarning,
+                      stacklevel=5 if part == "update" else 4)  # the caller of observe() / act()
 
     @torch.no_grad()
     def _clip_and_step(self, grads: list[torch.Tensor], adam: torch.Tensor) -> None:
