@@ -27,6 +27,16 @@ def _build_device() -> str:
     return "cpu" if wp.is_cpu_available() else str(wp.get_cuda_devices()[0])
 
 
+def _episode_ptx(solver, arch: int, out_dir) -> str:
+    """The PTX text of ``solver``'s episode kernel compiled for ``sm_<arch>`` into ``out_dir``."""
+    module = solver._episode.module
+    module.options["block_dim"] = solver.block_dim
+    paths = wp.compile_aot_module(module, arch=arch, module_dir=out_dir, use_ptx=True)
+    ptx = [p for p in paths if p.suffix == ".ptx"]
+    assert ptx, f"no PTX written for the episode kernel (sm_{arch}): {paths}"
+    return ptx[0].read_text()
+
+
 @pytest.mark.parametrize("arch", ARCHS)
 def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
     all_kernels(dtype)
@@ -54,12 +64,7 @@ def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dt
 
     worm = build_lattice_worm(num_worlds=1, dtype=dtype, device=_build_device())
     solver = worm.solver(path="episode")
-    module = solver._episode.module
-    module.options["block_dim"] = solver.block_dim
-    paths = wp.compile_aot_module(module, arch=arch, module_dir=tmp_path, use_ptx=True)
-    ptx = [p for p in paths if p.suffix == ".ptx"]
-    assert ptx, f"no PTX written for the episode kernel (sm_{arch}): {paths}"
-    text = ptx[0].read_text()
+    text = _episode_ptx(solver, arch, tmp_path)
     assert ".entry block_episode" in text and f".maxntid {solver.block_dim}, 1, 1" in text
     meta = json.loads(next(tmp_path.glob("*.meta")).read_text())
     requested = [v for k, v in meta.items() if k.endswith("_cuda_kernel_forward_smem_bytes")]
@@ -78,10 +83,6 @@ def test_the_episode_kernel_takes_a_blocks_per_sm_launch_bound(arch, tmp_path):
     texts = {}
     for blocks in (1, 2):
         solver = worm.solver(path="episode", blocks_per_sm=blocks)
-        module = solver._episode.module
-        module.options["block_dim"] = solver.block_dim
-        out = tmp_path / f"b{blocks}"
-        paths = wp.compile_aot_module(module, arch=arch, module_dir=out, use_ptx=True)
-        texts[blocks] = next(p for p in paths if p.suffix == ".ptx").read_text()
+        texts[blocks] = _episode_ptx(solver, arch, tmp_path / f"b{blocks}")
         assert f".maxntid {solver.block_dim}, 1, 1" in texts[blocks]
     assert ".minnctapersm 2" in texts[2] and ".minnctapersm" not in texts[1]
