@@ -268,3 +268,19 @@ def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
     bad = subprocess.run([*script, str(tmp_path / "nothing"), "--out", str(tmp_path / "c")], capture_output=True,
                          text=True)
     assert bad.returncode != 0 and "neither a study directory" in bad.stderr
+
+
+def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
+    """`warpworm study --seeds 2 --first-seed 103` runs seeds 103 and 104 (to add to a study of
+    101 and 102); a negative first seed is refused with the flag's name."""
+    from warpworm.cli import main
+
+    out = tmp_path / "more"
+    assert main(["study", "--corners", "8", "--adaptive", "adaptive", "--seeds", "2", "--first-seed", "103",
+                 "--episodes", "2", "--checkpoint-every", "2", "--episode-duration", "0.02", "--workers", "1",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert [a["seed"] for a in json.loads((out / "study.json").read_text())["agents"]] == [103, 104]
+    assert sorted(set(read_results(out).column("seed").to_pylist())) == [103, 104]
+    with pytest.raises(SystemExit) as stop:
+        main(["study", "--first-seed", "-1", "--out", str(tmp_path / "bad")])
+    assert stop.value.code == 2 and "--first-seed must be at least 0, got -1" in capsys.readouterr().err

@@ -123,7 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "all worms in one batched simulation")
     st.add_argument("--corners", default="1,2,3,4,5,6,7,8", help="comma-separated corners (default all 8)")
     st.add_argument("--adaptive", default="both", choices=["both", "adaptive", "fixed"])
-    st.add_argument("--seeds", type=int, default=5, help="seeds per corner and mode (default 5: 101..105)")
+    st.add_argument("--seeds", type=int, default=5,
+                    help="seeds per corner and mode (default 5: --first-seed .. --first-seed + 4)")
+    st.add_argument("--first-seed", type=int, default=101,
+                    help="the first PPO seed (default 101, the paper's; e.g. 103 with --seeds 2 adds seeds "
+                         "103 and 104 to a study of seeds 101 and 102)")
     st.add_argument("--episodes", type=int, default=None, help="episodes per agent (default 8,500)")
     st.add_argument("--device", default="cpu")
     st.add_argument("--dtype", default="float32", choices=["float32", "float64"])
@@ -229,6 +233,7 @@ def _run(args: argparse.Namespace) -> int:
 
         modes = {"both": [True, False], "adaptive": [True], "fixed": [False]}[args.adaptive]
         cfg = StudyConfig(corners=_corner_list(args.corners), adaptive=modes, seeds=args.seeds,
+                          base_seed=args.first_seed,
                           episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
                           workers=args.workers, checkpoint_every=args.checkpoint_every, learner=args.learner or "sb3",
                           episode_duration=args.episode_duration, atrophy=args.atrophy,
@@ -559,6 +564,7 @@ def _check_record(args) -> None:
 def _check_study(args) -> None:
     _corner_list(args.corners)
     _at_least(args.seeds, 1, "--seeds")
+    _at_least(args.first_seed, 0, "--first-seed")
     _at_least(args.episodes, 1, "--episodes")
     _at_least(args.workers, 0, "--workers")
     _at_least(args.shards, 1, "--shards")
