@@ -108,3 +108,43 @@ def test_a_checkpoint_cut_off_mid_write_is_not_taken_for_complete(tmp_path, monk
     training._savez_atomic(target, dict(ceilings=np.ones(3)))
     assert training._checkpoints(tmp_path) == [(10, target)]
     assert np.load(target)["ceilings"].tolist() == [1.0, 1.0, 1.0]
+
+
+def test_the_batched_learner_trains_the_same_agent_and_resumes_exactly(tmp_path, capsys):
+    """`warpworm train --learner batched`: the run directory of the SB3 learner (eval reads it); the
+    first rollout (episodes 0 and 1, before any update) bitwise SB3's, every later action within
+    float32 rounding of it (tests/test_batched_ppo.py); stopped and resumed from a checkpoint, the
+    run equals the uninterrupted one bitwise (the random streams are in the checkpoint)."""
+    import json
+
+    from warpworm.cli import main
+
+    base = dict(corner=4, seed=7, episodes=14, checkpoint_every=4, episode_duration=0.02)
+    train(RunConfig(**base), tmp_path / "sb3", progress=False)
+    summary = train(RunConfig(**base, learner="batched"), tmp_path / "batched", progress=False)
+    assert summary["learner"] == "batched" and summary["learner_device"] == "cpu"
+    assert summary["learner_cuda_graph"] is False and summary["learner_s"] > 0 and summary["simulate_s"] > 0
+    ref, got = read_episodes(tmp_path / "sb3"), read_episodes(tmp_path / "batched")
+    assert got["episode"].tolist() == list(range(14))
+    np.testing.assert_array_equal(got["A"][:2], ref["A"][:2])
+    np.testing.assert_array_equal(got["reward"][:2], ref["reward"][:2])
+    np.testing.assert_allclose(got["A"], ref["A"], rtol=0, atol=1e-5)
+    run = tmp_path / "batched"
+    assert json.loads((run / "run.json").read_text())["learner"] == "batched"
+    assert {p.name for p in (run / "checkpoints").iterdir()} >= {"ckpt_0000004.pt", "ckpt_0000004.zip",
+                                                                 "ckpt_0000004.npz", "ckpt_0000012.pt"}
+    assert list((run / "tb").iterdir())  # TensorBoard events
+    assert evaluate(run, episodes=2)["episodes"] == 2
+    # stopped after 10 episodes (newest checkpoint 8), resumed to 14: the same run as without the stop
+    stopped = tmp_path / "stopped"
+    train(RunConfig(**{**base, "episodes": 10}, learner="batched"), stopped, progress=False)
+    assert main(["train", "--resume", "--out", str(stopped), "--episodes", "14", "--no-progress"]) == 0
+    assert "learner" in capsys.readouterr().out
+    again = read_episodes(stopped)
+    assert again["episode"].tolist() == list(range(14))
+    for key in ("reward", "A", "lambda"):
+        np.testing.assert_array_equal(again[key], got[key])
+    # one agent on one env, no VecNormalize: anything else is refused before a file is written
+    with pytest.raises(SystemExit):
+        main(["train", "--learner", "batched", "--num-envs", "2", "--out", str(tmp_path / "two"), "--no-progress"])
+    assert "one agent on one env" in capsys.readouterr().err and not (tmp_path / "two").exists()

@@ -81,6 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="muscle fatigue within and rest between episodes (beyond the paper; tau_f, tau_r and the rest "
                          "interval from the worm config's [fatigue]); adds each muscle's capacity to the observation")
     tr.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (default 500)")
+    tr.add_argument("--learner", default="sb3", choices=["sb3", "batched"],
+                    help="sb3: SB3's PPO.learn (the reference; default); batched: the study's batched PPO with one "
+                         "agent, SB3's update for update, its update and rollout step CUDA graphs on the run's "
+                         "GPU with --device cuda:N (one env, no --normalize); --resume keeps the run's learner")
     tr.add_argument("--record-every", type=int, default=0,
                     help="record an evaluation rollout every N episodes into RUN/recordings (default off)")
     tr.add_argument("--record-format", default="rrd", help="rrd, usd or rrd,usd (default rrd)")
@@ -289,7 +293,7 @@ def _run(args: argparse.Namespace) -> int:
                                      episode_duration=args.episode_duration, record_every=args.record_every,
                                      record_formats=args.record_format,
                                      checkpoint_every=args.checkpoint_every, atrophy=args.atrophy,
-                                     fatigue=args.fatigue)
+                                     fatigue=args.fatigue, learner=args.learner)
         out = args.out or training.default_run_dir(cfg)
         if args.out is None:
             _check_new_run_dir(out, "run", "run.json")
@@ -297,6 +301,10 @@ def _run(args: argparse.Namespace) -> int:
         print(f"run {out}: {summary['episodes']} episodes in {summary['wall_s']:.0f} s; mean reward first 100 "
               f"{summary['first100_mean_reward']:.3f}, last 100 {summary['last100_mean_reward']:.3f}; best distance "
               f"{summary['best_distance_mm']:.3f} mm")
+        if summary["learner"] == "batched":
+            print(f"time: simulation {summary['simulate_s']:.1f} s, learner {summary['learner_s']:.1f} s "
+                  f"({summary['learner_device']}, CUDA graphs {'on' if summary['learner_cuda_graph'] else 'off'}), "
+                  f"records {summary['io_s']:.1f} s")
         print(f"outputs: {out}/episodes.csv (per episode), {out}/model.zip, {out}/ceilings.npy, {out}/tb "
               f"(tensorboard --logdir {out}/tb), {out}/checkpoints/")
         return 0

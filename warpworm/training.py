@@ -13,6 +13,15 @@ A run directory holds:
 - ``recordings/``     -- with ``--record-every N``: an evaluation rollout every N episodes;
 - ``model.zip``, ``ceilings.npy`` (final, ``(num_envs, muscles)`` Pa), ``summary.json``.
 
+Two learners train the same agent (``learner``): ``"sb3"`` (default), SB3's own ``PPO.learn``; and
+``"batched"``, the study's :class:`~warpworm.learners.BatchedPPO` with one agent, which is SB3's PPO
+update for update (``tests/test_batched_ppo.py``) but replays its update and rollout step as CUDA
+graphs when the run is on a GPU (the policy on the simulation's device). Its checkpoints add
+``ckpt_<episodes>.pt`` (parameters, Adam, buffer and random streams: a resume goes on as if the run
+had not stopped); ``model.zip`` and the checkpoints' ``.zip`` are SB3 ``PPO`` files all the same,
+so ``warpworm eval`` and :func:`load_policy` read both kinds of run. It takes one env and no
+``VecNormalize``; its TensorBoard log has the episode scalars, not SB3's ``train/`` losses.
+
 ``--resume`` continues from the newest checkpoint: the CSV is cut back to that checkpoint's
 episode count and training goes on from there, so the record has every episode exactly once
 (the episodes between the checkpoint and the kill are simulated again, with the restored policy).
@@ -34,6 +43,7 @@ import numpy as np
 from .task import WormReachVectorEnv
 from .task.sb3 import SB3WormVecEnv
 
+LEARNERS = ("sb3", "batched")
 _MINI_BATCH_WARNING = r"You have specified a mini-batch size of \d+, but because the `RolloutBuffer` is of size"
 
 
@@ -68,6 +78,9 @@ class RunConfig:
     """Atrophy from disuse between episodes (beyond the paper; see :mod:`warpworm.task.adaptation`)."""
     fatigue: bool = False
     """Muscle fatigue within and rest between episodes (beyond the paper; see :mod:`warpworm.fatigue`)."""
+    learner: str = "sb3"
+    """``"sb3"``: SB3's ``PPO.learn`` (the reference); ``"batched"``: :class:`~warpworm.learners.BatchedPPO`
+    with one agent (the same PPO; CUDA graphs and the policy on the GPU when ``device`` is CUDA)."""
 
     def validate(self) -> "RunConfig":
         if not 1 <= self.corner <= 8:
@@ -75,6 +88,11 @@ class RunConfig:
         for name in ("episodes", "num_envs", "control_steps", "checkpoint_every", "n_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.learner not in LEARNERS:
+            raise ValueError(f"learner must be one of {', '.join(LEARNERS)}, got {self.learner!r}")
+        if self.learner == "batched" and (self.num_envs != 1 or self.normalize):
+            raise ValueError("the batched learner trains one agent on one env without VecNormalize "
+                             f"(got num_envs={self.num_envs}, normalize={self.normalize}); use the sb3 learner")
         return self
 
 
@@ -139,13 +157,91 @@ def _truncate_csv(path: Path, episodes: int) -> None:
         csv.writer(f).writerows(kept)
 
 
+class _EpisodeLog:
+    """What both learners record of a run: ``episodes.csv`` rows, TensorBoard episode scalars, the
+    progress bar and the episode count (``episodes``; ``last_ckpt``: the newest checkpoint's)."""
+
+    def __init__(self, cfg: RunConfig, run_dir: Path, start: int, muscles: int, progress: bool):
+        self.cfg, self.episodes, self.last_ckpt, self.rewards = cfg, start, start, []
+        path = run_dir / "episodes.csv"
+        _truncate_csv(path, start)
+        new_file = not path.exists() or start == 0
+        self.file = open(path, "w" if new_file else "a", newline="")
+        self.writer = csv.writer(self.file)
+        if new_file:
+            self.writer.writerow(_csv_header(muscles))
+        self.bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=cfg.episodes, initial=start, unit="episode", desc=f"corner {cfg.corner}")
+
+    @property
+    def full(self) -> bool:
+        return self.episodes >= self.cfg.episodes
+
+    def add(self, env_index: int, info: dict, logger) -> None:
+        """One finished episode (``info``: SB3's per-env info of its last step, see
+        :func:`~warpworm.task.sb3.sb3_infos`)."""
+        row = [self.episodes, int(env_index), f"{info['reward']:.17g}", f"{info['distance']:.17g}",
+               int(info["success_tier"]), int(info["unstable"])]
+        for key in ("lambda", "activation", "strain", "force"):
+            row += [f"{v:.17g}" for v in np.asarray(info[key])]
+        self.writer.writerow(row)
+        self.episodes += 1
+        self.rewards.append(float(info["reward"]))
+        logger.record_mean("episode/reward", float(info["reward"]))
+        if np.isfinite(info["distance"]):
+            logger.record_mean("episode/distance_mm", 1e3 * float(info["distance"]))
+        logger.record_mean("episode/success", float(info["success_tier"] == 2))
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(reward50=f"{np.mean(self.rewards[-50:]):.3f}")
+
+    def close(self) -> None:
+        self.file.close()
+        if self.bar is not None:
+            self.bar.close()
+
+
+class _Recorder:
+    """Evaluation recordings every ``cfg.record_every`` episodes: one deterministic episode of worm 0
+    with the current policy, in a separate env (the training env, its ceilings and its RNG are not
+    touched), to ``recordings/episode_<n>.rrd`` (and ``.usdc``)."""
+
+    def __init__(self, cfg: RunConfig, run_dir: Path, start: int):
+        self.cfg, self.run_dir, self.last, self.env = cfg, run_dir, start, None
+
+    def due(self, episodes: int) -> bool:
+        return bool(self.cfg.record_every) and episodes - self.last >= self.cfg.record_every
+
+    def record(self, train_env: WormReachVectorEnv, policy, episodes: int) -> None:
+        from .recording import record_rollout
+
+        cfg = self.cfg
+        if self.env is None:
+            self.env = WormReachVectorEnv(1, targets=cfg.corner, adaptive=False, device=cfg.device,
+                                          dtype=cfg.dtype, control_steps=cfg.control_steps,
+                                          episode_duration=cfg.episode_duration, fatigue=cfg.fatigue)
+        now = train_env.get_state()
+        self.env.set_state({k: now[k][:1] for k in ("ceilings", "prev_action", "capacity") if k in now})
+        traj = record_rollout(self.env, policy, episodes=1, frame_stride=10,
+                              metadata=dict(run=str(self.run_dir), seed=cfg.seed, corner=cfg.corner, episode=episodes))
+        (self.run_dir / "recordings").mkdir(exist_ok=True)
+        stem = self.run_dir / "recordings" / f"episode_{episodes:07d}"
+        if "rrd" in cfg.record_formats:
+            from .recording.rerun_export import write_rrd
+
+            write_rrd(traj, stem.with_suffix(".rrd"))
+        if "usd" in cfg.record_formats:
+            from .recording.usd_export import write_usd
+
+            write_usd(traj, stem.with_suffix(".usdc"))
+        self.last = episodes
+
+
 def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = False, progress: bool = True) -> dict:
     """Train (or resume) one PPO agent; returns the run summary (also in ``summary.json``)."""
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecNormalize
-
     import torch
 
     if cfg.torch_threads:
@@ -157,23 +253,48 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
     elif (run_dir / "run.json").exists():
         raise FileExistsError(f"{run_dir} already holds a run; use --resume to continue it or another --out")
     cfg.validate()
+    t0 = time.perf_counter()
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "checkpoints").mkdir(exist_ok=True)
     (run_dir / "run.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
     env, venv = _make_env(cfg)
-    csv_path = run_dir / "episodes.csv"
-    start = 0
+    start, ckpt = 0, None
     ckpts = _checkpoints(run_dir) if resume else []
     if ckpts:
-        start, npz = ckpts[-1]
-        data = np.load(npz)
+        start, ckpt = ckpts[-1]
+        data = np.load(ckpt)
         env.set_state({k: data[k] for k in ("ceilings", "prev_action", "episodes_done", "capacity")
                        if k in data.files})
+    log = _EpisodeLog(cfg, run_dir, start, env.muscle_count, progress)
+    learn = _learn_batched if cfg.learner == "batched" else _learn_sb3
+    try:
+        model, extra = learn(cfg, run_dir, env, venv, ckpt, log, _Recorder(cfg, run_dir, start))
+    finally:
+        log.close()
+    model.save(str(run_dir / "model.zip"))
+    if cfg.normalize:
+        model.get_env().save(str(run_dir / "vecnormalize.pkl"))
+    np.save(run_dir / "ceilings.npy", env.ceilings)
+    np.savez(run_dir / "final_state.npz", **env.get_state())
+    summary = summarize(run_dir)
+    summary.update(wall_s=time.perf_counter() - t0, learner=cfg.learner, **extra)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log: _EpisodeLog, recorder: _Recorder):
+    """SB3's ``PPO.learn`` on the run's env; returns (the model, {})."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if ckpt is not None:
         if cfg.normalize:
-            venv = VecNormalize.load(str(npz.with_suffix(".vecnormalize.pkl")), venv.venv)
-        model = PPO.load(str(npz.with_suffix(".zip")), env=venv, device=cfg.policy_device,
+            venv = VecNormalize.load(str(ckpt.with_suffix(".vecnormalize.pkl")), venv.venv)
+        model = PPO.load(str(ckpt.with_suffix(".zip")), env=venv, device=cfg.policy_device,
                          tensorboard_log=str(run_dir / "tb"))
-        set_random_seed(cfg.seed + start)
+        set_random_seed(cfg.seed + log.episodes)
     else:
         with warnings.catch_warnings():
             # SB3 warns that batch_size 64 is no factor of n_steps * n_envs (2 with the paper's n_steps=2
@@ -181,114 +302,107 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
             warnings.filterwarnings("ignore", message=_MINI_BATCH_WARNING, category=UserWarning)
             model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, seed=cfg.seed, device=cfg.policy_device,
                         tensorboard_log=str(run_dir / "tb"), verbose=0)
-    _truncate_csv(csv_path, start)
-    new_file = not csv_path.exists() or start == 0
-    csv_file = open(csv_path, "w" if new_file else "a", newline="")
-    writer = csv.writer(csv_file)
-    if new_file:
-        writer.writerow(_csv_header(env.muscle_count))
-    state = dict(episodes=start, last_ckpt=start, rewards=[], t0=time.perf_counter())
 
     def save_checkpoint() -> None:
-        n = state["episodes"]
-        stem = run_dir / "checkpoints" / f"ckpt_{n:07d}"
+        stem = run_dir / "checkpoints" / f"ckpt_{log.episodes:07d}"
         model.save(str(stem.with_suffix(".zip")))
         if cfg.normalize:
             model.get_env().save(str(stem.with_suffix(".vecnormalize.pkl")))
-        csv_file.flush()
+        log.file.flush()
         _savez_atomic(stem.with_suffix(".npz"), env.get_state())  # written last: it marks the checkpoint complete
-        state["last_ckpt"] = n
+        log.last_ckpt = log.episodes
 
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=cfg.episodes, initial=start, unit="episode", desc=f"corner {cfg.corner}")
-
-    recorder = dict(env=None, last=start)
-
-    def record_evaluation() -> None:
-        """One deterministic episode of worm 0 with the current policy, in a separate env (the
-        training env, its ceilings and its RNG are not touched)."""
-        from .recording import record_rollout
-
-        if recorder["env"] is None:
-            recorder["env"] = WormReachVectorEnv(1, targets=cfg.corner, adaptive=False, device=cfg.device,
-                                                 dtype=cfg.dtype, control_steps=cfg.control_steps,
-                                                 episode_duration=cfg.episode_duration, fatigue=cfg.fatigue)
-        rec_env = recorder["env"]
-        now = env.get_state()
-        rec_env.set_state({k: now[k][:1] for k in ("ceilings", "prev_action", "capacity") if k in now})
+    def policy(obs):
         venv_now = model.get_env()
+        o = venv_now.normalize_obs(obs) if isinstance(venv_now, VecNormalize) else obs
+        return model.predict(o, deterministic=True)[0]
 
-        def policy(obs):
-            o = venv_now.normalize_obs(obs) if isinstance(venv_now, VecNormalize) else obs
-            return model.predict(o, deterministic=True)[0]
-
-        n = state["episodes"]
-        traj = record_rollout(rec_env, policy, episodes=1, frame_stride=10,
-                              metadata=dict(run=str(run_dir), seed=cfg.seed, corner=cfg.corner, episode=n))
-        (run_dir / "recordings").mkdir(exist_ok=True)
-        stem = run_dir / "recordings" / f"episode_{n:07d}"
-        if "rrd" in cfg.record_formats:
-            from .recording.rerun_export import write_rrd
-
-            write_rrd(traj, stem.with_suffix(".rrd"))
-        if "usd" in cfg.record_formats:
-            from .recording.usd_export import write_usd
-
-            write_usd(traj, stem.with_suffix(".usdc"))
-        recorder["last"] = n
-
-    class _Recorder(BaseCallback):
+    class _Callback(BaseCallback):
         def _on_rollout_start(self) -> None:
-            if state["episodes"] - state["last_ckpt"] >= cfg.checkpoint_every:
+            if log.episodes - log.last_ckpt >= cfg.checkpoint_every:
                 save_checkpoint()
-            if cfg.record_every and state["episodes"] - recorder["last"] >= cfg.record_every:
-                record_evaluation()
+            if recorder.due(log.episodes):
+                recorder.record(env, policy, log.episodes)
 
         def _on_step(self) -> bool:
             infos, dones = self.locals["infos"], self.locals["dones"]
             for i in np.nonzero(dones)[0]:
-                if state["episodes"] >= cfg.episodes:
+                if log.full:
                     break
-                info = infos[i]
-                row = [state["episodes"], int(i), f"{info['reward']:.17g}", f"{info['distance']:.17g}",
-                       int(info["success_tier"]), int(info["unstable"])]
-                for key in ("lambda", "activation", "strain", "force"):
-                    row += [f"{v:.17g}" for v in np.asarray(info[key])]
-                writer.writerow(row)
-                state["episodes"] += 1
-                state["rewards"].append(float(info["reward"]))
-                self.logger.record_mean("episode/reward", float(info["reward"]))
-                if np.isfinite(info["distance"]):
-                    self.logger.record_mean("episode/distance_mm", 1e3 * float(info["distance"]))
-                self.logger.record_mean("episode/success", float(info["success_tier"] == 2))
-                if bar is not None:
-                    bar.update(1)
-            if bar is not None and state["rewards"]:
-                bar.set_postfix(reward50=f"{np.mean(state['rewards'][-50:]):.3f}")
-            return state["episodes"] < cfg.episodes
+                log.add(int(i), infos[i], self.logger)
+            return not log.full
 
-    remaining = cfg.episodes - start
+    remaining = cfg.episodes - log.episodes
     total = model.num_timesteps + (remaining + cfg.n_steps * cfg.num_envs) * cfg.control_steps
-    try:
-        if remaining > 0:
-            model.learn(total_timesteps=total, callback=_Recorder(), reset_num_timesteps=not ckpts,
-                        tb_log_name="ppo", progress_bar=False)
-    finally:
-        csv_file.close()
-        if bar is not None:
-            bar.close()
-    model.save(str(run_dir / "model.zip"))
-    if cfg.normalize:
-        model.get_env().save(str(run_dir / "vecnormalize.pkl"))
-    np.save(run_dir / "ceilings.npy", env.ceilings)
-    np.savez(run_dir / "final_state.npz", **env.get_state())
-    summary = summarize(run_dir)
-    summary["wall_s"] = time.perf_counter() - state["t0"]
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+    if remaining > 0:
+        model.learn(total_timesteps=total, callback=_Callback(), reset_num_timesteps=ckpt is None,
+                    tb_log_name="ppo", progress_bar=False)
+    return model, {}
+
+
+def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log: _EpisodeLog,
+                   recorder: _Recorder):
+    """The run's agent as a one-agent :class:`~warpworm.learners.BatchedPPO`, on the simulation's
+    device when that is CUDA: SB3's ``learn`` loop step for step (the same transitions, stop,
+    checkpoint and recording points). Returns (the agent as SB3's ``PPO``, the time split)."""
+    from stable_baselines3.common.utils import configure_logger
+
+    from .learners import BatchedPPO
+    from .task.sb3 import sb3_infos
+
+    device = str(env.device) if str(env.device).startswith("cuda") else "cpu"
+    # SB3's learn(total_timesteps) from a fresh start sets the schedules' progress
+    total = (cfg.episodes + cfg.n_steps) * cfg.control_steps
+    learner = BatchedPPO(env.single_observation_space, env.single_action_space, [cfg.seed], device=device,
+                         total_timesteps=total, ppo_kwargs=dict(n_steps=cfg.n_steps))
+    if ckpt is not None:
+        learner.load(ckpt.with_suffix(".pt"))
+        learner.total_timesteps = total
+    # as SB3's learn resets SB3WormVecEnv: seeded by PPO(seed=...) at the start, unseeded after PPO.load
+    obs, _ = env.reset(seed=cfg.seed if ckpt is None else None, options={"keep_muscles": True})
+    learner.reset(obs)
+    logger = configure_logger(0, str(run_dir / "tb"), "batched", ckpt is None)
+    timing = dict(simulate_s=0.0, learner_s=0.0, io_s=0.0)
+
+    def after_update() -> None:
+        """SB3's rollout start: checkpoint, recording, the TensorBoard scalars."""
+        logger.record("train/n_updates", learner.n_updates)
+        logger.dump(step=learner.num_timesteps)
+        if log.episodes - log.last_ckpt >= cfg.checkpoint_every:
+            stem = run_dir / "checkpoints" / f"ckpt_{log.episodes:07d}"
+            learner.save(stem.with_suffix(".pt"))
+            learner.sb3_model(0).save(str(stem.with_suffix(".zip")))
+            log.file.flush()
+            _savez_atomic(stem.with_suffix(".npz"), env.get_state())  # written last: the checkpoint is complete
+            log.last_ckpt = log.episodes
+        if recorder.due(log.episodes):
+            model = learner.sb3_model(0)
+            recorder.record(env, lambda o: model.predict(o, deterministic=True)[0], log.episodes)
+
+    while not log.full:
+        t = time.perf_counter()
+        actions = learner.act().astype(np.float64)
+        timing["learner_s"] += time.perf_counter() - t
+        t = time.perf_counter()
+        obs, rew, term, trunc, infos = env.step(actions)
+        timing["simulate_s"] += time.perf_counter() - t
+        t = time.perf_counter()
+        dones = term | trunc
+        if dones[0]:
+            log.add(0, sb3_infos(infos, term, trunc)[0], logger)
+        timing["io_s"] += time.perf_counter() - t
+        if log.full:  # SB3's callback stops learn() here, before the transition is stored
+            break
+        t = time.perf_counter()
+        updated = learner.observe(obs, rew, dones, timeouts=trunc & ~term, terminal_obs=infos.get("final_obs"))
+        timing["learner_s"] += time.perf_counter() - t
+        if updated:
+            t = time.perf_counter()
+            after_update()
+            timing["io_s"] += time.perf_counter() - t
+    logger.close()
+    return learner.sb3_model(0), dict(timing, learner_device=device, learner_cuda_graph=learner.cuda_graph,
+                                      learner_eager_fallbacks=dict(learner.eager_fallbacks))
 
 
 def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:
