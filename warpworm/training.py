@@ -349,6 +349,7 @@ def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, 
 
     from .learners import BatchedPPO
     from .task.sb3 import sb3_infos
+    from .timing import timed
 
     device = str(env.device) if str(env.device).startswith("cuda") else "cpu"
     # SB3's learn(total_timesteps) from a fresh start sets the schedules' progress
@@ -380,26 +381,21 @@ def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, 
             recorder.record(env, lambda o: model.predict(o, deterministic=True)[0], log.episodes)
 
     while not log.full:
-        t = time.perf_counter()
-        actions = learner.act().astype(np.float64)
-        timing["learner_s"] += time.perf_counter() - t
-        t = time.perf_counter()
-        obs, rew, term, trunc, infos = env.step(actions)
-        timing["simulate_s"] += time.perf_counter() - t
-        t = time.perf_counter()
+        with timed(timing, "learner_s"):
+            actions = learner.act().astype(np.float64)
+        with timed(timing, "simulate_s"):
+            obs, rew, term, trunc, infos = env.step(actions)
         dones = term | trunc
         if dones[0]:
-            log.add(0, sb3_infos(infos, term, trunc)[0], logger)
-        timing["io_s"] += time.perf_counter() - t
+            with timed(timing, "io_s"):
+                log.add(0, sb3_infos(infos, term, trunc)[0], logger)
         if log.full:  # SB3's callback stops learn() here, before the transition is stored
             break
-        t = time.perf_counter()
-        updated = learner.observe(obs, rew, dones, timeouts=trunc & ~term, terminal_obs=infos.get("final_obs"))
-        timing["learner_s"] += time.perf_counter() - t
+        with timed(timing, "learner_s"):
+            updated = learner.observe(obs, rew, dones, timeouts=trunc & ~term, terminal_obs=infos.get("final_obs"))
         if updated:
-            t = time.perf_counter()
-            after_update()
-            timing["io_s"] += time.perf_counter() - t
+            with timed(timing, "io_s"):
+                after_update()
     logger.close()
     return learner.sb3_model(0), dict(timing, learner_device=device, learner_cuda_graph=learner.cuda_graph,
                                       learner_eager_fallbacks=dict(learner.eager_fallbacks))

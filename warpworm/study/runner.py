@@ -473,6 +473,7 @@ def _run_batched(cfg, run_dir, env, agents, obs, start, bar, t_call):
 
 def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device):
     from ..learners import BatchedPPO
+    from ..timing import timed
     from .agents import _spaces
 
     obs_space, act_space = _spaces(obs.shape[1], env.muscle_count)
@@ -487,16 +488,13 @@ def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device):
     parts = _Parts(cfg, run_dir, agents, start, bar, t_call)
     timing = parts.timing
     for episode in range(start, cfg.episodes):
-        t0 = time.perf_counter()
-        actions = learner.act().astype(np.float64)
-        timing["agents_s"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        obs, rew, term, trunc, infos = env.step(actions)
-        timing["simulate_s"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
+        with timed(timing, "agents_s"):
+            actions = learner.act().astype(np.float64)
+        with timed(timing, "simulate_s"):
+            obs, rew, term, trunc, infos = env.step(actions)
         if episode + 1 < cfg.episodes:  # SB3's callback stops learn() at the last episode, before storing it
-            learner.observe(obs, rew, term | trunc, timeouts=trunc & ~term, terminal_obs=infos.get("final_obs"))
-        timing["agents_s"] += time.perf_counter() - t0
+            with timed(timing, "agents_s"):
+                learner.observe(obs, rew, term | trunc, timeouts=trunc & ~term, terminal_obs=infos.get("final_obs"))
         t0 = time.perf_counter()
         if parts.record(episode, rew, infos["final_info"], t0):
             n = episode + 1
