@@ -218,6 +218,13 @@ def test_codesign_end_to_end(study, tmp_path, capsys):
     assert "## Smallest k that still reaches within 1 mm" in md and "| 2 | lambda_0 |" in md
     assert "no ranking: none of its 2 agents reached the target" in md and "| 8 | 2 lambda_0 | 6 |" in md
     assert "python -m warpworm codesign" in md
+    # without a random baseline the report says so instead of "none of the k"
+    from warpworm.codesign.report import results_markdown
+
+    bare = json.loads(json.dumps(rec))
+    bare["settings"]["random_subsets"] = 0
+    md0 = results_markdown(bare)
+    assert "no random baseline was searched" in md0 and "| not searched | not searched |" in md0
     # the same output folder is not overwritten
     res = _cli(str(study), "--out", str(out))
     assert res.returncode == 2 and "already holds a codesign" in res.stderr

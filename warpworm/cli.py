@@ -338,8 +338,9 @@ def _codesign(args: argparse.Namespace) -> int:
     for c in rec["settings"]["corners"]:
         sk = rec["summary"][lam0][str(c)]["smallest_k"]
         ranked = sk["ranked"] if rec["ranking"]["corners"][str(c)]["order"] else "no ranking"
-        print(f"corner {c}: smallest k within 1 mm at lambda_0: ranked {ranked or 'none'}, "
-              f"random (half the subsets) {sk['random_median'] or 'none'}")
+        rnd = (f"random (half the subsets) {sk['random_median'] or 'none'}" if rec["settings"]["random_subsets"]
+               else "no random baseline")
+        print(f"corner {c}: smallest k within 1 mm at lambda_0: ranked {ranked or 'none'}, {rnd}")
     print(f"outputs: {out}/results.md, {out}/reach_vs_k.png, {out}/ranking.png, {out}/codesign.json, "
           f"{out}/designs/*.toml and *.png")
     return 0

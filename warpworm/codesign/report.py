@@ -169,8 +169,9 @@ def results_markdown(record: dict) -> str:
         "score. Muscles rank by descending score, ties by index. A design keeps the top k; the direct search "
         f"(`warpworm.reach`, {s['iterations']} iterations, T = {s['episode_duration']:g} s) measures the best "
         f"distance to each corner at lambda_0 = {lam0:g} Pa and at the cap {s['ceilings'][1]:g} Pa (all muscles); "
-        f"the baseline is {s['random_subsets']} random k-subsets per k (seed {s['seed']}). The search's distance "
-        "is an upper bound on a design's best reach.", "",
+        + (f"the baseline is {s['random_subsets']} random k-subsets per k (seed {s['seed']}). "
+           if s["random_subsets"] else "no random baseline was searched (`--random-subsets 0`). ")
+        + "The search's distance is an upper bound on a design's best reach.", "",
         "## Rankings", "",
         "| corner | agents | successful agents | episodes scored | top 12 (best first) |",
         "|---:|---:|---:|---:|---|",
@@ -195,8 +196,9 @@ def results_markdown(record: dict) -> str:
             sk = e["smallest_k"]
             ranked = _k(sk["ranked"]) if r["corners"][str(c)]["order"] else "no ranking"
             overall = _k(sk["overall"]) if r["overall"] is not None else "no ranking"
-            lines.append(f"| {c} | {names[lam]} | {_mm(e['full'])} | {ranked} | {overall} | "
-                         f"{_k(sk['random_median'])} | {_k(sk['random_any'])} |")
+            half, any_ = ((_k(sk["random_median"]), _k(sk["random_any"])) if s["random_subsets"]
+                          else ("not searched", "not searched"))
+            lines.append(f"| {c} | {names[lam]} | {_mm(e['full'])} | {ranked} | {overall} | {half} | {any_} |")
     lines += ["", "## Best distance [mm] per k", "",
               "| corner | ceiling | k | corner's ranking | overall ranking | random median (min-max) | random within 1 mm |",
               "|---:|---|---:|---:|---:|---:|---:|"]
