@@ -257,3 +257,27 @@ def test_config_file_with_an_entry_outside_a_table_is_a_clear_error(tmp_path):
     path.write_text("layout = 1\n")
     with pytest.raises(ValueError, match="layout must be a table"):
         LatticeWormConfig.from_toml(path)
+
+
+def test_compare_rankings_counts_shared_muscles_of_single_agents(study):
+    """scripts/compare_rankings.py: each successful agent ranked on its own; the synthetic study's one
+    successful agent of corner 8 (seed 101) compared with itself in a second copy of the study shares
+    its whole top-k; the unsuccessful agents are left out; chance is k^2 / 42."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_rankings import compare, markdown
+    finally:
+        sys.path.pop(0)
+    rec = compare([study, study], corner=8, ks=[3, 6], last=20)
+    assert rec["agents"] == {str(study): [101]} and rec["muscles"] == 42
+    assert rec["pairs"] == []  # one key: both paths are the same study
+    import shutil
+
+    copy = study.parent / "copy"
+    if not copy.exists():
+        shutil.copytree(study, copy)
+    rec = compare([study, copy], corner=8, ks=[3, 6], last=20)
+    assert rec["pairs"] == [dict(kind="same seed", studies=[str(study), str(copy)], seed=101, shared=[3, 6])]
+    assert rec["chance"] == pytest.approx([9 / 42, 36 / 42])
+    assert "| seed 101: " in markdown(rec) and "| two random subsets of 42 (mean) | 0.2 | 0.9 |" in markdown(rec)
+    assert compare([study], corner=2, ks=[3], last=20)["agents"] == {str(study): []}
