@@ -43,6 +43,7 @@ def shared(x: list[int], y: list[int], ks: list[int]) -> list[int]:
 
 
 def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
+    """Every pair of ``corner``'s successful agents (a study given twice counts once)."""
     orders = {str(s): agent_orders(s, corner, last) for s in studies}
     muscles = max((len(o) for per in orders.values() for o in per.values()), default=0)
     pairs = []
