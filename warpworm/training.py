@@ -198,6 +198,18 @@ class _EpisodeLog:
             self.bar.update(1)
             self.bar.set_postfix(reward50=f"{np.mean(self.rewards[-50:]):.3f}")
 
+    def checkpoint_if_due(self, run_dir: Path, env, save_learner) -> None:
+        """At a rollout boundary, ``checkpoint_every`` episodes after the last checkpoint: the
+        learner's files (``save_learner(stem)``), the CSV flushed, then ``ckpt_<n>.npz`` with the
+        env's state, written last because it marks the checkpoint complete."""
+        if self.episodes - self.last_ckpt < self.cfg.checkpoint_every:
+            return
+        stem = run_dir / "checkpoints" / f"ckpt_{self.episodes:07d}"
+        save_learner(stem)
+        self.file.flush()
+        _savez_atomic(stem.with_suffix(".npz"), env.get_state())
+        self.last_ckpt = self.episodes
+
     def close(self) -> None:
         self.file.close()
         if self.bar is not None:
@@ -303,14 +315,10 @@ def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log:
             model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, seed=cfg.seed, device=cfg.policy_device,
                         tensorboard_log=str(run_dir / "tb"), verbose=0)
 
-    def save_checkpoint() -> None:
-        stem = run_dir / "checkpoints" / f"ckpt_{log.episodes:07d}"
+    def save_model(stem: Path) -> None:
         model.save(str(stem.with_suffix(".zip")))
         if cfg.normalize:
             model.get_env().save(str(stem.with_suffix(".vecnormalize.pkl")))
-        log.file.flush()
-        _savez_atomic(stem.with_suffix(".npz"), env.get_state())  # written last: it marks the checkpoint complete
-        log.last_ckpt = log.episodes
 
     def policy(obs):
         venv_now = model.get_env()
@@ -319,8 +327,7 @@ def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log:
 
     class _Callback(BaseCallback):
         def _on_rollout_start(self) -> None:
-            if log.episodes - log.last_ckpt >= cfg.checkpoint_every:
-                save_checkpoint()
+            log.checkpoint_if_due(run_dir, env, save_model)
             if recorder.due(log.episodes):
                 recorder.record(env, policy, log.episodes)
 
@@ -365,17 +372,15 @@ def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, 
     logger = configure_logger(0, str(run_dir / "tb"), "batched", ckpt is None)
     timing = dict(simulate_s=0.0, learner_s=0.0, io_s=0.0)
 
+    def save_learner(stem: Path) -> None:
+        learner.save(stem.with_suffix(".pt"))
+        learner.sb3_model(0).save(str(stem.with_suffix(".zip")))
+
     def after_update() -> None:
         """SB3's rollout start: checkpoint, recording, the TensorBoard scalars."""
         logger.record("train/n_updates", learner.n_updates)
         logger.dump(step=learner.num_timesteps)
-        if log.episodes - log.last_ckpt >= cfg.checkpoint_every:
-            stem = run_dir / "checkpoints" / f"ckpt_{log.episodes:07d}"
-            learner.save(stem.with_suffix(".pt"))
-            learner.sb3_model(0).save(str(stem.with_suffix(".zip")))
-            log.file.flush()
-            _savez_atomic(stem.with_suffix(".npz"), env.get_state())  # written last: the checkpoint is complete
-            log.last_ckpt = log.episodes
+        log.checkpoint_if_due(run_dir, env, save_learner)
         if recorder.due(log.episodes):
             model = learner.sb3_model(0)
             recorder.record(env, lambda o: model.predict(o, deterministic=True)[0], log.episodes)
