@@ -358,7 +358,7 @@ def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, 
     from .task.sb3 import sb3_infos
     from .timing import timed
 
-    device = str(env.device) if str(env.device).startswith("cuda") else "cpu"
+    device = BatchedPPO.device_for(env.device)
     # SB3's learn(total_timesteps) from a fresh start sets the schedules' progress
     total = (cfg.episodes + cfg.n_steps) * cfg.control_steps
     learner = BatchedPPO(env.single_observation_space, env.single_action_space, [cfg.seed], device=device,
@@ -402,8 +402,7 @@ def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, 
             with timed(timing, "io_s"):
                 after_update()
     logger.close()
-    return learner.sb3_model(0), dict(timing, learner_device=device, learner_cuda_graph=learner.cuda_graph,
-                                      learner_eager_fallbacks=dict(learner.eager_fallbacks))
+    return learner.sb3_model(0), dict(timing, **learner.report())
 
 
 def read_episodes(run_dir: str | Path) -> dict[str, np.ndarray]:

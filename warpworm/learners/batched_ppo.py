@@ -304,6 +304,19 @@ class BatchedPPO:
         if self.cuda_graph:  # page-locked: the noise goes over without waiting for the GPU
             self._noise_host = self._noise_host.pin_memory()
 
+    @staticmethod
+    def device_for(simulation_device) -> str:
+        """Where the learner of a simulation on ``simulation_device`` runs: on that CUDA device, or
+        on the CPU (Warp's ``cpu``)."""
+        name = str(simulation_device)
+        return name if name.startswith("cuda") else "cpu"
+
+    def report(self) -> dict:
+        """The learner's lines of a run's ``summary.json``: its device, whether it replays CUDA
+        graphs and the parts that fell back to eager (with why)."""
+        return dict(learner_device=str(self.device), learner_cuda_graph=self.cuda_graph,
+                    learner_eager_fallbacks=dict(self.eager_fallbacks))
+
     # -- parameters ---------------------------------------------------------------------------------
     def params(self) -> dict[str, torch.Tensor]:
         """The stacked parameters as ``{"policy.<name>": (N, *shape)}`` views of :attr:`flat`."""

@@ -460,7 +460,9 @@ def _run_batched(cfg, run_dir, env, agents, obs, start, bar, t_call):
     stop and checkpoint points as the ``sb3`` workers' ``model.learn``)."""
     import torch
 
-    device = str(env.device) if str(env.device).startswith("cuda") else "cpu"
+    from ..learners import BatchedPPO
+
+    device = BatchedPPO.device_for(env.device)
     threads = torch.get_num_threads()
     # one torch thread, as in the SB3 workers: the agents' ops are small, and torch's thread pool
     # waiting on cores the simulation holds makes every op a scheduler time slice
@@ -507,5 +509,4 @@ def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device):
     for i, a in enumerate(agents):
         learner.sb3_model(i).save(str(ckpt_dir / f"agent{a['agent']:03d}_final.zip"))
     timing["io_s"] += time.perf_counter() - t0
-    return parts.finish(), dict(workers=0, learner_device=device, learner_cuda_graph=learner.cuda_graph,
-                                 learner_eager_fallbacks=dict(learner.eager_fallbacks))
+    return parts.finish(), dict(workers=0, **learner.report())
