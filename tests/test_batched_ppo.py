@@ -26,7 +26,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from warpworm.learners.batched_ppo import BatchedPPO, make_sb3_ppo
+from warpworm.learners.batched_ppo import BatchedPPO, make_sb3_ppo, minibatch_permutations
 from warpworm.task.sb3 import OneEnvMethods
 
 O, A = 9, 6
@@ -268,6 +268,20 @@ def test_state_dict_round_trip_continues_exactly(tmp_path):
     b.load(tmp_path / "ckpt.pt")
     last_a, last_b = run(a, 4), run(b, 4)
     assert np.array_equal(last_a, last_b) and torch.equal(a.flat, b.flat) and torch.equal(a.exp_avg, b.exp_avg)
+
+
+@pytest.mark.parametrize("n", [2, 3, 5])
+def test_minibatch_permutations_are_numpys_own_draws(n):
+    """The shuffles of an update, drawn for all epochs at once where the buffer holds two samples,
+    are bitwise those of ``permutation(n)`` called epoch after epoch (SB3's), update after update,
+    and leave every agent's stream where SB3's calls leave it."""
+    fast = [np.random.RandomState(s) for s in (0, 7, 101, 2**31 - 1)]
+    slow = [np.random.RandomState(s) for s in (0, 7, 101, 2**31 - 1)]
+    for _ in range(300):
+        got = minibatch_permutations(fast, 10, n)
+        want = np.stack([np.stack([rs.permutation(n) for rs in slow]) for _ in range(10)])
+        assert got.dtype == np.int64 and np.array_equal(got, want)
+    assert all(a.randint(2**31) == b.randint(2**31) for a, b in zip(fast, slow))
 
 
 def test_observations_of_the_wrong_shape_are_refused():

@@ -198,6 +198,21 @@ def _no_distribution_validation():
         Distribution.set_default_validate_args(before)
 
 
+def minibatch_permutations(rngs: list[np.random.RandomState], n_epochs: int, n: int) -> np.ndarray:
+    """(n_epochs, len(rngs), n) int64: each agent's ``np.random.permutation(n)`` of every epoch of an
+    update (SB3's minibatch shuffle), drawn from the agent's own stream in SB3's order, epoch after epoch.
+
+    For ``n = 2`` (the study's buffer) one call per agent draws all its epochs: NumPy's legacy shuffle
+    of two items takes one 32-bit draw and swaps them where its low bit is 0, so ``randint(0, 2**32,
+    n_epochs, uint32)`` takes the same draws (the stream ends in the same state) and gives the same
+    permutations with a tenth of the calls (``tests/test_batched_ppo.py`` checks both bitwise)."""
+    if n != 2:
+        return np.stack([np.stack([rs.permutation(n) for rs in rngs]) for _ in range(n_epochs)])
+    draws = np.stack([rs.randint(0, 2 ** 32, size=n_epochs, dtype=np.uint32) for rs in rngs], axis=1)
+    swap = (draws & 1) == 0  # (n_epochs, agents)
+    return np.where(swap[..., None], np.array([1, 0]), np.array([0, 1])).astype(np.int64)
+
+
 class BatchedPPO:
     """N SB3 PPO agents, one env each, acting and learning in lockstep (see the module docstring).
 
@@ -343,8 +358,9 @@ class BatchedPPO:
     def _noise(self) -> torch.Tensor:
         """(N, 1, A) each agent's draw of SB3's ``_standard_normal((1, A))`` from its own generator
         (on the CPU, where the generators are; the tensor is reused by the next call)."""
-        return torch.stack([torch.empty((1, self.act_dim), dtype=torch.float32).normal_(generator=g)
-                            for g in self.torch_rngs], out=self._noise_host)
+        for row, g in zip(self._noise_host, self.torch_rngs):  # in place: SB3's draw on a contiguous (1, A)
+            row.normal_(generator=g)
+        return self._noise_host
 
     def act(self, deterministic: bool = False) -> np.ndarray:
         """Every agent's action for its current observation, clipped to the action Box: (N, A)
@@ -468,8 +484,7 @@ class BatchedPPO:
         st, pr = self.settings, self.progress_remaining
         lr, clip = st.lr_schedule(pr), st.clip_range(pr)
         clip_vf = 0.0 if st.clip_range_vf is None else st.clip_range_vf(pr)
-        perm = np.stack([np.stack([rs.permutation(st.n_steps) for rs in self.np_rngs])  # SB3: np.random.permutation
-                         for _ in range(st.n_epochs)])
+        perm = minibatch_permutations(self.np_rngs, st.n_epochs, st.n_steps)
         beta1, beta2 = st.betas
         steps = (float(t) for t in range(self.adam_step + 1, self.adam_step + 1 + len(self._adam)))
         adam = np.array([[-(lr / (1 - beta1 ** t)), (1 - beta2 ** t) ** 0.5] for t in steps])  # torch's Python floats
