@@ -125,6 +125,81 @@ def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int, cu
     return out
 
 
+def bench_batched_parts(n: int, obs_dim: int, device: str, ticks: int, warmup: int) -> dict:
+    """The batched learner's tick split into its parts, as host wall time per tick [ms], each part
+    inclusive of the parts it calls (``act`` holds ``noise`` and the rollout graph's replay;
+    ``observe`` holds, every second tick, the values of the last observations, GAE and ``train``,
+    which holds the shuffles and the update graph's replay). Nothing is synchronised inside a tick,
+    so a replay's time is its launch; the GPU's own time shows where the host waits for it: in
+    ``act: actions to host`` (the only copy back). On CUDA with the graphs, as the study runs."""
+    import warpworm.learners.batched_ppo as bp
+    from warpworm.learners import BatchedPPO
+    from warpworm.study.agents import _spaces
+
+    obs_space, act_space = _spaces(obs_dim, 42)
+    learner = BatchedPPO(obs_space, act_space, [101 + i for i in range(n)], total_timesteps=10 ** 9, device=device,
+                         ppo_kwargs=dict(n_steps=2))
+    learner.reset(np.zeros((n, obs_dim), np.float32))
+    rng = np.random.default_rng(0)
+    dones = np.ones(n, bool)
+    spent: dict[str, float] = {}
+
+    def timed(label, fn):
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - t
+        return wrapper
+
+    def replay(part, fn, state):
+        return timed(f"replay: {part}", original_replay)(part, fn, state)
+
+    original_replay = learner._replay
+    learner._replay = replay
+    learner._noise = timed("act: noise", learner._noise)
+    learner.predict_values = timed("observe: values of the last observations", learner.predict_values)
+    learner.compute_returns_and_advantage = timed("observe: GAE", learner.compute_returns_and_advantage)
+    learner.train = timed("observe: train", learner.train)
+    shuffles = bp.minibatch_permutations
+    bp.minibatch_permutations = timed("train: shuffles", shuffles)
+    to_host = torch.Tensor.cpu
+
+    def act():
+        t = time.perf_counter()
+        torch.Tensor.cpu = timed("act: actions to host", to_host)
+        try:
+            return learner.act()
+        finally:
+            torch.Tensor.cpu = to_host
+            spent["act"] = spent.get("act", 0.0) + time.perf_counter() - t
+
+    observe = timed("observe", learner.observe)
+
+    def tick():
+        act()
+        observe(rng.standard_normal((n, obs_dim)).astype(np.float32), rng.standard_normal(n).astype(np.float32), dones)
+
+    try:
+        for _ in range(warmup):
+            tick()
+        _sync(device)
+        spent.clear()
+        t0 = time.perf_counter()
+        for _ in range(ticks):
+            tick()
+        _sync(device)
+        wall = time.perf_counter() - t0
+    finally:
+        bp.minibatch_permutations = shuffles
+        torch.Tensor.cpu = to_host
+    parts = {k: v / ticks * 1e3 for k, v in sorted(spent.items())}
+    parts["outside act and observe (the synthetic data, the final sync)"] = wall / ticks * 1e3 - parts["act"] - parts["observe"]
+    return dict(ticks=ticks, warmup=warmup, wall_s=wall, s_per_tick=wall / ticks, cuda_graph=learner.cuda_graph,
+                eager_fallbacks=dict(learner.eager_fallbacks), parts_ms_per_tick=parts)
+
+
 def count_ops(tick) -> dict:
     """The tensor ops that two ticks (one PPO update) dispatch, counted below autograd and
     ``torch.func`` (each is a kernel launch on CUDA unless it only makes a view); the same on
@@ -173,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated: sb3_loop, batched (on CUDA its update and rollout step replayed as CUDA graphs), "
                          "batched_eager (the same, launched op by op); default sb3_loop,batched")
     ap.add_argument("--obs-dim", type=int, default=None, help="observation size (default: the study's worm)")
+    ap.add_argument("--parts", action="store_true",
+                    help="also split the batched learner's tick into its parts (host wall time per tick, ms)")
     ap.add_argument("--json", default=None, help="also write the results here")
     args = ap.parse_args(argv)
     if args.ticks < 1 or args.warmup < 0 or args.threads < 1:
@@ -204,7 +281,14 @@ def main(argv: list[str] | None = None) -> int:
             ops = (f" ({r['ops_per_two_ticks']} tensor ops per two ticks, {r['view_ops_per_two_ticks']} of them views)"
                    if "ops_per_two_ticks" in r else "")
             print(f"{name:13s} {n:4d} agents on {args.device}: {r['s_per_tick'] * 1e3:8.2f} ms per tick{ops}", flush=True)
-    by = {(r["agents"], r["learner"]): r["s_per_tick"] for r in out["rows"]}
+        if args.parts:
+            r = bench_batched_parts(n, obs_dim, args.device, args.ticks, args.warmup)
+            out["rows"].append(dict(agents=n, learner="batched_parts", **r))
+            print(f"batched, {n} agents on {args.device}, its tick in parts (host wall time, inclusive; "
+                  f"{r['s_per_tick'] * 1e3:.2f} ms per tick in all):")
+            for label, ms_ in r["parts_ms_per_tick"].items():
+                print(f"  {ms_:8.3f} ms  {label}")
+    by = {(r["agents"], r["learner"]): r["s_per_tick"] for r in out["rows"] if r["learner"] in LEARNERS}
     print(f"\n{out['date']}, torch {out['torch']}, SB3 {out['stable_baselines3']}, {out['platform']}, "
           f"{out['cpu_count']} CPUs, {args.threads} torch thread(s), device {args.device}")
     names = args.learners.split(",")
