@@ -292,11 +292,11 @@ def test_observations_of_the_wrong_shape_are_refused():
 
 @pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 def test_the_update_and_rollout_step_replayed_as_cuda_graphs_equal_the_eager_ones(device):
-    """On CUDA, where they are the default, the update and the rollout step captured as CUDA graphs
-    give the eager learner's actions at every tick and its parameters and Adam moments, bitwise,
-    over 20 updates with schedules and value clipping (their values change from update to update)
+    """On CUDA, where they are the default, a rollout's end (values, GAE, update) and the rollout
+    step captured as CUDA graphs give the eager learner's actions at every tick and its parameters
+    and Adam moments, bitwise, over 20 updates with schedules and value clipping (their values change from update to update)
     and a state round trip half-way, which the graphs must survive; deterministic actions at the
-    end too, replayed. On the CPU there is no graph, and asking for one is refused."""
+    end too, replayed, and two updates of ``train()`` called on its own. On the CPU there is no graph, and asking for one is refused."""
     if not device.startswith("cuda"):
         assert BatchedPPO(OBS, ACT, SEEDS, total_timesteps=100, device=device).cuda_graph is False
         with pytest.raises(ValueError, match="needs a CUDA device"):
@@ -317,8 +317,11 @@ def test_the_update_and_rollout_step_replayed_as_cuda_graphs_equal_the_eager_one
                 learner.load_state_dict(learner.state_dict())
         for _ in range(3):  # the first call captures (and returns the eager result), the others replay
             actions.append(learner.act(deterministic=True))
-        assert learner.cuda_graph is graph and learner.adam_step == 20 * 10 * 3 and learner.eager_fallbacks == {}
-        assert set(learner._graphs) == ({"update", "rollout", "rollout (deterministic)"} if graph else set())
+        for _ in range(2):  # train() on its own (the rollout's end without GAE): captured, then replayed
+            learner.train()
+        assert learner.cuda_graph is graph and learner.adam_step == 22 * 10 * 3 and learner.eager_fallbacks == {}
+        parts = {"returns and update", "update", "rollout", "rollout (deterministic)"}
+        assert set(learner._graphs) == (parts if graph else set())
         runs.append((np.stack(actions), [t.cpu() for t in (learner.flat, learner.exp_avg, learner.exp_avg_sq)]))
     (acts_graph, state_graph), (acts_eager, state_eager) = runs
     assert np.array_equal(acts_graph, acts_eager), f"actions: max |graph - eager| {np.abs(acts_graph - acts_eager).max():.3g}"

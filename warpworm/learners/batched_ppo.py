@@ -26,14 +26,15 @@ agents' data. Per agent the algorithm is SB3's ``PPO`` as the study builds it
   (``lerp_``, ``addcmul_``, SB3's ``eps=1e-5``; the bias corrections computed in Python floats and
   handed to the update as tensors, as torch's ``capturable`` Adam does) on that agent's moments.
 
-On CUDA the whole update (every epoch and minibatch of :meth:`train`) and the policy's rollout
-step of :meth:`act` are each captured once as a CUDA graph and replayed (``cuda_graph``, on by
-default there): a PPO update of two-sample buffers is ~3,700 small tensor ops and a rollout step
-~270, and launched one by one from Python they, not the arithmetic, set the time. What changes
-from call to call (the minibatch permutations, the clip bounds, the Adam step sizes; the
-observations and the action noise) is copied into fixed tensors before each replay, so a captured
-function and its eager run are the same function (:meth:`_update`, :meth:`_rollout`), which the CPU
-tests check against SB3.
+On CUDA a rollout's end (the values of its last observations, GAE and every epoch and minibatch
+of :meth:`train`) and the policy's rollout step of :meth:`act` are each captured once as a CUDA
+graph and replayed (``cuda_graph``, on by default there): a PPO update of two-sample buffers is
+~3,700 small tensor ops and a rollout step ~270, and launched one by one from Python they, not the
+arithmetic, set the time. What changes from call to call (the last observations and dones, the
+minibatch permutations, the clip bounds, the Adam step sizes; the observations and the action
+noise) is copied into fixed tensors before each replay, so a captured function and its eager run
+are the same function (:meth:`_returns_and_update`, :meth:`_rollout`), which the CPU tests check
+against SB3.
 
 Why ``torch.func`` (``stack_module_state`` layout, ``functional_call``, ``vmap``, ``grad``) and not
 TorchRL's ensembles: the agents ARE SB3 policies. ``functional_call`` runs SB3's own modules and
@@ -236,7 +237,8 @@ class BatchedPPO:
         """Whether :meth:`train` and :meth:`act` replay captured CUDA graphs (each part falls back
         to eager on its own, see :attr:`eager_fallbacks`)."""
         self._graphs: dict = {}
-        """The captured graphs by part: ``"update"``, ``"rollout"`` and ``"rollout (deterministic)"``."""
+        """The captured graphs by part: ``"returns and update"`` (a rollout's end in :meth:`observe`),
+        ``"update"`` (:meth:`train` called on its own), ``"rollout"`` and ``"rollout (deterministic)"``."""
         self.eager_fallbacks: dict[str, str] = {}
         """The parts whose capture failed or whose replay disagreed with the eager run, and why;
         they run eagerly from then on, the others stay graphs."""
@@ -315,6 +317,8 @@ class BatchedPPO:
         """The fixed inputs of :meth:`_rollout`: observations (N, O) and action noise (N, 1, A)."""
         self._rollout_out = (torch.zeros(N, A, **z), torch.zeros(N, **z), torch.zeros(N, **z))
         """The fixed outputs of :meth:`_rollout`: unclipped actions (N, A), values (N,), log-probs (N,)."""
+        self._rollout_end = (torch.zeros(N, O, **z), torch.zeros(N, dtype=torch.bool, device=self.device))
+        """The fixed inputs of :meth:`_returns_and_update`: the rollout's last observations (N, O) and dones (N,)."""
         self._noise_host = torch.empty(N, 1, A, dtype=torch.float32)
         if self.cuda_graph:  # page-locked: the noise goes over without waiting for the GPU
             self._noise_host = self._noise_host.pin_memory()
@@ -423,13 +427,21 @@ class BatchedPPO:
         self.last_episode_starts = dones_t.to(torch.float32)
         if self.pos < self.settings.n_steps:
             return False
-        with torch.no_grad():
-            last_values = self.predict_values(self.last_obs)
-        self.compute_returns_and_advantage(last_values, dones_t)
+        last_obs, last_dones = self._rollout_end
+        last_obs.copy_(self.last_obs)
+        last_dones.copy_(dones_t)
         self.progress_remaining = 1.0 - float(self.num_timesteps) / float(self.total_timesteps)
-        self.train()
+        self.train(returns=True)
         self.pos = 0
         return True
+
+    def _returns_and_update(self) -> None:
+        """SB3's end of a rollout on the fixed tensors: the values of the last observations and GAE
+        (from :attr:`_rollout_end`), then :meth:`_update` -- one function, so one graph."""
+        with torch.no_grad():
+            last_values = self.predict_values(self._rollout_end[0])
+        self.compute_returns_and_advantage(last_values, self._rollout_end[1])
+        self._update()
 
     def compute_returns_and_advantage(self, last_values: torch.Tensor, dones: torch.Tensor) -> None:
         """SB3's ``RolloutBuffer.compute_returns_and_advantage`` for every agent (float32, SB3's
@@ -477,10 +489,12 @@ class BatchedPPO:
 
         return loss
 
-    def train(self) -> None:
+    def train(self, *, returns: bool = False) -> None:
         """SB3's ``PPO.train`` for every agent on its full rollout buffer (see the module docstring):
         the update's shuffles, clip bounds and Adam step sizes into :attr:`_perm`, :attr:`_clip` and
-        :attr:`_adam`, then :meth:`_update` (replayed as a CUDA graph where :attr:`cuda_graph`)."""
+        :attr:`_adam`, then :meth:`_update` (replayed as a CUDA graph where :attr:`cuda_graph`).
+        With ``returns`` (what :meth:`observe` does at a rollout's end) the values of the rollout's
+        last observations and GAE come first, in the same replay (:meth:`_returns_and_update`)."""
         st, pr = self.settings, self.progress_remaining
         lr, clip = st.lr_schedule(pr), st.clip_range(pr)
         clip_vf = 0.0 if st.clip_range_vf is None else st.clip_range_vf(pr)
@@ -491,7 +505,11 @@ class BatchedPPO:
         self._perm.copy_(torch.from_numpy(perm))
         self._clip.copy_(torch.tensor([1 - clip, 1 + clip, -clip_vf, clip_vf], dtype=torch.float32))
         self._adam.copy_(torch.from_numpy(adam.astype(np.float32)))
-        self._replay("update", self._update, (self.flat, self.exp_avg, self.exp_avg_sq))
+        state = (self.flat, self.exp_avg, self.exp_avg_sq)
+        if returns:
+            self._replay("returns and update", self._returns_and_update, state)
+        else:
+            self._replay("update", self._update, state)
         self.adam_step += len(self._adam)
         self.n_updates += st.n_epochs
 
@@ -560,7 +578,7 @@ class BatchedPPO:
     def _go_eager(self, part: str, why: str) -> None:
         self.eager_fallbacks[part] = why
         warnings.warn(f"BatchedPPO: its {part} runs eagerly from now on: {why}", RuntimeWarning,
-                      stacklevel=5 if part == "update" else 4)  # the caller of observe() / act()
+                      stacklevel=5 if part == "returns and update" else 4)  # the caller of observe() / act() / train()
 
     @torch.no_grad()
     def _clip_and_step(self, grads: list[torch.Tensor], adam: torch.Tensor) -> None:
