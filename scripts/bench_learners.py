@@ -127,9 +127,10 @@ def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int, cu
 
 def bench_batched_parts(n: int, obs_dim: int, device: str, ticks: int, warmup: int) -> dict:
     """The batched learner's tick split into its parts, as host wall time per tick [ms], each part
-    inclusive of the parts it calls (``act`` holds ``noise`` and the rollout graph's replay;
-    ``observe`` holds, every second tick, the values of the last observations, GAE and ``train``,
-    which holds the shuffles and the update graph's replay). Nothing is synchronised inside a tick,
+    inclusive of the parts it calls (``act`` holds ``noise`` and the rollout step's replay;
+    ``observe`` holds, every second tick, ``train``, which holds the shuffles and the replay of the
+    rollout's end: the last observations' values, GAE and the update, timed on their own too where
+    they run eagerly, as on the CPU). Nothing is synchronised inside a tick,
     so a replay's time is its launch; the GPU's own time shows where the host waits for it: in
     ``act: actions to host`` (the only copy back). On CUDA with the graphs, as the study runs."""
     import warpworm.learners.batched_ppo as bp
