@@ -34,6 +34,7 @@ import platform
 import sys
 import time
 import warnings
+from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -103,7 +104,9 @@ def bench_sb3_loop(n: int, obs_dim: int, device: str, ticks: int, warmup: int) -
     return _time(tick, device, ticks, warmup)
 
 
-def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int, cuda_graph: bool | None = None) -> dict:
+def _batched_learner(n: int, obs_dim: int, device: str, cuda_graph: bool | None = None):
+    """The study's ``BatchedPPO`` for ``n`` agents and one tick of it on synthetic transitions
+    (``act``, then ``observe``, looked up on the learner at each call)."""
     from warpworm.learners import BatchedPPO
     from warpworm.study.agents import _spaces
 
@@ -119,6 +122,11 @@ def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int, cu
         learner.observe(rng.standard_normal((n, obs_dim)).astype(np.float32),
                         rng.standard_normal(n).astype(np.float32), dones)
 
+    return learner, tick
+
+
+def bench_batched(n: int, obs_dim: int, device: str, ticks: int, warmup: int, cuda_graph: bool | None = None) -> dict:
+    learner, tick = _batched_learner(n, obs_dim, device, cuda_graph)
     out = _time(tick, device, ticks, warmup)
     if not learner.cuda_graph:  # a replayed graph dispatches no ops to count
         out.update(count_ops(tick))
@@ -134,71 +142,46 @@ def bench_batched_parts(n: int, obs_dim: int, device: str, ticks: int, warmup: i
     so a replay's time is its launch; the GPU's own time shows where the host waits for it: in
     ``act: actions to host`` (the only copy back). On CUDA with the graphs, as the study runs."""
     import warpworm.learners.batched_ppo as bp
-    from warpworm.learners import BatchedPPO
-    from warpworm.study.agents import _spaces
+    from warpworm.timing import timed
 
-    obs_space, act_space = _spaces(obs_dim, 42)
-    learner = BatchedPPO(obs_space, act_space, [101 + i for i in range(n)], total_timesteps=10 ** 9, device=device,
-                         ppo_kwargs=dict(n_steps=2))
-    learner.reset(np.zeros((n, obs_dim), np.float32))
-    rng = np.random.default_rng(0)
-    dones = np.ones(n, bool)
-    spent: dict[str, float] = {}
+    learner, tick = _batched_learner(n, obs_dim, device)
+    spent: defaultdict[str, float] = defaultdict(float)
 
-    def timed(label, fn):
+    def clocked(label, fn):
         def wrapper(*args, **kwargs):
-            t = time.perf_counter()
-            try:
+            with timed(spent, label):
                 return fn(*args, **kwargs)
-            finally:
-                spent[label] = spent.get(label, 0.0) + time.perf_counter() - t
         return wrapper
 
-    def replay(part, fn, state):
-        return timed(f"replay: {part}", original_replay)(part, fn, state)
+    replay, act, to_host, shuffles = learner._replay, learner.act, torch.Tensor.cpu, bp.minibatch_permutations
 
-    original_replay = learner._replay
-    learner._replay = replay
-    learner._noise = timed("act: noise", learner._noise)
-    learner.predict_values = timed("observe: values of the last observations", learner.predict_values)
-    learner.compute_returns_and_advantage = timed("observe: GAE", learner.compute_returns_and_advantage)
-    learner.train = timed("observe: train", learner.train)
-    shuffles = bp.minibatch_permutations
-    bp.minibatch_permutations = timed("train: shuffles", shuffles)
-    to_host = torch.Tensor.cpu
-
-    def act():
-        t = time.perf_counter()
-        torch.Tensor.cpu = timed("act: actions to host", to_host)
+    def act_timing_its_copy(*args, **kwargs):
+        torch.Tensor.cpu = clocked("act: actions to host", to_host)
         try:
-            return learner.act()
+            return act(*args, **kwargs)
         finally:
             torch.Tensor.cpu = to_host
-            spent["act"] = spent.get("act", 0.0) + time.perf_counter() - t
 
-    observe = timed("observe", learner.observe)
-
-    def tick():
-        act()
-        observe(rng.standard_normal((n, obs_dim)).astype(np.float32), rng.standard_normal(n).astype(np.float32), dones)
-
+    learner._replay = lambda part, fn, state: clocked(f"replay: {part}", replay)(part, fn, state)
+    learner.act = clocked("act", act_timing_its_copy)
+    for name, label in (("_noise", "act: noise"), ("predict_values", "observe: values of the last observations"),
+                        ("compute_returns_and_advantage", "observe: GAE"), ("train", "observe: train"),
+                        ("observe", "observe")):
+        setattr(learner, name, clocked(label, getattr(learner, name)))
+    bp.minibatch_permutations = clocked("train: shuffles", shuffles)
     try:
         for _ in range(warmup):
             tick()
-        _sync(device)
         spent.clear()
-        t0 = time.perf_counter()
-        for _ in range(ticks):
-            tick()
-        _sync(device)
-        wall = time.perf_counter() - t0
+        out = _time(tick, device, ticks, 0)
     finally:
         bp.minibatch_permutations = shuffles
-        torch.Tensor.cpu = to_host
     parts = {k: v / ticks * 1e3 for k, v in sorted(spent.items())}
-    parts["outside act and observe (the synthetic data, the final sync)"] = wall / ticks * 1e3 - parts["act"] - parts["observe"]
-    return dict(ticks=ticks, warmup=warmup, wall_s=wall, s_per_tick=wall / ticks, cuda_graph=learner.cuda_graph,
-                eager_fallbacks=dict(learner.eager_fallbacks), parts_ms_per_tick=parts)
+    parts["outside act and observe (the synthetic data, the final sync)"] = (
+        out["s_per_tick"] * 1e3 - parts["act"] - parts["observe"])
+    out.update(warmup=warmup, cuda_graph=learner.cuda_graph, eager_fallbacks=dict(learner.eager_fallbacks),
+               parts_ms_per_tick=parts)
+    return out
 
 
 def count_ops(tick) -> dict:

@@ -16,6 +16,10 @@ casts Box observations to float32 (``obs.float()``), so a ``policy.double()`` fa
 mismatch in the first ``Linear``; the batched learner is float32 for the same reason.
 """
 
+import json
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -284,6 +288,32 @@ def test_minibatch_permutations_are_numpys_own_draws(n):
     assert all(a.randint(2**31) == b.randint(2**31) for a, b in zip(fast, slow))
 
 
+def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
+    """scripts/bench_learners.py --parts: every part of the batched learner's tick is timed, each
+    inside the part that calls it, and the methods and functions it wraps are restored after."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    try:
+        import bench_learners
+    finally:
+        sys.path.pop(0)
+    import warpworm.learners.batched_ppo as bp
+    shuffles, to_host = bp.minibatch_permutations, torch.Tensor.cpu
+    out, threads = tmp_path / "bench.json", torch.get_num_threads()
+    try:  # the script sets torch's thread count, as the study's learners use it
+        assert bench_learners.main(["--agents", "3", "--obs-dim", str(O), "--learners", "batched", "--parts",
+                                    "--ticks", "4", "--warmup", "2", "--json", str(out)]) == 0
+    finally:
+        torch.set_num_threads(threads)
+    assert bp.minibatch_permutations is shuffles and torch.Tensor.cpu is to_host
+    row = [r for r in json.loads(out.read_text())["rows"] if r["learner"] == "batched_parts"][0]
+    parts = row["parts_ms_per_tick"]
+    assert {"act", "act: noise", "act: actions to host", "replay: rollout", "observe", "observe: train",
+            "train: shuffles", "replay: returns and update"} <= set(parts)
+    assert parts["act"] >= parts["act: noise"] + parts["replay: rollout"] + parts["act: actions to host"]
+    assert parts["observe"] >= parts["observe: train"] >= parts["train: shuffles"] + parts["replay: returns and update"]
+    assert row["ticks"] == 4 and row["cuda_graph"] is False
+
+
 def test_observations_of_the_wrong_shape_are_refused():
     learner = BatchedPPO(OBS, ACT, SEEDS, total_timesteps=100)
     with pytest.raises(ValueError, match=r"expected \(3, "):
@@ -294,9 +324,10 @@ def test_observations_of_the_wrong_shape_are_refused():
 def test_the_update_and_rollout_step_replayed_as_cuda_graphs_equal_the_eager_ones(device):
     """On CUDA, where they are the default, a rollout's end (values, GAE, update) and the rollout
     step captured as CUDA graphs give the eager learner's actions at every tick and its parameters
-    and Adam moments, bitwise, over 20 updates with schedules and value clipping (their values change from update to update)
-    and a state round trip half-way, which the graphs must survive; deterministic actions at the
-    end too, replayed, and two updates of ``train()`` called on its own. On the CPU there is no graph, and asking for one is refused."""
+    and Adam moments, bitwise, over 20 updates with schedules and value clipping (their values
+    change from update to update) and a state round trip half-way, which the graphs must survive;
+    deterministic actions at the end too, replayed, and two updates of ``train()`` called on its
+    own. On the CPU there is no graph, and asking for one is refused."""
     if not device.startswith("cuda"):
         assert BatchedPPO(OBS, ACT, SEEDS, total_timesteps=100, device=device).cuda_graph is False
         with pytest.raises(ValueError, match="needs a CUDA device"):
