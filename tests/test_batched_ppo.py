@@ -314,6 +314,23 @@ def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
     assert row["ticks"] == 4 and row["cuda_graph"] is False
 
 
+def test_bench_learner_draws_times_both_ways(tmp_path):
+    """scripts/bench_learner_draws.py times SB3's draws and the learner's and writes them; bad
+    arguments are refused."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    try:
+        import bench_learner_draws
+    finally:
+        sys.path.pop(0)
+    out = tmp_path / "draws.json"
+    assert bench_learner_draws.main(["--agents", "3", "--repeats", "2", "--json", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    assert set(rec["shuffles_per_update_ms"]) == {"sb3", "batched"} and set(rec["noise_per_tick_ms"]) == {"stacked", "in_place"}
+    assert all(v > 0 for r in (rec["shuffles_per_update_ms"], rec["noise_per_tick_ms"]) for v in r.values())
+    with pytest.raises(SystemExit):
+        bench_learner_draws.main(["--agents", "0"])
+
+
 def test_observations_of_the_wrong_shape_are_refused():
     learner = BatchedPPO(OBS, ACT, SEEDS, total_timesteps=100)
     with pytest.raises(ValueError, match=r"expected \(3, "):
