@@ -20,7 +20,10 @@ Observations, rewards and dones are synthetic (standard-normal observations of t
 standard-normal rewards, every episode one step, as in the study); the simulation is not run.
 Timed over ``--ticks`` ticks after ``--warmup`` ticks; ``--threads`` torch threads (default 1, as
 the study's learners use). For the batched learner run op by op it also counts the tensor ops of two
-ticks (one update), which on CUDA are what an eager tick's time goes to. The JSON records the
+ticks (one update), which on CUDA are what an eager tick's time goes to. ``--parts`` splits the
+batched learner's tick into its parts (host wall time); ``--profile`` runs it under
+``torch.profiler``: on CUDA the GPU's busy time per tick against the wall time, and the host ops
+and GPU kernels that take the most. The JSON records the
 platform, CPU count, torch / SB3 versions, the date and the command.
 """
 
@@ -184,6 +187,53 @@ def bench_batched_parts(n: int, obs_dim: int, device: str, ticks: int, warmup: i
     return out
 
 
+def bench_batched_profile(n: int, obs_dim: int, device: str, ticks: int, warmup: int, top: int = 12) -> dict:
+    """The batched learner's tick under ``torch.profiler``: on CUDA the time the GPU is busy per tick
+    (the union of its kernels' and copies' intervals) against the tick's wall time, which tells the
+    GPU's share from the host's; on every device the host ops with the most self time and (on CUDA)
+    the kernels with the most GPU time, per tick. Profiled ticks run slower than unprofiled ones
+    (the wall time here is the profiled one); ``--parts`` and the plain rows give the real times."""
+    from torch.autograd import DeviceType
+    from torch.profiler import ProfilerActivity, profile
+
+    learner, tick = _batched_learner(n, obs_dim, device)
+    cuda = device.startswith("cuda")
+    for _ in range(warmup):
+        tick()
+    _sync(device)
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
+    with profile(activities=activities) as prof:
+        t0 = time.perf_counter()
+        for _ in range(ticks):
+            tick()
+        _sync(device)
+        wall = time.perf_counter() - t0
+    events = prof.events()
+    on_gpu = [e for e in events if e.device_type == DeviceType.CUDA]
+    busy_us, end = 0.0, -float("inf")
+    for a, b in sorted((e.time_range.start, e.time_range.end) for e in on_gpu):  # the union of the intervals [us]
+        busy_us += max(0.0, b - max(a, end))
+        end = max(end, b)
+    per_tick = lambda us: us / ticks / 1e3  # us in all -> ms per tick
+    host = sorted((a for a in prof.key_averages() if a.device_type == DeviceType.CPU),
+                  key=lambda a: -a.self_cpu_time_total)[:top]
+    kernels: defaultdict[str, list[float]] = defaultdict(lambda: [0, 0.0])
+    for e in on_gpu:
+        kernels[e.name][0] += 1
+        kernels[e.name][1] += e.time_range.end - e.time_range.start
+    out = dict(ticks=ticks, warmup=warmup, cuda_graph=learner.cuda_graph, wall_ms_per_tick_profiled=wall / ticks * 1e3,
+               host_ops=[dict(name=a.key, calls_per_tick=a.count / ticks, self_ms_per_tick=per_tick(a.self_cpu_time_total))
+                         for a in host])
+    if cuda:
+        out.update(gpu_events_per_tick=len(on_gpu) / ticks,
+                   gpu_busy_ms_per_tick=per_tick(busy_us) if on_gpu else None,
+                   gpu_ops=[dict(name=k, calls_per_tick=c / ticks, ms_per_tick=per_tick(us))
+                            for k, (c, us) in sorted(kernels.items(), key=lambda kv: -kv[1][1])[:top]])
+        if not on_gpu:
+            out["note"] = "the profiler recorded no GPU events (is CUPTI available?)"
+    return out
+
+
 def count_ops(tick) -> dict:
     """The tensor ops that two ticks (one PPO update) dispatch, counted below autograd and
     ``torch.func`` (each is a kernel launch on CUDA unless it only makes a view); the same on
@@ -234,6 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--obs-dim", type=int, default=None, help="observation size (default: the study's worm)")
     ap.add_argument("--parts", action="store_true",
                     help="also split the batched learner's tick into its parts (host wall time per tick, ms)")
+    ap.add_argument("--profile", action="store_true",
+                    help="also profile the batched learner's tick (torch.profiler): the GPU's busy time per tick "
+                         "against the wall time, and the host ops and GPU kernels that take the most")
     ap.add_argument("--json", default=None, help="also write the results here")
     args = ap.parse_args(argv)
     if args.ticks < 1 or args.warmup < 0 or args.threads < 1:
@@ -272,6 +325,19 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['s_per_tick'] * 1e3:.2f} ms per tick in all):")
             for label, ms_ in r["parts_ms_per_tick"].items():
                 print(f"  {ms_:8.3f} ms  {label}")
+        if args.profile:
+            r = bench_batched_profile(n, obs_dim, args.device, args.ticks, args.warmup)
+            out["rows"].append(dict(agents=n, learner="batched_profile", **r))
+            busy = r.get("gpu_busy_ms_per_tick")
+            print(f"batched, {n} agents on {args.device}, profiled: {r['wall_ms_per_tick_profiled']:.2f} ms per tick"
+                  + ("" if busy is None else f", the GPU busy {busy:.2f} ms of it"
+                     f" ({r['gpu_events_per_tick']:.0f} kernels and copies per tick)") + (f"; {r['note']}" if "note" in r else ""))
+            for kind, rows, key in (("host ops (self time)", r["host_ops"], "self_ms_per_tick"),
+                                    ("GPU kernels and copies", r.get("gpu_ops", []), "ms_per_tick")):
+                if rows:
+                    print(f"  {kind}, ms per tick:")
+                for o in rows:
+                    print(f"  {o[key]:8.3f} ms  {o['calls_per_tick']:7.1f} x  {o['name'][:90]}")
     by = {(r["agents"], r["learner"]): r["s_per_tick"] for r in out["rows"] if r["learner"] in LEARNERS}
     print(f"\n{out['date']}, torch {out['torch']}, SB3 {out['stable_baselines3']}, {out['platform']}, "
           f"{out['cpu_count']} CPUs, {args.threads} torch thread(s), device {args.device}")

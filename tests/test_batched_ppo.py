@@ -290,7 +290,8 @@ def test_minibatch_permutations_are_numpys_own_draws(n):
 
 def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
     """scripts/bench_learners.py --parts: every part of the batched learner's tick is timed, each
-    inside the part that calls it, and the methods and functions it wraps are restored after."""
+    inside the part that calls it, and the methods and functions it wraps are restored after;
+    --profile lists the host ops with the most self time (on the CPU no GPU rows)."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     try:
         import bench_learners
@@ -301,7 +302,7 @@ def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
     out, threads = tmp_path / "bench.json", torch.get_num_threads()
     try:  # the script sets torch's thread count, as the study's learners use it
         assert bench_learners.main(["--agents", "3", "--obs-dim", str(O), "--learners", "batched", "--parts",
-                                    "--ticks", "4", "--warmup", "2", "--json", str(out)]) == 0
+                                    "--profile", "--ticks", "4", "--warmup", "2", "--json", str(out)]) == 0
     finally:
         torch.set_num_threads(threads)
     assert bp.minibatch_permutations is shuffles and torch.Tensor.cpu is to_host
@@ -312,6 +313,11 @@ def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
     assert parts["act"] >= parts["act: noise"] + parts["replay: rollout"] + parts["act: actions to host"]
     assert parts["observe"] >= parts["observe: train"] >= parts["train: shuffles"] + parts["replay: returns and update"]
     assert row["ticks"] == 4 and row["cuda_graph"] is False
+    prof = [r for r in json.loads(out.read_text())["rows"] if r["learner"] == "batched_profile"][0]
+    assert prof["ticks"] == 4 and "gpu_busy_ms_per_tick" not in prof and len(prof["host_ops"]) == 12
+    selfs = [o["self_ms_per_tick"] for o in prof["host_ops"]]
+    assert selfs == sorted(selfs, reverse=True) and sum(selfs) <= prof["wall_ms_per_tick_profiled"]
+    assert any(o["name"] == "aten::bmm" for o in prof["host_ops"])  # the policies' batched matmuls
 
 
 def test_bench_learner_draws_times_both_ways(tmp_path):
