@@ -198,16 +198,11 @@ def bench_batched_profile(n: int, obs_dim: int, device: str, ticks: int, warmup:
 
     learner, tick = _batched_learner(n, obs_dim, device)
     cuda = device.startswith("cuda")
-    for _ in range(warmup):
+    for _ in range(warmup):  # outside the profile: the graphs are captured here
         tick()
-    _sync(device)
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
     with profile(activities=activities) as prof:
-        t0 = time.perf_counter()
-        for _ in range(ticks):
-            tick()
-        _sync(device)
-        wall = time.perf_counter() - t0
+        wall = _time(tick, device, ticks, 0)["wall_s"]
     events = prof.events()
     on_gpu = [e for e in events if e.device_type == DeviceType.CUDA]
     busy_us, end = 0.0, -float("inf")
