@@ -6,10 +6,19 @@ Each successful agent of ``--corner`` in each study is ranked on its own by ``wa
 score (:func:`warpworm.codesign.ranking.rank_muscles`: the mean force per unit area A lambda [Pa] a
 muscle produced in the agent's successful episodes among its last ``--last`` episodes). For every
 pair of agents the script counts the muscles their top-k lists share, for each k, and reports the
-pairs grouped as: two seeds of one study ("within"), and one seed in two studies ("same seed"; the
-agents start from the same policy, so what separates them is the studies' difference). Two random
-k-subsets of M muscles share k^2 / M on average, given as "chance". Writes ``rankings.md`` and
-``rankings.json`` to ``--out``.
+pairs grouped as:
+
+- "within": two seeds of one study;
+- "same condition": two seeds in two studies of one condition (the same muscle options, task and
+  adaptive mode: the config keys in ``CONDITION_KEYS``), e.g. studies of one condition run with
+  different ``--first-seed``;
+- "same seed": one seed under two conditions (two studies, or the fixed and the adaptive agent of a
+  study with both modes); the agents start from the same policy, so what separates them is the
+  conditions' difference.
+
+Two agents that differ in both seed and condition are not paired. An agent is its study, seed and
+adaptive mode. Two random k-subsets of M muscles share k^2 / M on average, given as "chance".
+Writes ``rankings.md`` and ``rankings.json`` to ``--out``.
 """
 
 from __future__ import annotations
@@ -25,8 +34,12 @@ from warpworm.codesign.ranking import DEFAULT_LAST, rank_muscles, read_study_tai
 from warpworm.codesign.run import parse_ks
 
 
-def agent_orders(study: Path, corner: int, last: int) -> dict[int, list[int]]:
-    """{seed: the muscle order of that agent of ``corner``} for the study's successful agents."""
+CONDITION_KEYS = ("atrophy", "fatigue", "worm_config", "dtype", "episodes", "episode_duration", "n_steps")
+"""The study.json config keys that make two studies one condition (with the agent's adaptive mode)."""
+
+
+def agent_orders(study: Path, corner: int, last: int) -> dict[tuple[int, bool], list[int]]:
+    """{(seed, adaptive): the muscle order of that agent of ``corner``} for the study's successful agents."""
     tail = read_study_tail(study, last)
     orders = {}
     for a in tail["agents"]:
@@ -34,8 +47,14 @@ def agent_orders(study: Path, corner: int, last: int) -> dict[int, list[int]]:
             continue
         ranking = rank_muscles(dict(tail, agents=[a]), last=last, corners=[corner])
         if ranking.corners[corner].scores is not None:
-            orders[int(a["seed"])] = [int(i) for i in ranking.order(corner)]
+            orders[(int(a["seed"]), bool(a["adaptive"]))] = [int(i) for i in ranking.order(corner)]
     return orders
+
+
+def condition(study: Path) -> dict:
+    """The study's muscle options and task (``CONDITION_KEYS``; a key a study lacks counts as None)."""
+    config = json.loads((study / "study.json").read_text()).get("config", {})
+    return {k: config.get(k) for k in CONDITION_KEYS}
 
 
 def shared(x: list[int], y: list[int], ks: list[int]) -> list[int]:
@@ -43,20 +62,34 @@ def shared(x: list[int], y: list[int], ks: list[int]) -> list[int]:
 
 
 def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
-    """Every pair of ``corner``'s successful agents (a study given twice counts once)."""
+    """Every informative pair of ``corner``'s successful agents (a study given twice counts once)."""
     orders = {str(s): agent_orders(s, corner, last) for s in studies}
+    conditions = {str(s): condition(s) for s in studies}
+    agents = [(s, seed, adaptive) for s in orders for seed, adaptive in sorted(orders[s])]
     muscles = max((len(o) for per in orders.values() for o in per.values()), default=0)
     pairs = []
-    for s in orders:
-        for a, b in itertools.combinations(sorted(orders[s]), 2):
-            pairs.append(dict(kind="within", study=s, seeds=[a, b], shared=shared(orders[s][a], orders[s][b], ks)))
-    for s, t in itertools.combinations(orders, 2):
-        for seed in sorted(set(orders[s]) & set(orders[t])):
-            pairs.append(dict(kind="same seed", studies=[s, t], seed=seed,
-                              shared=shared(orders[s][seed], orders[t][seed], ks)))
+    for (s, a, ma), (t, b, mb) in itertools.combinations(agents, 2):
+        same = conditions[s] == conditions[t] and ma == mb
+        if a != b and same:
+            kind = "within" if s == t else "same condition"
+        elif a == b:
+            kind = "same seed"
+        else:
+            continue
+        pairs.append(dict(kind=kind, studies=[s, t], seeds=[a, b], adaptive=[ma, mb],
+                          shared=shared(orders[s][(a, ma)], orders[t][(b, mb)], ks)))
+    order = {"within": 0, "same condition": 1, "same seed": 2}
+    pairs.sort(key=lambda p: order[p["kind"]])
     return dict(corner=corner, ks=ks, last=last, muscles=muscles,
                 chance=[k * k / muscles for k in ks] if muscles else None,
-                agents={s: sorted(o) for s, o in orders.items()}, pairs=pairs)
+                condition_keys=list(CONDITION_KEYS),
+                agents={s: [dict(seed=seed, adaptive=m) for seed, m in sorted(o)] for s, o in orders.items()},
+                pairs=pairs)
+
+
+def _agent(study: str, seed: int, adaptive: bool, with_study: bool) -> str:
+    mode = "" if adaptive else " (fixed)"
+    return f"{study} seed {seed}{mode}" if with_study else f"seed {seed}{mode}"
 
 
 def markdown(rec: dict) -> str:
@@ -66,10 +99,16 @@ def markdown(rec: dict) -> str:
              f"(its last {rec['last']} episodes).", "",
              f"| pair | {head} |", "|---|" + "---:|" * len(ks)]
     for p in rec["pairs"]:
+        (s, t), (a, b), (ma, mb) = p["studies"], p["seeds"], p["adaptive"]
         if p["kind"] == "within":
-            name = f"{p['study']}: seeds {p['seeds'][0]} and {p['seeds'][1]}"
+            name = f"{s}: {_agent(s, a, ma, False)} and {_agent(t, b, mb, False)}"
+        elif p["kind"] == "same condition":
+            name = f"one condition: {_agent(s, a, ma, True)} and {_agent(t, b, mb, True)}"
+        elif s == t:
+            name = f"{s}, seed {a}: the adaptive and the fixed agent"
         else:
-            name = f"seed {p['seed']}: {p['studies'][0]} and {p['studies'][1]}"
+            name = f"{_agent(s, a, ma, False)}: {s} and {t}" if ma == mb else \
+                f"seed {a}: {_agent(s, a, ma, True)} and {_agent(t, b, mb, True)}"
         lines.append(f"| {name} | " + " | ".join(str(v) for v in p["shared"]) + " |")
     if rec["chance"]:
         lines.append(f"| two random subsets of {rec['muscles']} (mean) | "

@@ -259,25 +259,56 @@ def test_config_file_with_an_entry_outside_a_table_is_a_clear_error(tmp_path):
         LatticeWormConfig.from_toml(path)
 
 
+def _study_copy(study: Path, name: str, seed: int | None = None, adaptive: bool | None = None, **config) -> Path:
+    """A copy of the synthetic study with its agents' seed or adaptive mode, or its config, changed in
+    study.json (the per-episode results are the same)."""
+    import shutil
+
+    copy = study.parent / name
+    if not copy.exists():
+        shutil.copytree(study, copy)
+    info = json.loads((study / "study.json").read_text())
+    for a in info["agents"]:
+        a["seed"] = a["seed"] if seed is None else seed
+        a["adaptive"] = a["adaptive"] if adaptive is None else adaptive
+    info["config"].update(config)
+    (copy / "study.json").write_text(json.dumps(info))
+    return copy
+
+
 def test_compare_rankings_counts_shared_muscles_of_single_agents(study):
     """scripts/compare_rankings.py: each successful agent ranked on its own; the synthetic study's one
-    successful agent of corner 8 (seed 101) compared with itself in a second copy of the study shares
-    its whole top-k; the unsuccessful agents are left out; chance is k^2 / 42."""
+    successful agent of corner 8 (seed 101) compared with itself in a copy of the study shares its
+    whole top-k, as "same seed" when the copy is another condition and as "same condition" when it is
+    another seed of the same condition; a pair that differs in both is left out, and so are the
+    unsuccessful agents; chance is k^2 / 42."""
     sys.path.insert(0, str(ROOT / "scripts"))
     try:
         from compare_rankings import compare, markdown
     finally:
         sys.path.pop(0)
     rec = compare([study, study], corner=8, ks=[3, 6], last=20)
-    assert rec["agents"] == {str(study): [101]} and rec["muscles"] == 42
+    assert rec["agents"] == {str(study): [dict(seed=101, adaptive=True)]} and rec["muscles"] == 42
     assert rec["pairs"] == []  # one key: both paths are the same study
-    import shutil
-
-    copy = study.parent / "copy"
-    if not copy.exists():
-        shutil.copytree(study, copy)
+    copy = _study_copy(study, "copy")
     rec = compare([study, copy], corner=8, ks=[3, 6], last=20)
-    assert rec["pairs"] == [dict(kind="same seed", studies=[str(study), str(copy)], seed=101, shared=[3, 6])]
+    assert rec["pairs"] == [dict(kind="same seed", studies=[str(study), str(copy)], seeds=[101, 101],
+                                 adaptive=[True, True], shared=[3, 6])]
     assert rec["chance"] == pytest.approx([9 / 42, 36 / 42])
     assert "| seed 101: " in markdown(rec) and "| two random subsets of 42 (mean) | 0.2 | 0.9 |" in markdown(rec)
+    # another seed of the same condition; the same seed under atrophy; both different: no pair
+    seed2 = _study_copy(study, "seed2", seed=102)
+    atrophy = _study_copy(study, "atrophy", atrophy=True)
+    atrophy2 = _study_copy(study, "atrophy2", seed=102, atrophy=True)
+    rec = compare([study, seed2, atrophy, atrophy2], corner=8, ks=[3], last=20)
+    kinds = [(p["kind"], p["studies"]) for p in rec["pairs"]]
+    assert kinds == [("same condition", [str(study), str(seed2)]), ("same condition", [str(atrophy), str(atrophy2)]),
+                     ("same seed", [str(study), str(atrophy)]), ("same seed", [str(seed2), str(atrophy2)])]
+    assert "| one condition: " in markdown(rec)
+    # the adaptive mode is part of the condition: the agent marked fixed is the same seed, another condition
+    fixed = _study_copy(study, "fixed", adaptive=False)
+    rec = compare([study, fixed], corner=8, ks=[3], last=20)
+    assert rec["agents"][str(fixed)] == [dict(seed=101, adaptive=False)]
+    assert [(p["kind"], p["adaptive"]) for p in rec["pairs"]] == [("same seed", [True, False])]
+    assert "seed 101 (fixed)" in markdown(rec)
     assert compare([study], corner=2, ks=[3], last=20)["agents"] == {str(study): []}
