@@ -18,7 +18,12 @@ pairs grouped as:
 
 Two agents that differ in both seed and condition are not paired. An agent is its study, seed and
 adaptive mode. Two random k-subsets of M muscles share k^2 / M on average, given as "chance".
-Writes ``rankings.md`` and ``rankings.json`` to ``--out``.
+
+Muscles with equal scores tie (muscles driven at A = 1 at the 2 lambda_0 cap all score 4000 Pa, as
+happens late in long runs). Where an agent's k-th place falls inside such a tie, which of the tied
+muscles make its top k is arbitrary (``warpworm codesign`` takes the lower indices), so the count
+is the mean over random tie-breaks of both agents (:func:`expected_shared`), and the report names
+the ties. Writes ``rankings.md`` and ``rankings.json`` to ``--out``.
 """
 
 from __future__ import annotations
@@ -38,17 +43,40 @@ CONDITION_KEYS = ("atrophy", "fatigue", "worm_config", "dtype", "episodes", "epi
 """The study.json config keys that make two studies one condition (with the agent's adaptive mode)."""
 
 
-def agent_orders(study: Path, corner: int, last: int) -> dict[tuple[int, bool], list[int]]:
-    """{(seed, adaptive): the muscle order of that agent of ``corner``} for the study's successful agents."""
+def agent_scores(study: Path, corner: int, last: int) -> dict[tuple[int, bool], np.ndarray]:
+    """{(seed, adaptive): the per-muscle score [Pa] of that agent of ``corner``} for the study's
+    successful agents."""
     tail = read_study_tail(study, last)
-    orders = {}
+    scores = {}
     for a in tail["agents"]:
         if int(a["corner"]) != corner:
             continue
         ranking = rank_muscles(dict(tail, agents=[a]), last=last, corners=[corner])
         if ranking.corners[corner].scores is not None:
-            orders[(int(a["seed"]), bool(a["adaptive"]))] = [int(i) for i in ranking.order(corner)]
-    return orders
+            scores[(int(a["seed"]), bool(a["adaptive"]))] = np.asarray(ranking.corners[corner].scores, dtype=float)
+    return scores
+
+
+def top_k_membership(scores: np.ndarray, k: int) -> tuple[np.ndarray, tuple[int, int] | None]:
+    """The probability of each muscle to be in the top ``k`` when ties are broken at random, and the
+    tie at the k-th place as (muscles tied, of them in the top k), None if the k-th place is not
+    inside a tie. Scores within a relative 1e-12 of the k-th score tie with it."""
+    scores = np.asarray(scores, dtype=float)
+    if not 1 <= k <= scores.size:
+        raise ValueError(f"k = {k} is outside 1..{scores.size} muscles")
+    kth = np.sort(scores)[::-1][k - 1]
+    tied = np.isclose(scores, kth, rtol=1e-12, atol=0.0)
+    above = (scores > kth) & ~tied
+    room = k - int(above.sum())
+    p = above.astype(float)
+    p[tied] = room / int(tied.sum())
+    return p, ((int(tied.sum()), room) if room < int(tied.sum()) else None)
+
+
+def expected_shared(x: np.ndarray, y: np.ndarray, ks: list[int]) -> list[float]:
+    """The muscles two agents' top-k lists share, per k, as the mean over independent random
+    tie-breaks of each (the plain count where neither k-th place is inside a tie)."""
+    return [float(top_k_membership(x, k)[0] @ top_k_membership(y, k)[0]) for k in ks]
 
 
 def condition(study: Path) -> dict:
@@ -57,16 +85,12 @@ def condition(study: Path) -> dict:
     return {k: config.get(k) for k in CONDITION_KEYS}
 
 
-def shared(x: list[int], y: list[int], ks: list[int]) -> list[int]:
-    return [len(set(x[:k]) & set(y[:k])) for k in ks]
-
-
 def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
     """Every informative pair of ``corner``'s successful agents (a study given twice counts once)."""
-    orders = {str(s): agent_orders(s, corner, last) for s in studies}
+    scores = {str(s): agent_scores(s, corner, last) for s in studies}
     conditions = {str(s): condition(s) for s in studies}
-    agents = [(s, seed, adaptive) for s in orders for seed, adaptive in sorted(orders[s])]
-    muscles = max((len(o) for per in orders.values() for o in per.values()), default=0)
+    agents = [(s, seed, adaptive) for s in scores for seed, adaptive in sorted(scores[s])]
+    muscles = max((len(x) for per in scores.values() for x in per.values()), default=0)
     pairs = []
     for (s, a, ma), (t, b, mb) in itertools.combinations(agents, 2):
         same = conditions[s] == conditions[t] and ma == mb
@@ -77,14 +101,20 @@ def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
         else:
             continue
         pairs.append(dict(kind=kind, studies=[s, t], seeds=[a, b], adaptive=[ma, mb],
-                          shared=shared(orders[s][(a, ma)], orders[t][(b, mb)], ks)))
-    order = {"within": 0, "same condition": 1, "same seed": 2}
-    pairs.sort(key=lambda p: order[p["kind"]])
+                          shared=expected_shared(scores[s][(a, ma)], scores[t][(b, mb)], ks)))
+    ties = []
+    for s, seed, adaptive in agents:
+        for k in ks:
+            tie = top_k_membership(scores[s][(seed, adaptive)], k)[1]
+            if tie is not None:
+                ties.append(dict(study=s, seed=seed, adaptive=adaptive, k=k, tied=tie[0], in_top_k=tie[1]))
+    rank = {"within": 0, "same condition": 1, "same seed": 2}
+    pairs.sort(key=lambda p: rank[p["kind"]])
     return dict(corner=corner, ks=ks, last=last, muscles=muscles,
                 chance=[k * k / muscles for k in ks] if muscles else None,
                 condition_keys=list(CONDITION_KEYS),
-                agents={s: [dict(seed=seed, adaptive=m) for seed, m in sorted(o)] for s, o in orders.items()},
-                pairs=pairs)
+                agents={s: [dict(seed=seed, adaptive=m) for seed, m in sorted(o)] for s, o in scores.items()},
+                pairs=pairs, ties=ties)
 
 
 def _agent(study: str, seed: int, adaptive: bool, with_study: bool) -> str:
@@ -109,11 +139,20 @@ def markdown(rec: dict) -> str:
         else:
             name = f"{_agent(s, a, ma, False)}: {s} and {t}" if ma == mb else \
                 f"seed {a}: {_agent(s, a, ma, True)} and {_agent(t, b, mb, True)}"
-        lines.append(f"| {name} | " + " | ".join(str(v) for v in p["shared"]) + " |")
+        lines.append(f"| {name} | " + " | ".join(_count(v) for v in p["shared"]) + " |")
     if rec["chance"]:
         lines.append(f"| two random subsets of {rec['muscles']} (mean) | "
                      + " | ".join(f"{v:.1f}" for v in rec["chance"]) + " |")
+    if rec["ties"]:
+        named = "; ".join(f"{_agent(t['study'], t['seed'], t['adaptive'], True)}, top {t['k']}: "
+                          f"{t['in_top_k']} of {t['tied']} tied muscles" for t in rec["ties"])
+        lines += ["", "Where an agent's k-th place falls inside a group of muscles with equal scores, its top k "
+                  f"is a random choice among them and the count is the mean over such choices: {named}."]
     return "\n".join(lines) + "\n"
+
+
+def _count(v: float) -> str:
+    return str(int(round(v))) if abs(v - round(v)) < 1e-9 else f"{v:.1f}"
 
 
 def main() -> None:

@@ -311,4 +311,26 @@ def test_compare_rankings_counts_shared_muscles_of_single_agents(study):
     assert rec["agents"][str(fixed)] == [dict(seed=101, adaptive=False)]
     assert [(p["kind"], p["adaptive"]) for p in rec["pairs"]] == [("same seed", [True, False])]
     assert "seed 101 (fixed)" in markdown(rec)
+    assert rec["ties"] == [] and "equal scores" not in markdown(rec)
     assert compare([study], corner=2, ks=[3], last=20)["agents"] == {str(study): []}
+
+
+def test_compare_rankings_counts_ties_as_the_mean_over_random_tie_breaks():
+    """Muscles with equal scores (e.g. at A = 1 and the cap) tie: in the top k each of g tied muscles
+    with r places left is in with probability r / g, and two agents' shared count is the mean over
+    independent tie-breaks; without ties it is the plain count."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_rankings import expected_shared, top_k_membership
+    finally:
+        sys.path.pop(0)
+    x = np.array([4000.0, 4000.0, 4000.0, 10.0, 3000.0])
+    p, tie = top_k_membership(x, 2)
+    np.testing.assert_allclose(p, [2 / 3, 2 / 3, 2 / 3, 0.0, 0.0])
+    assert tie == (3, 2)
+    assert top_k_membership(x, 4) == (pytest.approx([1, 1, 1, 0, 1]), None)  # the whole tie fits
+    assert expected_shared(x, x, [2, 3]) == pytest.approx([3 * (2 / 3) ** 2, 3.0])
+    y = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert expected_shared(y, y[::-1].copy(), [2, 5]) == [0.0, 5.0]
+    with pytest.raises(ValueError, match="outside 1..5"):
+        top_k_membership(y, 6)
