@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warpworm.codesign.ranking import DEFAULT_LAST, rank_muscles, read_study_tail
+from warpworm.codesign.ranking import DEFAULT_LAST, rank_muscles, read_study_tail, top_k_membership
 from warpworm.codesign.run import parse_ks
 
 
@@ -55,22 +55,6 @@ def agent_scores(study: Path, corner: int, last: int) -> dict[tuple[int, bool], 
         if ranking.corners[corner].scores is not None:
             scores[(int(a["seed"]), bool(a["adaptive"]))] = np.asarray(ranking.corners[corner].scores, dtype=float)
     return scores
-
-
-def top_k_membership(scores: np.ndarray, k: int) -> tuple[np.ndarray, tuple[int, int] | None]:
-    """The probability of each muscle to be in the top ``k`` when ties are broken at random, and the
-    tie at the k-th place as (muscles tied, of them in the top k), None if the k-th place is not
-    inside a tie. Scores within a relative 1e-12 of the k-th score tie with it."""
-    scores = np.asarray(scores, dtype=float)
-    if not 1 <= k <= scores.size:
-        raise ValueError(f"k = {k} is outside 1..{scores.size} muscles")
-    kth = np.sort(scores)[::-1][k - 1]
-    tied = np.isclose(scores, kth, rtol=1e-12, atol=0.0)
-    above = (scores > kth) & ~tied
-    room = k - int(above.sum())
-    p = above.astype(float)
-    p[tied] = room / int(tied.sum())
-    return p, ((int(tied.sum()), room) if room < int(tied.sum()) else None)
 
 
 def expected_shared(x: np.ndarray, y: np.ndarray, ks: list[int]) -> list[float]:

@@ -13,7 +13,7 @@ import pytest
 from warpworm.cli import main
 from warpworm.codesign.design import (Design, check_muscles, config_toml, pruned_config, read_design,
                                       write_design)
-from warpworm.codesign.ranking import rank_muscles, read_study_tail
+from warpworm.codesign.ranking import rank_muscles, read_study_tail, top_k_membership
 from warpworm.codesign.run import parse_ks
 from warpworm.codesign.verify import random_designs, reach_design
 from warpworm.reach import episode_termini
@@ -225,6 +225,13 @@ def test_codesign_end_to_end(study, tmp_path, capsys):
     bare["settings"]["random_subsets"] = 0
     md0 = results_markdown(bare)
     assert "no random baseline was searched" in md0 and "| not searched | not searched |" in md0
+    # a top k that ends inside a tie of scores is named (the synthetic agent's used muscles do not tie)
+    assert "equal scores" not in md0
+    corner8 = bare["ranking"]["corners"]["8"]
+    tied = USED + [0, 1]
+    corner8["scores"] = [4000.0 if i in tied else v for i, v in enumerate(corner8["scores"])]
+    assert "corner 8, k = 3: 3 of 5 tied muscles" in results_markdown(bare)
+    assert "k = 6" not in results_markdown(bare)  # the whole tie is in the top 6
     # the same output folder is not overwritten
     res = _cli(str(study), "--out", str(out))
     assert res.returncode == 2 and "already holds a codesign" in res.stderr
@@ -321,7 +328,7 @@ def test_compare_rankings_counts_ties_as_the_mean_over_random_tie_breaks():
     independent tie-breaks; without ties it is the plain count."""
     sys.path.insert(0, str(ROOT / "scripts"))
     try:
-        from compare_rankings import expected_shared, top_k_membership
+        from compare_rankings import expected_shared
     finally:
         sys.path.pop(0)
     x = np.array([4000.0, 4000.0, 4000.0, 10.0, 3000.0])

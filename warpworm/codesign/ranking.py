@@ -23,7 +23,9 @@ same whatever its force level::
     s[i] = mean over the ranked corners c of s[c, i] / sum_j s[c, j]
 
 Muscles are ranked by descending score, ties by muscle index (so a muscle no successful agent
-used ranks after every used one, in index order).
+used ranks after every used one, in index order). Ties are common late in long runs: every muscle
+held at A = 1 at the 2 lambda_0 cap scores 4000 Pa. Where a top k ends inside a tie, which of the
+tied muscles it keeps is then arbitrary; :func:`top_k_membership` says so.
 """
 
 from __future__ import annotations
@@ -38,6 +40,22 @@ from ..study.runner import result_parts
 
 DEFAULT_LAST = 500
 """Episodes at the end of each agent's run that the score looks at."""
+
+
+def top_k_membership(scores: np.ndarray, k: int) -> tuple[np.ndarray, tuple[int, int] | None]:
+    """The probability of each muscle to be in the top ``k`` when ties are broken at random, and the
+    tie at the k-th place as (muscles tied, of them in the top k), None if the k-th place is not
+    inside a tie. Scores within a relative 1e-12 of the k-th score tie with it."""
+    scores = np.asarray(scores, dtype=float)
+    if not 1 <= k <= scores.size:
+        raise ValueError(f"k = {k} is outside 1..{scores.size} muscles")
+    kth = np.sort(scores)[::-1][k - 1]
+    tied = np.isclose(scores, kth, rtol=1e-12, atol=0.0)
+    above = (scores > kth) & ~tied
+    room = k - int(above.sum())
+    p = above.astype(float)
+    p[tied] = room / int(tied.sum())
+    return p, ((int(tied.sum()), room) if room < int(tied.sum()) else None)
 
 
 @dataclass

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..plotting import MUSCLE_COLOUR, PRUNED_COLOUR, STRUCTURE_COLOUR, _pyplot, lattice_unwrapping
+from .ranking import top_k_membership
 
 RANKED_COLOUR = MUSCLE_COLOUR
 OVERALL_COLOUR = "#ff7f0e"
@@ -131,6 +132,23 @@ def reach_figure(record: dict, path: Path) -> Path:
     return path
 
 
+def ranking_ties(ranking: dict, ks: list[int]) -> list[str]:
+    """'corner 3, k = 6: 6 of 9 tied muscles' for every ranked corner (and the overall ranking) whose
+    k-th place falls inside a tie of scores, from a ranking's JSON (:meth:`MuscleRanking.to_json`)."""
+    lists = [(f"corner {c}", cs["scores"]) for c, cs in ranking["corners"].items() if cs["scores"] is not None]
+    if ranking["overall"] is not None and len(lists) > 1:
+        lists.append(("overall", ranking["overall"]))
+    out = []
+    for name, scores in lists:
+        for k in ks:
+            if k > len(scores):
+                continue
+            tie = top_k_membership(np.asarray(scores), k)[1]
+            if tie is not None:
+                out.append(f"{name}, k = {k}: {tie[1]} of {tie[0]} tied muscles")
+    return out
+
+
 def _ceiling_name(lam: float, lam0: float) -> str:
     ratio = lam / lam0
     return "lambda_0" if ratio == 1 else f"{ratio:g} lambda_0"
@@ -184,6 +202,11 @@ def results_markdown(record: dict) -> str:
                      f"{', '.join(str(i) for i in r['overall_order'][:12])} |")
     else:
         lines.append("| overall | | | | no corner has a successful agent: no ranking |")
+    ties = ranking_ties(r, s["ks"])
+    if ties:
+        lines += ["", "Where a top k ends inside a group of muscles with equal scores, the design keeps the "
+                  "lowest indices of the group; another choice among them scores the same: "
+                  + "; ".join(ties) + "."]
     lines += ["", "## Smallest k that still reaches within 1 mm", "",
               f"Among k = {', '.join(map(str, s['ks']))}. Random: the smallest k at which at least half the "
               "random subsets reach (and at which any does).", "",
