@@ -9,14 +9,18 @@ pair of agents the script counts the muscles their top-k lists share, for each k
 pairs grouped as:
 
 - "within": two seeds of one study;
-- "same condition": two seeds in two studies of one condition (the same muscle options, task and
-  adaptive mode: the config keys in ``CONDITION_KEYS``), e.g. studies of one condition run with
-  different ``--first-seed``;
-- "same seed": one seed under two conditions (two studies, or the fixed and the adaptive agent of a
-  study with both modes); the agents start from the same policy, so what separates them is the
-  conditions' difference.
+- "same condition": two seeds in two studies of one condition (the same muscle options, task, worm
+  and adaptive mode: the config keys in ``CONDITION_KEYS`` and the study's ``worm.toml``), e.g.
+  studies of one condition run with different ``--first-seed``;
+- "same seed": one seed under two conditions that differ in one way, the study's condition or the
+  adaptive mode (the fixed and the adaptive agent of a study with both modes); the agents start
+  from the same policy, so what separates them is that difference;
+- "repeat": one seed under one condition in two studies (the same agent run twice: what separates
+  them is the run, e.g. float32 rounding on another device).
 
-Two agents that differ in both seed and condition are not paired. An agent is its study, seed and
+The learner is not part of the condition: the batched learner is SB3's PPO update for update.
+Two agents that differ in their seed and their condition, or in both the study's condition and
+the adaptive mode, are not paired. All studies must have worms with the same muscles. An agent is its study, seed and
 adaptive mode. Two random k-subsets of M muscles share k^2 / M on average, given as "chance".
 
 Muscles with equal scores tie (muscles driven at A = 1 at the 2 lambda_0 cap all score 4000 Pa, as
@@ -29,6 +33,7 @@ the ties. Writes ``rankings.md`` and ``rankings.json`` to ``--out``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 from pathlib import Path
@@ -37,10 +42,12 @@ import numpy as np
 
 from warpworm.codesign.ranking import DEFAULT_LAST, rank_muscles, read_study_tail, top_k_membership
 from warpworm.codesign.run import parse_ks
+from warpworm.study.runner import StudyConfig
 
 
-CONDITION_KEYS = ("atrophy", "fatigue", "worm_config", "dtype", "episodes", "episode_duration", "n_steps")
-"""The study.json config keys that make two studies one condition (with the agent's adaptive mode)."""
+CONDITION_KEYS = ("atrophy", "fatigue", "dtype", "episodes", "episode_duration", "n_steps")
+"""The study.json config keys that make two studies one condition (with the study's worm and the
+agent's adaptive mode); a key an older study.json lacks takes :class:`StudyConfig`'s default."""
 
 
 def agent_scores(study: Path, corner: int, last: int) -> dict[tuple[int, bool], np.ndarray]:
@@ -59,28 +66,41 @@ def agent_scores(study: Path, corner: int, last: int) -> dict[tuple[int, bool], 
 
 def expected_shared(x: np.ndarray, y: np.ndarray, ks: list[int]) -> list[float]:
     """The muscles two agents' top-k lists share, per k, as the mean over independent random
-    tie-breaks of each (the plain count where neither k-th place is inside a tie)."""
+    tie-breaks of each (the plain count unless both k-th places are inside a tie)."""
     return [float(top_k_membership(x, k)[0] @ top_k_membership(y, k)[0]) for k in ks]
 
 
 def condition(study: Path) -> dict:
-    """The study's muscle options and task (``CONDITION_KEYS``; a key a study lacks counts as None)."""
+    """The study's muscle options and task (``CONDITION_KEYS``) and its worm (the text of its
+    ``worm.toml``, None for the default worm)."""
+    defaults = {f.name: f.default for f in dataclasses.fields(StudyConfig)}
     config = json.loads((study / "study.json").read_text()).get("config", {})
-    return {k: config.get(k) for k in CONDITION_KEYS}
+    worm = study / "worm.toml"
+    return {**{k: config.get(k, defaults[k]) for k in CONDITION_KEYS},
+            "worm": worm.read_text() if worm.exists() else None}
 
 
 def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
-    """Every informative pair of ``corner``'s successful agents (a study given twice counts once)."""
+    """Every informative pair of ``corner``'s successful agents (see the module docstring)."""
+    studies = list({Path(s).resolve(): Path(s) for s in studies}.values())  # a study given twice counts once
     scores = {str(s): agent_scores(s, corner, last) for s in studies}
     conditions = {str(s): condition(s) for s in studies}
     agents = [(s, seed, adaptive) for s in scores for seed, adaptive in sorted(scores[s])]
-    muscles = max((len(x) for per in scores.values() for x in per.values()), default=0)
+    sizes = sorted({len(x) for per in scores.values() for x in per.values()})
+    if len(sizes) > 1:
+        raise ValueError(f"the studies' worms have different numbers of muscles ({', '.join(map(str, sizes))}): "
+                         "the rankings of different worms cannot be compared")
+    muscles = sizes[0] if sizes else 0
+    if muscles and max(ks) > muscles:
+        raise ValueError(f"k = {max(ks)} is more than the worms' {muscles} muscles")
     pairs = []
     for (s, a, ma), (t, b, mb) in itertools.combinations(agents, 2):
-        same = conditions[s] == conditions[t] and ma == mb
-        if a != b and same:
+        same_study, same_mode = conditions[s] == conditions[t], ma == mb
+        if a != b and same_study and same_mode:
             kind = "within" if s == t else "same condition"
-        elif a == b:
+        elif a == b and same_study and same_mode:
+            kind = "repeat"
+        elif a == b and same_study != same_mode:
             kind = "same seed"
         else:
             continue
@@ -92,7 +112,7 @@ def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
             tie = top_k_membership(scores[s][(seed, adaptive)], k)[1]
             if tie is not None:
                 ties.append(dict(study=s, seed=seed, adaptive=adaptive, k=k, tied=tie[0], in_top_k=tie[1]))
-    rank = {"within": 0, "same condition": 1, "same seed": 2}
+    rank = {"within": 0, "same condition": 1, "same seed": 2, "repeat": 3}
     pairs.sort(key=lambda p: rank[p["kind"]])
     return dict(corner=corner, ks=ks, last=last, muscles=muscles,
                 chance=[k * k / muscles for k in ks] if muscles else None,
@@ -118,11 +138,11 @@ def markdown(rec: dict) -> str:
             name = f"{s}: {_agent(s, a, ma, False)} and {_agent(t, b, mb, False)}"
         elif p["kind"] == "same condition":
             name = f"one condition: {_agent(s, a, ma, True)} and {_agent(t, b, mb, True)}"
-        elif s == t:
-            name = f"{s}, seed {a}: the adaptive and the fixed agent"
+        elif ma != mb:
+            name = f"{s}, seed {a}: the adaptive and the fixed agent" if s == t else \
+                f"seed {a}, {s}: the {'adaptive' if ma else 'fixed'} and the {'adaptive' if mb else 'fixed'} agent"
         else:
-            name = f"{_agent(s, a, ma, False)}: {s} and {t}" if ma == mb else \
-                f"seed {a}: {_agent(s, a, ma, True)} and {_agent(t, b, mb, True)}"
+            name = f"{_agent(s, a, ma, False)}: {s} and {t}" + (" (one condition)" if p["kind"] == "repeat" else "")
         lines.append(f"| {name} | " + " | ".join(_count(v) for v in p["shared"]) + " |")
     if rec["chance"]:
         lines.append(f"| two random subsets of {rec['muscles']} (mean) | "
@@ -153,7 +173,10 @@ def main() -> None:
     missing = [str(s) for s in args.studies if not (s / "study.json").exists()]
     if missing:
         raise SystemExit(f"compare_rankings.py: error: not a study directory (study.json missing): {', '.join(missing)}")
-    rec = compare(args.studies, args.corner, parse_ks(args.k), args.last)
+    try:
+        rec = compare(args.studies, args.corner, parse_ks(args.k), args.last)
+    except ValueError as e:
+        raise SystemExit(f"compare_rankings.py: error: {e}") from None
     args.out.mkdir(parents=True, exist_ok=True)
     md = markdown(rec)
     (args.out / "rankings.md").write_text(md)

@@ -283,26 +283,29 @@ def _study_copy(study: Path, name: str, seed: int | None = None, adaptive: bool 
     return copy
 
 
-def test_compare_rankings_counts_shared_muscles_of_single_agents(study):
+def test_compare_rankings_counts_shared_muscles_of_single_agents(study, monkeypatch):
     """scripts/compare_rankings.py: each successful agent ranked on its own; the synthetic study's one
     successful agent of corner 8 (seed 101) compared with itself in a copy of the study shares its
-    whole top-k, as "same seed" when the copy is another condition and as "same condition" when it is
-    another seed of the same condition; a pair that differs in both is left out, and so are the
-    unsuccessful agents; chance is k^2 / 42."""
+    whole top-k: a "repeat" when the copy is the same condition, "same seed" when it is another
+    condition or the other adaptive mode, "same condition" when it is another seed; a pair that
+    differs in two ways is left out, and so are the unsuccessful agents; chance is k^2 / 42."""
     sys.path.insert(0, str(ROOT / "scripts"))
     try:
+        import compare_rankings
         from compare_rankings import compare, markdown
     finally:
         sys.path.pop(0)
-    rec = compare([study, study], corner=8, ks=[3, 6], last=20)
+    same = study.parent / "." / study.name
+    rec = compare([study, same], corner=8, ks=[3, 6], last=20)
     assert rec["agents"] == {str(study): [dict(seed=101, adaptive=True)]} and rec["muscles"] == 42
-    assert rec["pairs"] == []  # one key: both paths are the same study
+    assert rec["pairs"] == [] and rec["ties"] == []  # one study under two paths counts once
     copy = _study_copy(study, "copy")
     rec = compare([study, copy], corner=8, ks=[3, 6], last=20)
-    assert rec["pairs"] == [dict(kind="same seed", studies=[str(study), str(copy)], seeds=[101, 101],
+    assert rec["pairs"] == [dict(kind="repeat", studies=[str(study), str(copy)], seeds=[101, 101],
                                  adaptive=[True, True], shared=[3, 6])]
     assert rec["chance"] == pytest.approx([9 / 42, 36 / 42])
-    assert "| seed 101: " in markdown(rec) and "| two random subsets of 42 (mean) | 0.2 | 0.9 |" in markdown(rec)
+    assert "(one condition) | 3 | 6 |" in markdown(rec)
+    assert "| two random subsets of 42 (mean) | 0.2 | 0.9 |" in markdown(rec) and "equal scores" not in markdown(rec)
     # another seed of the same condition; the same seed under atrophy; both different: no pair
     seed2 = _study_copy(study, "seed2", seed=102)
     atrophy = _study_copy(study, "atrophy", atrophy=True)
@@ -311,15 +314,34 @@ def test_compare_rankings_counts_shared_muscles_of_single_agents(study):
     kinds = [(p["kind"], p["studies"]) for p in rec["pairs"]]
     assert kinds == [("same condition", [str(study), str(seed2)]), ("same condition", [str(atrophy), str(atrophy2)]),
                      ("same seed", [str(study), str(atrophy)]), ("same seed", [str(seed2), str(atrophy2)])]
-    assert "| one condition: " in markdown(rec)
-    # the adaptive mode is part of the condition: the agent marked fixed is the same seed, another condition
+    assert "| one condition: " in markdown(rec) and f"| seed 101: {study} and {atrophy} |" in markdown(rec)
+    # a key an older study.json lacks takes the study default: still one condition with the copy
+    info = json.loads((copy / "study.json").read_text())
+    info["config"].pop("atrophy", None)
+    (copy / "study.json").write_text(json.dumps(info))
+    assert compare([study, copy], corner=8, ks=[3], last=20)["pairs"][0]["kind"] == "repeat"
+    # the adaptive mode is part of the condition: the agent marked fixed is the same seed, another mode;
+    # under atrophy as well it differs in two ways and is not paired
     fixed = _study_copy(study, "fixed", adaptive=False)
     rec = compare([study, fixed], corner=8, ks=[3], last=20)
     assert rec["agents"][str(fixed)] == [dict(seed=101, adaptive=False)]
     assert [(p["kind"], p["adaptive"]) for p in rec["pairs"]] == [("same seed", [True, False])]
-    assert "seed 101 (fixed)" in markdown(rec)
-    assert rec["ties"] == [] and "equal scores" not in markdown(rec)
+    assert "the adaptive and the fixed agent" in markdown(rec)
+    fixed_atrophy = _study_copy(study, "fixed-atrophy", adaptive=False, atrophy=True)
+    assert compare([study, fixed_atrophy], corner=8, ks=[3], last=20)["pairs"] == []
     assert compare([study], corner=2, ks=[3], last=20)["agents"] == {str(study): []}
+    # another worm (its worm.toml) is another condition; worms with other muscle counts, and a k beyond
+    # the worm's muscles, are errors
+    pruned = _study_copy(study, "pruned")
+    (pruned / "worm.toml").write_text("# another worm\n")
+    assert [p["kind"] for p in compare([study, pruned], corner=8, ks=[3], last=20)["pairs"]] == ["same seed"]
+    with pytest.raises(ValueError, match="more than the worms' 42 muscles"):
+        compare([study], corner=8, ks=[43], last=20)
+    full = compare_rankings.agent_scores
+    monkeypatch.setattr(compare_rankings, "agent_scores",
+                        lambda s, c, n: {k: v[:6] for k, v in full(s, c, n).items()} if s == pruned else full(s, c, n))
+    with pytest.raises(ValueError, match=r"different numbers of muscles \(6, 42\)"):
+        compare_rankings.compare([study, pruned], corner=8, ks=[3], last=20)
 
 
 def test_compare_rankings_counts_ties_as_the_mean_over_random_tie_breaks():
@@ -341,3 +363,17 @@ def test_compare_rankings_counts_ties_as_the_mean_over_random_tie_breaks():
     assert expected_shared(y, y[::-1].copy(), [2, 5]) == [0.0, 5.0]
     with pytest.raises(ValueError, match="outside 1..5"):
         top_k_membership(y, 6)
+    # unused muscles tie at 0; ties are exact, as in the ranking's order (a score 5e-13 above is above)
+    z = np.array([3.0, 2.0, 0.0, 0.0, 0.0])
+    assert top_k_membership(z, 4) == (pytest.approx([1, 1, 2 / 3, 2 / 3, 2 / 3]), (3, 2))
+    near = np.array([4000.0, 4000.0 * (1 + 5e-13), 4000.0])
+    assert top_k_membership(near, 1) == (pytest.approx([0, 1, 0]), None)
+    assert list(rank_muscles_order(near)[:1]) == [1]
+
+
+def rank_muscles_order(scores: np.ndarray) -> np.ndarray:
+    """:meth:`MuscleRanking.order` on one corner's scores."""
+    from warpworm.codesign.ranking import CornerScore, MuscleRanking
+
+    corner = CornerScore(1, 1, [0], 1, scores, scores, scores)
+    return MuscleRanking(len(scores), 1, {1: corner}, scores).order(1)

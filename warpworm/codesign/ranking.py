@@ -45,13 +45,13 @@ DEFAULT_LAST = 500
 def top_k_membership(scores: np.ndarray, k: int) -> tuple[np.ndarray, tuple[int, int] | None]:
     """The probability of each muscle to be in the top ``k`` when ties are broken at random, and the
     tie at the k-th place as (muscles tied, of them in the top k), None if the k-th place is not
-    inside a tie. Scores within a relative 1e-12 of the k-th score tie with it."""
+    inside a tie. Scores tie when they are equal, as in :meth:`MuscleRanking.order`."""
     scores = np.asarray(scores, dtype=float)
     if not 1 <= k <= scores.size:
         raise ValueError(f"k = {k} is outside 1..{scores.size} muscles")
     kth = np.sort(scores)[::-1][k - 1]
-    tied = np.isclose(scores, kth, rtol=1e-12, atol=0.0)
-    above = (scores > kth) & ~tied
+    tied = scores == kth
+    above = scores > kth
     room = k - int(above.sum())
     p = above.astype(float)
     p[tied] = room / int(tied.sum())
