@@ -12,12 +12,21 @@ the cap) and, where the study ran with fatigue, the mean capacity f; and the mea
 muscles over the last 500 episodes (the muscles kept in use: mean A >= 0.1). Writes
 ``comparison.md`` and ``comparison.json`` to ``--out`` and, with ``--figure``, ``comparison.png``:
 per study, each muscle's final ceiling against its mean activation over the last 500 episodes.
+
+Paired agents: the same corner and seed start from the same policy in every condition, so the
+script pairs them across conditions (studies of one condition pooled, e.g. one study per seed) and
+counts, for each two conditions, the pairs where only one of the two reached the target, with the
+two-sided exact sign test over those pairs. They go under "Paired agents" in ``comparison.md`` and
+in ``paired.json``. Rows from a ``comparison.json`` written before agents carried their seeds take
+no part in the pairing (the table says which).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+from itertools import combinations
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +52,7 @@ def summarise(run: Path, last: int = 500) -> dict:
     for c in sorted({a["corner"] for a in data["agents"] if a["adaptive"]}):
         ids = [a["agent"] for a in data["agents"] if a["corner"] == c and a["adaptive"]]
         firsts, lam_end, used, cap_end = [], [], [], []
+        seeds = [int(data["agents"][i]["seed"]) for i in ids]
         for i in ids:
             n = int(np.isfinite(data["reward"][i]).sum())
             hit = np.nonzero(data["success_tier"][i, :n] == 2)[0]
@@ -60,8 +70,71 @@ def summarise(run: Path, last: int = 500) -> dict:
             at_cap=float(np.mean(np.sum(lam_end >= cap - 1e-6, axis=1))),
             kept_in_use=float(np.mean(np.sum(used >= USED, axis=1))),
             capacity_mean=float(np.mean(cap_end)) if cap_end else None,
-            final_lambda=lam_end.tolist(), mean_activation=used.tolist())
+            final_lambda=lam_end.tolist(), mean_activation=used.tolist(),
+            seeds=seeds, first_successes=[None if np.isnan(x) else int(x) for x in f])
     return out
+
+
+def sign_test(a_only: int, b_only: int) -> float:
+    """Two-sided exact sign test: the chance, with a fair coin for each of the ``a_only + b_only``
+    discordant pairs, of a split at least as uneven as the one seen (1.0 when there are none)."""
+    if a_only < 0 or b_only < 0:
+        raise ValueError(f"pair counts must be >= 0, got {a_only} and {b_only}")
+    n, k = a_only + b_only, min(a_only, b_only)
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n) if n else 1.0
+
+
+def paired(rows: list[dict]) -> dict:
+    """Agents paired by (corner, seed) across conditions; studies of one condition are pooled, and a
+    study given twice (the same ``run``) counts once. Returns ``{"pairs": [...], "unpaired_runs": [...]}``:
+    per two conditions the pairs found, how many reached in each, the pairs where only one did, and
+    :func:`sign_test` over those."""
+    reached: dict[str, dict[tuple[int, int], bool]] = {}
+    seen, unpaired = set(), []
+    for r in rows:
+        if r["run"] in seen:
+            continue
+        seen.add(r["run"])
+        if any("seeds" not in s for s in r["corners"].values()):
+            unpaired.append(r["run"])
+            continue
+        agents = reached.setdefault(r["condition"], {})
+        for c, s in r["corners"].items():
+            for seed, first in zip(s["seeds"], s["first_successes"]):
+                key = (int(c), seed)
+                if key in agents:
+                    raise ValueError(f"corner {c}, seed {seed} appears twice under {r['condition']!r} "
+                                     f"(again in {r['run']}): give each agent's study once")
+                agents[key] = first is not None
+    pairs = []
+    for a, b in combinations(reached, 2):
+        keys = sorted(reached[a].keys() & reached[b].keys())
+        if not keys:
+            continue
+        a_only = sum(reached[a][k] and not reached[b][k] for k in keys)
+        b_only = sum(reached[b][k] and not reached[a][k] for k in keys)
+        pairs.append(dict(a=a, b=b, pairs=len(keys), reached_a=sum(reached[a][k] for k in keys),
+                          reached_b=sum(reached[b][k] for k in keys), a_only=a_only, b_only=b_only,
+                          p=sign_test(a_only, b_only), corners=sorted({c for c, _ in keys}),
+                          seeds=sorted({s for _, s in keys})))
+    return dict(pairs=pairs, unpaired_runs=unpaired)
+
+
+def paired_table(result: dict) -> str:
+    """``comparison.md``'s "Paired agents" section ('' when nothing pairs)."""
+    if not result["pairs"]:
+        return ""
+    lines = ["", "## Paired agents", "",
+             "Agents of the same corner and seed in two conditions; the sign test (two-sided, exact) is over "
+             "the pairs where only one of the two reached the target.", "",
+             "| conditions (a; b) | pairs | reached, a | reached, b | only a | only b | sign test p |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for q in result["pairs"]:
+        lines.append(f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
+                     f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |")
+    if result["unpaired_runs"]:
+        lines += ["", "Not paired (no seeds in these rows): " + ", ".join(result["unpaired_runs"])]
+    return "\n".join(lines) + "\n"
 
 
 def table(rows: list[dict]) -> str:
@@ -112,9 +185,15 @@ def main() -> None:
                          f"comparison.json: {', '.join(missing)}")
     rows = [row for r in args.runs for row in (json.loads(r.read_text()) if r.suffix == ".json" else [summarise(r)])]
     args.out.mkdir(parents=True, exist_ok=True)
-    md = table(rows)
+    try:
+        pairs = paired(rows)
+    except ValueError as err:
+        raise SystemExit(f"compare_studies.py: error: {err}") from None
+    md = table(rows) + paired_table(pairs)
     (args.out / "comparison.md").write_text(md)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=1))
+    if pairs["pairs"]:
+        (args.out / "paired.json").write_text(json.dumps(pairs, indent=1))
     print(md)
     if args.figure:
         print(f"wrote {figure(rows, args.out / 'comparison.png')}")

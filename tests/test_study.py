@@ -270,6 +270,50 @@ def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
     assert bad.returncode != 0 and "neither a study directory" in bad.stderr
 
 
+def test_compare_studies_pairs_agents_by_corner_and_seed_across_conditions(tiny_study):
+    """``compare_studies.paired``: studies of one condition pool, a study given twice counts once, rows
+    without seeds stay out (and are named), one agent given by two studies is refused; the sign test is
+    the exact two-sided binomial one (the values quoted in docs/study.md)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_studies import paired, paired_table, sign_test, summarise
+    finally:
+        sys.path.pop(0)
+    assert [round(sign_test(*n), 4) for n in [(10, 0), (0, 8), (2, 0), (9, 1), (7, 1), (2, 1), (0, 0)]] == \
+        [0.002, 0.0078, 0.5, 0.0215, 0.0703, 1.0, 1.0]
+    with pytest.raises(ValueError, match=">= 0"):
+        sign_test(-1, 2)
+
+    def row(run, condition, **corners):
+        return dict(run=run, condition=condition, corners={
+            c[1:]: dict(seeds=[s for s, _ in agents], first_successes=[f for _, f in agents])
+            for c, agents in corners.items()})
+
+    rows = [row("s1-adapt", "adaptation", c1=[(101, 5)], c2=[(101, None)]),
+            row("s2-adapt", "adaptation", c1=[(102, 7)], c3=[(102, 40)]),
+            row("s1-atrophy", "adaptation + atrophy", c1=[(101, None)], c2=[(101, 3)]),
+            row("s2-atrophy", "adaptation + atrophy", c1=[(102, None)]),
+            row("s1-adapt", "adaptation", c1=[(101, 5)], c2=[(101, None)]),
+            dict(run="old/comparison.json", condition="adaptation + atrophy + fatigue",
+                 corners={"1": dict(agents=1, reached=0)})]
+    result = paired(rows)
+    assert result["unpaired_runs"] == ["old/comparison.json"]
+    (q,) = result["pairs"]
+    assert (q["a"], q["b"], q["pairs"], q["reached_a"], q["reached_b"], q["a_only"], q["b_only"]) == \
+        ("adaptation", "adaptation + atrophy", 3, 2, 1, 2, 1)
+    assert q["p"] == 1.0 and q["corners"] == [1, 2] and q["seeds"] == [101, 102]
+    md = paired_table(result)
+    assert "| adaptation; adaptation + atrophy | 3 | 2 | 1 | 2 | 1 | 1 |" in md and "old/comparison.json" in md
+    with pytest.raises(ValueError, match="corner 1, seed 101 appears twice under 'adaptation'"):
+        paired(rows + [row("s1-adapt-again", "adaptation", c1=[(101, 9)])])
+    assert paired_table(paired(rows[:2])) == ""
+
+    study, _ = tiny_study  # a real study's summary carries each adaptive agent's seed and first success
+    for c, s in summarise(study)["corners"].items():
+        assert len(s["seeds"]) == len(s["first_successes"]) == s["agents"]
+        assert sum(f is not None for f in s["first_successes"]) == s["reached"]
+
+
 def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
     """`warpworm study --seeds 2 --first-seed 103` runs seeds 103 and 104 (to add to a study of
     101 and 102); a negative first seed is refused with the flag's name."""
