@@ -282,10 +282,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", action="store_true",
                     help="also profile the batched learner's tick (torch.profiler): the GPU's busy time per tick "
                          "against the wall time, and the host ops and GPU kernels that take the most")
+    ap.add_argument("--top", type=int, default=12,
+                    help="with --profile: how many host ops and GPU kernels to list, most time first (default 12)")
     ap.add_argument("--json", default=None, help="also write the results here")
     args = ap.parse_args(argv)
-    if args.ticks < 1 or args.warmup < 0 or args.threads < 1:
-        ap.error("--ticks >= 1, --warmup >= 0, --threads >= 1")
+    if args.ticks < 1 or args.warmup < 0 or args.threads < 1 or args.top < 1:
+        ap.error("--ticks >= 1, --warmup >= 0, --threads >= 1, --top >= 1")
     unknown = sorted(set(args.learners.split(",")) - set(LEARNERS))
     if unknown:
         ap.error(f"--learners: unknown {', '.join(unknown)} (choose from {', '.join(LEARNERS)})")
@@ -321,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
             for label, ms_ in r["parts_ms_per_tick"].items():
                 print(f"  {ms_:8.3f} ms  {label}")
         if args.profile:
-            r = bench_batched_profile(n, obs_dim, args.device, args.ticks, args.warmup)
+            r = bench_batched_profile(n, obs_dim, args.device, args.ticks, args.warmup, top=args.top)
             out["rows"].append(dict(agents=n, learner="batched_profile", **r))
             busy = r.get("gpu_busy_ms_per_tick")
             print(f"batched, {n} agents on {args.device}, profiled: {r['wall_ms_per_tick_profiled']:.2f} ms per tick"

@@ -24,6 +24,21 @@ def dtype(request) -> str:
     return request.param
 
 
+# The batched learner's first rollout (before any update) against SB3's, on the same seeds and random
+# streams: the same numbers to float32 rounding. Bit for bit where the CPU's BLAS gives a batched
+# matmul over views of one (N, P) tensor the rounding of one agent's own matmul (so on the x86-64
+# machine that ran the suite before); an AMD EPYC CPU with AVX2 (torch 2.13.0+cpu) parts them by one
+# float32 ulp for the policy's 64 -> 42 action layer at N >= 3, and at N = 1 in a trained rollout.
+FIRST_ROLLOUT_ATOL = 2e-6  # activations in [0, 1]: a few float32 ulps of 1
+
+
+def assert_first_rollout_matches(actions, reference, rewards, reference_rewards) -> None:
+    """Actions (activations) within :data:`FIRST_ROLLOUT_ATOL` of SB3's, rewards within float32
+    rounding of the episode they lead to (relative 1e-5)."""
+    np.testing.assert_allclose(actions, reference, rtol=0, atol=FIRST_ROLLOUT_ATOL)
+    np.testing.assert_allclose(rewards, reference_rewards, rtol=1e-5, atol=1e-9)
+
+
 def tip(state) -> np.ndarray:
     """Last node of every world, (W, 3), float64."""
     return state.positions()[:, -1].astype(np.float64)

@@ -302,7 +302,7 @@ def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
     out, threads = tmp_path / "bench.json", torch.get_num_threads()
     try:  # the script sets torch's thread count, as the study's learners use it
         assert bench_learners.main(["--agents", "3", "--obs-dim", str(O), "--learners", "batched", "--parts",
-                                    "--profile", "--ticks", "4", "--warmup", "2", "--json", str(out)]) == 0
+                                    "--profile", "--top", "500", "--ticks", "4", "--warmup", "2", "--json", str(out)]) == 0
     finally:
         torch.set_num_threads(threads)
     assert bp.minibatch_permutations is shuffles and torch.Tensor.cpu is to_host
@@ -314,7 +314,8 @@ def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
     assert parts["observe"] >= parts["observe: train"] >= parts["train: shuffles"] + parts["replay: returns and update"]
     assert row["ticks"] == 4 and row["cuda_graph"] is False
     prof = [r for r in json.loads(out.read_text())["rows"] if r["learner"] == "batched_profile"][0]
-    assert prof["ticks"] == 4 and "gpu_busy_ms_per_tick" not in prof and len(prof["host_ops"]) == 12
+    # every op listed (--top 500), so the batched matmuls are in it however a busy machine orders the times
+    assert prof["ticks"] == 4 and "gpu_busy_ms_per_tick" not in prof and 12 < len(prof["host_ops"]) < 500
     selfs = [o["self_ms_per_tick"] for o in prof["host_ops"]]
     assert selfs == sorted(selfs, reverse=True) and sum(selfs) <= prof["wall_ms_per_tick_profiled"]
     assert any(o["name"] == "aten::bmm" for o in prof["host_ops"])  # the policies' batched matmuls

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import assert_first_rollout_matches
 from warpworm.study import StudyConfig, read_results, run_study, study_timing
 from warpworm.study.figures import load, make_all, results_table
 
@@ -123,8 +124,8 @@ def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
 
 def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
     """The same tiny study with ``learner="batched"``: the same schema and files; the first rollout
-    (episodes 0 and 1, before any update) bitwise the SB3 workers' (same seeds, same random
-    streams), every later action within float32 rounding of theirs (the batched value head sums in
+    (episodes 0 and 1, before any update) the SB3 workers' to float32 rounding (same seeds, same
+    random streams; bitwise where the CPU's BLAS allows: tests/conftest.py), every later action within float32 rounding of theirs (the batched value head sums in
     another order: tests/test_batched_ppo.py)."""
     out_sb3, _ = tiny_study
     out = tmp_path / "batched"
@@ -138,10 +139,9 @@ def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
         assert t.column(col).to_pylist() == ref.column(col).to_pylist()
     a_ref = np.asarray(ref.column("A").to_pylist(), dtype=np.float32).reshape(4, 30, 42)
     a = np.asarray(t.column("A").to_pylist(), dtype=np.float32).reshape(4, 30, 42)
-    np.testing.assert_array_equal(a[:, :2], a_ref[:, :2])
+    assert_first_rollout_matches(a[:, :2], a_ref[:, :2], np.asarray(t.column("reward").to_pylist()).reshape(4, 30)[:, :2],
+                                 np.asarray(ref.column("reward").to_pylist()).reshape(4, 30)[:, :2])
     np.testing.assert_allclose(a, a_ref, rtol=0, atol=1e-5)
-    np.testing.assert_array_equal(np.asarray(t.column("reward").to_pylist()).reshape(4, 30)[:, :2],
-                                  np.asarray(ref.column("reward").to_pylist()).reshape(4, 30)[:, :2])
     assert sorted(p.name for p in (out / "hub").glob("complete_*")) == ["complete_0000010", "complete_0000020"]
     for a_id in range(4):
         assert (out / "agents" / f"agent{a_id:03d}_final.zip").exists()
