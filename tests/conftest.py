@@ -26,8 +26,8 @@ def dtype(request) -> str:
 
 # The batched learner's first rollout (before any update) against SB3's, on the same seeds and random
 # streams: the same numbers to float32 rounding. Bit for bit where the CPU's BLAS gives a batched
-# matmul over views of one (N, P) tensor the rounding of one agent's own matmul (so on the x86-64
-# machine that ran the suite before); an AMD EPYC CPU with AVX2 (torch 2.13.0+cpu) parts them by one
+# matmul over views of one (N, P) tensor the rounding of one agent's own matmul (as on the x86-64
+# CPU of the batched-learner numbers in docs/study.md); an AMD EPYC CPU with AVX2 (torch 2.13.0+cpu) parts them by one
 # float32 ulp for the policy's 64 -> 42 action layer at N >= 3, and at N = 1 in a trained rollout.
 FIRST_ROLLOUT_ATOL = 2e-6  # activations in [0, 1]: a few float32 ulps of 1
 
