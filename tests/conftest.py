@@ -26,9 +26,10 @@ def dtype(request) -> str:
 
 # The batched learner's first rollout (before any update) against SB3's, on the same seeds and random
 # streams: the same numbers to float32 rounding. Bit for bit where the CPU's BLAS gives a batched
-# matmul over views of one (N, P) tensor the rounding of one agent's own matmul (as on the x86-64
-# CPU of the batched-learner numbers in docs/study.md); an AMD EPYC CPU with AVX2 (torch 2.13.0+cpu) parts them by one
-# float32 ulp for the policy's 64 -> 42 action layer at N >= 3, and at N = 1 in a trained rollout.
+# matmul over views of one (N, P) tensor the rounding of one agent's own matmul (as on the x86-64 CPU
+# of the batched-learner numbers in docs/study.md). On an AMD EPYC CPU with AVX2 (torch 2.13.0+cpu)
+# they part by one float32 ulp in a few activations: the policy's 64 -> 42 action layer for N >= 3
+# agents, and for N = 1 in one of `warpworm train`'s first two episodes.
 FIRST_ROLLOUT_ATOL = 2e-6  # activations in [0, 1]: a few float32 ulps of 1
 
 
