@@ -19,6 +19,11 @@ counts, for each two conditions, the pairs where only one of the two reached the
 two-sided exact sign test over those pairs. They go under "Paired agents" in ``comparison.md`` and
 in ``paired.json``. Rows from a ``comparison.json`` written before agents carried their seeds take
 no part in the pairing (the table says which).
+
+Pooled: where one condition has several studies (one study per seed, say), ``comparison.md`` also
+gets a "Pooled by condition" table, each condition's agents of a corner together (means over the
+agents, first successes over those that reached), written to ``pooled.json``; the figure then
+draws one panel per condition.
 """
 
 from __future__ import annotations
@@ -120,6 +125,46 @@ def paired(rows: list[dict]) -> dict:
     return dict(pairs=pairs, unpaired_runs=unpaired)
 
 
+def pooled(rows: list[dict]) -> list[dict]:
+    """One row per condition, its studies' agents of each corner together (a study given twice counts
+    once): agent counts and reached summed, the other columns agent-weighted means (the mean first
+    success over the agents that reached; the capacity over the studies that have one), the per-muscle
+    lists and seeds joined. ``[]`` when no condition has more than one study."""
+    by: dict[str, list[dict]] = {}
+    seen = set()
+    for r in rows:
+        if r["run"] not in seen:
+            seen.add(r["run"])
+            by.setdefault(r["condition"], []).append(r)
+    if all(len(rs) == 1 for rs in by.values()):
+        return []
+
+    def mean(parts: list[tuple[float, float]]) -> float | None:
+        weight = sum(w for _, w in parts)
+        return sum(v * w for v, w in parts) / weight if weight else None
+
+    out = []
+    for cond, rs in by.items():
+        corners = {}
+        for c in sorted({c for r in rs for c in r["corners"]}, key=int):
+            ss = [r["corners"][c] for r in rs if c in r["corners"]]
+            s = dict(agents=sum(x["agents"] for x in ss), reached=sum(x["reached"] for x in ss),
+                     first_success=mean([(x["first_success"], x["reached"]) for x in ss if x["reached"]]),
+                     capacity_mean=mean([(x["capacity_mean"], x["agents"]) for x in ss
+                                         if x["capacity_mean"] is not None]),
+                     final_lambda=[v for x in ss for v in x["final_lambda"]],
+                     mean_activation=[v for x in ss for v in x["mean_activation"]])
+            for key in ("best_reward", "lambda_mean", "below_lambda0", "at_cap", "kept_in_use"):
+                s[key] = mean([(x[key], x["agents"]) for x in ss])
+            if all("seeds" in x for x in ss):
+                s["seeds"] = [v for x in ss for v in x["seeds"]]
+                s["first_successes"] = [v for x in ss for v in x["first_successes"]]
+            corners[c] = s
+        out.append(dict(run=" + ".join(r["run"] for r in rs), condition=cond, studies=len(rs),
+                        episodes=sorted({r["episodes"] for r in rs if "episodes" in r}), corners=corners))
+    return out
+
+
 def paired_table(result: dict) -> str:
     """``comparison.md``'s "Paired agents" section ('' when nothing pairs)."""
     if not result["pairs"]:
@@ -189,14 +234,21 @@ def main() -> None:
         pairs = paired(rows)
     except ValueError as err:
         raise SystemExit(f"compare_studies.py: error: {err}") from None
-    md = table(rows) + paired_table(pairs)
+    pool = pooled(rows)
+    md = table(rows)
+    if pool:
+        md += ("\n## Pooled by condition\n\nEach condition's studies together, corner by corner (means over the "
+               "agents; the first success over those that reached).\n\n" + table(pool))
+    md += paired_table(pairs)
     (args.out / "comparison.md").write_text(md)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=1))
     if pairs["pairs"]:
         (args.out / "paired.json").write_text(json.dumps(pairs, indent=1))
+    if pool:
+        (args.out / "pooled.json").write_text(json.dumps(pool, indent=1))
     print(md)
     if args.figure:
-        print(f"wrote {figure(rows, args.out / 'comparison.png')}")
+        print(f"wrote {figure(pool or rows, args.out / 'comparison.png')}")
 
 
 if __name__ == "__main__":

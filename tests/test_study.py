@@ -314,6 +314,45 @@ def test_compare_studies_pairs_agents_by_corner_and_seed_across_conditions(tiny_
         assert sum(f is not None for f in s["first_successes"]) == s["reached"]
 
 
+def test_compare_studies_pools_a_conditions_studies_corner_by_corner():
+    """``compare_studies.pooled``: one row per condition with its studies' agents of each corner
+    together -- counts summed, agent-weighted means, the first success over the agents that reached,
+    per-muscle lists and seeds joined, a study given twice once; nothing when every condition has a
+    single study."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_studies import pooled, table
+    finally:
+        sys.path.pop(0)
+
+    def corner(agents, reached, first, lam, cap_f, seeds, firsts):
+        return dict(agents=agents, reached=reached, first_success=first, best_reward=lam, lambda_mean=lam,
+                    below_lambda0=10 * lam, at_cap=lam, kept_in_use=20 * lam, capacity_mean=cap_f,
+                    final_lambda=[[lam] * 3] * agents, mean_activation=[[0.5] * 3] * agents,
+                    seeds=seeds, first_successes=firsts)
+
+    a1 = dict(run="s1", condition="adaptation", episodes=8500,
+              corners={"1": corner(1, 1, 100.0, 1.0, None, [101], [100]),
+                       "2": corner(1, 0, None, 2.0, None, [101], [None])})
+    a2 = dict(run="s2", condition="adaptation", episodes=8500,
+              corners={"1": corner(3, 2, 400.0, 2.0, None, [102, 103, 104], [300, None, 500])})
+    f1 = dict(run="f1", condition="adaptation + fatigue", episodes=8500,
+              corners={"1": corner(1, 0, None, 1.0, 0.9, [101], [None])})
+    assert pooled([a1, f1]) == []
+    adapt, fatigue = pooled([a1, a2, a1, f1])
+    assert (adapt["condition"], adapt["studies"], adapt["run"], adapt["episodes"]) == ("adaptation", 2, "s1 + s2", [8500])
+    c1 = adapt["corners"]["1"]
+    assert (c1["agents"], c1["reached"]) == (4, 3)
+    assert c1["first_success"] == pytest.approx((100 + 2 * 400) / 3)
+    assert c1["lambda_mean"] == pytest.approx((1.0 + 3 * 2.0) / 4) and c1["kept_in_use"] == pytest.approx(35.0)
+    assert c1["capacity_mean"] is None and len(c1["final_lambda"]) == 4
+    assert c1["seeds"] == [101, 102, 103, 104] and c1["first_successes"] == [100, 300, None, 500]
+    assert adapt["corners"]["2"]["first_success"] is None and adapt["corners"]["2"]["agents"] == 1
+    assert fatigue["corners"]["1"]["capacity_mean"] == pytest.approx(0.9) and fatigue["studies"] == 1
+    md = table([adapt, fatigue])
+    assert "| adaptation | 1 | 1.750 | 3 of 4 (300) | 1.75 |" in md and "| adaptation + fatigue | 1 |" in md
+
+
 def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
     """`warpworm study --seeds 2 --first-seed 103` runs seeds 103 and 104 (to add to a study of
     101 and 102); a negative first seed is refused with the flag's name."""
