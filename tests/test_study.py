@@ -30,6 +30,11 @@ def tiny_study(tmp_path_factory):
 def test_tiny_study_runs_with_the_documented_schema(tiny_study):
     out, summary = tiny_study
     assert summary["agents"] == 4 and summary["episodes"] == 30
+    import warp as wp  # the machine it ran on, with the versions that decide its numbers
+
+    host = json.loads((out / "summary.json").read_text())["host"]
+    assert host == summary["host"] and host["cpu_cores"] >= 1 and host["machine"] and "gpu" not in host
+    assert host["packages"]["warp-lang"] == wp.config.version and set(host["packages"]) >= {"torch", "numpy"}
     t = read_results(out)
     assert t.column_names == SCHEMA and t.num_rows == 4 * 30
     assert t.schema.field("A").type.list_size == 42

@@ -58,6 +58,7 @@ def test_train_writes_a_complete_run_and_eval_reads_it(tmp_path):
     cfg = RunConfig(corner=5, episodes=24, checkpoint_every=10, episode_duration=0.02, seed=3)
     summary = train(cfg, tmp_path / "run", progress=False)
     assert summary["episodes"] == 24
+    assert summary["host"]["cpu_cores"] >= 1 and summary["host"]["packages"]["stable-baselines3"]
     ep = read_episodes(tmp_path / "run")
     assert ep["episode"].tolist() == list(range(24)) and ep["lambda"].shape == (24, 42)
     assert np.all(ep["lambda"][1:] >= ep["lambda"][:-1])  # adaptive ceilings only grow

@@ -11,7 +11,8 @@ A run directory holds:
   written at rollout boundaries, i.e. right after a PPO update, so every episode recorded
   before a checkpoint has been learned from;
 - ``recordings/``     -- with ``--record-every N``: an evaluation rollout every N episodes;
-- ``model.zip``, ``ceilings.npy`` (final, ``(num_envs, muscles)`` Pa), ``summary.json``.
+- ``model.zip``, ``ceilings.npy`` (final, ``(num_envs, muscles)`` Pa), ``summary.json`` (with ``host``,
+  the machine it ran on: :func:`warpworm.host.describe_host`).
 
 Two learners train the same agent (``learner``): ``"sb3"`` (default), SB3's own ``PPO.learn``; and
 ``"batched"``, the study's :class:`~warpworm.learners.BatchedPPO` with one agent, which is SB3's PPO
@@ -40,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .host import describe_host
 from .task import WormReachVectorEnv
 from .task.sb3 import SB3WormVecEnv
 
@@ -289,7 +291,7 @@ def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = F
     np.save(run_dir / "ceilings.npy", env.ceilings)
     np.savez(run_dir / "final_state.npz", **env.get_state())
     summary = summarize(run_dir)
-    summary.update(wall_s=time.perf_counter() - t0, learner=cfg.learner, **extra)
+    summary.update(wall_s=time.perf_counter() - t0, learner=cfg.learner, **extra, host=describe_host(str(env.device)))
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 

@@ -33,7 +33,8 @@ Run directory:
   (:func:`study_timing`);
 - ``summary.json``       -- counts, the learner and where the wall time went: ``simulate_s``
   (stepping the worms), ``agents_s`` (the learners: waiting for the SB3 worker processes, or the
-  batched learner's acting and updates), ``io_s`` (results, checkpoints).
+  batched learner's acting and updates), ``io_s`` (results, checkpoints); and ``host``, the machine
+  this segment ran on (:func:`warpworm.host.describe_host`: CPU model, GPU, package versions).
 
 ``--resume`` restarts from the newest complete checkpoint: result parts beyond it are dropped
 and every agent and worm continues from there, so each (agent, episode) appears exactly once.
@@ -52,6 +53,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ..host import describe_host
 
 MUSCLE_COLUMNS = ("A", "lambda", "force", "strain")
 LEARNERS = ("sb3", "batched")
@@ -343,7 +346,8 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
             bar.close()
     np.savez(run_dir / "hub" / "final_state.npz", **env.get_state())
     summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, learner=cfg.learner, **extra,
-                   setup_s=timing.pop("setup_s"), wall_s=timing.pop("wall_s"), **timing, device=str(env.device))
+                   setup_s=timing.pop("setup_s"), wall_s=timing.pop("wall_s"), **timing, device=str(env.device),
+                   host=describe_host(str(env.device)))
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
