@@ -5,11 +5,14 @@ made which numbers."""
 
 from __future__ import annotations
 
+import importlib
 import os
 import platform
-from importlib import metadata
 
-PACKAGES = ("warp-lang", "torch", "numpy", "stable-baselines3", "gymnasium")
+PACKAGES = {"warp-lang": "warp", "torch": "torch", "numpy": "numpy", "stable-baselines3": "stable_baselines3",
+            "gymnasium": "gymnasium"}
+"""Package name -> module whose imported version is recorded (the one that ran, even where an
+environment holds two installs of a package)."""
 
 
 def cpu_model() -> str:
@@ -25,14 +28,16 @@ def cpu_model() -> str:
 
 
 def describe_host(device: str = "cpu") -> dict:
-    """A JSON-ready record: machine, CPU model and cores, Python, the package versions of
+    """A JSON-ready record: machine, CPU model and cores, Python, the imported versions of the
     :data:`PACKAGES` (None where one is not installed) and, for a CUDA ``device``, the GPU's name."""
     versions = {}
-    for name in PACKAGES:
+    for name, module in PACKAGES.items():
         try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
+            mod = importlib.import_module(module)
+        except ImportError:
             versions[name] = None
+            continue
+        versions[name] = mod.config.version if module == "warp" else getattr(mod, "__version__", None)
     out = dict(machine=f"{platform.machine()} {platform.system()}", cpu=cpu_model(), cpu_cores=os.cpu_count() or 1,
                python=platform.python_version(), packages=versions)
     if str(device).startswith("cuda"):
