@@ -218,12 +218,18 @@ def test_codesign_end_to_end(study, tmp_path, capsys):
     assert "## Smallest k that still reaches within 1 mm" in md and "| 2 | lambda_0 |" in md
     assert "no ranking: none of its 2 agents reached the target" in md and "| 8 | 2 lambda_0 | 6 |" in md
     assert "python -m warpworm codesign" in md
+    import warp as wp  # the machine it ran on
+
+    assert rec["host"]["packages"]["warp-lang"] == rec["warp"] == wp.config.version
+    assert rec["machine"] == f"{rec['host']['machine']}, {rec['host']['cpu_cores']} CPU cores"
+    assert f"Ran on: " in md and f"warp-lang {wp.config.version}" in md
     # without a random baseline the report says so instead of "none of the k"
     from warpworm.codesign.report import results_markdown
 
     bare = json.loads(json.dumps(rec))
     bare["settings"]["random_subsets"] = 0
     md0 = results_markdown(bare)
+    assert "Ran on: " not in results_markdown({k: v for k, v in bare.items() if k != "host"})  # an older record
     assert "no random baseline was searched" in md0 and "| not searched | not searched |" in md0
     # a top k that ends inside a tie of scores is named (the synthetic agent's used muscles do not tie)
     assert "equal scores" not in md0

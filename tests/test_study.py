@@ -72,6 +72,9 @@ def test_figures_render(tiny_study):
     md = (out / "figures" / "results.md").read_text()
     assert "| 2 |" in md and "## Per agent" in md and "| 3 | 7 | non-adaptive | 101 |" in md and "## Time" in md and "Measured wall time of the whole study" in md
     assert "Partial" not in md and "Extrapolated" not in md
+    import warp as wp  # the machine the study ran on, from summary.json's host record
+
+    assert f"## Machine\n\n" in md and f"warp-lang {wp.config.version}" in md and "CPU cores" in md
 
 
 def test_lockstep_agent_equals_the_same_agent_trained_alone(tmp_path):

@@ -47,4 +47,16 @@ def describe_host(device: str = "cpu") -> dict:
     return out
 
 
-__all__ = ["PACKAGES", "cpu_model", "describe_host"]
+def host_words(host: dict) -> str:
+    """One line for a results page: GPU (if any), CPU model and cores, Python and the package
+    versions of a :func:`describe_host` record, e.g. ``AMD EPYC 7B13, 2 CPU cores (x86_64 Linux);
+    Python 3.11.7; warp-lang 1.20.1, torch 2.13.0+cpu, ...``."""
+    cpu = host.get("cpu") or "unknown CPU"
+    words = f"{cpu}, {host['cpu_cores']} CPU cores ({host['machine']})"
+    if host.get("gpu"):
+        words = f"{host['gpu']}; {words}"
+    packages = ", ".join(f"{k} {v}" for k, v in host["packages"].items() if v is not None)
+    return f"{words}; Python {host['python']}; {packages}"
+
+
+__all__ = ["PACKAGES", "cpu_model", "describe_host", "host_words"]

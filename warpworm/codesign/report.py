@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..host import host_words
 from ..plotting import MUSCLE_COLOUR, PRUNED_COLOUR, STRUCTURE_COLOUR, _pyplot, lattice_unwrapping
 from .ranking import top_k_membership
 
@@ -172,6 +173,8 @@ def results_markdown(record: dict) -> str:
         f"Study `{record['study']}`; {record['date']}; {record['machine']}; device {record['device']}; "
         f"Warp {record['warp']}; {s['dtype']}.", "",
     ]
+    if record.get("host"):  # codesign.json files written before the host record lack it
+        lines += [f"Ran on: {host_words(record['host'])}.", ""]
     if record.get("command"):
         lines += ["```bash", record["command"], "```", ""]
     if record.get("timing"):

@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import datetime
 import json
-import platform
 from pathlib import Path
 
 import numpy as np
 
+from ..host import describe_host
 from ..task.reward import SUCCESS_RADIUS
 from ..worm import LatticeWormConfig, build_lattice_worm
 from .design import Design, check_muscles, write_design
@@ -131,10 +131,11 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
     reach = reach_designs(base, designs, corners, ceilings, duration=episode_duration, iterations=iterations,
                           dtype=dtype, device=device, progress=progress)
     search_s = time.perf_counter() - t_search
+    host = describe_host(device)
     record = dict(
         study=str(study_dir), command=command, date=datetime.date.today().isoformat(),
-        machine=f"{platform.machine()} {platform.system()}, {_cpu_count()} CPU cores", device=device,
-        warp=_warp_version(), settings=dict(ks=ks, corners=corners, random_subsets=random_subsets, seed=seed,
+        machine=f"{host['machine']}, {host['cpu_cores']} CPU cores", host=host, device=device,
+        warp=host["packages"]["warp-lang"], settings=dict(ks=ks, corners=corners, random_subsets=random_subsets, seed=seed,
                                             last=last, iterations=iterations, episode_duration=episode_duration,
                                             dtype=dtype, ceilings=ceilings, success_radius_m=SUCCESS_RADIUS),
         ranking=ranking.to_json(),
@@ -216,18 +217,6 @@ def summarise(record: dict) -> dict:
                     random_any=smallest(lambda r: r["random_reaching"] > 0)))
         out[lam] = per_lam
     return out
-
-
-def _warp_version() -> str:
-    import warp as wp
-
-    return wp.config.version
-
-
-def _cpu_count() -> int:
-    import os
-
-    return os.cpu_count() or 1
 
 
 __all__ = ["build_designs", "parse_ks", "run_codesign", "summarise"]

@@ -14,7 +14,7 @@
   agents did), fraction of unstable episodes; per agent its max reward, first success,
   success rate over its last 500 episodes and final ceilings; a study stopped before its last episode is
   labelled partial; where the time went (``hub/progress.jsonl``: measured rate, and the full run
-  extrapolated from it, labelled as such).
+  extrapolated from it, labelled as such) and the machine it ran on (``summary.json``'s ``host``).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..host import host_words
 from ..plotting import MUSCLE_COLOUR, STRUCTURE_COLOUR, _pyplot
 from .runner import read_results, study_timing
 
@@ -348,6 +349,21 @@ def _timing_lines(run_dir: Path, heading: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def host_section(run_dir: str | Path) -> str:
+    """results.md's "Machine" section from ``summary.json``'s ``host`` record -- one line per
+    distinct machine of a sharded study's shards -- ('' for a study without one: not finished, or
+    written before the record existed)."""
+    summary = Path(run_dir) / "summary.json"
+    if not summary.exists():
+        return ""
+    s = json.loads(summary.read_text())
+    hosts = [s.get("host")] + [shard.get("host") for shard in s.get("summaries", [])]
+    lines = list(dict.fromkeys(host_words(h) for h in hosts if h))
+    if not lines:
+        return ""
+    return "\n## Machine\n\n" + "".join(f"- {line}.\n" if len(lines) > 1 else f"{line}.\n" for line in lines)
+
+
 def make_all(run_dir: str | Path, *, agent: int | None = None, device: str = "cpu") -> list[Path]:
     """Write every figure (PNG + PDF) and results.md into ``RUN_DIR/figures``; returns the paths.
 
@@ -367,5 +383,5 @@ def make_all(run_dir: str | Path, *, agent: int | None = None, device: str = "cp
         worm = build_lattice_worm(LatticeWormConfig.from_toml(run_dir / "worm.toml"), device=device)
     paths += activation_heatmap(data, out, worm=worm, device=device)
     md = out / "results.md"
-    md.write_text(results_table(data) + agent_table(data) + timing_section(run_dir))
+    md.write_text(results_table(data) + agent_table(data) + timing_section(run_dir) + host_section(run_dir))
     return paths + [md]
