@@ -24,6 +24,11 @@ Pooled: where one condition has several studies (one study per seed, say), ``com
 gets a "Pooled by condition" table, each condition's agents of a corner together (means over the
 agents, first successes over those that reached), written to ``pooled.json``; the figure then
 draws one panel per condition.
+
+Use and ceiling: per condition, every agent's muscles counted by use over the last 500 episodes
+(unused, in part, in full use) and by final ceiling (below 0.6, 0.6-1, 1-1.5, 1.5-2 lambda_0), with
+the muscles in full use that end below lambda_0 per agent; in ``comparison.md`` and
+``use_by_ceiling.json``.
 """
 
 from __future__ import annotations
@@ -40,6 +45,10 @@ from warpworm.study.figures import load, rolling_mean
 from warpworm.worm import LatticeWormConfig
 
 USED = 0.1  # mean activation from which a muscle counts as kept in use
+FULL = 0.9  # mean activation from which a muscle counts as in full use
+CEILING_BINS = (0.6, 1.0, 1.5)
+"""Edges (x lambda_0) of the ceiling ranges of :func:`use_by_ceiling`: [floor, 0.6), [0.6, 1),
+[1, 1.5), [1.5, cap]; with atrophy's floor 0.5 lambda_0, the first is "near the floor"."""
 
 
 def condition(config: dict) -> str:
@@ -165,6 +174,49 @@ def pooled(rows: list[dict]) -> list[dict]:
     return out
 
 
+def use_by_ceiling(rows: list[dict]) -> list[dict]:
+    """Per condition (its studies together, a study given twice once), every adaptive agent's
+    muscles counted by use over the last 500 episodes (unused: mean A < USED; in part; in full use:
+    mean A >= FULL) and by final ceiling (the ranges of :data:`CEILING_BINS`): do muscles in use
+    end below lambda_0, as atrophy lets them when they were idle earlier?"""
+    by: dict[str, list] = {}
+    seen = set()
+    for r in rows:
+        if r["run"] in seen:
+            continue
+        seen.add(r["run"])
+        agents = by.setdefault(r["condition"], [])
+        for s in r["corners"].values():
+            agents += list(zip(s["final_lambda"], s["mean_activation"]))
+    edges = (-np.inf, *CEILING_BINS, np.inf)
+    out = []
+    for cond, agents in by.items():  # (an agent's muscles, its mean activations); a pruned worm has fewer
+        lam = np.concatenate([np.asarray(x[0], float) for x in agents])
+        use = np.concatenate([np.asarray(x[1], float) for x in agents])
+        cls = dict(unused=use < USED, part=(use >= USED) & (use < FULL), full=use >= FULL)
+        counts = {k: [int(np.sum(m & (lam >= lo) & (lam < hi))) for lo, hi in zip(edges[:-1], edges[1:])]
+                  for k, m in cls.items()}
+        out.append(dict(condition=cond, agents=len(agents), muscles=int(lam.size), counts=counts,
+                        full_below_lambda0_per_agent=float(np.sum(cls["full"] & (lam < 1.0 - 1e-9)) / len(agents))))
+    return out
+
+
+def use_table(result: list[dict]) -> str:
+    """``comparison.md``'s "Use and ceiling" section."""
+    names = ["below 0.6", "0.6 to 1", "1 to 1.5", "1.5 to the cap"]
+    lines = ["", "## Use and ceiling", "",
+             f"Every adaptive agent's muscles at its last episode, by use over the last 500 episodes (unused: "
+             f"mean A < {USED}; in full use: mean A >= {FULL}) and by ceiling (lambda / lambda_0).", "",
+             "| condition | agents | use | " + " | ".join(names) + " | in full use below lambda_0, per agent |",
+             "|---|---:|---|" + "---:|" * len(names) + "---:|"]
+    for r in result:
+        for k, label in (("unused", "unused"), ("part", "in part"), ("full", "in full use")):
+            last = f"{r['full_below_lambda0_per_agent']:.1f}" if k == "full" else ""
+            lines.append(f"| {r['condition']} | {r['agents']} | {label} | "
+                         + " | ".join(str(v) for v in r["counts"][k]) + f" | {last} |")
+    return "\n".join(lines) + "\n"
+
+
 def paired_table(result: dict) -> str:
     """``comparison.md``'s "Paired agents" section ('' when nothing pairs)."""
     if not result["pairs"]:
@@ -239,11 +291,13 @@ def main() -> None:
     if pool:
         md += ("\n## Pooled by condition\n\nEach condition's studies together, corner by corner (means over the "
                "agents; the first success over those that reached).\n\n" + table(pool))
-    md += paired_table(pairs)
+    use = use_by_ceiling(rows)
+    md += use_table(use) + paired_table(pairs)
     (args.out / "comparison.md").write_text(md)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=1))
     if pairs["pairs"]:
         (args.out / "paired.json").write_text(json.dumps(pairs, indent=1))
+    (args.out / "use_by_ceiling.json").write_text(json.dumps(use, indent=1))
     if pool:
         (args.out / "pooled.json").write_text(json.dumps(pool, indent=1))
     print(md)

@@ -361,6 +361,29 @@ def test_compare_studies_pools_a_conditions_studies_corner_by_corner():
     assert "| adaptation | 1 | 1.750 | 3 of 4 (300) | 1.75 |" in md and "| adaptation + fatigue | 1 |" in md
 
 
+def test_compare_studies_counts_muscles_by_use_and_ceiling():
+    """``compare_studies.use_by_ceiling``: per condition (a study given twice once), each agent's
+    muscles by use (unused < 0.1 <= in part < 0.9 <= in full use) and by final ceiling range, and the
+    muscles in full use below lambda_0 per agent."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_studies import use_by_ceiling, use_table
+    finally:
+        sys.path.pop(0)
+    a = dict(run="s1", condition="adaptation + atrophy", corners={
+        "1": dict(final_lambda=[[0.5, 0.55, 0.8, 1.0, 1.6, 2.0]], mean_activation=[[0.0, 0.95, 1.0, 0.5, 0.05, 0.9]]),
+        "2": dict(final_lambda=[[0.7, 1.2]], mean_activation=[[0.09, 0.1]])})
+    b = dict(run="s2", condition="adaptation", corners={"1": dict(final_lambda=[[1.5]], mean_activation=[[1.0]])})
+    atrophy, adapt = use_by_ceiling([a, b, a])
+    assert (atrophy["condition"], atrophy["agents"], atrophy["muscles"]) == ("adaptation + atrophy", 2, 8)
+    assert atrophy["counts"] == dict(unused=[1, 1, 0, 1], part=[0, 0, 2, 0], full=[1, 1, 0, 1])
+    assert atrophy["full_below_lambda0_per_agent"] == pytest.approx(1.0)
+    assert adapt["counts"]["full"] == [0, 0, 0, 1] and adapt["full_below_lambda0_per_agent"] == 0.0
+    md = use_table([atrophy, adapt])
+    assert "| adaptation + atrophy | 2 | in full use | 1 | 1 | 0 | 1 | 1.0 |" in md
+    assert "| adaptation | 1 | unused | 0 | 0 | 0 | 0 |  |" in md
+
+
 def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
     """`warpworm study --seeds 2 --first-seed 103` runs seeds 103 and 104 (to add to a study of
     101 and 102); a negative first seed is refused with the flag's name."""
