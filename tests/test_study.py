@@ -271,8 +271,11 @@ def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
     rows_a = json.loads((tmp_path / "a" / "comparison.json").read_text())
     rows_b = json.loads((tmp_path / "b" / "comparison.json").read_text())
     assert rows_b == rows_a + rows_a
-    table = (tmp_path / "a" / "comparison.md").read_text().splitlines()
-    assert (tmp_path / "b" / "comparison.md").read_text().splitlines() == table + table[2:]
+    table, *sections_a = (tmp_path / "a" / "comparison.md").read_text().split("\n## ")
+    table_b, *sections_b = (tmp_path / "b" / "comparison.md").read_text().split("\n## ")
+    table = table.splitlines()
+    assert table_b.splitlines() == table + table[2:]
+    assert sections_b == sections_a and sections_a[0].startswith("Use and ceiling")  # the study given twice once
     bad = subprocess.run([*script, str(tmp_path / "nothing"), "--out", str(tmp_path / "c")], capture_output=True,
                          text=True)
     assert bad.returncode != 0 and "neither a study directory" in bad.stderr
