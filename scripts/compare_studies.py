@@ -134,17 +134,24 @@ def paired(rows: list[dict]) -> dict:
     return dict(pairs=pairs, unpaired_runs=unpaired)
 
 
-def pooled(rows: list[dict]) -> list[dict]:
-    """One row per condition, its studies' agents of each corner together (a study given twice counts
-    once): agent counts and reached summed, the other columns agent-weighted means (the mean first
-    success over the agents that reached; the capacity over the studies that have one), the per-muscle
-    lists and seeds joined. ``[]`` when no condition has more than one study."""
+def by_condition(rows: list[dict]) -> dict[str, list[dict]]:
+    """The rows grouped by condition, in order of appearance; a study given twice (the same ``run``)
+    counts once."""
     by: dict[str, list[dict]] = {}
     seen = set()
     for r in rows:
         if r["run"] not in seen:
             seen.add(r["run"])
             by.setdefault(r["condition"], []).append(r)
+    return by
+
+
+def pooled(rows: list[dict]) -> list[dict]:
+    """One row per condition, its studies' agents of each corner together (a study given twice counts
+    once): agent counts and reached summed, the other columns agent-weighted means (the mean first
+    success over the agents that reached; the capacity over the studies that have one), the per-muscle
+    lists and seeds joined. ``[]`` when no condition has more than one study."""
+    by = by_condition(rows)
     if all(len(rs) == 1 for rs in by.values()):
         return []
 
@@ -179,18 +186,11 @@ def use_by_ceiling(rows: list[dict]) -> list[dict]:
     muscles counted by use over the last 500 episodes (unused: mean A < USED; in part; in full use:
     mean A >= FULL) and by final ceiling (the ranges of :data:`CEILING_BINS`): do muscles in use
     end below lambda_0, as atrophy lets them when they were idle earlier?"""
-    by: dict[str, list] = {}
-    seen = set()
-    for r in rows:
-        if r["run"] in seen:
-            continue
-        seen.add(r["run"])
-        agents = by.setdefault(r["condition"], [])
-        for s in r["corners"].values():
-            agents += list(zip(s["final_lambda"], s["mean_activation"]))
     edges = (-np.inf, *CEILING_BINS, np.inf)
     out = []
-    for cond, agents in by.items():  # (an agent's muscles, its mean activations); a pruned worm has fewer
+    for cond, rs in by_condition(rows).items():
+        # (an agent's ceilings, its mean activations) per agent; a pruned worm has fewer muscles
+        agents = [x for r in rs for c in r["corners"].values() for x in zip(c["final_lambda"], c["mean_activation"])]
         lam = np.concatenate([np.asarray(x[0], float) for x in agents])
         use = np.concatenate([np.asarray(x[1], float) for x in agents])
         cls = dict(unused=use < USED, part=(use >= USED) & (use < FULL), full=use >= FULL)
@@ -203,7 +203,8 @@ def use_by_ceiling(rows: list[dict]) -> list[dict]:
 
 def use_table(result: list[dict]) -> str:
     """``comparison.md``'s "Use and ceiling" section."""
-    names = ["below 0.6", "0.6 to 1", "1 to 1.5", "1.5 to the cap"]
+    names = ([f"below {CEILING_BINS[0]:g}"] + [f"{a:g} to {b:g}" for a, b in zip(CEILING_BINS, CEILING_BINS[1:])]
+             + [f"{CEILING_BINS[-1]:g} to the cap"])
     lines = ["", "## Use and ceiling", "",
              f"Every adaptive agent's muscles at its last episode, by use over the last 500 episodes (unused: "
              f"mean A < {USED}; in full use: mean A >= {FULL}) and by ceiling (lambda / lambda_0).", "",
