@@ -387,6 +387,41 @@ def test_compare_studies_counts_muscles_by_use_and_ceiling():
     assert "| adaptation | 1 | unused | 0 | 0 | 0 | 0 |  |" in md
 
 
+def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, tmp_path):
+    """``scripts/where_runs_part.py``: a study against itself never parts; with atrophy the adaptive
+    agents keep episode 1's actions and reward and part where the ceilings do, the fixed agents never."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from where_runs_part import parting
+    finally:
+        sys.path.pop(0)
+    out, _ = tiny_study
+    atrophy = tmp_path / "atrophy"
+    run_study(StudyConfig(**TINY, atrophy=True), atrophy, progress=False)
+    same = parting(load(out), load(out))
+    assert len(same["pairs"]) == 4 and all(p["first_parting"] is None and p["episodes_differing"] == 0
+                                           for p in same["pairs"]) and same["unpaired"] == []
+    a, b = load(out), load(atrophy)
+    result = parting(a, b)
+    for p in result["pairs"]:
+        assert p["episodes"] == 30
+        if not p["adaptive"]:
+            assert p["first_parting"] is None
+            continue
+        i = next(k for k, ag in enumerate(a["agents"]) if (ag["corner"], ag["adaptive"]) == (p["corner"], True))
+        first = np.nonzero((a["lambda"][i] != b["lambda"][i]).any(axis=1))[0][0] + 1
+        assert p["first_parting"] == first and "lambda" in p["columns_at_parting"] and p["episodes_differing"] >= 30 - first
+        assert (a["A"][i, 0] == b["A"][i, 0]).all() and a["reward"][i, 0] == b["reward"][i, 0]
+    with pytest.raises(ValueError, match="capacity"):
+        parting(a, b, columns=("reward", "capacity"))
+    script = [sys.executable, str(ROOT / "scripts" / "where_runs_part.py"), str(out), str(atrophy)]
+    subprocess.run([*script, "--out", str(tmp_path / "cmp")], check=True, capture_output=True, timeout=120)
+    md = (tmp_path / "cmp" / "part.md").read_text()
+    assert md.count("| never |") == 2 and json.loads((tmp_path / "cmp" / "part.json").read_text())["atol"] == 0.0
+    bad = subprocess.run([*script, "--out", str(tmp_path / "x"), "--atol", "-1"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--atol must be >= 0" in bad.stderr
+
+
 def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
     """`warpworm study --seeds 2 --first-seed 103` runs seeds 103 and 104 (to add to a study of
     101 and 102); a negative first seed is refused with the flag's name."""
