@@ -29,6 +29,13 @@ Use and ceiling: per condition, every agent's muscles counted by use over the la
 (unused, in part, in full use) and by final ceiling (below 0.6, 0.6-1, 1-1.5, 1.5-2 lambda_0), with
 the muscles in full use that end below lambda_0 per agent; in ``comparison.md`` and
 ``use_by_ceiling.json``.
+
+Holding at the end: per condition and corner (a study given twice once), the agents that reached
+the target and, of those, the ones that still hold it at the end (success in at least ``HOLD`` of
+their last 500 episodes) and the ones that lost it, with every agent's success rate over those
+episodes; in ``comparison.md`` and ``holding.json``. An agent can learn a corner and lose it late
+in training; "reached" alone does not tell. Rows from a ``comparison.json`` written before agents
+carried their late success rates take no part (the section names them).
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ from warpworm.worm import LatticeWormConfig
 
 USED = 0.1  # mean activation from which a muscle counts as kept in use
 FULL = 0.9  # mean activation from which a muscle counts as in full use
+HOLD = 0.5  # success rate over an agent's last 500 episodes from which it holds its corner at the end
 CEILING_BINS = (0.6, 1.0, 1.5)
 """Edges (x lambda_0) of the ceiling ranges of :func:`use_by_ceiling`: [floor, 0.6), [0.6, 1),
 [1, 1.5), [1.5, cap]; with atrophy's floor 0.5 lambda_0, the first is "near the floor"."""
@@ -65,7 +73,7 @@ def summarise(run: Path, last: int = 500) -> dict:
     out = dict(run=str(run), condition=condition(data["config"]), episodes=int(data["reward"].shape[1]), corners={})
     for c in sorted({a["corner"] for a in data["agents"] if a["adaptive"]}):
         ids = [a["agent"] for a in data["agents"] if a["corner"] == c and a["adaptive"]]
-        firsts, lam_end, used, cap_end = [], [], [], []
+        firsts, lam_end, used, cap_end, late = [], [], [], [], []
         seeds = [int(data["agents"][i]["seed"]) for i in ids]
         for i in ids:
             n = int(np.isfinite(data["reward"][i]).sum())
@@ -73,6 +81,7 @@ def summarise(run: Path, last: int = 500) -> dict:
             firsts.append(hit[0] + 1 if len(hit) else np.nan)
             lam_end.append(data["lambda"][i, n - 1] / lam0)
             used.append(np.nanmean(data["A"][i, max(0, n - last): n], axis=0))
+            late.append(float(np.mean(data["success_tier"][i, max(0, n - last): n] == 2)))
             if "capacity" in data:
                 cap_end.append(data["capacity"][i, n - 1])
         lam_end, used = np.array(lam_end), np.array(used)
@@ -85,7 +94,7 @@ def summarise(run: Path, last: int = 500) -> dict:
             kept_in_use=float(np.mean(np.sum(used >= USED, axis=1))),
             capacity_mean=float(np.mean(cap_end)) if cap_end else None,
             final_lambda=lam_end.tolist(), mean_activation=used.tolist(),
-            seeds=seeds, first_successes=[None if np.isnan(x) else int(x) for x in f])
+            seeds=seeds, first_successes=[None if np.isnan(x) else int(x) for x in f], success_last=late)
     return out
 
 
@@ -201,6 +210,51 @@ def use_by_ceiling(rows: list[dict]) -> list[dict]:
     return out
 
 
+def holding(rows: list[dict]) -> dict:
+    """Per condition (a study given twice once) and corner: ``agents``, ``reached`` (ever within d),
+    ``held`` (reached, and success in at least :data:`HOLD` of the last 500 episodes), ``lost``
+    (reached, not held) and every agent's late success rate; ``without`` lists the runs whose rows
+    carry no late success rates."""
+    out, without = [], []
+    for cond, rs in by_condition(rows).items():
+        corners: dict[str, dict] = {}
+        for r in rs:
+            if any("success_last" not in c for c in r["corners"].values()):
+                without.append(r["run"])
+                continue
+            for c, x in r["corners"].items():
+                k = corners.setdefault(c, dict(agents=0, reached=0, held=0, lost=0, success_last=[]))
+                reached = [v is not None for v in x["first_successes"]]
+                k["agents"] += x["agents"]
+                k["reached"] += sum(reached)
+                k["held"] += sum(ok and v >= HOLD for ok, v in zip(reached, x["success_last"]))
+                k["success_last"] += x["success_last"]
+        for k in corners.values():
+            k["lost"] = k["reached"] - k["held"]
+        if corners:
+            out.append(dict(condition=cond, corners=dict(sorted(corners.items(), key=lambda kv: int(kv[0])))))
+    return dict(conditions=out, without=without)
+
+
+def holding_table(result: dict) -> str:
+    """``comparison.md``'s "Holding at the end" section ('' when no row has late success rates)."""
+    if not result["conditions"]:
+        return ""
+    lines = ["", "## Holding at the end", "",
+             f"Of the agents that reached the target, those that still succeed in at least {HOLD:.0%} of their "
+             "last 500 episodes (held) and those that do not (lost); the success rate over those episodes, "
+             "agent by agent.", "",
+             "| condition | corner | agents | reached | held | lost | success, last 500 episodes |",
+             "|---|---:|---:|---:|---:|---:|---|"]
+    for r in result["conditions"]:
+        for c, k in r["corners"].items():
+            rates = ", ".join(f"{v:.0%}" for v in k["success_last"])
+            lines.append(f"| {r['condition']} | {c} | {k['agents']} | {k['reached']} | {k['held']} | {k['lost']} | {rates} |")
+    if result["without"]:
+        lines += ["", "Not counted (no late success rates in these rows): " + ", ".join(result["without"])]
+    return "\n".join(lines) + "\n"
+
+
 def use_table(result: list[dict]) -> str:
     """``comparison.md``'s "Use and ceiling" section."""
     names = ([f"below {CEILING_BINS[0]:g}"] + [f"{a:g} to {b:g}" for a, b in zip(CEILING_BINS, CEILING_BINS[1:])]
@@ -293,12 +347,15 @@ def main() -> None:
         md += ("\n## Pooled by condition\n\nEach condition's studies together, corner by corner (means over the "
                "agents; the first success over those that reached).\n\n" + table(pool))
     use = use_by_ceiling(rows)
-    md += use_table(use) + paired_table(pairs)
+    hold = holding(rows)
+    md += use_table(use) + holding_table(hold) + paired_table(pairs)
     (args.out / "comparison.md").write_text(md)
     (args.out / "comparison.json").write_text(json.dumps(rows, indent=1))
     if pairs["pairs"]:
         (args.out / "paired.json").write_text(json.dumps(pairs, indent=1))
     (args.out / "use_by_ceiling.json").write_text(json.dumps(use, indent=1))
+    if hold["conditions"]:
+        (args.out / "holding.json").write_text(json.dumps(hold, indent=1))
     if pool:
         (args.out / "pooled.json").write_text(json.dumps(pool, indent=1))
     print(md)

@@ -276,6 +276,7 @@ def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
     table = table.splitlines()
     assert table_b.splitlines() == table + table[2:]
     assert sections_b == sections_a and sections_a[0].startswith("Use and ceiling")  # the study given twice once
+    assert sections_a[1].startswith("Holding at the end") and (tmp_path / "a" / "holding.json").is_file()
     bad = subprocess.run([*script, str(tmp_path / "nothing"), "--out", str(tmp_path / "c")], capture_output=True,
                          text=True)
     assert bad.returncode != 0 and "neither a study directory" in bad.stderr
@@ -385,6 +386,29 @@ def test_compare_studies_counts_muscles_by_use_and_ceiling():
     md = use_table([atrophy, adapt])
     assert "| adaptation + atrophy | 2 | in full use | 1 | 1 | 0 | 1 | 1.0 |" in md
     assert "| adaptation | 1 | unused | 0 | 0 | 0 | 0 |  |" in md
+
+
+def test_compare_studies_tells_agents_that_hold_their_corner_from_those_that_lost_it():
+    """``compare_studies.holding``: of the agents that reached, those with success in at least HOLD
+    of their last 500 episodes hold their corner, the others lost it; a study given twice counts
+    once, and rows without late success rates are named and left out."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_studies import HOLD, holding, holding_table
+    finally:
+        sys.path.pop(0)
+    a = dict(run="s1", condition="adaptation", corners={
+        "7": dict(agents=3, first_successes=[13, 40, None], success_last=[HOLD, HOLD - 0.1, 0.0])})
+    b = dict(run="s2", condition="adaptation", corners={"7": dict(agents=1, first_successes=[5], success_last=[0.95])})
+    old = dict(run="s0", condition="adaptation + atrophy", corners={"7": dict(agents=1, first_successes=[9])})
+    result = holding([a, b, a, old])
+    assert result["without"] == ["s0"] and [r["condition"] for r in result["conditions"]] == ["adaptation"]
+    k = result["conditions"][0]["corners"]["7"]
+    assert (k["agents"], k["reached"], k["held"], k["lost"]) == (4, 3, 2, 1)
+    assert k["success_last"] == [HOLD, HOLD - 0.1, 0.0, 0.95]
+    md = holding_table(result)
+    assert "| adaptation | 7 | 4 | 3 | 2 | 1 | 50%, 40%, 0%, 95% |" in md and "rows): s0" in md
+    assert holding_table(holding([old])) == ""
 
 
 def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, tmp_path):
