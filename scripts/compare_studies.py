@@ -80,8 +80,9 @@ def summarise(run: Path, last: int = 500) -> dict:
             hit = np.nonzero(data["success_tier"][i, :n] == 2)[0]
             firsts.append(hit[0] + 1 if len(hit) else np.nan)
             lam_end.append(data["lambda"][i, n - 1] / lam0)
-            used.append(np.nanmean(data["A"][i, max(0, n - last): n], axis=0))
-            late.append(float(np.mean(data["success_tier"][i, max(0, n - last): n] == 2)))
+            window = slice(max(0, n - last), n)  # the agent's last `last` episodes
+            used.append(np.nanmean(data["A"][i, window], axis=0))
+            late.append(float(np.mean(data["success_tier"][i, window] == 2)))
             if "capacity" in data:
                 cap_end.append(data["capacity"][i, n - 1])
         lam_end, used = np.array(lam_end), np.array(used)

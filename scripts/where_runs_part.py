@@ -33,7 +33,7 @@ def _differs(x: np.ndarray, y: np.ndarray, atol: float) -> np.ndarray:
     both_nan = np.isnan(x) & np.isnan(y)
     with np.errstate(invalid="ignore"):
         d = ~both_nan & ~(np.abs(x - y) <= atol)
-    return d.reshape(d.shape[0], -1).any(axis=1)
+    return d.reshape(d.shape[0], int(np.prod(d.shape[1:]))).any(axis=1)  # (also for no episodes)
 
 
 def parting(a: dict, b: dict, columns=COLUMNS, atol: float = 0.0) -> dict:
@@ -53,7 +53,7 @@ def parting(a: dict, b: dict, columns=COLUMNS, atol: float = 0.0) -> dict:
         j = index_b[k]
         n = int(min(np.isfinite(a["reward"][i]).sum(), np.isfinite(b["reward"][j]).sum()))
         diff = {c: _differs(a[c][i, :n], b[c][j, :n], atol) for c in columns}
-        any_diff = np.any(np.stack([diff[c] for c in columns]), axis=0) if n else np.zeros(0, bool)
+        any_diff = np.any(np.stack([diff[c] for c in columns]), axis=0)
         hit = np.nonzero(any_diff)[0]
         first = int(hit[0]) if len(hit) else None
         pairs.append(dict(corner=k[0], seed=k[1], adaptive=k[2], episodes=n,

@@ -422,10 +422,10 @@ def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, t
     out, _ = tiny_study
     atrophy = tmp_path / "atrophy"
     run_study(StudyConfig(**TINY, atrophy=True), atrophy, progress=False)
-    same = parting(load(out), load(out))
+    a, b = load(out), load(atrophy)
+    same = parting(a, a)
     assert len(same["pairs"]) == 4 and all(p["first_parting"] is None and p["episodes_differing"] == 0
                                            for p in same["pairs"]) and same["unpaired"] == []
-    a, b = load(out), load(atrophy)
     result = parting(a, b)
     for p in result["pairs"]:
         assert p["episodes"] == 30
