@@ -460,3 +460,50 @@ def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         main(["study", "--first-seed", "-1", "--out", str(tmp_path / "bad")])
     assert stop.value.code == 2 and "--first-seed must be at least 0, got -1" in capsys.readouterr().err
+
+
+def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny_study, tmp_path):
+    """``scripts/replay_at_ceilings.py``: every replayed episode gives back the study's distance bit for
+    bit; a fixed agent's ceilings never move, so swapping them changes nothing; an adaptive agent's
+    only grow, so the reference forces need no activation above 1. Bad input is refused by name."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from replay_at_ceilings import KINDS, replay, replay_cases
+    finally:
+        sys.path.pop(0)
+    out, _ = tiny_study
+    data = load(out)
+    cases, skipped = replay_cases(data, list(range(len(data["agents"]))), "5", last=3)
+    assert skipped == [] and [c["final_episodes"] for c in cases] == [[28, 30]] * 4
+    replay(cases, data["config"], None)
+    for c in cases:
+        assert c["replay_error_mm"] == 0.0 and c["unstable_replays"] == 0
+        k = c["kinds"]
+        if c["adaptive"]:
+            assert c["muscles_clipped"] == 0 and c["driven_ceiling_change"]["min"] >= 1.0
+        else:
+            assert c["driven_ceiling_change"]["median"] == 1.0
+            assert k["ceilings alone"]["median_mm"] == c["reference_mm"] == k["reference forces"]["median_mm"]
+            assert k["policy alone"] == k["final, as recorded"]
+        assert set(k) == set(KINDS)
+    assert replay_cases(data, [0], "last-success", last=3) == ([], [0])  # 0.02 s episodes never reach a corner
+    script = [sys.executable, str(ROOT / "scripts" / "replay_at_ceilings.py"), str(out)]
+    run = subprocess.run([*script, "--reference", "5", "--last", "2", "--agents", "1", "--out", str(tmp_path / "r")],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    md = (tmp_path / "r" / "replay.md").read_text()
+    assert "| bit for bit |" in md and (tmp_path / "r" / "replay.png").stat().st_size > 0
+    assert json.loads((tmp_path / "r" / "replay.json").read_text())["agents"][0]["agent"] == 1
+    for bad, words in ((["--last", "0"], "--last must be at least 1"), (["--agents", "9"], "[9] not in the study"),
+                       (["--reference", "0"], "episode number >= 1"), (["--reference", "31"], "has episodes 1-30"),
+                       ([], "none of the chosen agents has a reference episode")):
+        run = subprocess.run([*script, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
+    tired = tmp_path / "tired"
+    tired.mkdir()
+    (tired / "results").symlink_to(out / "results")
+    info = json.loads((out / "study.json").read_text())
+    info["config"]["fatigue"] = True
+    (tired / "study.json").write_text(json.dumps(info))
+    run = subprocess.run([*script[:2], str(tired), "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert run.returncode == 2 and "fatigue on cannot be replayed" in run.stderr

@@ -1,0 +1,265 @@
+"""Did an agent's policy leave its corner, or did its ceilings move under its action? Replay and swap.
+
+    python scripts/replay_at_ceilings.py runs/adapt --out docs/replay-adapt          # every agent that reached
+    python scripts/replay_at_ceilings.py runs/adapt --agents 2,3 --reference first-success --last 50 --out /tmp/r
+
+Each episode of the task is one action A held for T seconds from rest, and a muscle's tension is
+A lambda pi r^2: the activation A [0-1] and the ceiling lambda [Pa] enter the physics only as
+their product. For every chosen agent the script takes its **reference** episode (by default its
+last success; ``first-success`` or a 1-based episode number instead) and its **final** episodes
+(the last ``--last`` ones; the policy is stochastic, so one draw does not decide), and replays
+through the task's own env (the study's worm, dtype and episode duration; one world per replay,
+all in one batch):
+
+- the reference episode and every final episode as recorded: each must give back the distance the
+  study recorded (the replay check);
+- **ceilings alone**: the reference action at each final episode's ceilings;
+- **policy alone**: each final action at the reference ceilings;
+- **reference forces**: A' = min(1, A_ref lambda_ref / lambda_final) at each final episode's
+  ceilings. Where no muscle needs A' > 1 (ceilings that only grew, as under adaptation alone) these
+  are the reference episode's tensions exactly (to float32 rounding): the corner is then still
+  reachable with the final ceilings by an action in [0, 1]^42.
+
+Per replay kind it reports the median distance [mm] over the final episodes, the fraction within
+the success radius (1 mm), and the median terminus error along the direction from the rest
+terminus to the target (positive: past the target); and how much the ceilings of the muscles the
+reference action drove (A_ref >= 0.5) changed by the last episode. Writes ``replay.md``,
+``replay.json`` and ``replay.png`` (per agent, the median distances against the success radius).
+
+A study with fatigue on is refused: its tension also depends on each muscle's capacity at the
+episode's start, which the results do not hold.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from warpworm.study.figures import load
+from warpworm.task.reward import SUCCESS_RADIUS
+
+KINDS = ("final, as recorded", "ceilings alone", "policy alone", "reference forces")
+"""The replays of every final episode, in the order of the module docstring."""
+DRIVEN = 0.5
+"""A muscle counts as driven by an action where its activation is at least this [-]."""
+
+
+def reference_episode(success_tier: np.ndarray, reference: str) -> int | None:
+    """0-based index of the agent's reference episode: its last or first success (``success_tier``
+    2), or ``reference`` as a 1-based episode number; None where the agent never succeeded."""
+    if reference in ("last-success", "first-success"):
+        hits = np.nonzero(success_tier == 2)[0]
+        if not len(hits):
+            return None
+        return int(hits[-1] if reference == "last-success" else hits[0])
+    return int(reference) - 1
+
+
+def parse_reference(text: str) -> str:
+    """``--reference``: last-success, first-success or a whole episode number >= 1."""
+    if text in ("last-success", "first-success"):
+        return text
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be last-success, first-success or an episode number >= 1, "
+                                         f"got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be an episode number >= 1, got {n}")
+    return str(n)
+
+
+def replay_cases(data: dict, agents: list[int], reference: str, last: int) -> tuple[list[dict], list[int]]:
+    """Per chosen agent (indices into ``data["agents"]``) its reference and final episodes and the
+    (activations, ceilings) rows to replay: the reference, then per final episode the four
+    :data:`KINDS`. Also the agents left out because they never reached their corner."""
+    cases, skipped = [], []
+    for i in agents:
+        episodes = int(np.isfinite(data["reward"][i]).sum())
+        r = reference_episode(data["success_tier"][i, :episodes], reference)
+        if r is None:
+            skipped.append(i)
+            continue
+        if not 0 <= r < episodes:
+            raise ValueError(f"--reference {reference}: agent {data['agents'][i]['agent']} has episodes 1-{episodes}")
+        finals = list(range(max(0, episodes - last), episodes))
+        a_r, l_r = data["A"][i, r].astype(np.float64), data["lambda"][i, r].astype(np.float64)
+        rows, clipped = [(a_r, l_r)], 0
+        for f in finals:
+            a_f, l_f = data["A"][i, f].astype(np.float64), data["lambda"][i, f].astype(np.float64)
+            scaled = a_r * l_r / l_f
+            clipped = max(clipped, int((scaled > 1.0).sum()))
+            rows += [(a_f, l_f), (a_r, l_f), (a_f, l_r), (np.minimum(scaled, 1.0), l_f)]
+        driven = a_r >= DRIVEN
+        change = data["lambda"][i, finals[-1]][driven] / l_r[driven] if driven.any() else np.array([np.nan])
+        ag = data["agents"][i]
+        cases.append(dict(agent=int(ag["agent"]), corner=int(ag["corner"]), seed=int(ag["seed"]),
+                          adaptive=bool(ag["adaptive"]), reference_episode=r + 1,
+                          final_episodes=[finals[0] + 1, finals[-1] + 1],
+                          recorded_mm=[1e3 * float(data["distance_m"][i, e]) for e in [r, *finals]],
+                          muscles_clipped=clipped, driven=int(driven.sum()),
+                          driven_ceiling_change=dict(median=float(np.median(change)), min=float(np.min(change)),
+                                                     max=float(np.max(change))),
+                          rows=rows))
+    return cases, skipped
+
+
+def replay(cases: list[dict], config: dict, worm_toml: Path | None) -> None:
+    """Run every case's rows in one batch of the task's env and summarise them into the case:
+    the replay check, and per kind the median distance, the success fraction and the median
+    error along rest -> target (all in mm)."""
+    from warpworm.task import WormReachVectorEnv
+    from warpworm.worm import LatticeWormConfig
+
+    worm_config = LatticeWormConfig.from_toml(worm_toml) if worm_toml is not None else None
+    corners = [c["corner"] for c in cases for _ in c["rows"]]
+    env = WormReachVectorEnv(len(corners), targets=corners, adaptive=False, device=config.get("device", "cpu"),
+                             dtype=config.get("dtype", "float32"), episode_duration=config.get("episode_duration"),
+                             config=worm_config)
+    env.reset()
+    env.set_state(dict(ceilings=np.array([lam for c in cases for _, lam in c["rows"]])))
+    env.reset()
+    _, _, _, _, info = env.step(np.array([a for c in cases for a, _ in c["rows"]]))
+    record = info["final_info"]
+    rest = env.worm.rest_terminus
+    start = 0
+    for c in cases:
+        rows = slice(start, start + len(c["rows"]))
+        start = rows.stop
+        target, terminus = record["target"][rows], record["terminus"][rows]
+        toward = (target - rest) / np.linalg.norm(target - rest, axis=1, keepdims=True)
+        dist = 1e3 * record["distance"][rows]
+        past = 1e3 * np.einsum("ij,ij->i", terminus - target, toward)
+        replayed = np.concatenate([dist[:1], dist[1::len(KINDS)]])  # the reference and each final as recorded
+        c["replay_error_mm"] = float(np.max(np.abs(replayed - np.asarray(c["recorded_mm"]))))
+        c["reference_mm"], c["reference_past_mm"] = float(dist[0]), float(past[0])
+        c["unstable_replays"] = int(record["unstable"][rows].sum())
+        c["kinds"] = {}
+        for k, name in enumerate(KINDS):
+            d, p = dist[1 + k::len(KINDS)], past[1 + k::len(KINDS)]
+            c["kinds"][name] = dict(median_mm=float(np.median(d)), success=float(np.mean(d < 1e3 * SUCCESS_RADIUS)),
+                                    median_past_mm=float(np.median(p)))
+
+
+def _check_words(c: dict) -> str:
+    """'bit for bit' where every recorded episode replays to the same float64 distance, else the gap."""
+    return "bit for bit" if c["replay_error_mm"] == 0.0 else f"off by up to {1e6 * c['replay_error_mm']:.3g} nm"
+
+
+def markdown(cases: list[dict], skipped: list[dict], meta: dict) -> str:
+    lines = [f"# Replays at swapped ceilings: {meta['study']}", "",
+             f"`{meta['command']}` ({meta['date']}, Warp {meta['warp']}, {meta['machine']}; device {meta['device']}, "
+             f"{meta['dtype']}). Reference episode: {meta['reference']}; final episodes: the last {meta['last']}. "
+             "Per replay kind: the median distance to the target over the final episodes [mm] (success radius 1 mm), "
+             "the fraction of them within 1 mm, and in brackets the median error along the direction from the "
+             "rest terminus to the target [mm] (positive: past the target). 'Replay check': the recorded episodes "
+             "replayed give back the study's distances.", "",
+             "| agent | corner | seed | reference (past) | final episodes | replay check | " +
+             " | ".join(KINDS) + " | A' > 1 | driven muscles' ceilings, final / reference |",
+             "|---:|---:|---:|---|---|---|" + "---|" * len(KINDS) + "---:|---|"]
+    for c in cases:
+        g = c["driven_ceiling_change"]
+        kinds = " | ".join(f"{v['median_mm']:.3f}, {100 * v['success']:.0f} % ({v['median_past_mm']:+.3f})"
+                           for v in c["kinds"].values())
+        lines.append(f"| {c['agent']} | {c['corner']} | {c['seed']} | {c['reference_episode']:,}: "
+                     f"{c['reference_mm']:.3f} ({c['reference_past_mm']:+.3f}) | "
+                     f"{c['final_episodes'][0]:,}-{c['final_episodes'][1]:,} | {_check_words(c)} | {kinds} | "
+                     f"{c['muscles_clipped']} | x{g['median']:.3f} ({g['min']:.3f}-{g['max']:.3f}) over {c['driven']} |")
+    if skipped:
+        lines += ["", "Never reached their corner (no reference episode): " +
+                  ", ".join(f"agent {s['agent']} (corner {s['corner']})" for s in skipped) + "."]
+    return "\n".join(lines) + "\n"
+
+
+def figure(cases: list[dict], path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = ("reference", *KINDS)
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * len(cases) + 2), 4.0))
+    width = 0.8 / len(names)
+    x = np.arange(len(cases))
+    for k, name in enumerate(names):
+        values = [c["reference_mm"] if k == 0 else c["kinds"][name]["median_mm"] for c in cases]
+        ax.bar(x + (k - (len(names) - 1) / 2) * width, values, width, label=name)
+    ax.axhline(1e3 * SUCCESS_RADIUS, color="k", lw=0.8, ls="--", label="success radius")
+    ax.set_xticks(x, [f"agent {c['agent']}\ncorner {c['corner']}" for c in cases])
+    ax.set_ylabel("distance to target [mm]\n(median over the final episodes)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("study", type=Path, help="study directory (with results/ and study.json)")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--agents", default=None, help="comma-separated agent numbers (default: every agent)")
+    p.add_argument("--reference", type=parse_reference, default="last-success",
+                   help="last-success (default), first-success or a 1-based episode number")
+    p.add_argument("--last", type=int, default=50, help="how many final episodes to replay (default 50)")
+    p.add_argument("--device", default=None, help="Warp device of the replays (default: the study's)")
+    args = p.parse_args(argv)
+    if args.last < 1:
+        p.error(f"--last must be at least 1, got {args.last}")
+    data = load(args.study)
+    cfg = data["config"]
+    if cfg.get("fatigue"):
+        p.error(f"{args.study}: a study with fatigue on cannot be replayed from its results "
+                "(the tension depends on each muscle's capacity at the episode's start)")
+    numbers = [int(a["agent"]) for a in data["agents"]]
+    if args.agents is None:
+        chosen = list(range(len(numbers)))
+    else:
+        try:
+            wanted = [int(t) for t in args.agents.split(",")]
+        except ValueError:
+            p.error(f"--agents must be comma-separated agent numbers, got {args.agents!r}")
+        unknown = sorted(set(wanted) - set(numbers))
+        if unknown:
+            p.error(f"--agents: {unknown} not in the study (its agents: {', '.join(map(str, numbers))})")
+        chosen = [numbers.index(a) for a in wanted]
+    try:
+        cases, skipped = replay_cases(data, chosen, args.reference, args.last)
+    except ValueError as e:
+        p.error(str(e))
+    if not cases:
+        p.error("none of the chosen agents has a reference episode (none reached its corner)")
+    cfg = {**cfg, "device": args.device or cfg.get("device", "cpu")}
+    toml = args.study / "worm.toml"
+    replay(cases, cfg, toml if toml.exists() else None)
+    from warpworm.host import describe_host
+
+    host = describe_host(cfg["device"])
+    words = sys.argv[1:] if argv is None else argv
+    meta = dict(study=str(args.study), command="python scripts/replay_at_ceilings.py " + " ".join(words),
+                date=datetime.date.today().isoformat(), warp=host["packages"]["warp-lang"],
+                machine=f"{host['machine']}, {host['cpu_cores']} CPU cores", device=cfg["device"],
+                dtype=cfg.get("dtype", "float32"), reference=args.reference, last=args.last)
+    left_out = [dict(agent=int(data["agents"][i]["agent"]), corner=int(data["agents"][i]["corner"])) for i in skipped]
+    for c in cases:
+        c.pop("rows")
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "replay.json").write_text(json.dumps(dict(**meta, kinds=list(KINDS), driven_threshold=DRIVEN,
+                                                          success_radius_m=SUCCESS_RADIUS, agents=cases,
+                                                          never_reached=left_out), indent=2))
+    md = markdown(cases, left_out, meta)
+    (args.out / "replay.md").write_text(md)
+    figure(cases, args.out / "replay.png", f"{args.study.name}: reference episode ({args.reference}) and the "
+                                           f"last {args.last} episodes, replayed and swapped")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
