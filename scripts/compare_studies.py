@@ -73,7 +73,7 @@ def summarise(run: Path, last: int = 500) -> dict:
     out = dict(run=str(run), condition=condition(data["config"]), episodes=int(data["reward"].shape[1]), corners={})
     for c in sorted({a["corner"] for a in data["agents"] if a["adaptive"]}):
         ids = [a["agent"] for a in data["agents"] if a["corner"] == c and a["adaptive"]]
-        firsts, lam_end, used, cap_end, late = [], [], [], [], []
+        firsts, lam_end, used, cap_end, late, near, bang = [], [], [], [], [], [], []
         seeds = [int(data["agents"][i]["seed"]) for i in ids]
         for i in ids:
             n = int(np.isfinite(data["reward"][i]).sum())
@@ -82,7 +82,11 @@ def summarise(run: Path, last: int = 500) -> dict:
             lam_end.append(data["lambda"][i, n - 1] / lam0)
             window = slice(max(0, n - last), n)  # the agent's last `last` episodes
             used.append(np.nanmean(data["A"][i, window], axis=0))
-            late.append(float(np.mean(data["success_tier"][i, window] == 2)))
+            won = data["success_tier"][i, window] == 2
+            late.append(float(np.mean(won)))
+            near.append(float(1e3 * np.median(data["distance_m"][i, window][won])) if won.any() else None)
+            a = data["A"][i, window]
+            bang.append(float(np.mean((a == 0.0) | (a == 1.0))))
             if "capacity" in data:
                 cap_end.append(data["capacity"][i, n - 1])
         lam_end, used = np.array(lam_end), np.array(used)
@@ -95,7 +99,8 @@ def summarise(run: Path, last: int = 500) -> dict:
             kept_in_use=float(np.mean(np.sum(used >= USED, axis=1))),
             capacity_mean=float(np.mean(cap_end)) if cap_end else None,
             final_lambda=lam_end.tolist(), mean_activation=used.tolist(),
-            seeds=seeds, first_successes=[None if np.isnan(x) else int(x) for x in f], success_last=late)
+            seeds=seeds, first_successes=[None if np.isnan(x) else int(x) for x in f], success_last=late,
+            success_distance_last_mm=near, saturated_last=bang)
     return out
 
 
@@ -215,7 +220,9 @@ def holding(rows: list[dict]) -> dict:
     """Per condition (a study given twice once) and corner: ``agents``, ``reached`` (ever within d),
     ``held`` (reached, and success in at least :data:`HOLD` of the last 500 episodes), ``lost``
     (reached, not held) and every agent's late success rate; ``without`` lists the runs whose rows
-    carry no late success rates."""
+    carry no late success rates. Where the rows have them, also every agent's median distance of its
+    late successes [mm] (None: no late success) and its share of late activations at exactly 0 or 1
+    (None in rows written before these were recorded)."""
     out, without = [], []
     for cond, rs in by_condition(rows).items():
         corners: dict[str, dict] = {}
@@ -224,12 +231,15 @@ def holding(rows: list[dict]) -> dict:
                 without.append(r["run"])
                 continue
             for c, x in r["corners"].items():
-                k = corners.setdefault(c, dict(agents=0, reached=0, held=0, lost=0, success_last=[]))
+                k = corners.setdefault(c, dict(agents=0, reached=0, held=0, lost=0, success_last=[],
+                                               success_distance_last_mm=[], saturated_last=[]))
                 reached = [v is not None for v in x["first_successes"]]
                 k["agents"] += x["agents"]
                 k["reached"] += sum(reached)
                 k["held"] += sum(ok and v >= HOLD for ok, v in zip(reached, x["success_last"]))
                 k["success_last"] += x["success_last"]
+                for key in ("success_distance_last_mm", "saturated_last"):
+                    k[key] += x.get(key, [None] * x["agents"])
         for k in corners.values():
             k["lost"] = k["reached"] - k["held"]
         if corners:
@@ -244,13 +254,19 @@ def holding_table(result: dict) -> str:
     lines = ["", "## Holding at the end", "",
              f"Of the agents that reached the target, those that still succeed in at least {HOLD:.0%} of their "
              "last 500 episodes (held) and those that do not (lost); the success rate over those episodes, "
-             "agent by agent.", "",
-             "| condition | corner | agents | reached | held | lost | success, last 500 episodes |",
-             "|---|---:|---:|---:|---:|---:|---|"]
+             "agent by agent; the median distance to the target of those successes [mm]; and the share of the "
+             "activations of those episodes at exactly 0 or 1 (a bang-bang policy). '-': no late success, or a "
+             "row written before these were recorded.", "",
+             "| condition | corner | agents | reached | held | lost | success, last 500 episodes | "
+             "successes' distance [mm] | activations at 0 or 1 |",
+             "|---|---:|---:|---:|---:|---:|---|---|---|"]
     for r in result["conditions"]:
         for c, k in r["corners"].items():
             rates = ", ".join(f"{v:.0%}" for v in k["success_last"])
-            lines.append(f"| {r['condition']} | {c} | {k['agents']} | {k['reached']} | {k['held']} | {k['lost']} | {rates} |")
+            near = ", ".join("-" if v is None else f"{v:.2f}" for v in k["success_distance_last_mm"])
+            bang = ", ".join("-" if v is None else f"{v:.0%}" for v in k["saturated_last"])
+            lines.append(f"| {r['condition']} | {c} | {k['agents']} | {k['reached']} | {k['held']} | {k['lost']} | {rates} "
+                         f"| {near} | {bang} |")
     if result["without"]:
         lines += ["", "Not counted (no late success rates in these rows): " + ", ".join(result["without"])]
     return "\n".join(lines) + "\n"

@@ -277,6 +277,12 @@ def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
     assert table_b.splitlines() == table + table[2:]
     assert sections_b == sections_a and sections_a[0].startswith("Use and ceiling")  # the study given twice once
     assert sections_a[1].startswith("Holding at the end") and (tmp_path / "a" / "holding.json").is_file()
+    data = load(study)  # the late activations' bang-bang share, recomputed from the results
+    for c, row in rows_a[0]["corners"].items():
+        i = next(k for k, ag in enumerate(data["agents"]) if ag["corner"] == int(c) and ag["adaptive"])
+        a = data["A"][i, -500:]
+        assert row["saturated_last"] == [float(np.mean((a == 0) | (a == 1)))]
+        assert row["success_distance_last_mm"] == [None]  # 0.02 s episodes never reach a corner
     bad = subprocess.run([*script, str(tmp_path / "nothing"), "--out", str(tmp_path / "c")], capture_output=True,
                          text=True)
     assert bad.returncode != 0 and "neither a study directory" in bad.stderr
@@ -399,7 +405,8 @@ def test_compare_studies_tells_agents_that_hold_their_corner_from_those_that_los
         sys.path.pop(0)
     a = dict(run="s1", condition="adaptation", corners={
         "7": dict(agents=3, first_successes=[13, 40, None], success_last=[HOLD, HOLD - 0.1, 0.0])})
-    b = dict(run="s2", condition="adaptation", corners={"7": dict(agents=1, first_successes=[5], success_last=[0.95])})
+    b = dict(run="s2", condition="adaptation", corners={"7": dict(agents=1, first_successes=[5], success_last=[0.95],
+                                                                  success_distance_last_mm=[0.83], saturated_last=[0.97])})
     old = dict(run="s0", condition="adaptation + atrophy", corners={"7": dict(agents=1, first_successes=[9])})
     result = holding([a, b, a, old])
     assert result["without"] == ["s0"] and [r["condition"] for r in result["conditions"]] == ["adaptation"]
@@ -407,7 +414,9 @@ def test_compare_studies_tells_agents_that_hold_their_corner_from_those_that_los
     assert (k["agents"], k["reached"], k["held"], k["lost"]) == (4, 3, 2, 1)
     assert k["success_last"] == [HOLD, HOLD - 0.1, 0.0, 0.95]
     md = holding_table(result)
-    assert "| adaptation | 7 | 4 | 3 | 2 | 1 | 50%, 40%, 0%, 95% |" in md and "rows): s0" in md
+    assert k["success_distance_last_mm"] == [None, None, None, 0.83] and k["saturated_last"][3] == 0.97
+    assert "| adaptation | 7 | 4 | 3 | 2 | 1 | 50%, 40%, 0%, 95% | -, -, -, 0.83 | -, -, -, 97% |" in md
+    assert "rows): s0" in md
     assert holding_table(holding([old])) == ""
 
 
