@@ -33,9 +33,11 @@ the muscles in full use that end below lambda_0 per agent; in ``comparison.md`` 
 Holding at the end: per condition and corner (a study given twice once), the agents that reached
 the target and, of those, the ones that still hold it at the end (success in at least ``HOLD`` of
 their last 500 episodes) and the ones that lost it, with every agent's success rate over those
-episodes; in ``comparison.md`` and ``holding.json``. An agent can learn a corner and lose it late
-in training; "reached" alone does not tell. Rows from a ``comparison.json`` written before agents
-carried their late success rates take no part (the section names them).
+episodes, the median distance of those late successes [mm] and the share of those episodes'
+activations at exactly 0 or 1 (a bang-bang policy); in ``comparison.md`` and ``holding.json``. An
+agent can learn a corner and lose it late in training; "reached" alone does not tell. Rows from a
+``comparison.json`` written before agents carried their late success rates take no part (the
+section names them); rows written before the late distances and bang-bang shares show "n/a" there.
 """
 
 from __future__ import annotations
@@ -216,13 +218,17 @@ def use_by_ceiling(rows: list[dict]) -> list[dict]:
     return out
 
 
+NOT_RECORDED = "n/a"
+"""In ``holding``: an agent's late success distance or bang-bang share that its row does not carry."""
+
+
 def holding(rows: list[dict]) -> dict:
     """Per condition (a study given twice once) and corner: ``agents``, ``reached`` (ever within d),
     ``held`` (reached, and success in at least :data:`HOLD` of the last 500 episodes), ``lost``
     (reached, not held) and every agent's late success rate; ``without`` lists the runs whose rows
     carry no late success rates. Where the rows have them, also every agent's median distance of its
     late successes [mm] (None: no late success) and its share of late activations at exactly 0 or 1
-    (None in rows written before these were recorded)."""
+    (:data:`NOT_RECORDED` in rows written before these were recorded)."""
     out, without = [], []
     for cond, rs in by_condition(rows).items():
         corners: dict[str, dict] = {}
@@ -239,7 +245,7 @@ def holding(rows: list[dict]) -> dict:
                 k["held"] += sum(ok and v >= HOLD for ok, v in zip(reached, x["success_last"]))
                 k["success_last"] += x["success_last"]
                 for key in ("success_distance_last_mm", "saturated_last"):
-                    k[key] += x.get(key, [None] * x["agents"])
+                    k[key] += x.get(key, [NOT_RECORDED] * x["agents"])
         for k in corners.values():
             k["lost"] = k["reached"] - k["held"]
         if corners:
@@ -255,16 +261,17 @@ def holding_table(result: dict) -> str:
              f"Of the agents that reached the target, those that still succeed in at least {HOLD:.0%} of their "
              "last 500 episodes (held) and those that do not (lost); the success rate over those episodes, "
              "agent by agent; the median distance to the target of those successes [mm]; and the share of the "
-             "activations of those episodes at exactly 0 or 1 (a bang-bang policy). '-': no late success, or a "
-             "row written before these were recorded.", "",
+             "activations of those episodes at exactly 0 or 1 (a bang-bang policy). '-': no late success; "
+             "'n/a': a row written before these were recorded.", "",
              "| condition | corner | agents | reached | held | lost | success, last 500 episodes | "
              "successes' distance [mm] | activations at 0 or 1 |",
              "|---|---:|---:|---:|---:|---:|---|---|---|"]
     for r in result["conditions"]:
         for c, k in r["corners"].items():
             rates = ", ".join(f"{v:.0%}" for v in k["success_last"])
-            near = ", ".join("-" if v is None else f"{v:.2f}" for v in k["success_distance_last_mm"])
-            bang = ", ".join("-" if v is None else f"{v:.0%}" for v in k["saturated_last"])
+            near = ", ".join(NOT_RECORDED if v == NOT_RECORDED else "-" if v is None else f"{v:.2f}"
+                             for v in k["success_distance_last_mm"])
+            bang = ", ".join(NOT_RECORDED if v == NOT_RECORDED else f"{v:.0%}" for v in k["saturated_last"])
             lines.append(f"| {r['condition']} | {c} | {k['agents']} | {k['reached']} | {k['held']} | {k['lost']} | {rates} "
                          f"| {near} | {bang} |")
     if result["without"]:

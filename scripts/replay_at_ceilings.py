@@ -16,9 +16,11 @@ all in one batch):
 - **ceilings alone**: the reference action at each final episode's ceilings;
 - **policy alone**: each final action at the reference ceilings;
 - **reference forces**: A' = min(1, A_ref lambda_ref / lambda_final) at each final episode's
-  ceilings. Where no muscle needs A' > 1 (ceilings that only grew, as under adaptation alone) these
-  are the reference episode's tensions exactly (to float32 rounding): the corner is then still
-  reachable with the final ceilings by an action in [0, 1]^42.
+  ceilings. Where no muscle needs A' > 1 (the final ceilings are nowhere below the reference's, as
+  under adaptation alone with a reference before the final episodes) these are the reference
+  episode's tensions exactly (to float32 rounding): the corner is then still reachable with the
+  final ceilings by an action in [0, 1]^42. The report gives the most muscles any final episode
+  needed clipped ("A' > 1").
 
 Per replay kind it reports the median distance [mm] over the final episodes, the fraction within
 the success radius (1 mm), and the median terminus error along the direction from the rest
@@ -27,7 +29,9 @@ reference action drove (A_ref >= 0.5) changed by the last episode. Writes ``repl
 ``replay.json`` and ``replay.png`` (per agent, the median distances against the success radius).
 
 A study with fatigue on is refused: its tension also depends on each muscle's capacity at the
-episode's start, which the results do not hold.
+episode's start, which the results do not hold. The results store A and lambda in float32, so a
+float64 study's replays come back close but not bit for bit (the replay check says by how much);
+an unstable recorded episode counts as given back where its replay is unstable too.
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import load
+from warpworm.study.figures import episodes_per_agent, load
 from warpworm.task.reward import SUCCESS_RADIUS
 
 KINDS = ("final, as recorded", "ceilings alone", "policy alone", "reference forces")
@@ -80,7 +84,7 @@ def replay_cases(data: dict, agents: list[int], reference: str, last: int) -> tu
     :data:`KINDS`. Also the agents left out because they never reached their corner."""
     cases, skipped = [], []
     for i in agents:
-        episodes = int(np.isfinite(data["reward"][i]).sum())
+        episodes = int(episodes_per_agent(data)[i])
         r = reference_episode(data["success_tier"][i, :episodes], reference)
         if r is None:
             skipped.append(i)
@@ -121,7 +125,6 @@ def replay(cases: list[dict], config: dict, worm_toml: Path | None) -> None:
     env = WormReachVectorEnv(len(corners), targets=corners, adaptive=False, device=config.get("device", "cpu"),
                              dtype=config.get("dtype", "float32"), episode_duration=config.get("episode_duration"),
                              config=worm_config)
-    env.reset()
     env.set_state(dict(ceilings=np.array([lam for c in cases for _, lam in c["rows"]])))
     env.reset()
     _, _, _, _, info = env.step(np.array([a for c in cases for a, _ in c["rows"]]))
@@ -136,14 +139,27 @@ def replay(cases: list[dict], config: dict, worm_toml: Path | None) -> None:
         dist = 1e3 * record["distance"][rows]
         past = 1e3 * np.einsum("ij,ij->i", terminus - target, toward)
         replayed = np.concatenate([dist[:1], dist[1::len(KINDS)]])  # the reference and each final as recorded
-        c["replay_error_mm"] = float(np.max(np.abs(replayed - np.asarray(c["recorded_mm"]))))
+        c["replay_error_mm"] = replay_error(replayed, np.asarray(c["recorded_mm"]))
         c["reference_mm"], c["reference_past_mm"] = float(dist[0]), float(past[0])
         c["unstable_replays"] = int(record["unstable"][rows].sum())
         c["kinds"] = {}
         for k, name in enumerate(KINDS):
             d, p = dist[1 + k::len(KINDS)], past[1 + k::len(KINDS)]
-            c["kinds"][name] = dict(median_mm=float(np.median(d)), success=float(np.mean(d < 1e3 * SUCCESS_RADIUS)),
-                                    median_past_mm=float(np.median(p)))
+            with np.errstate(invalid="ignore"):  # unstable replays (NaN) count as misses
+                c["kinds"][name] = dict(median_mm=float(np.nanmedian(d)) if np.isfinite(d).any() else None,
+                                        success=float(np.mean(d < 1e3 * SUCCESS_RADIUS)),
+                                        median_past_mm=float(np.nanmedian(p)) if np.isfinite(p).any() else None)
+
+
+def replay_error(replayed: np.ndarray, recorded: np.ndarray) -> float:
+    """Largest |replayed - recorded| [same unit]; NaN (unstable) equals NaN, NaN against a number is inf."""
+    both = np.isnan(replayed) & np.isnan(recorded)
+    gap = np.where(both, 0.0, np.abs(replayed - recorded))
+    return float(np.max(np.nan_to_num(gap, nan=np.inf)))
+
+
+def _mm(v, fmt: str = ".3f") -> str:
+    return "unstable" if v is None else format(v, fmt)
 
 
 def _check_words(c: dict) -> str:
@@ -153,18 +169,18 @@ def _check_words(c: dict) -> str:
 
 def markdown(cases: list[dict], skipped: list[dict], meta: dict) -> str:
     lines = [f"# Replays at swapped ceilings: {meta['study']}", "",
-             f"`{meta['command']}` ({meta['date']}, Warp {meta['warp']}, {meta['machine']}; device {meta['device']}, "
-             f"{meta['dtype']}). Reference episode: {meta['reference']}; final episodes: the last {meta['last']}. "
+             f"`{meta['command']}` ({meta['date']}; {meta['machine']}; device {meta['device']}, {meta['dtype']}). Reference episode: {meta['reference']}; final episodes: the last {meta['last']}. "
              "Per replay kind: the median distance to the target over the final episodes [mm] (success radius 1 mm), "
              "the fraction of them within 1 mm, and in brackets the median error along the direction from the "
              "rest terminus to the target [mm] (positive: past the target). 'Replay check': the recorded episodes "
-             "replayed give back the study's distances.", "",
+             "replayed give back the study's distances. 'A' > 1': the most muscles any final episode needed clipped "
+             "for the reference forces.", "",
              "| agent | corner | seed | reference (past) | final episodes | replay check | " +
              " | ".join(KINDS) + " | A' > 1 | driven muscles' ceilings, final / reference |",
              "|---:|---:|---:|---|---|---|" + "---|" * len(KINDS) + "---:|---|"]
     for c in cases:
         g = c["driven_ceiling_change"]
-        kinds = " | ".join(f"{v['median_mm']:.3f}, {100 * v['success']:.0f} % ({v['median_past_mm']:+.3f})"
+        kinds = " | ".join(f"{_mm(v['median_mm'])}, {100 * v['success']:.0f} % ({_mm(v['median_past_mm'], '+.3f')})"
                            for v in c["kinds"].values())
         lines.append(f"| {c['agent']} | {c['corner']} | {c['seed']} | {c['reference_episode']:,}: "
                      f"{c['reference_mm']:.3f} ({c['reference_past_mm']:+.3f}) | "
@@ -188,6 +204,7 @@ def figure(cases: list[dict], path: Path, title: str) -> Path:
     x = np.arange(len(cases))
     for k, name in enumerate(names):
         values = [c["reference_mm"] if k == 0 else c["kinds"][name]["median_mm"] for c in cases]
+        values = [np.nan if v is None else v for v in values]
         ax.bar(x + (k - (len(names) - 1) / 2) * width, values, width, label=name)
     ax.axhline(1e3 * SUCCESS_RADIUS, color="k", lw=0.8, ls="--", label="success radius")
     ax.set_xticks(x, [f"agent {c['agent']}\ncorner {c['corner']}" for c in cases])
@@ -198,6 +215,19 @@ def figure(cases: list[dict], path: Path, title: str) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def study_worm_toml(study: Path, cfg: dict, parser: argparse.ArgumentParser) -> Path | None:
+    """The worm config the study ran with: its copy in the study folder (or a Ray shard's), None for
+    the bundled worm; a study run with a worm config whose copy is missing is refused."""
+    copies = [study / "worm.toml", *sorted(study.glob("shards/*/worm.toml"))]
+    found = [c for c in copies if c.is_file()]
+    if found:
+        return found[0]
+    if cfg.get("worm_config"):
+        parser.error(f"{study}: the study ran with the worm config {cfg['worm_config']}, but its copy "
+                     "(worm.toml in the study folder) is missing; the replay would use another worm")
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -212,7 +242,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.last < 1:
         p.error(f"--last must be at least 1, got {args.last}")
-    data = load(args.study)
+    if not (args.study / "study.json").is_file():
+        p.error(f"{args.study}: not a study directory (no study.json)")
+    try:
+        data = load(args.study)
+    except FileNotFoundError as e:
+        p.error(str(e))
     cfg = data["config"]
     if cfg.get("fatigue"):
         p.error(f"{args.study}: a study with fatigue on cannot be replayed from its results "
@@ -226,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError:
             p.error(f"--agents must be comma-separated agent numbers, got {args.agents!r}")
         unknown = sorted(set(wanted) - set(numbers))
+        if len(set(wanted)) != len(wanted):
+            p.error(f"--agents: give each agent once, got {args.agents!r}")
         if unknown:
             p.error(f"--agents: {unknown} not in the study (its agents: {', '.join(map(str, numbers))})")
         chosen = [numbers.index(a) for a in wanted]
@@ -236,15 +273,14 @@ def main(argv: list[str] | None = None) -> int:
     if not cases:
         p.error("none of the chosen agents has a reference episode (none reached its corner)")
     cfg = {**cfg, "device": args.device or cfg.get("device", "cpu")}
-    toml = args.study / "worm.toml"
-    replay(cases, cfg, toml if toml.exists() else None)
-    from warpworm.host import describe_host
+    replay(cases, cfg, study_worm_toml(args.study, cfg, p))
+    from warpworm.host import describe_host, host_words
 
     host = describe_host(cfg["device"])
     words = sys.argv[1:] if argv is None else argv
     meta = dict(study=str(args.study), command="python scripts/replay_at_ceilings.py " + " ".join(words),
                 date=datetime.date.today().isoformat(), warp=host["packages"]["warp-lang"],
-                machine=f"{host['machine']}, {host['cpu_cores']} CPU cores", device=cfg["device"],
+                machine=host_words(host), device=cfg["device"],
                 dtype=cfg.get("dtype", "float32"), reference=args.reference, last=args.last)
     left_out = [dict(agent=int(data["agents"][i]["agent"]), corner=int(data["agents"][i]["corner"])) for i in skipped]
     for c in cases:

@@ -414,8 +414,11 @@ def test_compare_studies_tells_agents_that_hold_their_corner_from_those_that_los
     assert (k["agents"], k["reached"], k["held"], k["lost"]) == (4, 3, 2, 1)
     assert k["success_last"] == [HOLD, HOLD - 0.1, 0.0, 0.95]
     md = holding_table(result)
-    assert k["success_distance_last_mm"] == [None, None, None, 0.83] and k["saturated_last"][3] == 0.97
-    assert "| adaptation | 7 | 4 | 3 | 2 | 1 | 50%, 40%, 0%, 95% | -, -, -, 0.83 | -, -, -, 97% |" in md
+    assert k["success_distance_last_mm"] == ["n/a"] * 3 + [0.83] and k["saturated_last"][3] == 0.97
+    assert "| adaptation | 7 | 4 | 3 | 2 | 1 | 50%, 40%, 0%, 95% | n/a, n/a, n/a, 0.83 | n/a, n/a, n/a, 97% |" in md
+    lost = dict(run="s3", condition="adaptation", corners={"7": dict(agents=1, first_successes=[5], success_last=[0.0],
+                                                                     success_distance_last_mm=[None], saturated_last=[1.0])})
+    assert "| 0% | - | 100% |" in holding_table(holding([lost]))
     assert "rows): s0" in md
     assert holding_table(holding([old])) == ""
 
@@ -477,7 +480,7 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
     only grow, so the reference forces need no activation above 1. Bad input is refused by name."""
     sys.path.insert(0, str(ROOT / "scripts"))
     try:
-        from replay_at_ceilings import KINDS, replay, replay_cases
+        from replay_at_ceilings import KINDS, replay, replay_cases, replay_error
     finally:
         sys.path.pop(0)
     out, _ = tiny_study
@@ -496,6 +499,9 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
             assert k["policy alone"] == k["final, as recorded"]
         assert set(k) == set(KINDS)
     assert replay_cases(data, [0], "last-success", last=3) == ([], [0])  # 0.02 s episodes never reach a corner
+    nan = float("nan")  # an unstable episode is given back where its replay is unstable too
+    assert replay_error(np.array([1.0, nan]), np.array([1.0, nan])) == 0.0
+    assert replay_error(np.array([1.0, 2.0]), np.array([1.0, nan])) == np.inf
     script = [sys.executable, str(ROOT / "scripts" / "replay_at_ceilings.py"), str(out)]
     run = subprocess.run([*script, "--reference", "5", "--last", "2", "--agents", "1", "--out", str(tmp_path / "r")],
                          capture_output=True, text=True, timeout=300)
@@ -505,6 +511,7 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
     assert json.loads((tmp_path / "r" / "replay.json").read_text())["agents"][0]["agent"] == 1
     for bad, words in ((["--last", "0"], "--last must be at least 1"), (["--agents", "9"], "[9] not in the study"),
                        (["--reference", "0"], "episode number >= 1"), (["--reference", "31"], "has episodes 1-30"),
+                       (["--agents", "1,1"], "give each agent once"),
                        ([], "none of the chosen agents has a reference episode")):
         run = subprocess.run([*script, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
         assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
@@ -516,3 +523,10 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
     (tired / "study.json").write_text(json.dumps(info))
     run = subprocess.run([*script[:2], str(tired), "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert run.returncode == 2 and "fatigue on cannot be replayed" in run.stderr
+    run = subprocess.run([*script[:2], str(tmp_path), "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert run.returncode == 2 and "not a study directory" in run.stderr
+    info["config"].update(fatigue=False, worm_config="/elsewhere/worm.toml")  # run with a worm config, copy lost
+    (tired / "study.json").write_text(json.dumps(info))
+    run = subprocess.run([*script[:2], str(tired), "--reference", "5", "--out", str(tmp_path / "x")],
+                         capture_output=True, text=True)
+    assert run.returncode == 2 and "its copy (worm.toml in the study folder) is missing" in run.stderr
