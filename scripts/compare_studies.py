@@ -56,6 +56,10 @@ from warpworm.worm import LatticeWormConfig
 USED = 0.1  # mean activation from which a muscle counts as kept in use
 FULL = 0.9  # mean activation from which a muscle counts as in full use
 HOLD = 0.5  # success rate over an agent's last 500 episodes from which it holds its corner at the end
+NOT_RECORDED = "n/a"
+"""An agent's late success distance or bang-bang share that its (older) row does not carry."""
+LATE = ("success_distance_last_mm", "saturated_last")
+"""Per-agent late measures that rows written before them lack (:data:`NOT_RECORDED` stands in)."""
 CEILING_BINS = (0.6, 1.0, 1.5)
 """Edges (x lambda_0) of the ceiling ranges of :func:`use_by_ceiling`: [floor, 0.6), [0.6, 1),
 [1, 1.5), [1.5, cap]; with atrophy's floor 0.5 lambda_0, the first is "near the floor"."""
@@ -167,7 +171,8 @@ def pooled(rows: list[dict]) -> list[dict]:
     """One row per condition, its studies' agents of each corner together (a study given twice counts
     once): agent counts and reached summed, the other columns agent-weighted means (the mean first
     success over the agents that reached; the capacity over the studies that have one), the per-muscle
-    lists and seeds joined. ``[]`` when no condition has more than one study."""
+    lists, seeds and late success rates (with the late distances and bang-bang shares) joined.
+    ``[]`` when no condition has more than one study."""
     by = by_condition(rows)
     if all(len(rs) == 1 for rs in by.values()):
         return []
@@ -192,6 +197,10 @@ def pooled(rows: list[dict]) -> list[dict]:
             if all("seeds" in x for x in ss):
                 s["seeds"] = [v for x in ss for v in x["seeds"]]
                 s["first_successes"] = [v for x in ss for v in x["first_successes"]]
+            if all("success_last" in x for x in ss):  # per agent, in the order of the studies
+                s["success_last"] = [v for x in ss for v in x["success_last"]]
+                for key in LATE:
+                    s[key] = [v for x in ss for v in x.get(key, [NOT_RECORDED] * x["agents"])]
             corners[c] = s
         out.append(dict(run=" + ".join(r["run"] for r in rs), condition=cond, studies=len(rs),
                         episodes=sorted({r["episodes"] for r in rs if "episodes" in r}), corners=corners))
@@ -218,10 +227,6 @@ def use_by_ceiling(rows: list[dict]) -> list[dict]:
     return out
 
 
-NOT_RECORDED = "n/a"
-"""In ``holding``: an agent's late success distance or bang-bang share that its row does not carry."""
-
-
 def holding(rows: list[dict]) -> dict:
     """Per condition (a study given twice once) and corner: ``agents``, ``reached`` (ever within d),
     ``held`` (reached, and success in at least :data:`HOLD` of the last 500 episodes), ``lost``
@@ -244,7 +249,7 @@ def holding(rows: list[dict]) -> dict:
                 k["reached"] += sum(reached)
                 k["held"] += sum(ok and v >= HOLD for ok, v in zip(reached, x["success_last"]))
                 k["success_last"] += x["success_last"]
-                for key in ("success_distance_last_mm", "saturated_last"):
+                for key in LATE:
                     k[key] += x.get(key, [NOT_RECORDED] * x["agents"])
         for k in corners.values():
             k["lost"] = k["reached"] - k["held"]

@@ -365,6 +365,11 @@ def test_compare_studies_pools_a_conditions_studies_corner_by_corner():
     assert c1["lambda_mean"] == pytest.approx((1.0 + 3 * 2.0) / 4) and c1["kept_in_use"] == pytest.approx(35.0)
     assert c1["capacity_mean"] is None and len(c1["final_lambda"]) == 4
     assert c1["seeds"] == [101, 102, 103, 104] and c1["first_successes"] == [100, 300, None, 500]
+    assert "success_last" not in c1  # the rows carry no late success rates
+    a1["corners"]["1"].update(success_last=[0.9], success_distance_last_mm=[0.8], saturated_last=[0.97])
+    a2["corners"]["1"].update(success_last=[0.0, 0.0, 1.0])  # an older row: no late distances
+    c1 = pooled([a1, a2])[0]["corners"]["1"]
+    assert c1["success_last"] == [0.9, 0.0, 0.0, 1.0] and c1["success_distance_last_mm"] == [0.8] + ["n/a"] * 3
     assert adapt["corners"]["2"]["first_success"] is None and adapt["corners"]["2"]["agents"] == 1
     assert fatigue["corners"]["1"]["capacity_mean"] == pytest.approx(0.9) and fatigue["studies"] == 1
     md = table([adapt, fatigue])
