@@ -87,11 +87,11 @@ def summarise(run: Path, last: int = 500) -> dict:
             firsts.append(hit[0] + 1 if len(hit) else np.nan)
             lam_end.append(data["lambda"][i, n - 1] / lam0)
             window = slice(max(0, n - last), n)  # the agent's last `last` episodes
-            used.append(np.nanmean(data["A"][i, window], axis=0))
+            a = data["A"][i, window]
+            used.append(np.nanmean(a, axis=0))
             won = data["success_tier"][i, window] == 2
             late.append(float(np.mean(won)))
             near.append(float(1e3 * np.median(data["distance_m"][i, window][won])) if won.any() else None)
-            a = data["A"][i, window]
             bang.append(float(np.mean((a == 0.0) | (a == 1.0))))
             if "capacity" in data:
                 cap_end.append(data["capacity"][i, n - 1])
@@ -243,7 +243,7 @@ def holding(rows: list[dict]) -> dict:
                 continue
             for c, x in r["corners"].items():
                 k = corners.setdefault(c, dict(agents=0, reached=0, held=0, lost=0, success_last=[],
-                                               success_distance_last_mm=[], saturated_last=[]))
+                                               **{key: [] for key in LATE}))
                 reached = [v is not None for v in x["first_successes"]]
                 k["agents"] += x["agents"]
                 k["reached"] += sum(reached)
