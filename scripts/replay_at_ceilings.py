@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from warpworm.study.figures import episodes_per_agent, load
+from warpworm.study.recorded import choose_agents, worm_config_copy
 from warpworm.task.reward import SUCCESS_RADIUS
 
 KINDS = ("final, as recorded", "ceilings alone", "policy alone", "reference forces")
@@ -217,19 +218,6 @@ def figure(cases: list[dict], path: Path, title: str) -> Path:
     return path
 
 
-def study_worm_toml(study: Path, cfg: dict, parser: argparse.ArgumentParser) -> Path | None:
-    """The worm config the study ran with: its copy in the study folder (or a Ray shard's), None for
-    the bundled worm; a study run with a worm config whose copy is missing is refused."""
-    copies = [study / "worm.toml", *sorted(study.glob("shards/*/worm.toml"))]
-    found = [c for c in copies if c.is_file()]
-    if found:
-        return found[0]
-    if cfg.get("worm_config"):
-        parser.error(f"{study}: the study ran with the worm config {cfg['worm_config']}, but its copy "
-                     "(worm.toml in the study folder) is missing; the replay would use another worm")
-    return None
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("study", type=Path, help="study directory (with results/ and study.json)")
@@ -252,20 +240,11 @@ def main(argv: list[str] | None = None) -> int:
     if cfg.get("fatigue"):
         p.error(f"{args.study}: a study with fatigue on cannot be replayed from its results "
                 "(the tension depends on each muscle's capacity at the episode's start)")
-    numbers = [int(a["agent"]) for a in data["agents"]]
-    if args.agents is None:
-        chosen = list(range(len(numbers)))
-    else:
-        try:
-            wanted = [int(t) for t in args.agents.split(",")]
-        except ValueError:
-            p.error(f"--agents must be comma-separated agent numbers, got {args.agents!r}")
-        unknown = sorted(set(wanted) - set(numbers))
-        if len(set(wanted)) != len(wanted):
-            p.error(f"--agents: give each agent once, got {args.agents!r}")
-        if unknown:
-            p.error(f"--agents: {unknown} not in the study (its agents: {', '.join(map(str, numbers))})")
-        chosen = [numbers.index(a) for a in wanted]
+    try:
+        chosen = choose_agents(data, args.agents)
+        worm_toml = worm_config_copy(args.study, cfg)
+    except ValueError as e:
+        p.error(str(e))
     try:
         cases, skipped = replay_cases(data, chosen, args.reference, args.last)
     except ValueError as e:
@@ -273,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     if not cases:
         p.error("none of the chosen agents has a reference episode (none reached its corner)")
     cfg = {**cfg, "device": args.device or cfg.get("device", "cpu")}
-    replay(cases, cfg, study_worm_toml(args.study, cfg, p))
+    replay(cases, cfg, worm_toml)
     from warpworm.host import describe_host, host_words
 
     host = describe_host(cfg["device"])

@@ -156,6 +156,18 @@ def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
     from stable_baselines3 import PPO
 
     PPO.load(str(out / "agents" / "agent002_final.zip"), device="cpu")
+    # an agent's policy read back from the batched checkpoint is the SB3 worker's at the same episode
+    import torch
+
+    from warpworm.study.recorded import agent_policy
+
+    data = load(out)
+    obs_dim = PPO.load(str(out / "agents" / "agent002_final.zip"), device="cpu").observation_space.shape[0]
+    obs = torch.as_tensor(np.random.default_rng(0).normal(size=(3, obs_dim)), dtype=torch.float32)
+    batched = agent_policy(out, data, 2, 20, obs_dim, 42)
+    sb3 = agent_policy(out_sb3, load(out_sb3), 2, 20, obs_dim, 42)
+    with torch.no_grad():
+        np.testing.assert_allclose(batched.predict_values(obs).numpy(), sb3.predict_values(obs).numpy(), rtol=0, atol=1e-4)
 
 
 def test_killed_batched_study_resumes_to_exactly_the_full_set(tmp_path):
@@ -535,3 +547,75 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
     run = subprocess.run([*script[:2], str(tired), "--reference", "5", "--out", str(tmp_path / "x")],
                          capture_output=True, text=True)
     assert run.returncode == 2 and "its copy (worm.toml in the study folder) is missing" in run.stderr
+
+
+def test_recorded_observations_are_the_ones_the_agents_acted_on(tiny_study):
+    """A study's results rebuild every episode's observation: the task's env, stepped through the
+    recorded actions from a seeded reset, returns them (the ceilings to float32 rounding, the rest exact)."""
+    from warpworm.study.recorded import recorded_observations
+    from warpworm.task import WormReachVectorEnv
+
+    out, _ = tiny_study
+    data = load(out)
+    agents = data["agents"]
+    env = WormReachVectorEnv(len(agents), targets=[a["corner"] for a in agents],
+                             adaptive=[a["adaptive"] for a in agents], episode_duration=TINY["episode_duration"])
+    obs, _ = env.reset(seed=0)
+    J, M = env.junction_count, env.muscle_count
+    rebuilt = [recorded_observations(data, i, range(30), obs[i], J, M, env.lambda0) for i in range(len(agents))]
+    ceilings = slice(6 * J + M, 6 * J + 2 * M)
+    for e in range(30):
+        for i in range(len(agents)):
+            np.testing.assert_array_equal(np.delete(rebuilt[i][e], np.r_[ceilings]), np.delete(obs[i], np.r_[ceilings]))
+            np.testing.assert_allclose(rebuilt[i][e][ceilings], obs[i][ceilings], rtol=1e-6, atol=0)
+        obs, *_ = env.step(data["A"][:, e])
+    tired = {**data, "config": {**data["config"], "fatigue": True}}
+    with pytest.raises(ValueError, match="capacity"):
+        recorded_observations(tired, 0, range(3), obs[0], J, M, env.lambda0)
+
+
+def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study, tmp_path):
+    """``scripts/update_signal.py``: pairs within a rollout, their tiers, contrasts and which draw the
+    advantage favours, by hand and on the tiny study; bad windows and studies are refused by name."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from update_signal import pair_signal, rollout_pairs
+    finally:
+        sys.path.pop(0)
+    j, l = rollout_pairs(np.arange(10, 16), 2)
+    assert j.tolist() == [10, 12, 14] and l.tolist() == [11, 13, 15]
+    j, l = rollout_pairs(np.arange(3, 9), 3)  # rollouts 3-5 and 6-8: three pairs each
+    assert list(zip(j.tolist(), l.tolist())) == [(3, 4), (3, 5), (4, 5), (6, 7), (6, 8), (7, 8)]
+    # pair 1: one tier, the farther draw has the larger advantage (its V is lower); pair 2 straddles d
+    reward = np.array([0.5 - 1.2e-6, 0.5 - 1.3e-6, 2.0 - 0.8e-6, 0.5 - 1.1e-6])
+    value = np.array([0.5003, 0.5001, 1.0, 1.0])
+    distance = np.sqrt(np.array([1.2e-6, 1.3e-6, 0.8e-6, 1.1e-6]))
+    tier = np.array([1, 1, 2, 1])
+    s = pair_signal(reward, value, distance, tier, np.array([0, 2]), np.array([1, 3]))
+    assert s["pairs"] == 2 and s["straddling"] == 1
+    assert s["aligned_straddling"] == 1.0 and s["aligned_single_tier"] == 0.0
+    assert s["reward_contrast_single_tier"] == pytest.approx(1e-7) and s["value_contrast"] == pytest.approx(1e-4)
+    out, _ = tiny_study
+    script = [sys.executable, str(ROOT / "scripts" / "update_signal.py"), str(out)]
+    run = subprocess.run([*script, "--last", "20", "--out", str(tmp_path / "s")], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    rows = json.loads((tmp_path / "s" / "signal.json").read_text())["agents"]
+    assert [r["agent"] for r in rows] == [0, 1, 2, 3] and all(r["checkpoints"] == [10, 20] for r in rows)
+    for r in rows:
+        assert r["episodes"] == [11, 30] and r["pairs"] <= 10 and 0.0 <= r["clipped_draws"] <= 1.0
+        assert r["policy_std"] > 0 and np.isfinite(r["median_value"])
+    assert "| 11-30 |" in (tmp_path / "s" / "signal.md").read_text()
+    assert (tmp_path / "s" / "signal.png").stat().st_size > 0
+    for bad, words in ((["--last", "1"], "--last must be at least 2"), (["--last", "25"], "no checkpoint"),
+                       (["--last", "30"], "start at the first episode"), (["--agents", "9"], "[9] not in the study")):
+        run = subprocess.run([*script, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
+    tired = tmp_path / "tired"
+    tired.mkdir()
+    (tired / "results").symlink_to(out / "results")
+    info = json.loads((out / "study.json").read_text())
+    info["config"]["fatigue"] = True
+    (tired / "study.json").write_text(json.dumps(info))
+    run = subprocess.run([*script[:2], str(tired), "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert run.returncode == 2 and "fatigue on" in run.stderr

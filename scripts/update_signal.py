@@ -1,0 +1,239 @@
+"""Do an agent's PPO updates still point at its target? Reward tiers against the value net, per rollout.
+
+    python scripts/update_signal.py runs/adapt --out docs/signal-adapt                # the last 500 episodes
+    python scripts/update_signal.py runs/adapt --agents 2,3 --last 1000 --out /tmp/s
+
+The task's reward is R = -n^2 + phi(n) (n [m] the distance to the target; phi = 2 inside d = 1 mm,
+0.5 from d to 2d, else 0), so between the edges of a tier the only contrast between two episodes is
+the -n^2 term, of order 1e-7. Every episode of the study ends after one action, so SB3's advantage of
+an episode is exactly A = r - V(s) (GAE's gamma and lambda drop out) and the update reinforces a
+rollout's draws in the order of their advantages (SB3's per-minibatch normalisation keeps that order;
+with the study's 2-episode rollouts it makes them +-0.71 whatever their size). Over each chosen
+agent's last ``--last`` episodes the script reads, per pair of episodes within a rollout:
+
+- whether the two lie in different reward tiers (**straddling**: the reward then ranks them by
+  distance, whatever the value net says) or in one;
+- the reward contrast |r1 - r2| and the value net's contrast |V(s1) - V(s2)| on the observations the
+  agent acted on (rebuilt from the results: :mod:`warpworm.study.recorded`), with V from the agent's
+  checkpoint that starts each block of episodes (exact for the block's first rollout; the value net
+  moves with every update after it);
+- whether the update reinforces the closer draw (its advantage is the larger): the **aligned**
+  share, for straddling and single-tier pairs apart; 0.5 is a coin's.
+
+Also the policy's exploration at those observations: the median standard deviation of its Gaussian
+and the probability that a muscle's draw falls outside [0, 1] and is clipped (then a small change of
+the mean moves no activation). Writes ``signal.md``, ``signal.json`` and ``signal.png``.
+
+A study with fatigue on is refused (its observation holds each muscle's capacity, which the results
+do not); so is a window that starts where the agent has no checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from warpworm.study.figures import episodes_per_agent, load
+from warpworm.study.recorded import agent_policy, checkpoints, choose_agents, recorded_observations
+
+
+def policy_readout(policy, obs: np.ndarray) -> dict:
+    """The policy's value V [reward units], Gaussian standard deviation and per-muscle probability
+    of a draw outside [0, 1], at each observation (float64 arrays, one row per observation)."""
+    import torch
+
+    with torch.no_grad():
+        o = torch.as_tensor(obs, dtype=torch.float32, device=policy.device)
+        dist = policy.get_distribution(o).distribution
+        mean, std = dist.mean.double(), dist.stddev.double()
+        outside = dist.cdf(torch.zeros_like(dist.mean)).double() + 1.0 - dist.cdf(torch.ones_like(dist.mean)).double()
+        return dict(value=policy.predict_values(o).double().cpu().numpy().ravel(),
+                    std=std.cpu().numpy(), clipped=outside.cpu().numpy())
+
+
+def rollout_pairs(episodes: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair (j, l), j < l, of episodes (0-based, consecutive) in one rollout of ``n_steps``
+    episodes: SB3 collects episodes n_steps k ... n_steps k + n_steps - 1 before each update."""
+    j, l = [], []
+    for start in range(int(episodes[0]) - int(episodes[0]) % n_steps, int(episodes[-1]) + 1, n_steps):
+        members = [e for e in range(start, start + n_steps) if episodes[0] <= e <= episodes[-1]]
+        for a in range(len(members)):
+            for b in range(a + 1, len(members)):
+                j.append(members[a])
+                l.append(members[b])
+    return np.array(j, dtype=int), np.array(l, dtype=int)
+
+
+def pair_signal(reward: np.ndarray, value: np.ndarray, distance: np.ndarray, tier: np.ndarray,
+                j: np.ndarray, l: np.ndarray) -> dict:
+    """Per pair of a rollout's episodes (indices ``j``, ``l`` into the window's arrays): straddling
+    or single-tier, the reward and value contrasts, and whether the larger advantage r - V goes to
+    the closer draw. Pairs with an unstable episode (no distance) or equal distances are left out."""
+    ok = np.isfinite(distance[j]) & np.isfinite(distance[l]) & (distance[j] != distance[l])
+    j, l = j[ok], l[ok]
+    adv = reward - value
+    aligned = (adv[j] > adv[l]) == (distance[j] < distance[l])
+    straddle = tier[j] != tier[l]
+    out = dict(pairs=int(len(j)), straddling=int(straddle.sum()))
+    for name, m in (("straddling", straddle), ("single_tier", ~straddle)):
+        out[f"aligned_{name}"] = float(aligned[m].mean()) if m.any() else None
+    single = ~straddle
+    out["reward_contrast_single_tier"] = float(np.median(np.abs(reward[j] - reward[l])[single])) if single.any() else None
+    out["value_contrast"] = float(np.median(np.abs(value[j] - value[l]))) if len(j) else None
+    return out
+
+
+def agent_signal(run_dir: Path, data: dict, i: int, last: int, start_obs: np.ndarray, dims: dict) -> dict:
+    """The update signal of agent ``i`` over its last ``last`` episodes (see the module docstring)."""
+    ag = data["agents"][i]
+    E = int(episodes_per_agent(data)[i])
+    window = np.arange(max(0, E - last), E)
+    if window[0] == 0:
+        raise ValueError(f"agent {ag['agent']}: its last {last} episodes start at the first episode, whose policy "
+                         "(as initialised) is not saved; choose a smaller --last")
+    saved = checkpoints(run_dir, int(ag["agent"]))
+    if window[0] not in saved:
+        raise ValueError(f"agent {ag['agent']}: its last {last} episodes start at episode {window[0]:,}, where it has "
+                         f"no checkpoint (its checkpoints: {', '.join(f'{n:,}' for n in saved) or 'none'}); "
+                         "choose --last so that the window starts at one")
+    blocks = [n for n in saved if window[0] <= n < E]  # each block read with the value net saved at its start
+    obs = recorded_observations(data, i, window, start_obs, dims["J"], dims["M"], dims["lambda0"])
+    value = np.empty(len(window))
+    std, clipped = [], []
+    for start, stop in zip(blocks, [*blocks[1:], E]):
+        rows = (window >= start) & (window < stop)
+        read = policy_readout(agent_policy(run_dir, data, i, start, obs.shape[1], dims["M"]), obs[rows])
+        value[rows] = read["value"]
+        std.append(read["std"])
+        clipped.append(read["clipped"])
+    reward, distance = data["reward"][i, window], data["distance_m"][i, window]
+    tier = data["success_tier"][i, window]
+    j, l = rollout_pairs(window, int(data["config"]["n_steps"]))
+    A = data["A"][i, window]
+    return dict(agent=int(ag["agent"]), corner=int(ag["corner"]), seed=int(ag["seed"]), adaptive=bool(ag["adaptive"]),
+                episodes=[int(window[0]) + 1, int(window[-1]) + 1], checkpoints=blocks,
+                success=float(np.mean(tier == 2)), median_value=float(np.median(value)),
+                policy_std=float(np.median(np.concatenate(std))), clipped_draws=float(np.mean(np.concatenate(clipped))),
+                activations_at_bounds=float(np.mean((A == 0.0) | (A == 1.0))),
+                **pair_signal(reward, value, distance, tier, j - window[0], l - window[0]))
+
+
+def _share(v) -> str:
+    return "-" if v is None else f"{100 * v:.0f} %"
+
+
+def _sci(v) -> str:
+    return "-" if v is None else f"{v:.1e}"
+
+
+def markdown(rows: list[dict], meta: dict) -> str:
+    lines = [f"# Update signal: {meta['study']}", "",
+             f"`{meta['command']}` ({meta['date']}; {meta['machine']}). Per agent over its last {meta['last']} episodes, "
+             "per pair of episodes within a rollout: how many pairs straddle a reward tier; the median reward contrast "
+             "of the single-tier pairs and the median value-net contrast |V(s1) - V(s2)| [reward units]; the share of "
+             "pairs whose larger advantage r - V goes to the closer draw (*aligned*; 50 % is a coin's), straddling "
+             "and single-tier apart. V is the agent's value net as saved at the checkpoint(s) listed. "
+             "'Clipped draws': the policy's probability that a muscle's draw falls outside [0, 1]; 'at bounds': the "
+             "recorded activations exactly 0 or 1.", "",
+             "| agent | corner | seed | episodes | success | V (median) | straddling pairs | reward contrast, single tier "
+             "| value contrast | aligned, straddling | aligned, single tier | policy sd | clipped draws | at bounds |",
+             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['agent']} | {r['corner']} | {r['seed']} | {r['episodes'][0]:,}-{r['episodes'][1]:,} "
+                     f"| {_share(r['success'])} | {r['median_value']:.3f} | {r['straddling']} of {r['pairs']} "
+                     f"| {_sci(r['reward_contrast_single_tier'])} | {_sci(r['value_contrast'])} "
+                     f"| {_share(r['aligned_straddling'])} | {_share(r['aligned_single_tier'])} | {r['policy_std']:.2f} "
+                     f"| {_share(r['clipped_draws'])} | {_share(r['activations_at_bounds'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(rows: list[dict], path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = np.arange(len(rows))
+    labels = [f"{r['agent']}\nc{r['corner']}" for r in rows]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(max(8.0, 0.9 * len(rows) + 4), 3.8))
+    nan = lambda v: np.nan if v is None else v
+    left.semilogy(x, [nan(r["reward_contrast_single_tier"]) for r in rows], "o", label="reward, single-tier pairs")
+    left.semilogy(x, [nan(r["value_contrast"]) for r in rows], "s", label="value net")
+    left.set_xticks(x, labels, fontsize=7)
+    left.set_ylabel("median contrast within a rollout\n[reward units]")
+    left.legend(fontsize=7)
+    right.bar(x - 0.2, [r["straddling"] / max(r["pairs"], 1) for r in rows], 0.4, label="pairs straddling a tier")
+    right.bar(x + 0.2, [nan(r["aligned_single_tier"]) for r in rows], 0.4, label="single-tier pairs: closer draw reinforced")
+    right.plot(x, [r["success"] for r in rows], "k_", ms=14, mew=2, label="success")
+    right.axhline(0.5, color="grey", lw=0.8, ls=":")
+    right.set_ylim(0, 1.05)
+    right.set_xticks(x, labels, fontsize=7)
+    right.legend(fontsize=7, loc="upper left")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("study", type=Path, help="study directory (with results/, agents/ and study.json)")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--agents", default=None, help="comma-separated agent numbers (default: every agent)")
+    p.add_argument("--last", type=int, default=500,
+                   help="episodes at the end of each agent's run to read (default 500); the window must start "
+                        "at a checkpoint")
+    args = p.parse_args(argv)
+    if args.last < 2:
+        p.error(f"--last must be at least 2 (pairs of episodes), got {args.last}")
+    if not (args.study / "study.json").is_file():
+        p.error(f"{args.study}: not a study directory (no study.json)")
+    try:
+        data = load(args.study)
+    except FileNotFoundError as e:
+        p.error(str(e))
+    cfg = data["config"]
+    if cfg.get("fatigue"):
+        p.error(f"{args.study}: a study with fatigue on: the observation holds each muscle's capacity at the "
+                "episode's start, which the results do not")
+    from warpworm.study.recorded import worm_config_copy
+    from warpworm.task import WormReachVectorEnv
+    from warpworm.worm import LatticeWormConfig
+
+    try:
+        chosen = choose_agents(data, args.agents)
+        toml = worm_config_copy(args.study, cfg)
+    except ValueError as e:
+        p.error(str(e))
+    env = WormReachVectorEnv(len(chosen), targets=[int(data["agents"][i]["corner"]) for i in chosen],
+                             adaptive=False, dtype=cfg.get("dtype", "float32"),
+                             episode_duration=cfg.get("episode_duration"),
+                             config=LatticeWormConfig.from_toml(toml) if toml is not None else None)
+    start_obs, _ = env.reset(seed=0)
+    dims = dict(J=env.junction_count, M=env.muscle_count, lambda0=env.lambda0)
+    try:
+        rows = [agent_signal(args.study, data, i, args.last, start_obs[k], dims) for k, i in enumerate(chosen)]
+    except (ValueError, FileNotFoundError) as e:
+        p.error(str(e))
+    from warpworm.host import describe_host, host_words
+
+    words = sys.argv[1:] if argv is None else argv
+    meta = dict(study=str(args.study), command="python scripts/update_signal.py " + " ".join(words),
+                date=datetime.date.today().isoformat(), machine=host_words(describe_host("cpu")), last=args.last)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "signal.json").write_text(json.dumps(dict(**meta, agents=rows), indent=2))
+    md = markdown(rows, meta)
+    (args.out / "signal.md").write_text(md)
+    figure(rows, args.out / "signal.png", f"{args.study.name}: the last {args.last} episodes' update signal")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

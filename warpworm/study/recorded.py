@@ -1,0 +1,112 @@
+"""A finished study read back into the task: its worm, its agents, the observations its agents saw
+and their policies at a checkpoint.
+
+A study's results hold, per (agent, episode), the action A that was simulated and the ceilings
+lambda it ran with (:func:`warpworm.study.figures.load`). With one action per episode from rest
+(the study's task) that is enough to rebuild each episode's observation exactly:
+``[rest junctions, zero velocities, A of the previous episode (0 before the first), lambda /
+lambda_0, target]`` (:mod:`warpworm.task.vector_env`). With fatigue on the observation also
+holds each muscle's capacity at the episode's start, which the results do not: such studies are
+refused where the observation is needed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def worm_config_copy(run_dir: str | Path, config: dict) -> Path | None:
+    """The worm config the study ran with: its copy in the study folder (or a Ray shard's), None
+    for the bundled worm. Raises ValueError where the study ran with a worm config whose copy is
+    missing (the replay would use another worm)."""
+    run_dir = Path(run_dir)
+    copies = [run_dir / "worm.toml", *sorted(run_dir.glob("shards/*/worm.toml"))]
+    found = [c for c in copies if c.is_file()]
+    if found:
+        return found[0]
+    if config.get("worm_config"):
+        raise ValueError(f"{run_dir}: the study ran with the worm config {config['worm_config']}, but its copy "
+                         "(worm.toml in the study folder) is missing; the replay would use another worm")
+    return None
+
+
+def choose_agents(data: dict, text: str | None) -> list[int]:
+    """Indices into ``data["agents"]`` of the comma-separated agent numbers ``text`` (every agent for
+    None), in the order given. Raises ValueError for bad, repeated or unknown numbers."""
+    numbers = [int(a["agent"]) for a in data["agents"]]
+    if text is None:
+        return list(range(len(numbers)))
+    try:
+        wanted = [int(t) for t in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--agents must be comma-separated agent numbers, got {text!r}") from None
+    if len(set(wanted)) != len(wanted):
+        raise ValueError(f"--agents: give each agent once, got {text!r}")
+    unknown = sorted(set(wanted) - set(numbers))
+    if unknown:
+        raise ValueError(f"--agents: {unknown} not in the study (its agents: {', '.join(map(str, numbers))})")
+    return [numbers.index(a) for a in wanted]
+
+
+def recorded_observations(data: dict, i: int, episodes: range, start_obs: np.ndarray, junction_count: int,
+                          muscle_count: int, lambda0: float) -> np.ndarray:
+    """The observation (float32, ``[len(episodes), obs_dim]``) agent ``i`` acted on at the start of each
+    of ``episodes`` (0-based): ``start_obs`` (an observation of the agent's env at rest, e.g. from a
+    seeded ``reset()``: the rest junctions, zero velocities and the target) with the previous
+    episode's action and the episode's ceilings / ``lambda0`` written in."""
+    if data["config"].get("fatigue"):
+        raise ValueError("a study with fatigue on: the observation holds each muscle's capacity at the "
+                         "episode's start, which the results do not")
+    J, M = junction_count, muscle_count
+    ep = np.asarray(episodes)
+    obs = np.repeat(np.asarray(start_obs, dtype=np.float32)[None], len(ep), axis=0)
+    prev = np.zeros((len(ep), M))
+    has_prev = ep > 0
+    prev[has_prev] = data["A"][i, ep[has_prev] - 1]
+    obs[:, 6 * J: 6 * J + M] = prev
+    obs[:, 6 * J + M: 6 * J + 2 * M] = data["lambda"][i, ep] / lambda0
+    return obs
+
+
+def checkpoints(run_dir: str | Path, agent: int) -> list[int]:
+    """The episodes (sorted) at which agent number ``agent``'s policy was saved: SB3 workers'
+    ``agents/agent<id>_ep<n>.zip`` or the batched learner's ``agents/batched_ep<n>.pt``."""
+    ckpt = Path(run_dir) / "agents"
+    found = {int(p.stem.rsplit("_ep", 1)[1]) for p in ckpt.glob(f"agent{agent:03d}_ep*.zip")}
+    found |= {int(p.stem.rsplit("_ep", 1)[1]) for p in ckpt.glob("batched_ep*.pt")}
+    return sorted(found)
+
+
+def agent_policy(run_dir: str | Path, data: dict, i: int, episode: int, obs_dim: int, muscle_count: int):
+    """Agent ``i``'s SB3 ``ActorCriticPolicy`` (CPU, eval mode) as saved after ``episode`` episodes,
+    from the SB3 workers' zip or the batched learner's checkpoint. Raises FileNotFoundError naming
+    the checkpoints there are."""
+    run_dir = Path(run_dir)
+    ag = data["agents"][i]
+    zip_path = run_dir / "agents" / f"agent{int(ag['agent']):03d}_ep{episode:07d}.zip"
+    batched = run_dir / "agents" / f"batched_ep{episode:07d}.pt"
+    if zip_path.is_file():
+        from stable_baselines3 import PPO
+
+        policy = PPO.load(str(zip_path), device="cpu").policy
+    elif batched.is_file():
+        from ..learners import BatchedPPO
+        from .agents import _spaces
+
+        cfg = data["config"]
+        learner = BatchedPPO(*_spaces(obs_dim, muscle_count), [int(a["seed"]) for a in data["agents"]],
+                             device="cpu", total_timesteps=int(cfg["episodes"]) + int(cfg["n_steps"]),
+                             ppo_kwargs=dict(n_steps=int(cfg["n_steps"])))
+        learner.load(batched)
+        policy = learner.sb3_model(i).policy
+    else:
+        there = checkpoints(run_dir, int(ag["agent"]))
+        raise FileNotFoundError(f"{run_dir}: no checkpoint of agent {ag['agent']} at episode {episode:,} "
+                                f"(its checkpoints: {', '.join(f'{n:,}' for n in there) or 'none'})")
+    policy.set_training_mode(False)
+    return policy
+
+
+__all__ = ["agent_policy", "checkpoints", "choose_agents", "recorded_observations", "worm_config_copy"]
