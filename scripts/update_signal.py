@@ -159,21 +159,22 @@ def figure(rows: list[dict], path: Path, title: str) -> Path:
     import matplotlib.pyplot as plt
 
     x = np.arange(len(rows))
-    labels = [f"{r['agent']}\nc{r['corner']}" for r in rows]
+    labels = [f"agent {r['agent']}\ncorner {r['corner']}" for r in rows]
     fig, (left, right) = plt.subplots(1, 2, figsize=(max(8.0, 0.9 * len(rows) + 4), 3.8))
     nan = lambda v: np.nan if v is None else v
     left.semilogy(x, [nan(r["reward_contrast_single_tier"]) for r in rows], "o", label="reward, single-tier pairs")
     left.semilogy(x, [nan(r["value_contrast"]) for r in rows], "s", label="value net")
     left.set_xticks(x, labels, fontsize=7)
     left.set_ylabel("median contrast within a rollout\n[reward units]")
-    left.legend(fontsize=7)
+    left.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     right.bar(x - 0.2, [r["straddling"] / max(r["pairs"], 1) for r in rows], 0.4, label="pairs straddling a tier")
     right.bar(x + 0.2, [nan(r["aligned_single_tier"]) for r in rows], 0.4, label="single-tier pairs: closer draw reinforced")
-    right.plot(x, [r["success"] for r in rows], "k_", ms=14, mew=2, label="success")
+    right.plot(x, [r["success"] for r in rows], "kD", ms=5, label="success over the window")
     right.axhline(0.5, color="grey", lw=0.8, ls=":")
     right.set_ylim(0, 1.05)
+    right.set_ylabel("share")
     right.set_xticks(x, labels, fontsize=7)
-    right.legend(fontsize=7, loc="upper left")
+    right.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
