@@ -44,8 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import episodes_per_agent, load
-from warpworm.study.recorded import choose_agents, worm_config_copy
+from warpworm.study.figures import episodes_per_agent
+from warpworm.study.recorded import read_study
 from warpworm.task.reward import SUCCESS_RADIUS
 
 KINDS = ("final, as recorded", "ceilings alone", "policy alone", "reference forces")
@@ -230,21 +230,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.last < 1:
         p.error(f"--last must be at least 1, got {args.last}")
-    if not (args.study / "study.json").is_file():
-        p.error(f"{args.study}: not a study directory (no study.json)")
     try:
-        data = load(args.study)
-    except FileNotFoundError as e:
-        p.error(str(e))
-    cfg = data["config"]
-    if cfg.get("fatigue"):
-        p.error(f"{args.study}: a study with fatigue on cannot be replayed from its results "
-                "(the tension depends on each muscle's capacity at the episode's start)")
-    try:
-        chosen = choose_agents(data, args.agents)
-        worm_toml = worm_config_copy(args.study, cfg)
+        data, chosen, worm_toml = read_study(args.study, args.agents, fatigue_refusal=(
+            "cannot be replayed from its results (the tension depends on each muscle's capacity at the episode's start)"))
     except ValueError as e:
         p.error(str(e))
+    cfg = data["config"]
     try:
         cases, skipped = replay_cases(data, chosen, args.reference, args.last)
     except ValueError as e:

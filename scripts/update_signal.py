@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import episodes_per_agent, load
-from warpworm.study.recorded import agent_policy, checkpoints, choose_agents, recorded_observations
+from warpworm.study.figures import episodes_per_agent
+from warpworm.study.recorded import agent_policy, checkpoints, read_study, recorded_observations
 
 
 def policy_readout(policy, obs: np.ndarray) -> dict:
@@ -193,25 +193,16 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.last < 2:
         p.error(f"--last must be at least 2 (pairs of episodes), got {args.last}")
-    if not (args.study / "study.json").is_file():
-        p.error(f"{args.study}: not a study directory (no study.json)")
     try:
-        data = load(args.study)
-    except FileNotFoundError as e:
+        data, chosen, toml = read_study(args.study, args.agents, fatigue_refusal=(
+            "cannot be read: its observation holds each muscle's capacity at the episode's start, which the results "
+            "do not"))
+    except ValueError as e:
         p.error(str(e))
     cfg = data["config"]
-    if cfg.get("fatigue"):
-        p.error(f"{args.study}: a study with fatigue on: the observation holds each muscle's capacity at the "
-                "episode's start, which the results do not")
-    from warpworm.study.recorded import worm_config_copy
     from warpworm.task import WormReachVectorEnv
     from warpworm.worm import LatticeWormConfig
 
-    try:
-        chosen = choose_agents(data, args.agents)
-        toml = worm_config_copy(args.study, cfg)
-    except ValueError as e:
-        p.error(str(e))
     env = WormReachVectorEnv(len(chosen), targets=[int(data["agents"][i]["corner"]) for i in chosen],
                              adaptive=False, dtype=cfg.get("dtype", "float32"),
                              episode_duration=cfg.get("episode_duration"),

@@ -491,6 +491,21 @@ def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
     assert stop.value.code == 2 and "--first-seed must be at least 0, got -1" in capsys.readouterr().err
 
 
+def _refuses_a_fatigue_study(script: list[str], out: Path, tmp_path: Path, words: str) -> tuple[Path, dict]:
+    """Run ``script`` on a copy of the study ``out`` marked as run with fatigue on: it must refuse
+    with ``words``. Returns the copy's folder and its study.json content."""
+    tired = tmp_path / "tired"
+    tired.mkdir(exist_ok=True)
+    if not (tired / "results").exists():
+        (tired / "results").symlink_to(out / "results")
+    info = json.loads((out / "study.json").read_text())
+    info["config"]["fatigue"] = True
+    (tired / "study.json").write_text(json.dumps(info))
+    run = subprocess.run([*script[:2], str(tired), "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert run.returncode == 2 and words in run.stderr, run.stderr
+    return tired, info
+
+
 def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny_study, tmp_path):
     """``scripts/replay_at_ceilings.py``: every replayed episode gives back the study's distance bit for
     bit; a fixed agent's ceilings never move, so swapping them changes nothing; an adaptive agent's
@@ -532,14 +547,7 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
                        ([], "none of the chosen agents has a reference episode")):
         run = subprocess.run([*script, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
         assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
-    tired = tmp_path / "tired"
-    tired.mkdir()
-    (tired / "results").symlink_to(out / "results")
-    info = json.loads((out / "study.json").read_text())
-    info["config"]["fatigue"] = True
-    (tired / "study.json").write_text(json.dumps(info))
-    run = subprocess.run([*script[:2], str(tired), "--out", str(tmp_path / "x")], capture_output=True, text=True)
-    assert run.returncode == 2 and "fatigue on cannot be replayed" in run.stderr
+    tired, info = _refuses_a_fatigue_study(script, out, tmp_path, "fatigue on cannot be replayed")
     run = subprocess.run([*script[:2], str(tmp_path), "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert run.returncode == 2 and "not a study directory" in run.stderr
     info["config"].update(fatigue=False, worm_config="/elsewhere/worm.toml")  # run with a worm config, copy lost
@@ -611,11 +619,4 @@ def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study,
                        (["--last", "30"], "start at the first episode"), (["--agents", "9"], "[9] not in the study")):
         run = subprocess.run([*script, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
         assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
-    tired = tmp_path / "tired"
-    tired.mkdir()
-    (tired / "results").symlink_to(out / "results")
-    info = json.loads((out / "study.json").read_text())
-    info["config"]["fatigue"] = True
-    (tired / "study.json").write_text(json.dumps(info))
-    run = subprocess.run([*script[:2], str(tired), "--out", str(tmp_path / "x")], capture_output=True, text=True)
-    assert run.returncode == 2 and "fatigue on" in run.stderr
+    _refuses_a_fatigue_study(script, out, tmp_path, "fatigue on cannot be read")

@@ -50,6 +50,26 @@ def choose_agents(data: dict, text: str | None) -> list[int]:
     return [numbers.index(a) for a in wanted]
 
 
+def read_study(run_dir: str | Path, agents: str | None = None, *, fatigue_refusal: str | None = None
+               ) -> tuple[dict, list[int], Path | None]:
+    """A finished study for a script that reads it back: its results (:func:`~warpworm.study.figures.load`),
+    the chosen agents (:func:`choose_agents`) and its worm config copy (:func:`worm_config_copy`).
+    Raises ValueError, with the reason, for a folder that is not a study, missing results, bad
+    agents, a lost worm config, or, where ``fatigue_refusal`` gives the reason, a study with fatigue on."""
+    from .figures import load
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "study.json").is_file():
+        raise ValueError(f"{run_dir}: not a study directory (no study.json)")
+    try:
+        data = load(run_dir)
+    except FileNotFoundError as e:
+        raise ValueError(str(e)) from None
+    if fatigue_refusal and data["config"].get("fatigue"):
+        raise ValueError(f"{run_dir}: a study with fatigue on {fatigue_refusal}")
+    return data, choose_agents(data, agents), worm_config_copy(run_dir, data["config"])
+
+
 def recorded_observations(data: dict, i: int, episodes: range, start_obs: np.ndarray, junction_count: int,
                           muscle_count: int, lambda0: float) -> np.ndarray:
     """The observation (float32, ``[len(episodes), obs_dim]``) agent ``i`` acted on at the start of each
@@ -109,4 +129,4 @@ def agent_policy(run_dir: str | Path, data: dict, i: int, episode: int, obs_dim:
     return policy
 
 
-__all__ = ["agent_policy", "checkpoints", "choose_agents", "recorded_observations", "worm_config_copy"]
+__all__ = ["agent_policy", "checkpoints", "choose_agents", "read_study", "recorded_observations", "worm_config_copy"]
