@@ -620,3 +620,52 @@ def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study,
         run = subprocess.run([*script, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
         assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
     _refuses_a_fatigue_study(script, out, tmp_path, "fatigue on cannot be read")
+
+
+def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(tiny_study, tmp_path):
+    """``scripts/branch_study.py``: a branch keeps the source's episodes before the checkpoint and
+    continues with ``--resume``; with nothing changed (the control) and with the reward's distance
+    unit changed it draws the same first actions after the branch point, and its rewards follow
+    its own formula. Bad branch points and options are refused by name."""
+    from warpworm.task import WormReachVectorEnv
+    from warpworm.task.reward import reach_reward, success_tier
+
+    n = np.array([0.4e-3, 1.5e-3, 2.5e-3, np.nan])
+    phi = np.array([2.0, 0.5, 0.0, 0.0])
+    paper = np.where(np.isfinite(n), -(n * n) + phi, -2.0)
+    assert np.array_equal(reach_reward(n), paper) and np.array_equal(reach_reward(n, distance_unit=1.0), paper)
+    np.testing.assert_allclose(reach_reward(n, distance_unit=1e-3)[:3], [2 - 0.16, 0.5 - 2.25, -6.25], rtol=1e-12)
+    assert success_tier(n).tolist() == [2, 1, 0, 0]
+    for bad in (0.0, -1e-3, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="reward_distance_unit must be a positive length"):
+            WormReachVectorEnv(1, reward_distance_unit=bad)
+    out, _ = tiny_study
+    script = [sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out)]
+    runs = {}
+    for name, extra in (("control", []), ("sloped", ["--reward-distance-unit", "0.001"])):
+        b = tmp_path / name
+        run = subprocess.run([*script, "--at", "20", "--out", str(b), *extra], capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0, run.stderr
+        assert f"warpworm study --resume --out {b}" in run.stdout
+        run_study(StudyConfig(episodes=0), b, resume=True, progress=False)
+        runs[name] = load(b)
+    src = load(out)
+    assert json.loads((tmp_path / "sloped" / "branch.json").read_text())["changes"] == {"reward_distance_unit": [1.0, 0.001]}
+    for name, d in runs.items():
+        assert d["A"].shape == src["A"].shape
+        for k in ("A", "lambda", "reward", "distance_m"):
+            np.testing.assert_array_equal(d[k][:, :20], src[k][:, :20])
+        unit = 1e-3 if name == "sloped" else 1.0
+        np.testing.assert_array_equal(d["reward"][:, 20:], reach_reward(d["distance_m"][:, 20:], distance_unit=unit))
+    np.testing.assert_array_equal(runs["sloped"]["A"][:, 20:22], runs["control"]["A"][:, 20:22])  # the same draws
+    assert not np.array_equal(runs["sloped"]["reward"][:, 20:22], runs["control"]["reward"][:, 20:22])
+    for bad, words in ((["--at", "15"], "no complete checkpoint at episode 15"),
+                       (["--at", "20", "--episodes", "20"], "more than the branch point"),
+                       (["--at", "20", "--reward-distance-unit", "0"], "must be a positive length"),
+                       (["--at", "20", "--out", str(tmp_path / "control")], "exists; branch into a new folder")):
+        if "--out" not in bad:
+            bad = [*bad, "--out", str(tmp_path / "x")]
+        run = subprocess.run([*script, *bad], capture_output=True, text=True, timeout=120)
+        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
+    run = subprocess.run([*script[:2], str(tmp_path), "--at", "20", "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert run.returncode == 2 and "not a study directory" in run.stderr

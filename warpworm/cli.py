@@ -149,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="muscle fatigue within and rest between episodes for every worm (beyond the paper)")
     st.add_argument("--worm-config", default=None, metavar="TOML",
                     help="a worm config for every worm, e.g. a design of warpworm codesign (default: the bundled worm)")
+    st.add_argument("--reward-distance-unit", type=float, default=1.0, metavar="U",
+                    help="u [m] of the reward's distance term -(n/u)^2 (default 1: the paper's -n^2 in metres; "
+                         "0.001 gives it a slope inside each reward tier, beyond the paper)")
     st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
     st.add_argument("--resume", action="store_true", help="continue the study in --out from its last checkpoint")
     st.add_argument("--backend", default="local", choices=["local", "ray"],
@@ -241,7 +244,8 @@ def _run(args: argparse.Namespace) -> int:
                           episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
                           workers=args.workers, checkpoint_every=args.checkpoint_every, learner=args.learner or "sb3",
                           episode_duration=args.episode_duration, atrophy=args.atrophy,
-                          fatigue=args.fatigue, worm_config=args.worm_config)
+                          fatigue=args.fatigue, worm_config=args.worm_config,
+                          reward_distance_unit=args.reward_distance_unit)
         if args.backend == "ray":
             from .study.distributed import run_study_ray
 

@@ -88,6 +88,9 @@ class StudyConfig:
     worm_config: str | None = None
     """A worm config TOML for every worm (e.g. a pruned design of ``warpworm codesign``); None:
     the bundled ``assets/lattice_worm.toml``. The study keeps a copy as ``RUN_DIR/worm.toml``."""
+    reward_distance_unit: float = 1.0
+    """u [m] of the reward's distance term -(n / u)^2 (1 m: the paper's -n^2 in metres; see
+    :func:`warpworm.task.reward.reach_reward`)."""
     learner: str = "sb3"
     """``"sb3"``: SB3's own PPO per agent in worker processes (the reference); ``"batched"``: all
     agents as one :class:`~warpworm.learners.BatchedPPO` in this process (SB3's PPO update for
@@ -321,7 +324,8 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
                                                         agents=agents), indent=2))
     env = WormReachVectorEnv(N, targets=[a["corner"] for a in agents], adaptive=[a["adaptive"] for a in agents],
                              device=cfg.device, dtype=cfg.dtype, episode_duration=cfg.episode_duration,
-                             seed=cfg.base_seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue, config=worm_config)
+                             seed=cfg.base_seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue, config=worm_config,
+                             reward_distance_unit=cfg.reward_distance_unit)
     start = 0
     done_ckpts = _complete_checkpoints(run_dir) if resume else []
     if done_ckpts:

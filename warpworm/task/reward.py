@@ -19,13 +19,18 @@ def success_tier(distance, radius: float = SUCCESS_RADIUS) -> np.ndarray:
         return np.where(n < radius, 2, np.where(n < 2 * radius, 1, 0)).astype(np.int8)
 
 
-def reach_reward(distance, radius: float = SUCCESS_RADIUS, unstable=None) -> np.ndarray:
-    """R = -n^2 + phi(n), n in metres, phi = 2.0 (n < d), 0.5 (d <= n < 2d), 0 otherwise;
-    -2 where ``unstable`` is true (or the distance is not finite)."""
+def reach_reward(distance, radius: float = SUCCESS_RADIUS, unstable=None, distance_unit: float = 1.0) -> np.ndarray:
+    """R = -(n / u)^2 + phi(n), n [m] the distance, u = ``distance_unit`` [m] (1 m: the paper's
+    -n^2 with n in metres), phi = 2.0 (n < d), 0.5 (d <= n < 2d), 0 otherwise; -2 where ``unstable``
+    is true (or the distance is not finite).
+
+    With the paper's u = 1 m the distance term is of order 1e-6 and two episodes within one tier
+    differ by ~1e-7 only; u = d (1e-3 m) gives the term a slope of order 1 per millimetre inside
+    every tier (beyond the paper)."""
     n = np.asarray(distance, dtype=np.float64)
     tier = success_tier(n, radius)
     phi = np.choose(tier, [0.0, BONUS_NEAR, BONUS_INSIDE])
     with np.errstate(invalid="ignore"):
-        r = -(n * n) + phi
+        r = -np.square(n / distance_unit) + phi  # u = 1: -(n * n), bitwise
     bad = ~np.isfinite(n) if unstable is None else (np.asarray(unstable, bool) | ~np.isfinite(n))
     return np.where(bad, UNSTABLE_REWARD, r)

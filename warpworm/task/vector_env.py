@@ -74,6 +74,8 @@ class WormReachVectorEnv(VectorEnv):
         episode_duration: T [s] (default: the worm config's, measured).
         dt: substep [s] (default: the worm config's).
         reward_radius: d [m] (1 mm).
+        reward_distance_unit: u [m] of the reward's distance term -(n / u)^2 (1 m: the paper's;
+            :func:`~warpworm.task.reward.reach_reward`).
         config: a :class:`~warpworm.worm.LatticeWormConfig` (default: the bundled one).
         seed: seed for random targets (also settable through ``reset(seed=...)``).
         atrophy: atrophy from disuse between episodes (off by default; see
@@ -90,13 +92,15 @@ class WormReachVectorEnv(VectorEnv):
                  control_steps: int = 1, episode_duration: float | None = None, dt: float | None = None,
                  reward_radius: float = SUCCESS_RADIUS, config: LatticeWormConfig | None = None,
                  seed: int | None = None, solver_path: str | None = None, atrophy: bool = False,
-                 fatigue: bool = False):
+                 fatigue: bool = False, reward_distance_unit: float = 1.0):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not isinstance(control_steps, (int, np.integer)) or control_steps < 1:
             raise ValueError(f"control_steps must be an integer >= 1, got {control_steps!r}")
         if not (reward_radius > 0 and math.isfinite(reward_radius)):
             raise ValueError(f"reward_radius must be a positive length [m], got {reward_radius!r}")
+        if not (reward_distance_unit > 0 and math.isfinite(reward_distance_unit)):
+            raise ValueError(f"reward_distance_unit must be a positive length [m], got {reward_distance_unit!r}")
         self.num_envs = int(num_envs)
         self.worm = build_lattice_worm(config, num_worlds=self.num_envs, device=device, dtype=dtype)
         cfg = self.worm.config
@@ -108,6 +112,7 @@ class WormReachVectorEnv(VectorEnv):
         self.solver = self.worm.solver(dt, path=solver_path, fatigue=self.fatigue)
         self.substeps_per_action = max(1, int(round(self.episode_duration / self.control_steps / self.solver.dt)))
         self.reward_radius = float(reward_radius)
+        self.reward_distance_unit = float(reward_distance_unit)
         self.adaptation = Adaptation.from_config(cfg, atrophy=atrophy)
         self.lambda0 = cfg.force_ceiling
         M, J = self.worm.muscle_count, len(self.worm.junctions)
@@ -260,7 +265,7 @@ class WormReachVectorEnv(VectorEnv):
         terminus = jx[:, self._top].mean(axis=1)
         distance = np.linalg.norm(terminus - self.targets, axis=1)
         distance[unstable] = np.nan
-        rewards = np.where(ended, reach_reward(distance, self.reward_radius, unstable), 0.0)
+        rewards = np.where(ended, reach_reward(distance, self.reward_radius, unstable, self.reward_distance_unit), 0.0)
         infos: dict = {}
         everyone = np.ones(self.num_envs, bool)
         if ended.any():

@@ -1,0 +1,121 @@
+"""Branch a finished (or stopped) study at one of its checkpoints, with a changed option, to run on.
+
+    python scripts/branch_study.py runs/adapt --at 8000 --reward-distance-unit 0.001 --out runs/adapt-sloped-8000
+    python -m warpworm study --resume --out runs/adapt-sloped-8000 --no-progress
+
+    python scripts/branch_study.py runs/adapt --at 8000 --out runs/adapt-control-8000   # the control: nothing changed
+
+What would the agents have done from episode N on had the task been different? The branch holds
+the study's first N episodes (its result parts, the hub's checkpoint N with the ceilings and
+previous actions, every agent's policy and optimiser saved at N, the worm config copy) and its
+settings with the changes given; ``warpworm study --resume`` then continues it from N like any
+stopped study. On resuming, the SB3 workers reseed each agent's random stream at the checkpoint
+(seed + N) and the batched learner restores its streams from it, so the branch and a control
+branched at the same N with nothing changed draw the same random numbers from N on: compare a
+change against that control (the SB3 workers' source itself drew other numbers after N).
+``branch.json`` in the branch records the source, N and the changes.
+
+Options that can change (the rest define the agents and stay): ``--reward-distance-unit`` (u [m] of
+the reward's distance term -(n / u)^2; :func:`warpworm.task.reward.reach_reward`), ``--episodes``
+(the study's new end; more than N), ``--atrophy`` / ``--no-atrophy``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+from warpworm.study import StudyConfig
+
+
+def branch(source: Path, at: int, out: Path, changes: dict) -> dict:
+    """Copy ``source``'s first ``at`` episodes and its checkpoint ``at`` to ``out`` with the config
+    ``changes``; returns what ``branch.json`` records. Raises ValueError (with the reason) where
+    ``source`` has no complete checkpoint ``at``, a result part straddles it, or ``out`` exists."""
+    info = json.loads((source / "study.json").read_text())
+    cfg = info["config"]
+    hub = source / "hub"
+    complete = sorted(int(p.name.split("_")[1]) for p in hub.glob("complete_*"))
+    if at not in complete:
+        raise ValueError(f"{source}: no complete checkpoint at episode {at:,} "
+                         f"(its checkpoints: {', '.join(f'{n:,}' for n in complete) or 'none'})")
+    if out.exists():
+        raise ValueError(f"{out} exists; branch into a new folder")
+    spans = [(p, *(int(x) for x in p.stem.split("-")[1:3])) for p in sorted((source / "results").glob("part-*.parquet"))]
+    straddling = [p.name for p, a, b in spans if a < at < b]
+    if straddling:
+        raise ValueError(f"{source}: the result part {straddling[0]} straddles episode {at:,}")
+    if (source / "shards").exists():
+        raise ValueError(f"{source}: a Ray-sharded study; branch one of its shards instead")
+    learner = info.get("learner", cfg.get("learner", "sb3"))
+    agents_dir = source / "agents"
+    policies = ([agents_dir / f"batched_ep{at:07d}.pt"] if learner == "batched" else
+                [agents_dir / f"agent{int(a['agent']):03d}_ep{at:07d}.zip" for a in info["agents"]])
+    missing = [p.name for p in policies if not p.is_file()]
+    if missing:
+        raise ValueError(f"{source}: the policies saved at episode {at:,} are missing ({', '.join(missing[:3])})")
+    new_cfg = {**cfg, **changes}
+    if new_cfg["episodes"] <= at:
+        raise ValueError(f"--episodes must be more than the branch point {at:,}, got {new_cfg['episodes']:,}")
+    for sub in ("results", "hub", "agents"):
+        (out / sub).mkdir(parents=True)
+    for p, a, b in spans:
+        if b <= at:
+            shutil.copy2(p, out / "results" / p.name)
+    for n in complete:
+        if n <= at:
+            shutil.copy2(hub / f"complete_{n:07d}", out / "hub")
+    shutil.copy2(hub / f"state_{at:07d}.npz", out / "hub")
+    if (hub / "progress.jsonl").is_file():
+        lines = [ln for ln in (hub / "progress.jsonl").read_text().splitlines()
+                 if ln.strip() and json.loads(ln).get("episode", 0) <= at]
+        (out / "hub" / "progress.jsonl").write_text("".join(ln + "\n" for ln in lines))
+    for p in policies:
+        shutil.copy2(p, out / "agents" / p.name)
+    if (source / "worm.toml").is_file():
+        shutil.copy2(source / "worm.toml", out / "worm.toml")
+    (out / "study.json").write_text(json.dumps({**info, "config": new_cfg}, indent=2))
+    defaults = dataclasses.asdict(StudyConfig())  # a study written before an option existed ran with its default
+    record = dict(source=str(source), at=at, changes={k: [cfg.get(k, defaults[k]), v] for k, v in changes.items()})
+    (out / "branch.json").write_text(json.dumps(record, indent=2))
+    return record
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("study", type=Path, help="the study to branch (with study.json, hub/, agents/ and results/)")
+    p.add_argument("--at", type=int, required=True, help="the checkpoint episode to branch at")
+    p.add_argument("--out", type=Path, required=True, help="the new study folder (must not exist)")
+    p.add_argument("--reward-distance-unit", type=float, default=None, metavar="U",
+                   help="u [m] of the reward's distance term -(n/u)^2 from the branch point on (the paper's: 1)")
+    p.add_argument("--episodes", type=int, default=None, help="the study's new last episode (default: the source's)")
+    p.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
+                   help="switch atrophy on or off from the branch point on")
+    args = p.parse_args(argv)
+    if not (args.study / "study.json").is_file():
+        p.error(f"{args.study}: not a study directory (no study.json)")
+    changes = {}
+    if args.reward_distance_unit is not None:
+        u = args.reward_distance_unit
+        if not (u > 0 and u < float("inf")):
+            p.error(f"--reward-distance-unit must be a positive length [m], got {u}")
+        changes["reward_distance_unit"] = u
+    if args.episodes is not None:
+        changes["episodes"] = args.episodes
+    if args.atrophy is not None:
+        changes["atrophy"] = args.atrophy
+    try:
+        record = branch(args.study, args.at, args.out, changes)
+    except ValueError as e:
+        p.error(str(e))
+    words = ", ".join(f"{k}: {a} -> {b}" for k, (a, b) in record["changes"].items()) or "nothing changed (a control)"
+    print(f"{args.out}: {args.study} at episode {args.at:,}; {words}\n"
+          f"continue it with: python -m warpworm study --resume --out {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
