@@ -68,6 +68,8 @@ CEILING_BINS = (0.6, 1.0, 1.5)
 def condition(config: dict) -> str:
     parts = ["adaptation"]
     parts += ["atrophy"] * bool(config.get("atrophy")) + ["fatigue"] * bool(config.get("fatigue"))
+    unit = config.get("reward_distance_unit", 1.0)
+    parts += [f"reward -(n/{unit:g} m)^2"] * (unit != 1.0)  # beyond the paper's -n^2 in metres
     return " + ".join(parts)
 
 

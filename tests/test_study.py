@@ -669,3 +669,10 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
         assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
     run = subprocess.run([*script[:2], str(tmp_path), "--at", "20", "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert run.returncode == 2 and "not a study directory" in run.stderr
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_studies import condition
+    finally:
+        sys.path.pop(0)
+    assert condition(runs["control"]["config"]) == "adaptation" == condition({})  # older studies: the paper's reward
+    assert condition(runs["sloped"]["config"]) == "adaptation + reward -(n/0.001 m)^2"
