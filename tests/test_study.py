@@ -676,3 +676,21 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
         sys.path.pop(0)
     assert condition(runs["control"]["config"]) == "adaptation" == condition({})  # older studies: the paper's reward
     assert condition(runs["sloped"]["config"]) == "adaptation + reward -(n/0.001 m)^2"
+    compare = [sys.executable, str(ROOT / "scripts" / "compare_branches.py")]
+    run = subprocess.run([*compare, str(tmp_path / "control"), str(tmp_path / "sloped"), "--block", "4", "--out",
+                          str(tmp_path / "cmp")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    got = json.loads((tmp_path / "cmp" / "branches.json").read_text())
+    assert [r["label"] for r in got["runs"]] == ["control", "reward_distance_unit 0.001"] and got["at"] == 20
+    for r, name in zip(got["runs"], ("control", "sloped")):
+        d = runs[name]
+        for k, ag in enumerate(r["agents"]):
+            assert ag["first_episodes"] == [21, 25, 29]
+            assert ag["success"][0] == np.mean(d["success_tier"][k, 20:24] == 2)
+            assert ag["median_mm"][2] == pytest.approx(1e3 * np.median(d["distance_m"][k, 28:30]), rel=1e-12)
+    assert (tmp_path / "cmp" / "branches.png").stat().st_size > 0
+    for bad, words in (([str(tmp_path / "sloped"), str(tmp_path / "control")], "must be the control"),
+                       ([str(out), str(tmp_path / "sloped")], "not a branch"),
+                       ([str(tmp_path / "control")], "at least one branch")):
+        run = subprocess.run([*compare, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)

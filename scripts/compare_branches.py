@@ -1,0 +1,139 @@
+"""Branches of one study against their control, block by block after the branch point.
+
+    python scripts/compare_branches.py runs/adapt-control-8000 runs/adapt-sloped-8000 --out docs/branch-8000
+
+Each run is a branch made by ``scripts/branch_study.py`` from the same study at the same episode N
+(its ``branch.json`` says so); the first is the control (nothing changed). Per agent and per block
+of ``--block`` episodes from N on: the success rate (n < d = 1 mm) and the median distance to the
+target [mm], for the control and each branch. Writes ``branches.md``, ``branches.json`` and
+``branches.png`` (per agent, the median distance per block against the success radius).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from warpworm.study.figures import episodes_per_agent, load
+from warpworm.task.reward import SUCCESS_RADIUS
+
+
+def blocks(data: dict, i: int, start: int, block: int) -> dict:
+    """Agent ``i``'s success rate and median distance [mm] per block of ``block`` episodes from the
+    0-based episode ``start`` to its last (a shorter last block counts as it is)."""
+    end = int(episodes_per_agent(data)[i])
+    edges = list(range(start, end, block))
+    tier, dist = data["success_tier"][i], 1e3 * data["distance_m"][i]
+    with np.errstate(invalid="ignore"):
+        return dict(first_episodes=[e + 1 for e in edges],
+                    success=[float(np.mean(tier[e:e + block] == 2)) for e in edges],
+                    median_mm=[float(np.nanmedian(dist[e:e + block])) if np.isfinite(dist[e:e + block]).any()
+                               else None for e in edges])
+
+
+def compare(runs: list[Path], block: int) -> dict:
+    """Every run's :func:`blocks` per agent; raises ValueError unless all are branches of one study
+    at one episode, with the first a control, and the same agents."""
+    records = []
+    for r in runs:
+        path = r / "branch.json"
+        if not path.is_file():
+            raise ValueError(f"{r}: not a branch (no branch.json; make one with scripts/branch_study.py)")
+        records.append(json.loads(path.read_text()))
+    if len({(rec["source"], rec["at"]) for rec in records}) != 1:
+        raise ValueError("the runs are branches of different studies or points: " +
+                         ", ".join(f"{rec['source']} at {rec['at']:,}" for rec in records))
+    if records[0]["changes"] and set(records[0]["changes"]) != {"episodes"}:
+        raise ValueError(f"{runs[0]}: the first run must be the control (nothing changed but --episodes), "
+                         f"it changed {', '.join(records[0]['changes'])}")
+    at = int(records[0]["at"])
+    datas = [load(r) for r in runs]
+    table = [[(a["agent"], a["corner"], a["seed"]) for a in d["agents"]] for d in datas]
+    if any(t != table[0] for t in table):
+        raise ValueError("the runs hold different agents")
+    out = []
+    for r, rec, d in zip(runs, records, datas):
+        changes = {k: v for k, v in rec["changes"].items() if k != "episodes"}
+        label = ", ".join(f"{k} {b}" for k, (_, b) in changes.items()) or "control"
+        out.append(dict(run=str(r), label=label, changes=changes,
+                        agents=[dict(agent=int(a["agent"]), corner=int(a["corner"]), seed=int(a["seed"]),
+                                     **blocks(d, i, at, block)) for i, a in enumerate(d["agents"])]))
+    return dict(source=records[0]["source"], at=at, block=block, runs=out)
+
+
+def _cell(success: float, median) -> str:
+    return f"{100 * success:.0f} % / {'-' if median is None else format(median, '.2f')}"
+
+
+def markdown(result: dict, meta: dict) -> str:
+    lines = [f"# Branches of {result['source']} at episode {result['at']:,}", "",
+             f"`{meta['command']}` ({meta['date']}). Per agent and block of {result['block']} episodes: success "
+             "(n < 1 mm) / median distance to the target [mm].", ""]
+    first = result["runs"][0]["agents"][0]["first_episodes"]
+    lines += ["| agent | corner | seed | run | " + " | ".join(f"{e:,}-" for e in first) + " |",
+              "|---:|---:|---:|---|" + "---|" * len(first)]
+    for k, ag in enumerate(result["runs"][0]["agents"]):
+        for run in result["runs"]:
+            b = run["agents"][k]
+            lines.append(f"| {ag['agent']} | {ag['corner']} | {ag['seed']} | {run['label']} | " +
+                         " | ".join(_cell(s, m) for s, m in zip(b["success"], b["median_mm"])) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(result: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    agents = result["runs"][0]["agents"]
+    fig, axes = plt.subplots(1, len(agents), figsize=(3.0 * len(agents), 3.2), sharey=True, squeeze=False)
+    for k, ax in enumerate(axes[0]):
+        for run in result["runs"]:
+            b = run["agents"][k]
+            ax.plot(b["first_episodes"], [np.nan if m is None else m for m in b["median_mm"]], "o-", ms=3,
+                    label=run["label"])
+        ax.axhline(1e3 * SUCCESS_RADIUS, color="k", lw=0.8, ls="--")
+        ax.set_title(f"agent {agents[k]['agent']}, corner {agents[k]['corner']}", fontsize=9)
+        ax.set_xlabel("episode (block start)")
+    axes[0, 0].set_ylabel("median distance to target [mm]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{result['source']} branched at episode {result['at']:,}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("runs", type=Path, nargs="+", help="the control branch, then the branches to compare with it")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--block", type=int, default=100, help="episodes per block (default 100)")
+    args = p.parse_args(argv)
+    if args.block < 1:
+        p.error(f"--block must be at least 1, got {args.block}")
+    if len(args.runs) < 2:
+        p.error("give the control and at least one branch")
+    try:
+        result = compare(args.runs, args.block)
+    except (ValueError, FileNotFoundError) as e:
+        p.error(str(e))
+    words = sys.argv[1:] if argv is None else argv
+    meta = dict(command="python scripts/compare_branches.py " + " ".join(words), date=datetime.date.today().isoformat())
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "branches.json").write_text(json.dumps(dict(**meta, **result), indent=2))
+    md = markdown(result, meta)
+    (args.out / "branches.md").write_text(md)
+    figure(result, args.out / "branches.png")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
