@@ -86,10 +86,9 @@ def markdown(result: dict, meta: dict) -> str:
 
 
 def figure(result: dict, path: Path) -> Path:
-    import matplotlib
+    from warpworm.plotting import _pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     agents = result["runs"][0]["agents"]
     fig, axes = plt.subplots(1, len(agents), figsize=(3.0 * len(agents), 3.2), sharey=True, squeeze=False)
@@ -104,10 +103,7 @@ def figure(result: dict, path: Path) -> Path:
     axes[0, 0].set_ylabel("median distance to target [mm]")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(f"{result['source']} branched at episode {result['at']:,}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -194,10 +194,9 @@ def markdown(cases: list[dict], skipped: list[dict], meta: dict) -> str:
 
 
 def figure(cases: list[dict], path: Path, title: str) -> Path:
-    import matplotlib
+    from warpworm.plotting import _pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     names = ("reference", *KINDS)
     fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * len(cases) + 2), 4.0))
@@ -212,10 +211,7 @@ def figure(cases: list[dict], path: Path, title: str) -> Path:
     ax.set_ylabel("distance to target [mm]\n(median over the final episodes)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

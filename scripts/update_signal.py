@@ -153,10 +153,9 @@ def markdown(rows: list[dict], meta: dict) -> str:
 
 
 def figure(rows: list[dict], path: Path, title: str) -> Path:
-    import matplotlib
+    from warpworm.plotting import _pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     x = np.arange(len(rows))
     labels = [f"agent {r['agent']}\ncorner {r['corner']}" for r in rows]
@@ -176,10 +175,7 @@ def figure(rows: list[dict], path: Path, title: str) -> Path:
     right.set_xticks(x, labels, fontsize=7)
     right.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

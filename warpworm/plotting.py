@@ -22,6 +22,14 @@ def _pyplot():
     return plt
 
 
+def save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
+    """Lay out ``fig``, write it to ``path`` and close it; returns the path."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    _pyplot().close(fig)
+    return Path(path)
+
+
 def draw_lattice(worm, positions: np.ndarray | None = None, ax=None, *, targets: bool = True, element_dots: bool = True,
                  pruned=()):
     """Draw one worm in 3D: structural rods purple, muscles red, junctions black, targets green
