@@ -12,7 +12,8 @@ settings with the changes given; ``warpworm study --resume`` then continues it f
 stopped study. On resuming, the SB3 workers reseed each agent's random stream at the checkpoint
 (seed + N) and the batched learner restores its streams from it, so the branch and a control
 branched at the same N with nothing changed draw the same random numbers from N on: compare a
-change against that control (the SB3 workers' source itself drew other numbers after N).
+change against that control (the SB3 workers' source itself drew other numbers after N; a batched
+study's control branch repeats the source's own episodes exactly, tested).
 ``branch.json`` in the branch records the source, N and the changes.
 
 Options that can change (the rest define the agents and stay): ``--reward-distance-unit`` (u [m] of

@@ -168,6 +168,15 @@ def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
     sb3 = agent_policy(out_sb3, load(out_sb3), 2, 20, obs_dim, 42)
     with torch.no_grad():
         np.testing.assert_allclose(batched.predict_values(obs).numpy(), sb3.predict_values(obs).numpy(), rtol=0, atol=1e-4)
+    # the batched learner restores its random streams from the checkpoint: a control branch repeats the study
+    branch = tmp_path / "branch"
+    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
+                          str(branch)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    run_study(StudyConfig(episodes=0), branch, resume=True, progress=False)
+    again = load(branch)
+    for k in ("A", "lambda", "reward", "distance_m"):
+        np.testing.assert_array_equal(again[k], data[k])
 
 
 def test_killed_batched_study_resumes_to_exactly_the_full_set(tmp_path):
