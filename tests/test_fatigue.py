@@ -235,3 +235,19 @@ def read_results_without_fatigue(tmp_path):
     run_study(StudyConfig(corners=[8], adaptive=[True], seeds=1, episodes=2, checkpoint_every=2, workers=1,
                           episode_duration=0.02), plain, progress=False)
     return read_results(plain).column_names
+
+
+def test_restored_capacities_are_not_rested_twice():
+    """``get_state()`` after an episode holds the capacities after the rest; ``set_state()`` and the
+    ``reset()`` after it start the next episode from exactly those (the same observation)."""
+    env = WormReachVectorEnv(1, fatigue=True, episode_duration=0.02)
+    env.reset(seed=0)
+    obs, *_ = env.step(np.ones((1, env.muscle_count)))
+    state = env.get_state()
+    assert np.all(state["capacity"] < 1.0)
+    again = WormReachVectorEnv(1, fatigue=True, episode_duration=0.02)
+    again.set_state(state)
+    restored, _ = again.reset()
+    np.testing.assert_array_equal(restored, obs)
+    rested, _ = again.reset()  # a second reset is a rest between two (empty) episodes
+    assert np.all(rested[0, -env.muscle_count:] > restored[0, -env.muscle_count:])

@@ -703,3 +703,22 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
                        ([str(tmp_path / "control")], "at least one branch")):
         run = subprocess.run([*compare, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
         assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
+
+
+def test_a_resumed_fatigue_study_keeps_each_muscles_capacity(tmp_path):
+    """Resuming (here: a control branch of a batched study, which repeats it exactly) restores each
+    muscle's capacity from the checkpoint with the ceilings, so the episodes after it are the study's own."""
+    cfg = StudyConfig(**{**TINY, "corners": [8], "adaptive": [True], "learner": "batched", "fatigue": True,
+                         "atrophy": True})
+    out = tmp_path / "tired"
+    run_study(cfg, out, progress=False)
+    assert "capacity" in np.load(out / "hub" / "state_0000020.npz").files
+    branch = tmp_path / "branch"
+    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
+                          str(branch)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    run_study(StudyConfig(episodes=0), branch, resume=True, progress=False)
+    src, again = load(out), load(branch)
+    assert np.all(src["capacity"][:, 19] < 1.0)  # the muscles are tired at the checkpoint
+    for k in ("A", "lambda", "reward", "distance_m", "capacity"):
+        np.testing.assert_array_equal(again[k], src[k])

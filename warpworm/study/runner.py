@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import multiprocessing as mp
 import os
 import time
@@ -118,6 +119,8 @@ class StudyConfig:
             raise ValueError("seeds and episodes must be >= 1")
         if self.learner not in LEARNERS:
             raise ValueError(f"learner must be one of {', '.join(LEARNERS)}, got {self.learner!r}")
+        if not (self.reward_distance_unit > 0 and math.isfinite(self.reward_distance_unit)):
+            raise ValueError(f"reward_distance_unit must be a positive length [m], got {self.reward_distance_unit!r}")
         if self.checkpoint_every < 1 or self.checkpoint_every % self.n_steps:
             raise ValueError(f"checkpoint_every must be a positive multiple of n_steps={self.n_steps} "
                              f"(checkpoints fall on PPO update boundaries), got {self.checkpoint_every}")
@@ -331,7 +334,10 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     if done_ckpts:
         start = done_ckpts[-1]
         st = np.load(run_dir / "hub" / f"state_{start:07d}.npz")
-        env.set_state(dict(ceilings=st["ceilings"], prev_action=st["prev_action"], episodes_done=st["episodes_done"]))
+        kept = dict(ceilings=st["ceilings"], prev_action=st["prev_action"], episodes_done=st["episodes_done"])
+        if "capacity" in st.files:  # fatigue on: each muscle's capacity at the checkpoint
+            kept["capacity"] = st["capacity"]
+        env.set_state(kept)
     for part in (run_dir / "results").glob("part-*"):
         if int(part.name.split("-")[1]) >= start:
             part.unlink()  # episodes past the checkpoint are run again

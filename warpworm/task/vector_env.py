@@ -142,6 +142,7 @@ class WormReachVectorEnv(VectorEnv):
         self._episode_force = np.zeros((self.num_envs, M))
         self._episode_use = np.zeros((self.num_envs, M))  # sum of the episode's activations (atrophy)
         self.capacity = np.ones((self.num_envs, M))  # host copy of state.muscle_capacity (fatigue)
+        self._capacity_restored = False  # set_state restored the capacities the next episode starts with
         self._fatigue_kernels = all_kernels(model.dtype).fatigue
         self._ceilings_on_device = None
         self.episodes_done = np.zeros(self.num_envs, dtype=np.int64)
@@ -180,11 +181,11 @@ class WormReachVectorEnv(VectorEnv):
             self.control.set_force_ceilings(self.ceilings)
             self._ceilings_on_device = self.ceilings.copy()
 
-    def _reset_worlds(self, mask: np.ndarray) -> None:
+    def _reset_worlds(self, mask: np.ndarray, *, rest: bool = True) -> None:
         if mask.any():
             upload(self._reset_mask, mask.astype(np.int32))
             self.worm.model.reset_worlds(self.state, self._reset_mask)
-            if self.fatigue is not None:  # the rest between two episodes
+            if self.fatigue is not None and rest:  # the rest between two episodes
                 scalar = self.worm.model.types.scalar
                 wp.launch(self._fatigue_kernels.rest_capacity, dim=(self.num_envs, self.muscle_count),
                           device=self.device, inputs=[self._reset_mask, scalar(self.fatigue.rest_interval),
@@ -240,7 +241,8 @@ class WormReachVectorEnv(VectorEnv):
             if self.fatigue is not None:
                 self.state.reset_muscle_capacity()
         everyone = np.ones(self.num_envs, bool)
-        self._reset_worlds(everyone)
+        self._reset_worlds(everyone, rest=not self._capacity_restored)  # restored capacities have had their rest
+        self._capacity_restored = False
         self._draw_targets(everyone)
         self._observe(everyone, None, None)
         return self._obs.copy(), {"target": self.targets.copy(), "_target": everyone.copy()}
@@ -330,7 +332,9 @@ class WormReachVectorEnv(VectorEnv):
         return state
 
     def set_state(self, state: dict) -> None:
-        """Restore what :meth:`get_state` returned (shapes are checked); call ``reset()`` after."""
+        """Restore what :meth:`get_state` returned (shapes are checked); call ``reset()`` after. With
+        fatigue on, the capacities are those the next episode starts with (:meth:`get_state` after
+        an episode holds them after the rest): the ``reset()`` that follows does not rest them again."""
         lam = np.asarray(state["ceilings"], dtype=np.float64)
         if lam.shape != self.ceilings.shape or not np.all(np.isfinite(lam)) or np.any(lam < 0):
             raise ValueError(f"ceilings: expected {self.ceilings.shape} finite values >= 0 Pa, got {lam.shape}")
@@ -347,6 +351,7 @@ class WormReachVectorEnv(VectorEnv):
                 raise ValueError(f"capacity: expected {self.ceilings.shape} values in (0, 1], got {cap.shape}")
             upload(self.state.muscle_capacity, cap)
             self.capacity = self.state.muscle_capacities().astype(np.float64)
+            self._capacity_restored = True
 
     def close(self, **kwargs) -> None:
         pass
