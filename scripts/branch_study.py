@@ -66,14 +66,8 @@ def branch(source: Path, at: int, out: Path, changes: dict) -> dict:
     for p, a, b in spans:
         if b <= at:
             shutil.copy2(p, out / "results" / p.name)
-    for n in complete:
-        if n <= at:
-            shutil.copy2(hub / f"complete_{n:07d}", out / "hub")
-    shutil.copy2(hub / f"state_{at:07d}.npz", out / "hub")
-    if (hub / "progress.jsonl").is_file():
-        lines = [ln for ln in (hub / "progress.jsonl").read_text().splitlines()
-                 if ln.strip() and json.loads(ln).get("episode", 0) <= at]
-        (out / "hub" / "progress.jsonl").write_text("".join(ln + "\n" for ln in lines))
+    shutil.copy2(hub / f"complete_{at:07d}", out / "hub")  # the one checkpoint the branch holds
+    shutil.copy2(hub / f"state_{at:07d}.npz", out / "hub")  # (its progress log starts with its own run)
     for p in policies:
         shutil.copy2(p, out / "agents" / p.name)
     if (source / "worm.toml").is_file():

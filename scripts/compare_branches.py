@@ -45,7 +45,7 @@ def compare(runs: list[Path], block: int) -> dict:
         if not path.is_file():
             raise ValueError(f"{r}: not a branch (no branch.json; make one with scripts/branch_study.py)")
         records.append(json.loads(path.read_text()))
-    if len({(rec["source"], rec["at"]) for rec in records}) != 1:
+    if len({(str(Path(rec["source"]).resolve()), rec["at"]) for rec in records}) != 1:
         raise ValueError("the runs are branches of different studies or points: " +
                          ", ".join(f"{rec['source']} at {rec['at']:,}" for rec in records))
     if records[0]["changes"] and set(records[0]["changes"]) != {"episodes"}:
@@ -56,6 +56,9 @@ def compare(runs: list[Path], block: int) -> dict:
     table = [[(a["agent"], a["corner"], a["seed"]) for a in d["agents"]] for d in datas]
     if any(t != table[0] for t in table):
         raise ValueError("the runs hold different agents")
+    ends = {r: int(episodes_per_agent(d).max()) for r, d in zip(runs, datas)}
+    if len(set(ends.values())) != 1:
+        raise ValueError("the runs end at different episodes: " + ", ".join(f"{r} at {e:,}" for r, e in ends.items()))
     out = []
     for r, rec, d in zip(runs, records, datas):
         changes = {k: v for k, v in rec["changes"].items() if k != "episodes"}

@@ -5,11 +5,14 @@
 
 The task's reward is R = -n^2 + phi(n) (n [m] the distance to the target; phi = 2 inside d = 1 mm,
 0.5 from d to 2d, else 0), so between the edges of a tier the only contrast between two episodes is
-the -n^2 term, of order 1e-7. Every episode of the study ends after one action, so SB3's advantage of
-an episode is exactly A = r - V(s) (GAE's gamma and lambda drop out) and the update reinforces a
-rollout's draws in the order of their advantages (SB3's per-minibatch normalisation keeps that order;
-with the study's 2-episode rollouts it makes them +-0.71 whatever their size). Over each chosen
-agent's last ``--last`` episodes the script reads, per pair of episodes within a rollout:
+the -n^2 term, 1e-10 to 1e-6. Every episode of the study ends after one action, so SB3's advantage
+of an episode is exactly A = r - V(s) (GAE's gamma and lambda drop out), stored in float32, and the
+update reinforces a rollout's draws in the order of their advantages (SB3's per-minibatch
+normalisation keeps that order; with the study's 2-episode rollouts it makes them +-0.71 where they
+differ by well over 1e-8, and 0 where they are equal). Float32 resolves rewards near 2 and 0.5 to
+1.2e-7 and 3e-8, so within a tier many pairs' rewards are stored equal. Over each chosen agent's
+last ``--last`` episodes (the study's very last rollout, which ends training before its update,
+left out) the script reads, per pair of episodes within a rollout:
 
 - whether the two lie in different reward tiers (**straddling**: the reward then ranks them by
   distance, whatever the value net says) or in one;
@@ -17,8 +20,11 @@ agent's last ``--last`` episodes the script reads, per pair of episodes within a
   agent acted on (rebuilt from the results: :mod:`warpworm.study.recorded`), with V from the agent's
   checkpoint that starts each block of episodes (exact for the block's first rollout; the value net
   moves with every update after it);
-- whether the update reinforces the closer draw (its advantage is the larger): the **aligned**
-  share, for straddling and single-tier pairs apart; 0.5 is a coin's.
+- whether the two float32 advantages are equal (**tied**: the pair pushes nowhere), and else
+  whether the update reinforces the closer draw (its advantage is the larger): the **aligned**
+  share of the untied pairs, for straddling and single-tier pairs apart; 0.5 is a coin's. Both
+  use the value net saved at the block's start, so beyond its first rollout they are estimates;
+  the contrasts' sizes are the robust reading.
 
 Also the policy's exploration at those observations: the median standard deviation of its Gaussian
 and the probability that a muscle's draw falls outside [0, 1] and is clipped (then a small change of
@@ -72,17 +78,25 @@ def rollout_pairs(episodes: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.nd
 def pair_signal(reward: np.ndarray, value: np.ndarray, distance: np.ndarray, tier: np.ndarray,
                 j: np.ndarray, l: np.ndarray) -> dict:
     """Per pair of a rollout's episodes (indices ``j``, ``l`` into the window's arrays): straddling
-    or single-tier, the reward and value contrasts, and whether the larger advantage r - V goes to
-    the closer draw. Pairs with an unstable episode (no distance) or equal distances are left out."""
+    or single-tier, the reward and value contrasts, and how the update treats the two draws. The
+    advantages are computed as SB3 stores them, in float32 (r and V rounded to float32, then
+    r - V): where the two are equal the normalised advantages are both 0 and the pair pushes
+    nowhere (*tied*); otherwise the pair is *aligned* where the larger advantage goes to the closer
+    draw. Pairs with an unstable episode (no distance) or equal distances are left out."""
     ok = np.isfinite(distance[j]) & np.isfinite(distance[l]) & (distance[j] != distance[l])
     j, l = j[ok], l[ok]
-    adv = reward - value
+    adv = reward.astype(np.float32) - value.astype(np.float32)
+    tied = adv[j] == adv[l]
     aligned = (adv[j] > adv[l]) == (distance[j] < distance[l])
     straddle = tier[j] != tier[l]
     out = dict(pairs=int(len(j)), straddling=int(straddle.sum()))
     for name, m in (("straddling", straddle), ("single_tier", ~straddle)):
-        out[f"aligned_{name}"] = float(aligned[m].mean()) if m.any() else None
+        out[f"tied_{name}"] = float(tied[m].mean()) if m.any() else None
+        pushed = m & ~tied
+        out[f"aligned_{name}"] = float(aligned[pushed].mean()) if pushed.any() else None
     single = ~straddle
+    r32 = reward.astype(np.float32)
+    out["reward_tied_single_tier"] = float(np.mean(r32[j][single] == r32[l][single])) if single.any() else None
     out["reward_contrast_single_tier"] = float(np.median(np.abs(reward[j] - reward[l])[single])) if single.any() else None
     out["value_contrast"] = float(np.median(np.abs(value[j] - value[l]))) if len(j) else None
     return out
@@ -113,7 +127,11 @@ def agent_signal(run_dir: Path, data: dict, i: int, last: int, start_obs: np.nda
         clipped.append(read["clipped"])
     reward, distance = data["reward"][i, window], data["distance_m"][i, window]
     tier = data["success_tier"][i, window]
-    j, l = rollout_pairs(window, int(data["config"]["n_steps"]))
+    n_steps = int(data["config"]["n_steps"])
+    j, l = rollout_pairs(window, n_steps)
+    if E == int(data["config"]["episodes"]):  # the study's last rollout ends training before its update
+        trained = j < E - (E % n_steps or n_steps)
+        j, l = j[trained], l[trained]
     A = data["A"][i, window]
     return dict(agent=int(ag["agent"]), corner=int(ag["corner"]), seed=int(ag["seed"]), adaptive=bool(ag["adaptive"]),
                 episodes=[int(window[0]) + 1, int(window[-1]) + 1], checkpoints=blocks,
@@ -134,20 +152,24 @@ def _sci(v) -> str:
 def markdown(rows: list[dict], meta: dict) -> str:
     lines = [f"# Update signal: {meta['study']}", "",
              f"`{meta['command']}` ({meta['date']}; {meta['machine']}). Per agent over its last {meta['last']} episodes, "
-             "per pair of episodes within a rollout: how many pairs straddle a reward tier; the median reward contrast "
-             "of the single-tier pairs and the median value-net contrast |V(s1) - V(s2)| [reward units]; the share of "
-             "pairs whose larger advantage r - V goes to the closer draw (*aligned*; 50 % is a coin's), straddling "
-             "and single-tier apart. V is the agent's value net as saved at the checkpoint(s) listed. "
-             "'Clipped draws': the policy's probability that a muscle's draw falls outside [0, 1]; 'at bounds': the "
-             "recorded activations exactly 0 or 1.", "",
+             "per pair of episodes within a rollout: how many pairs straddle a reward tier; for the single-tier pairs "
+             "the median reward contrast and the share whose rewards are equal in float32 (as SB3 stores them); the "
+             "median value-net contrast |V(s1) - V(s2)| [reward units]; the share of pairs whose float32 advantages "
+             "r - V are equal (*tied*: the update pushes neither draw), and of the others the share whose larger "
+             "advantage goes to the closer draw (*aligned*; 50 % is a coin's), straddling and single-tier apart. V is "
+             "the agent's value net as saved at the checkpoint(s) listed (exact for each block's first rollout, an "
+             "estimate after it). 'Clipped draws': the policy's probability that a muscle's draw falls outside "
+             "[0, 1]; 'at bounds': the recorded activations exactly 0 or 1.", "",
              "| agent | corner | seed | episodes | success | V (median) | straddling pairs | reward contrast, single tier "
-             "| value contrast | aligned, straddling | aligned, single tier | policy sd | clipped draws | at bounds |",
-             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| rewards equal in float32 | value contrast | aligned, straddling | tied, single tier "
+             "| aligned, single tier | policy sd | clipped draws | at bounds |",
+             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['agent']} | {r['corner']} | {r['seed']} | {r['episodes'][0]:,}-{r['episodes'][1]:,} "
                      f"| {_share(r['success'])} | {r['median_value']:.3f} | {r['straddling']} of {r['pairs']} "
-                     f"| {_sci(r['reward_contrast_single_tier'])} | {_sci(r['value_contrast'])} "
-                     f"| {_share(r['aligned_straddling'])} | {_share(r['aligned_single_tier'])} | {r['policy_std']:.2f} "
+                     f"| {_sci(r['reward_contrast_single_tier'])} | {_share(r['reward_tied_single_tier'])} "
+                     f"| {_sci(r['value_contrast'])} | {_share(r['aligned_straddling'])} "
+                     f"| {_share(r['tied_single_tier'])} | {_share(r['aligned_single_tier'])} | {r['policy_std']:.2f} "
                      f"| {_share(r['clipped_draws'])} | {_share(r['activations_at_bounds'])} |")
     return "\n".join(lines) + "\n"
 

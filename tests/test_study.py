@@ -603,15 +603,18 @@ def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study,
     assert j.tolist() == [10, 12, 14] and l.tolist() == [11, 13, 15]
     j, l = rollout_pairs(np.arange(3, 9), 3)  # rollouts 3-5 and 6-8: three pairs each
     assert list(zip(j.tolist(), l.tolist())) == [(3, 4), (3, 5), (4, 5), (6, 7), (6, 8), (7, 8)]
-    # pair 1: one tier, the farther draw has the larger advantage (its V is lower); pair 2 straddles d
-    reward = np.array([0.5 - 1.2e-6, 0.5 - 1.3e-6, 2.0 - 0.8e-6, 0.5 - 1.1e-6])
-    value = np.array([0.5003, 0.5001, 1.0, 1.0])
-    distance = np.sqrt(np.array([1.2e-6, 1.3e-6, 0.8e-6, 1.1e-6]))
-    tier = np.array([1, 1, 2, 1])
-    s = pair_signal(reward, value, distance, tier, np.array([0, 2]), np.array([1, 3]))
-    assert s["pairs"] == 2 and s["straddling"] == 1
-    assert s["aligned_straddling"] == 1.0 and s["aligned_single_tier"] == 0.0
-    assert s["reward_contrast_single_tier"] == pytest.approx(1e-7) and s["value_contrast"] == pytest.approx(1e-4)
+    # pair 1: one tier, the farther draw has the larger advantage (its V is lower); pair 2 straddles d;
+    # pair 3: one tier, rewards 1e-10 apart, equal in float32 as SB3 stores them, and equal values: tied
+    reward = np.array([0.5 - 1.2e-6, 0.5 - 1.3e-6, 2.0 - 0.8e-6, 0.5 - 1.1e-6, 2.0 - 1.0e-9, 2.0 - 1.1e-9])
+    value = np.array([0.5003, 0.5001, 1.0, 1.0, 1.9, 1.9])
+    distance = np.sqrt(np.array([1.2e-6, 1.3e-6, 0.8e-6, 1.1e-6, 1.0e-9, 1.1e-9]))
+    tier = np.array([1, 1, 2, 1, 2, 2])
+    s = pair_signal(reward, value, distance, tier, np.array([0, 2, 4]), np.array([1, 3, 5]))
+    assert s["pairs"] == 3 and s["straddling"] == 1
+    assert s["aligned_straddling"] == 1.0 and s["tied_straddling"] == 0.0
+    assert s["aligned_single_tier"] == 0.0 and s["tied_single_tier"] == 0.5 and s["reward_tied_single_tier"] == 0.5
+    assert s["reward_contrast_single_tier"] == pytest.approx((1e-7 + 1e-10) / 2)
+    assert s["value_contrast"] == 0.0  # the median of 2e-4, 0 and 0
     out, _ = tiny_study
     script = [sys.executable, str(ROOT / "scripts" / "update_signal.py"), str(out)]
     run = subprocess.run([*script, "--last", "20", "--out", str(tmp_path / "s")], capture_output=True, text=True,
@@ -620,7 +623,7 @@ def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study,
     rows = json.loads((tmp_path / "s" / "signal.json").read_text())["agents"]
     assert [r["agent"] for r in rows] == [0, 1, 2, 3] and all(r["checkpoints"] == [10, 20] for r in rows)
     for r in rows:
-        assert r["episodes"] == [11, 30] and r["pairs"] <= 10 and 0.0 <= r["clipped_draws"] <= 1.0
+        assert r["episodes"] == [11, 30] and r["pairs"] <= 9 and 0.0 <= r["clipped_draws"] <= 1.0  # not the untrained last
         assert r["policy_std"] > 0 and np.isfinite(r["median_value"])
     assert "| 11-30 |" in (tmp_path / "s" / "signal.md").read_text()
     assert (tmp_path / "s" / "signal.png").stat().st_size > 0

@@ -3,9 +3,10 @@ and their policies at a checkpoint.
 
 A study's results hold, per (agent, episode), the action A that was simulated and the ceilings
 lambda it ran with (:func:`warpworm.study.figures.load`). With one action per episode from rest
-(the study's task) that is enough to rebuild each episode's observation exactly:
-``[rest junctions, zero velocities, A of the previous episode (0 before the first), lambda /
-lambda_0, target]`` (:mod:`warpworm.task.vector_env`). With fatigue on the observation also
+(the study's task) that is enough to rebuild each episode's observation: ``[rest junctions, zero
+velocities, A of the previous episode (0 before the first), lambda / lambda_0, target]``
+(:mod:`warpworm.task.vector_env`), exact but for lambda / lambda_0, which the results' float32
+ceilings give to within one float32 rounding (tested). With fatigue on the observation also
 holds each muscle's capacity at the episode's start, which the results do not: such studies are
 refused where the observation is needed.
 """
