@@ -334,10 +334,7 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     if done_ckpts:
         start = done_ckpts[-1]
         st = np.load(run_dir / "hub" / f"state_{start:07d}.npz")
-        kept = dict(ceilings=st["ceilings"], prev_action=st["prev_action"], episodes_done=st["episodes_done"])
-        if "capacity" in st.files:  # fatigue on: each muscle's capacity at the checkpoint
-            kept["capacity"] = st["capacity"]
-        env.set_state(kept)
+        env.set_state({k: st[k] for k in st.files})  # what env.get_state() saved, capacities included
     for part in (run_dir / "results").glob("part-*"):
         if int(part.name.split("-")[1]) >= start:
             part.unlink()  # episodes past the checkpoint are run again
