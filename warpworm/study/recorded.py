@@ -13,6 +13,7 @@ refused where the observation is needed.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +101,19 @@ def checkpoints(run_dir: str | Path, agent: int) -> list[int]:
     return sorted(found)
 
 
+@functools.lru_cache(maxsize=1)
+def _batched_learner(path: str, seeds: tuple[int, ...], obs_dim: int, muscle_count: int, episodes: int, n_steps: int):
+    """The batched learner of checkpoint ``path`` (all agents at once), loaded once for the many
+    agents read from it in turn."""
+    from ..learners import BatchedPPO
+    from .agents import _spaces
+
+    learner = BatchedPPO(*_spaces(obs_dim, muscle_count), list(seeds), device="cpu",
+                         total_timesteps=episodes + n_steps, ppo_kwargs=dict(n_steps=n_steps))
+    learner.load(path)
+    return learner
+
+
 def agent_policy(run_dir: str | Path, data: dict, i: int, episode: int, obs_dim: int, muscle_count: int):
     """Agent ``i``'s SB3 ``ActorCriticPolicy`` (CPU, eval mode) as saved after ``episode`` episodes,
     from the SB3 workers' zip or the batched learner's checkpoint. Raises FileNotFoundError naming
@@ -113,14 +127,9 @@ def agent_policy(run_dir: str | Path, data: dict, i: int, episode: int, obs_dim:
 
         policy = PPO.load(str(zip_path), device="cpu").policy
     elif batched.is_file():
-        from ..learners import BatchedPPO
-        from .agents import _spaces
-
         cfg = data["config"]
-        learner = BatchedPPO(*_spaces(obs_dim, muscle_count), [int(a["seed"]) for a in data["agents"]],
-                             device="cpu", total_timesteps=int(cfg["episodes"]) + int(cfg["n_steps"]),
-                             ppo_kwargs=dict(n_steps=int(cfg["n_steps"])))
-        learner.load(batched)
+        learner = _batched_learner(str(batched), tuple(int(a["seed"]) for a in data["agents"]), obs_dim, muscle_count,
+                                   int(cfg["episodes"]), int(cfg["n_steps"]))
         policy = learner.sb3_model(i).policy
     else:
         there = checkpoints(run_dir, int(ag["agent"]))
