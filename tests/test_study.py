@@ -578,9 +578,9 @@ def test_recorded_observations_are_the_ones_the_agents_acted_on(tiny_study):
     env = WormReachVectorEnv(len(agents), targets=[a["corner"] for a in agents],
                              adaptive=[a["adaptive"] for a in agents], episode_duration=TINY["episode_duration"])
     obs, _ = env.reset(seed=0)
-    J, M = env.junction_count, env.muscle_count
-    rebuilt = [recorded_observations(data, i, range(30), obs[i], J, M, env.lambda0) for i in range(len(agents))]
-    ceilings = slice(6 * J + M, 6 * J + 2 * M)
+    layout = env.observation_layout
+    rebuilt = [recorded_observations(data, i, range(30), obs[i], layout, env.lambda0) for i in range(len(agents))]
+    ceilings = layout.ceilings
     for e in range(30):
         for i in range(len(agents)):
             np.testing.assert_array_equal(np.delete(rebuilt[i][e], np.r_[ceilings]), np.delete(obs[i], np.r_[ceilings]))
@@ -588,7 +588,7 @@ def test_recorded_observations_are_the_ones_the_agents_acted_on(tiny_study):
         obs, *_ = env.step(data["A"][:, e])
     tired = {**data, "config": {**data["config"], "fatigue": True}}
     with pytest.raises(ValueError, match="capacity"):
-        recorded_observations(tired, 0, range(3), obs[0], J, M, env.lambda0)
+        recorded_observations(tired, 0, range(3), obs[0], layout, env.lambda0)
 
 
 def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study, tmp_path):

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from warpworm.task import ENV_ID, Adaptation, WormReachEnv, WormReachVectorEnv, reach_reward, success_tier
+from warpworm.task import (ENV_ID, Adaptation, ObservationLayout, WormReachEnv, WormReachVectorEnv, reach_reward,
+                           success_tier)
 
 SHORT = dict(episode_duration=0.02)  # 100 substeps: fast, the physics is the same
 
@@ -20,6 +21,25 @@ def test_spaces_and_dtypes():
     assert env.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     np.testing.assert_allclose(obs[0, -3:], env.worm.targets[0], rtol=1e-6)
     np.testing.assert_allclose(obs[:, 6 * 42 + 42: 6 * 42 + 84], 1.0)  # lambda / lambda_0
+
+
+def test_observation_layout_names_each_slice():
+    """The layout's slices, written out for the 42-muscle worm (42 junctions), tile the observation."""
+    plain, tired = ObservationLayout(42, 42), ObservationLayout(42, 42, fatigue=True)
+    assert (plain.positions, plain.velocities) == (slice(0, 126), slice(126, 252))
+    assert (plain.previous_activation, plain.ceilings, plain.target) == (slice(252, 294), slice(294, 336), slice(336, 339))
+    assert plain.capacity is None and plain.size == 339
+    assert tired.capacity == slice(339, 381) and tired.size == 381
+    with pytest.raises(ValueError, match="junction"):
+        ObservationLayout(0, 42)
+    env = WormReachVectorEnv(2, targets=[3, 6], **SHORT)
+    at = env.observation_layout
+    obs, _ = env.reset(seed=0)
+    assert (at.junction_count, at.muscle_count, at.size) == (env.junction_count, 42, obs.shape[1])
+    np.testing.assert_allclose(obs[:, at.target], env.targets, rtol=1e-6)
+    np.testing.assert_allclose(obs[:, at.ceilings], 1.0)
+    obs, *_ = env.step(np.full((2, 42), 0.25))
+    np.testing.assert_allclose(obs[:, at.previous_activation], 0.25)
 
 
 def test_seeding_is_deterministic(device):

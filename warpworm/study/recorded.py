@@ -5,7 +5,7 @@ A study's results hold, per (agent, episode), the action A that was simulated an
 lambda it ran with (:func:`warpworm.study.figures.load`). With one action per episode from rest
 (the study's task) that is enough to rebuild each episode's observation: ``[rest junctions, zero
 velocities, A of the previous episode (0 before the first), lambda / lambda_0, target]``
-(:mod:`warpworm.task.vector_env`), exact but for lambda / lambda_0, which the results' float32
+(:class:`warpworm.task.ObservationLayout`), exact but for lambda / lambda_0, which the results' float32
 ceilings give to within one float32 rounding (tested). With fatigue on the observation also
 holds each muscle's capacity at the episode's start, which the results do not: such studies are
 refused where the observation is needed.
@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..task.observation import ObservationLayout
 
 
 def worm_config_copy(run_dir: str | Path, config: dict) -> Path | None:
@@ -72,23 +76,25 @@ def read_study(run_dir: str | Path, agents: str | None = None, *, fatigue_refusa
     return data, choose_agents(data, agents), worm_config_copy(run_dir, data["config"])
 
 
-def recorded_observations(data: dict, i: int, episodes: range, start_obs: np.ndarray, junction_count: int,
-                          muscle_count: int, lambda0: float) -> np.ndarray:
-    """The observation (float32, ``[len(episodes), obs_dim]``) agent ``i`` acted on at the start of each
-    of ``episodes`` (0-based): ``start_obs`` (an observation of the agent's env at rest, e.g. from a
-    seeded ``reset()``: the rest junctions, zero velocities and the target) with the previous
-    episode's action and the episode's ceilings / ``lambda0`` written in."""
-    if data["config"].get("fatigue"):
+def recorded_observations(data: dict, i: int, episodes: range, start_obs: np.ndarray, layout: ObservationLayout,
+                          lambda0: float) -> np.ndarray:
+    """The observation (float32, ``[len(episodes), layout.size]``) agent ``i`` acted on at the start of
+    each of ``episodes`` (0-based): ``start_obs`` (an observation of the agent's env at rest, e.g. from
+    a seeded ``reset()``: the rest junctions, zero velocities and the target) with the previous
+    episode's action and the episode's ceilings / ``lambda0`` written in where ``layout`` (the env's
+    ``observation_layout``) puts them."""
+    if data["config"].get("fatigue") or layout.fatigue:
         raise ValueError("a study with fatigue on: the observation holds each muscle's capacity at the "
                          "episode's start, which the results do not")
-    J, M = junction_count, muscle_count
+    if np.shape(start_obs) != (layout.size,):
+        raise ValueError(f"start_obs: expected shape ({layout.size},) for this layout, got {np.shape(start_obs)}")
     ep = np.asarray(episodes)
     obs = np.repeat(np.asarray(start_obs, dtype=np.float32)[None], len(ep), axis=0)
-    prev = np.zeros((len(ep), M))
+    prev = np.zeros((len(ep), layout.muscle_count))
     has_prev = ep > 0
     prev[has_prev] = data["A"][i, ep[has_prev] - 1]
-    obs[:, 6 * J: 6 * J + M] = prev
-    obs[:, 6 * J + M: 6 * J + 2 * M] = data["lambda"][i, ep] / lambda0
+    obs[:, layout.previous_activation] = prev
+    obs[:, layout.ceilings] = data["lambda"][i, ep] / lambda0
     return obs
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from .adaptation import Adaptation
+from .observation import ObservationLayout
 from .reward import SUCCESS_RADIUS, UNSTABLE_REWARD, reach_reward, success_tier
 from .single_env import WormReachEnv
 from .vector_env import WormReachVectorEnv
@@ -35,5 +36,5 @@ def register() -> None:
 
 register()
 
-__all__ = ["Adaptation", "ENV_ID", "SUCCESS_RADIUS", "UNSTABLE_REWARD", "WormReachEnv", "WormReachVectorEnv",
+__all__ = ["Adaptation", "ENV_ID", "ObservationLayout", "SUCCESS_RADIUS", "UNSTABLE_REWARD", "WormReachEnv", "WormReachVectorEnv",
            "reach_reward", "register", "success_tier"]

@@ -10,7 +10,8 @@ for T / K, the reward (zero before) comes with the last one.
   x_t (3) m]`` -- junction positions and velocities at the start of the action (the rest shape
   and zero at an episode's start), the previous action (persists across episodes: with one
   action per episode it is the previous episode's), the normalised ceilings and the target;
-  with fatigue on, followed by the muscles' capacities f (M) at the start of the action.
+  with fatigue on, followed by the muscles' capacities f (M) at the start of the action. The
+  env's ``observation_layout`` (:class:`.observation.ObservationLayout`) names each slice.
 - Action: Box [0, 1]^M; values outside are clipped to [0, 1] (NaN becomes 0).
 - Reward: R = -n^2 + phi(n) with n = |x_terminus - x_target| [m], phi = 2.0 (n < d), 0.5
   (d <= n < 2d), else 0, d = 1 mm; a worm that goes non-finite gets R = -2, its episode ends and
@@ -47,6 +48,7 @@ from ..kernels import all_kernels
 from ..model import upload
 from ..worm import LatticeWormConfig, build_lattice_worm
 from .adaptation import Adaptation
+from .observation import ObservationLayout
 from .reward import SUCCESS_RADIUS, reach_reward, success_tier
 
 
@@ -119,8 +121,8 @@ class WormReachVectorEnv(VectorEnv):
         self.muscle_count, self.junction_count = M, J
         self._target_spec = [self._check_target(t) for t in _per_env(targets, self.num_envs, "targets")]
         self.adaptive = np.array([bool(a) for a in _per_env(adaptive, self.num_envs, "adaptive")])
-        obs_dim = 6 * J + 2 * M + 3 + (M if self.fatigue is not None else 0)
-        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
+        self.observation_layout = ObservationLayout(J, M, fatigue=self.fatigue is not None)
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (self.observation_layout.size,), np.float32)
         self.single_action_space = gym.spaces.Box(0.0, 1.0, (M,), np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
@@ -147,7 +149,7 @@ class WormReachVectorEnv(VectorEnv):
         self._ceilings_on_device = None
         self.episodes_done = np.zeros(self.num_envs, dtype=np.int64)
         self.np_random = np.random.default_rng(seed)
-        self._obs = np.zeros((self.num_envs, obs_dim), dtype=np.float32)
+        self._obs = np.zeros((self.num_envs, self.observation_layout.size), dtype=np.float32)
         self._draw_targets(np.ones(self.num_envs, bool))
 
     # ------------------------------------------------------------ helpers
@@ -210,19 +212,19 @@ class WormReachVectorEnv(VectorEnv):
     def _observe(self, rows: np.ndarray, jx: np.ndarray | None, jv: np.ndarray | None) -> None:
         """Write the observation of the envs in the boolean mask ``rows`` into ``self._obs``:
         the rest shape and zero velocity where ``jx`` is None, else the read-back junctions."""
-        J, M = self.junction_count, self.muscle_count
+        at = self.observation_layout
         idx = np.nonzero(rows)[0]
         if jx is None:
-            self._obs[idx, : 3 * J] = self._rest_junctions.reshape(-1)
-            self._obs[idx, 3 * J: 6 * J] = 0.0
+            self._obs[idx, at.positions] = self._rest_junctions.reshape(-1)
+            self._obs[idx, at.velocities] = 0.0
         else:
-            self._obs[idx, : 3 * J] = jx[idx].reshape(len(idx), -1)
-            self._obs[idx, 3 * J: 6 * J] = jv[idx].reshape(len(idx), -1)
-        self._obs[idx, 6 * J: 6 * J + M] = self.prev_action[idx]
-        self._obs[idx, 6 * J + M: 6 * J + 2 * M] = self.ceilings[idx] / self.lambda0
-        self._obs[idx, 6 * J + 2 * M: 6 * J + 2 * M + 3] = self.targets[idx]
-        if self.fatigue is not None:
-            self._obs[idx, 6 * J + 2 * M + 3:] = self.capacity[idx]
+            self._obs[idx, at.positions] = jx[idx].reshape(len(idx), -1)
+            self._obs[idx, at.velocities] = jv[idx].reshape(len(idx), -1)
+        self._obs[idx, at.previous_activation] = self.prev_action[idx]
+        self._obs[idx, at.ceilings] = self.ceilings[idx] / self.lambda0
+        self._obs[idx, at.target] = self.targets[idx]
+        if at.capacity is not None:
+            self._obs[idx, at.capacity] = self.capacity[idx]
 
     # ---------------------------------------------------------------- API
     def reset(self, *, seed: int | None = None, options: dict | None = None):

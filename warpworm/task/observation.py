@@ -1,0 +1,70 @@
+"""Where each quantity sits in the task's observation vector: one source for the environments and
+for the tools that rebuild observations from a study's results (:mod:`warpworm.study.recorded`).
+
+The observation of one env (float32, length :attr:`ObservationLayout.size`) is, in order::
+
+    x_a (J x 3) m | v_a (J x 3) m/s | A_prev (M) | lambda / lambda_0 (M) | x_t (3) m | f (M, fatigue only)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """The slices of the observation for a worm of ``junction_count`` junctions and ``muscle_count``
+    muscles; with ``fatigue`` the muscles' capacities follow the target."""
+
+    junction_count: int
+    muscle_count: int
+    fatigue: bool = False
+
+    def __post_init__(self):
+        if self.junction_count < 1 or self.muscle_count < 1:
+            raise ValueError(f"an observation needs at least one junction and one muscle, got "
+                             f"junction_count={self.junction_count}, muscle_count={self.muscle_count}")
+
+    @property
+    def positions(self) -> slice:
+        """Junction positions x_a, flattened (J x 3) [m]."""
+        return slice(0, 3 * self.junction_count)
+
+    @property
+    def velocities(self) -> slice:
+        """Junction velocities v_a, flattened (J x 3) [m/s]."""
+        return slice(3 * self.junction_count, 6 * self.junction_count)
+
+    @property
+    def previous_activation(self) -> slice:
+        """The previous action's activations A_prev in [0, 1] (M)."""
+        start = 6 * self.junction_count
+        return slice(start, start + self.muscle_count)
+
+    @property
+    def ceilings(self) -> slice:
+        """The force ceilings over their starting value, lambda / lambda_0 (M, dimensionless)."""
+        start = 6 * self.junction_count + self.muscle_count
+        return slice(start, start + self.muscle_count)
+
+    @property
+    def target(self) -> slice:
+        """The target point x_t (3) [m]."""
+        start = 6 * self.junction_count + 2 * self.muscle_count
+        return slice(start, start + 3)
+
+    @property
+    def capacity(self) -> slice | None:
+        """The muscles' capacities f in (0, 1] (M), or None without fatigue."""
+        if not self.fatigue:
+            return None
+        start = 6 * self.junction_count + 2 * self.muscle_count + 3
+        return slice(start, start + self.muscle_count)
+
+    @property
+    def size(self) -> int:
+        """The observation's length."""
+        return 6 * self.junction_count + (3 if self.fatigue else 2) * self.muscle_count + 3
+
+
+__all__ = ["ObservationLayout"]
