@@ -312,7 +312,7 @@ def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
 def test_compare_studies_pairs_agents_by_corner_and_seed_across_conditions(tiny_study):
     """``compare_studies.paired``: studies of one condition pool, a study given twice counts once, rows
     without seeds stay out (and are named), one agent given by two studies is refused; the sign test is
-    the exact two-sided binomial one (the values quoted in docs/study.md)."""
+    the exact two-sided binomial one (the values quoted in docs/muscle-options.md)."""
     sys.path.insert(0, str(ROOT / "scripts"))
     try:
         from compare_studies import paired, paired_table, sign_test, summarise
