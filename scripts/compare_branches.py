@@ -5,7 +5,9 @@
 Each run is a branch made by ``scripts/branch_study.py`` from the same study at the same episode N
 (its ``branch.json`` says so); the first is the control (nothing changed). Per agent and per block
 of ``--block`` episodes from N on: the success rate (n < d = 1 mm) and the median distance to the
-target [mm], for the control and each branch. Writes ``branches.md``, ``branches.json`` and
+target [mm], for the control and each branch. The runs may end at different episodes (a branch run
+on longer than its control): each run's blocks go to its own end, and the table shows "-" where a
+run has no such block. Writes ``branches.md``, ``branches.json`` and
 ``branches.png`` (per agent, the median distance per block against the success radius).
 """
 
@@ -56,9 +58,6 @@ def compare(runs: list[Path], block: int) -> dict:
     table = [[(a["agent"], a["corner"], a["seed"]) for a in d["agents"]] for d in datas]
     if any(t != table[0] for t in table):
         raise ValueError("the runs hold different agents")
-    ends = {r: int(episodes_per_agent(d).max()) for r, d in zip(runs, datas)}
-    if len(set(ends.values())) != 1:
-        raise ValueError("the runs end at different episodes: " + ", ".join(f"{r} at {e:,}" for r, e in ends.items()))
     out = []
     for r, rec, d in zip(runs, records, datas):
         changes = {k: v for k, v in rec["changes"].items() if k != "episodes"}
@@ -77,14 +76,15 @@ def markdown(result: dict, meta: dict) -> str:
     lines = [f"# Branches of {result['source']} at episode {result['at']:,}", "",
              f"`{meta['command']}` ({meta['date']}). Per agent and block of {result['block']} episodes: success "
              "(n < 1 mm) / median distance to the target [mm].", ""]
-    first = result["runs"][0]["agents"][0]["first_episodes"]
+    first = sorted({e for run in result["runs"] for ag in run["agents"] for e in ag["first_episodes"]})
     lines += ["| agent | corner | seed | run | " + " | ".join(f"{e:,}-" for e in first) + " |",
               "|---:|---:|---:|---|" + "---|" * len(first)]
     for k, ag in enumerate(result["runs"][0]["agents"]):
         for run in result["runs"]:
             b = run["agents"][k]
+            cells = {e: _cell(s, m) for e, s, m in zip(b["first_episodes"], b["success"], b["median_mm"])}
             lines.append(f"| {ag['agent']} | {ag['corner']} | {ag['seed']} | {run['label']} | " +
-                         " | ".join(_cell(s, m) for s, m in zip(b["success"], b["median_mm"])) + " |")
+                         " | ".join(cells.get(e, "-") for e in first) + " |")
     return "\n".join(lines) + "\n"
 
 

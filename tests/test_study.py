@@ -701,6 +701,17 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
             assert ag["success"][0] == np.mean(d["success_tier"][k, 20:24] == 2)
             assert ag["median_mm"][2] == pytest.approx(1e3 * np.median(d["distance_m"][k, 28:30]), rel=1e-12)
     assert (tmp_path / "cmp" / "branches.png").stat().st_size > 0
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_branches import markdown
+    finally:
+        sys.path.pop(0)
+    longer = {**got, "runs": [got["runs"][0], {**got["runs"][1], "agents": [  # a branch run on past its control's end
+        {**ag, "first_episodes": [*ag["first_episodes"], 33], "success": [*ag["success"], 1.0],
+         "median_mm": [*ag["median_mm"], 0.5]} for ag in got["runs"][1]["agents"]]}]}
+    rows = markdown(longer, dict(command="c", date="d")).splitlines()
+    assert rows[4].endswith("| 21- | 25- | 29- | 33- |")
+    assert rows[6].startswith("| 0 |") and rows[6].endswith("| - |") and rows[7].endswith("| 100 % / 0.50 |")
     for bad, words in (([str(tmp_path / "sloped"), str(tmp_path / "control")], "must be the control"),
                        ([str(out), str(tmp_path / "sloped")], "not a branch"),
                        ([str(tmp_path / "control")], "at least one branch")):
