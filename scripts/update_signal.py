@@ -116,12 +116,13 @@ def agent_signal(run_dir: Path, data: dict, i: int, last: int, start_obs: np.nda
                          f"no checkpoint (its checkpoints: {', '.join(f'{n:,}' for n in saved) or 'none'}); "
                          "choose --last so that the window starts at one")
     blocks = [n for n in saved if window[0] <= n < E]  # each block read with the value net saved at its start
-    obs = recorded_observations(data, i, window, start_obs, dims["layout"], dims["lambda0"])
+    layout = dims["layout"]
+    obs = recorded_observations(data, i, window, start_obs, layout, dims["lambda0"])
     value = np.empty(len(window))
     std, clipped = [], []
     for start, stop in zip(blocks, [*blocks[1:], E]):
         rows = (window >= start) & (window < stop)
-        read = policy_readout(agent_policy(run_dir, data, i, start, obs.shape[1], dims["M"]), obs[rows])
+        read = policy_readout(agent_policy(run_dir, data, i, start, layout.size, layout.muscle_count), obs[rows])
         value[rows] = read["value"]
         std.append(read["std"])
         clipped.append(read["clipped"])
@@ -226,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
                              episode_duration=cfg.get("episode_duration"),
                              config=LatticeWormConfig.from_toml(toml) if toml is not None else None)
     start_obs, _ = env.reset(seed=0)
-    dims = dict(layout=env.observation_layout, M=env.muscle_count, lambda0=env.lambda0)
+    dims = dict(layout=env.observation_layout, lambda0=env.lambda0)
     try:
         rows = [agent_signal(args.study, data, i, args.last, start_obs[k], dims) for k, i in enumerate(chosen)]
     except (ValueError, FileNotFoundError) as e:

@@ -33,38 +33,37 @@ class ObservationLayout:
     @property
     def velocities(self) -> slice:
         """Junction velocities v_a, flattened (J x 3) [m/s]."""
-        return slice(3 * self.junction_count, 6 * self.junction_count)
+        return _after(self.positions, 3 * self.junction_count)
 
     @property
     def previous_activation(self) -> slice:
         """The previous action's activations A_prev in [0, 1] (M)."""
-        start = 6 * self.junction_count
-        return slice(start, start + self.muscle_count)
+        return _after(self.velocities, self.muscle_count)
 
     @property
     def ceilings(self) -> slice:
         """The force ceilings over their starting value, lambda / lambda_0 (M, dimensionless)."""
-        start = 6 * self.junction_count + self.muscle_count
-        return slice(start, start + self.muscle_count)
+        return _after(self.previous_activation, self.muscle_count)
 
     @property
     def target(self) -> slice:
         """The target point x_t (3) [m]."""
-        start = 6 * self.junction_count + 2 * self.muscle_count
-        return slice(start, start + 3)
+        return _after(self.ceilings, 3)
 
     @property
     def capacity(self) -> slice | None:
         """The muscles' capacities f in (0, 1] (M), or None without fatigue."""
-        if not self.fatigue:
-            return None
-        start = 6 * self.junction_count + 2 * self.muscle_count + 3
-        return slice(start, start + self.muscle_count)
+        return _after(self.target, self.muscle_count) if self.fatigue else None
 
     @property
     def size(self) -> int:
-        """The observation's length."""
-        return 6 * self.junction_count + (3 if self.fatigue else 2) * self.muscle_count + 3
+        """The observation's length: the end of its last slice."""
+        return (self.capacity or self.target).stop
+
+
+def _after(previous: slice, length: int) -> slice:
+    """The ``length`` entries that follow ``previous``."""
+    return slice(previous.stop, previous.stop + length)
 
 
 __all__ = ["ObservationLayout"]
