@@ -48,7 +48,7 @@ def tip(state) -> np.ndarray:
 @pytest.fixture(scope="session")
 def pyelastica_reference():
     """``get(name)``: PyElastica 1.0's final node positions for cross-check case ``name``
-    (``warpworm.reference.pyelastica_cross_check``), computed once per session. Where PyElastica is
+    (``warpworm.reference.pyelastica_cross_check``), computed once per test run. Where PyElastica is
     not installed (a GPU host running the CUDA variants) it is the stored PyElastica 1.0 result of
     the same case (``assets/reference/check_device.npz``); wherever PyElastica is installed, as in
     CI, the live run is used and ``test_stored_pyelastica_results_equal_a_live_run`` checks that
