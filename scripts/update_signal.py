@@ -153,7 +153,9 @@ def _sci(v) -> str:
 def markdown(rows: list[dict], meta: dict) -> str:
     lines = [f"# Update signal: {meta['study']}", "",
              f"`{meta['command']}` ({meta['date']}; {meta['machine']}). Per agent over its last {meta['last']} episodes, "
-             "per pair of episodes within a rollout: how many pairs straddle a reward tier; for the single-tier pairs "
+             "per pair of episodes within a rollout (*of N*: the pairs read; a pair whose two episodes ended at the same "
+             "distance, as two draws clipped to the same action do, or with an unstable episode is left out): how many "
+             "pairs straddle a reward tier; for the single-tier pairs "
              "the median reward contrast and the share whose rewards are equal in float32 (as SB3 stores them); the "
              "median value-net contrast |V(s1) - V(s2)| [reward units]; the share of pairs whose float32 advantages "
              "r - V are equal (*tied*: the update pushes neither draw), and of the others the share whose larger "
