@@ -4,6 +4,7 @@
     python -m warpworm study --resume --out runs/adapt-sloped-8000 --no-progress
 
     python scripts/branch_study.py runs/adapt --at 8000 --out runs/adapt-control-8000   # the control: nothing changed
+    python scripts/branch_study.py runs/adapt --at 8000 --agents 2,3 --reward-distance-unit 0.001 --out runs/adapt-sloped-8000-23
 
 What would the agents have done from episode N on had the task been different? The branch holds
 the study's first N episodes (its result parts, the hub's checkpoint N with the ceilings and
@@ -14,7 +15,12 @@ stopped study. On resuming, the SB3 workers reseed each agent's random stream at
 branched at the same N with nothing changed draw the same random numbers from N on: compare a
 change against that control (the SB3 workers' source itself drew other numbers after N; a batched
 study's control branch repeats the source's own episodes exactly, tested).
-``branch.json`` in the branch records the source, N and the changes.
+``branch.json`` in the branch records the source, N, the changes and the agents.
+
+``--agents`` branches some of the study's agents (numbers as in its ``study.json``; SB3-worker
+studies): the branch holds only their episodes, checkpoint and policies, and costs that share of
+the study to run on. The worlds do not interact and each SB3 agent draws from its own stream, so a
+branch of some agents runs their episodes exactly as a branch of all of them would (tested).
 
 Options that can change (the rest define the agents and stay): ``--reward-distance-unit`` (u [m] of
 the reward's distance term -(n / u)^2; :func:`warpworm.task.reward.reach_reward`), ``--episodes``
@@ -32,12 +38,57 @@ from pathlib import Path
 from warpworm.study import StudyConfig
 
 
-def branch(source: Path, at: int, out: Path, changes: dict) -> dict:
+def pick_agents(info: dict, agents: list[int] | None) -> list[int]:
+    """Rows (into ``info["agents"]``) of the agent numbers ``agents``, in the study's order (every
+    row for None). Raises ValueError for repeated or unknown numbers or a batched study."""
+    numbers = [int(a["agent"]) for a in info["agents"]]
+    if agents is None:
+        return list(range(len(numbers)))
+    if len(set(agents)) != len(agents):
+        raise ValueError(f"--agents: give each agent once, got {','.join(map(str, agents))}")
+    unknown = sorted(set(agents) - set(numbers))
+    if unknown:
+        raise ValueError(f"--agents: {unknown} not in the study (its agents: {', '.join(map(str, numbers))})")
+    if info.get("learner", info["config"].get("learner", "sb3")) == "batched":
+        raise ValueError("--agents: a batched study keeps all its agents' policies and optimisers in one file; "
+                         "branch all of its agents")
+    return [r for r, n in enumerate(numbers) if n in set(agents)]
+
+
+def _copy_part(src: Path, dst: Path, numbers: set[int] | None) -> None:
+    """A result part, whole or with only the rows of the agents ``numbers``."""
+    if numbers is None:
+        shutil.copy2(src, dst)
+        return
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(src)
+    pq.write_table(t.filter(pc.is_in(t.column("agent"), value_set=pa.array(sorted(numbers), t.column("agent").type))), dst)
+
+
+def _copy_state(src: Path, dst: Path, rows: list[int], n_agents: int) -> None:
+    """The hub's checkpoint (ceilings, previous actions, ... one row per agent) for ``rows``."""
+    import numpy as np
+
+    with np.load(src) as st:
+        arrays = {k: st[k] for k in st.files}
+    bad = [k for k, v in arrays.items() if v.shape[:1] != (n_agents,)]
+    if bad:
+        raise ValueError(f"{src}: {bad[0]} has shape {arrays[bad[0]].shape}, not one row per agent ({n_agents})")
+    np.savez(dst, **{k: v[rows] for k, v in arrays.items()})
+
+
+def branch(source: Path, at: int, out: Path, changes: dict, agents: list[int] | None = None) -> dict:
     """Copy ``source``'s first ``at`` episodes and its checkpoint ``at`` to ``out`` with the config
-    ``changes``; returns what ``branch.json`` records. Raises ValueError (with the reason) where
-    ``source`` has no complete checkpoint ``at``, a result part straddles it, or ``out`` exists."""
+    ``changes`` -- of every agent, or of the agent numbers ``agents`` -- and return what
+    ``branch.json`` records. Raises ValueError (with the reason) where ``source`` has no complete
+    checkpoint ``at``, a result part straddles it, ``out`` exists or ``agents`` is not the study's."""
     info = json.loads((source / "study.json").read_text())
     cfg = info["config"]
+    rows = pick_agents(info, agents)
+    chosen = [info["agents"][r] for r in rows]
     hub = source / "hub"
     complete = sorted(int(p.name.split("_")[1]) for p in hub.glob("complete_*"))
     if at not in complete:
@@ -54,27 +105,31 @@ def branch(source: Path, at: int, out: Path, changes: dict) -> dict:
     learner = info.get("learner", cfg.get("learner", "sb3"))
     agents_dir = source / "agents"
     policies = ([agents_dir / f"batched_ep{at:07d}.pt"] if learner == "batched" else
-                [agents_dir / f"agent{int(a['agent']):03d}_ep{at:07d}.zip" for a in info["agents"]])
+                [agents_dir / f"agent{int(a['agent']):03d}_ep{at:07d}.zip" for a in chosen])
     missing = [p.name for p in policies if not p.is_file()]
     if missing:
         raise ValueError(f"{source}: the policies saved at episode {at:,} are missing ({', '.join(missing[:3])})")
     new_cfg = {**cfg, **changes}
+    if agents is not None:
+        new_cfg["agent_ids"] = [int(a["agent"]) for a in chosen]  # the grid's numbers
     if new_cfg["episodes"] <= at:
         raise ValueError(f"--episodes must be more than the branch point {at:,}, got {new_cfg['episodes']:,}")
     for sub in ("results", "hub", "agents"):
         (out / sub).mkdir(parents=True)
+    numbers = None if agents is None else {int(a["agent"]) for a in chosen}
     for p, a, b in spans:
         if b <= at:
-            shutil.copy2(p, out / "results" / p.name)
+            _copy_part(p, out / "results" / p.name, numbers)
     shutil.copy2(hub / f"complete_{at:07d}", out / "hub")  # the one checkpoint the branch holds
-    shutil.copy2(hub / f"state_{at:07d}.npz", out / "hub")  # (its progress log starts with its own run)
+    _copy_state(hub / f"state_{at:07d}.npz", out / "hub" / f"state_{at:07d}.npz", rows, len(info["agents"]))
     for p in policies:
         shutil.copy2(p, out / "agents" / p.name)
     if (source / "worm.toml").is_file():
         shutil.copy2(source / "worm.toml", out / "worm.toml")
-    (out / "study.json").write_text(json.dumps({**info, "config": new_cfg}, indent=2))
+    (out / "study.json").write_text(json.dumps({**info, "config": new_cfg, "agents": chosen}, indent=2))
     defaults = dataclasses.asdict(StudyConfig())  # a study written before an option existed ran with its default
-    record = dict(source=str(source), at=at, changes={k: [cfg.get(k, defaults[k]), v] for k, v in changes.items()})
+    record = dict(source=str(source), at=at, changes={k: [cfg.get(k, defaults[k]), v] for k, v in changes.items()},
+                  agents=[int(a["agent"]) for a in chosen])
     (out / "branch.json").write_text(json.dumps(record, indent=2))
     return record
 
@@ -89,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=None, help="the study's new last episode (default: the source's)")
     p.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
                    help="switch atrophy on or off from the branch point on")
+    p.add_argument("--agents", default=None, metavar="N,N",
+                   help="branch only these agents (comma-separated numbers from the study's study.json; "
+                        "default all; SB3-worker studies)")
     args = p.parse_args(argv)
     if not (args.study / "study.json").is_file():
         p.error(f"{args.study}: not a study directory (no study.json)")
@@ -102,12 +160,19 @@ def main(argv: list[str] | None = None) -> int:
         changes["episodes"] = args.episodes
     if args.atrophy is not None:
         changes["atrophy"] = args.atrophy
+    agents = None
+    if args.agents is not None:
+        try:
+            agents = [int(t) for t in args.agents.split(",")]
+        except ValueError:
+            p.error(f"--agents must be comma-separated agent numbers, got {args.agents!r}")
     try:
-        record = branch(args.study, args.at, args.out, changes)
+        record = branch(args.study, args.at, args.out, changes, agents)
     except ValueError as e:
         p.error(str(e))
     words = ", ".join(f"{k}: {a} -> {b}" for k, (a, b) in record["changes"].items()) or "nothing changed (a control)"
-    print(f"{args.out}: {args.study} at episode {args.at:,}; {words}\n"
+    some = "" if agents is None else f"; agents {', '.join(map(str, record['agents']))}"
+    print(f"{args.out}: {args.study} at episode {args.at:,}{some}; {words}\n"
           f"continue it with: python -m warpworm study --resume --out {args.out}")
     return 0
 

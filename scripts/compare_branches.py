@@ -5,7 +5,8 @@
 Each run is a branch made by ``scripts/branch_study.py`` from the same study at the same episode N
 (its ``branch.json`` says so); the first is the control (nothing changed). Per agent and per block
 of ``--block`` episodes from N on: the success rate (n < d = 1 mm) and the median distance to the
-target [mm], for the control and each branch. The runs may end at different episodes (a branch run
+target [mm], for the control and each branch, over the agents all runs hold (a branch made with
+``--agents`` holds some). The runs may end at different episodes (a branch run
 on longer than its control): each run's blocks go to its own end, and the table shows "-" where a
 run has no such block. Writes ``branches.md``, ``branches.json`` and
 ``branches.png`` (per agent, the median distance per block against the success radius).
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import episodes_per_agent, load
+from warpworm.study.figures import agent_rows, episodes_per_agent, load
 from warpworm.task.reward import SUCCESS_RADIUS
 
 
@@ -40,7 +41,8 @@ def blocks(data: dict, i: int, start: int, block: int) -> dict:
 
 def compare(runs: list[Path], block: int) -> dict:
     """Every run's :func:`blocks` per agent; raises ValueError unless all are branches of one study
-    at one episode, with the first a control, and the same agents."""
+    at one episode, with the first a control. Compares the agents that every run holds (a branch of
+    some of the study's agents against a control of all of them, say); raises where there are none."""
     records = []
     for r in runs:
         path = r / "branch.json"
@@ -55,16 +57,20 @@ def compare(runs: list[Path], block: int) -> dict:
                          f"it changed {', '.join(records[0]['changes'])}")
     at = int(records[0]["at"])
     datas = [load(r) for r in runs]
-    table = [[(a["agent"], a["corner"], a["seed"]) for a in d["agents"]] for d in datas]
-    if any(t != table[0] for t in table):
-        raise ValueError("the runs hold different agents")
+    shared = [int(a["agent"]) for a in datas[0]["agents"]
+              if all(int(a["agent"]) in agent_rows(d["agents"]) for d in datas[1:])]
+    if not shared:
+        raise ValueError("the runs share no agent (a branch of some agents: branch the control with the same --agents)")
     out = []
     for r, rec, d in zip(runs, records, datas):
         changes = {k: v for k, v in rec["changes"].items() if k != "episodes"}
         label = ", ".join(f"{k} {b}" for k, (_, b) in changes.items()) or "control"
-        out.append(dict(run=str(r), label=label, changes=changes,
-                        agents=[dict(agent=int(a["agent"]), corner=int(a["corner"]), seed=int(a["seed"]),
-                                     **blocks(d, i, at, block)) for i, a in enumerate(d["agents"])]))
+        row_of = agent_rows(d["agents"])
+        agents = []
+        for n in shared:  # the agents every run holds, in the control's order
+            a = d["agents"][row_of[n]]
+            agents.append(dict(agent=n, corner=int(a["corner"]), seed=int(a["seed"]), **blocks(d, row_of[n], at, block)))
+        out.append(dict(run=str(r), label=label, changes=changes, agents=agents))
     return dict(source=records[0]["source"], at=at, block=block, runs=out)
 
 

@@ -80,7 +80,7 @@ def summarise(run: Path, last: int = 500) -> dict:
     roll = rolling_mean(data["reward"], data["unstable"])
     out = dict(run=str(run), condition=condition(data["config"]), episodes=int(data["reward"].shape[1]), corners={})
     for c in sorted({a["corner"] for a in data["agents"] if a["adaptive"]}):
-        ids = [a["agent"] for a in data["agents"] if a["corner"] == c and a["adaptive"]]
+        ids = [r for r, a in enumerate(data["agents"]) if a["corner"] == c and a["adaptive"]]  # rows of load()
         firsts, lam_end, used, cap_end, late, near, bang = [], [], [], [], [], [], []
         seeds = [int(data["agents"][i]["seed"]) for i in ids]
         for i in ids:

@@ -719,6 +719,63 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
         assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
 
 
+def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_study, tmp_path):
+    """``branch_study.py --agents``: the branch holds only the chosen agents (their episodes, the hub's
+    rows, their policies), keeps the grid's agent numbers, and runs on exactly as those agents do in
+    a branch of all of them (the worlds do not interact; each SB3 agent has its own stream). The
+    figures, compare_branches (over the shared agents) and bad --agents values work by number."""
+    from warpworm.study.figures import make_all
+
+    out, _ = tiny_study
+    script = [sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20",
+              "--reward-distance-unit", "0.001"]
+    for name, extra in (("all", []), ("some", ["--agents", "3,1"])):
+        run = subprocess.run([*script, "--out", str(tmp_path / name), *extra], capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0, run.stderr
+    assert "agents 1, 3" in run.stdout
+    some = tmp_path / "some"
+    info = json.loads((some / "study.json").read_text())
+    assert [a["agent"] for a in info["agents"]] == [1, 3] and info["config"]["agent_ids"] == [1, 3]
+    assert json.loads((some / "branch.json").read_text())["agents"] == [1, 3]
+    assert sorted(p.name for p in (some / "agents").iterdir()) == ["agent001_ep0000020.zip", "agent003_ep0000020.zip"]
+    with np.load(some / "hub" / "state_0000020.npz") as st, np.load(out / "hub" / "state_0000020.npz") as full:
+        assert set(st.files) == set(full.files)
+        for k in st.files:
+            np.testing.assert_array_equal(st[k], full[k][[1, 3]])
+    for name in ("all", "some"):
+        run_study(StudyConfig(episodes=0), tmp_path / name, resume=True, progress=False)
+    a, b = load(tmp_path / "all"), load(some)
+    assert b["reward"].shape == (2, 30) and [x["agent"] for x in b["agents"]] == [1, 3]
+    for k in ("A", "lambda", "force", "reward", "distance_m", "success_tier"):
+        np.testing.assert_array_equal(b[k], a[k][[1, 3]])  # bit for bit, before and after the branch point
+    assert sorted(p.name for p in (some / "agents").glob("*_final.zip")) == ["agent001_final.zip", "agent003_final.zip"]
+    make_all(some)
+    table = (some / "figures" / "results.md").read_text()
+    assert "| 1 | 2 | non-adaptive |" in table and "| 3 | 7 | non-adaptive |" in table
+    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
+                          str(tmp_path / "control")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    run_study(StudyConfig(episodes=0), tmp_path / "control", resume=True, progress=False)
+    compare = [sys.executable, str(ROOT / "scripts" / "compare_branches.py"), str(tmp_path / "control")]
+    run = subprocess.run([*compare, str(some), "--block", "5", "--out", str(tmp_path / "cmp")],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    got = json.loads((tmp_path / "cmp" / "branches.json").read_text())
+    assert [[ag["agent"] for ag in r["agents"]] for r in got["runs"]] == [[1, 3], [1, 3]]
+    assert got["runs"][1]["agents"][1]["success"][0] == np.mean(b["success_tier"][1, 20:25] == 2)
+    for bad, words in ((["--agents", "1,9"], "[9] not in the study"), (["--agents", "1,1"], "give each agent once"),
+                       (["--agents", "one"], "comma-separated agent numbers")):
+        run = subprocess.run([*script, "--out", str(tmp_path / "x"), *bad], capture_output=True, text=True, timeout=120)
+        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from branch_study import pick_agents
+    finally:
+        sys.path.pop(0)
+    with pytest.raises(ValueError, match="batched study keeps all its agents"):
+        pick_agents({**info, "learner": "batched"}, [1])
+
+
 def test_a_resumed_fatigue_study_keeps_each_muscles_capacity(tmp_path):
     """Resuming (here: a control branch of a batched study, which repeats it exactly) restores each
     muscle's capacity from the checkpoint with the ceilings, so the episodes after it are the study's own."""

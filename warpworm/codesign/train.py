@@ -49,13 +49,12 @@ def training_summary(run_dir: str | Path, last: int = 500) -> dict:
     E = data["reward"].shape[1]
     tail = slice(max(0, E - last), E)
     cells = {}
-    for a in data["agents"]:
+    for i, a in enumerate(data["agents"]):  # i: the agent's row in load()'s arrays
         key = f"{a['corner']}-{'adaptive' if a['adaptive'] else 'fixed'}"
         cells.setdefault(key, dict(corner=a["corner"], adaptive=a["adaptive"], agents=[]))
-        i = a["agent"]
         tier = data["success_tier"][i, tail]
         best = np.nanmax(roll[i]) if np.isfinite(roll[i]).any() else float("nan")
-        cells[key]["agents"].append(dict(agent=i, seed=a["seed"], max_reward=float(best),
+        cells[key]["agents"].append(dict(agent=int(a["agent"]), seed=a["seed"], max_reward=float(best),
                                          success_rate_last=float(np.mean(tier == 2)),
                                          best_distance_m=float(np.nanmin(data["distance_m"][i]))))
     for c in cells.values():

@@ -32,7 +32,9 @@ WINDOW = 50
 
 
 def load(run_dir: str | Path) -> dict:
-    """The study's episodes as NumPy arrays ``[agent, episode, ...]`` plus its agent table."""
+    """The study's episodes as NumPy arrays ``[row, episode, ...]`` plus its agent table: row r holds
+    the agent ``agents[r]`` (whose number ``agents[r]["agent"]`` need not be r: a study of a subset
+    of the grid, such as a shard or a branch of some agents, keeps the grid's numbers)."""
     run_dir = Path(run_dir)
     info = json.loads((run_dir / "study.json").read_text())
     t = read_results(run_dir)
@@ -40,7 +42,12 @@ def load(run_dir: str | Path) -> dict:
     N = len(agents)
     E = int(np.max(t.column("episode").to_numpy())) + 1
     out = {"agents": agents, "config": info["config"], "backend": info.get("backend", "local")}
-    agent = t.column("agent").to_numpy()
+    row_of = agent_rows(agents)
+    numbers = t.column("agent").to_numpy()
+    strangers = sorted(set(np.unique(numbers).tolist()) - set(row_of))
+    if strangers:
+        raise ValueError(f"{run_dir}: the results hold agents {strangers[:5]} that study.json does not list")
+    agent = np.array([row_of[int(n)] for n in numbers], dtype=np.int64)
     episode = t.column("episode").to_numpy()
     for k in ("reward", "distance_m", "success_tier", "unstable"):
         arr = np.full((N, E), np.nan)
@@ -55,6 +62,11 @@ def load(run_dir: str | Path) -> dict:
         arr[agent, episode] = flat
         out[k] = arr
     return out
+
+
+def agent_rows(agents: list[dict]) -> dict[int, int]:
+    """Each agent's number -> its row in :func:`load`'s arrays."""
+    return {int(a["agent"]): r for r, a in enumerate(agents)}
 
 
 def rolling_mean(reward: np.ndarray, unstable: np.ndarray, window: int = WINDOW) -> np.ndarray:
@@ -75,7 +87,7 @@ def _groups(data):
     agents = data["agents"]
     corners = sorted({a["corner"] for a in agents})
     modes = sorted({a["adaptive"] for a in agents}, reverse=True)
-    return corners, modes, lambda c, m: [a["agent"] for a in agents if a["corner"] == c and a["adaptive"] == m]
+    return corners, modes, lambda c, m: [r for r, a in enumerate(agents) if a["corner"] == c and a["adaptive"] == m]
 
 
 def _corner_grid(plt, n: int, panel_w: float, panel_h: float, **subplots_kw):
@@ -155,15 +167,19 @@ def default_agent(data) -> int:
 
 
 def adaptation_history(data, out: Path, agent: int | None = None) -> list[Path]:
+    """The ceilings and forces of agent number ``agent`` (default :func:`default_agent`)."""
     plt = _pyplot()
     agent = default_agent(data) if agent is None else int(agent)
-    lam, force = data["lambda"][agent], data["force"][agent]
+    row_of = agent_rows(data["agents"])
+    if agent not in row_of:
+        raise ValueError(f"agent {agent} is not in the study (its agents: {', '.join(map(str, row_of))})")
+    lam, force = data["lambda"][row_of[agent]], data["force"][row_of[agent]]
     M = lam.shape[1]
     cols = 6
     rows = -(-M // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(2.2 * cols, 1.6 * rows), sharex=True, sharey=True, squeeze=False)
     x = np.arange(lam.shape[0]) + 1
-    capacity = data["capacity"][agent] if "capacity" in data else None
+    capacity = data["capacity"][row_of[agent]] if "capacity" in data else None
     for i in range(M):
         ax = axes[i // cols, i % cols]
         ax.plot(x, lam[:, i], color="#1f77b4", lw=1.0)
@@ -175,7 +191,7 @@ def adaptation_history(data, out: Path, agent: int | None = None) -> list[Path]:
             twin.tick_params(labelsize=5)
         ax.set_title(f"muscle {i}", fontsize=7)
         ax.tick_params(labelsize=6)
-    a = data["agents"][agent]
+    a = data["agents"][row_of[agent]]
     if capacity is None:
         what = "ceiling lambda (blue) and force A lambda (red) [Pa] per episode"
     else:
@@ -275,13 +291,12 @@ def agent_table(data, last: int = 500) -> str:
     lines = ["", f"## Per agent (success: n < d; last {last} episodes of each agent)", "",
              "| agent | corner | mode | seed | max reward | first success (episode) | success, last episodes | "
              "lambda / lambda_0 at the end (mean) | muscles at the cap |", "|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
-    for a in data["agents"]:
-        i = a["agent"]
+    for i, a in enumerate(data["agents"]):
         n = int(np.isfinite(data["reward"][i]).sum())
         tier = data["success_tier"][i, :n]
         hit = np.nonzero(tier == 2)[0]
         lam = data["lambda"][i, n - 1] / cfg.force_ceiling
-        lines.append(f"| {i} | {a['corner']} | {'adaptive' if a['adaptive'] else 'non-adaptive'} | {a['seed']} | "
+        lines.append(f"| {a['agent']} | {a['corner']} | {'adaptive' if a['adaptive'] else 'non-adaptive'} | {a['seed']} | "
                      f"{np.nanmax(roll[i]):.3f} | {hit[0] + 1 if len(hit) else 'never'} | "
                      f"{100 * np.mean(tier[-last:] == 2):.0f}% | {lam.mean():.2f} | "
                      f"{int(np.sum(lam >= cfg.force_ceiling_cap - 1e-6))} |")
