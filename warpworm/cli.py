@@ -237,6 +237,7 @@ def _run(args: argparse.Namespace) -> int:
                 print(path)
             return 0
         from .study import StudyConfig, run_study
+        from .study.runner import counted
 
         modes = {"both": [True, False], "adaptive": [True], "fixed": [False]}[args.adaptive]
         cfg = StudyConfig(corners=_corner_list(args.corners), adaptive=modes, seeds=args.seeds,
@@ -250,7 +251,7 @@ def _run(args: argparse.Namespace) -> int:
             from .study.distributed import run_study_ray
 
             res = run_study_ray(cfg, args.out, shards=args.shards, address=args.ray_address, resume=args.resume)
-            print(f"study {args.out}: {res['agents']} agents in {res['shards']} Ray shards, {res['wall_s']:.0f} s "
+            print(f"study {args.out}: {counted(res['agents'])} in {counted(res['shards'], 'Ray shard')}, {res['wall_s']:.0f} s "
                   f"(slowest shard)")
             print(f"results: {args.out}/shards/*/results/*.parquet; figures: warpworm figures {args.out}")
             return 0
@@ -258,8 +259,8 @@ def _run(args: argparse.Namespace) -> int:
         learners = (f"batched learner on {summary['learner_device']}"
                     + (", its update and rollout step replayed as CUDA graphs" if summary.get("learner_cuda_graph") else "")
                     + "".join(f"; eager after all: {k} ({why})" for k, why in summary.get("learner_eager_fallbacks", {}).items())
-                    if summary["learner"] == "batched" else f"{summary['workers']} agent processes")
-        print(f"study {args.out}: {summary['agents']} agents x {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
+                    if summary["learner"] == "batched" else counted(summary["workers"], "agent process", "agent processes"))
+        print(f"study {args.out}: {counted(summary['agents'])} x {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
               f"(simulation {summary['simulate_s']:.0f} s, learners {summary['agents_s']:.0f} s, "
               f"I/O {summary['io_s']:.0f} s; {learners})")
         print(f"results: {args.out}/results/*.parquet; figures: warpworm figures {args.out}")

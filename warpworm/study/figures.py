@@ -26,7 +26,7 @@ import numpy as np
 
 from ..host import host_words
 from ..plotting import MUSCLE_COLOUR, STRUCTURE_COLOUR, _pyplot
-from .runner import read_results, study_timing
+from .runner import counted, read_results, study_timing
 
 WINDOW = 50
 
@@ -348,7 +348,7 @@ def _timing_lines(run_dir: Path, heading: str) -> str:
     if "s_per_tick" in t:
         kind = ("First part only, start-up included (an upper bound)" if t["rate_includes_startup"]
                 else "Steady state")
-        lines.append(f"{kind}: {t['s_per_tick']:.4f} s per lockstep tick ({t['agents']} agents, one episode each; "
+        lines.append(f"{kind}: {t['s_per_tick']:.4f} s per lockstep tick ({counted(t['agents'])}, one episode each; "
                      f"simulation {t['simulate_s_per_tick']:.4f} s, learners {t['agents_s_per_tick']:.4f} s); "
                      f"set-up {t['setup_s']:.0f} s, start-up {t['startup_s']:.0f} s.")
     if "measured_wall_s" in t:

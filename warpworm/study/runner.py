@@ -127,6 +127,11 @@ class StudyConfig:
         return self
 
 
+def counted(n: int, one: str = "agent", many: str | None = None) -> str:
+    """``n`` with its noun in the right number: "1 agent", "4 agents", "1 agent process"."""
+    return f"{n} {one if n == 1 else (many or one + 's')}"
+
+
 def _complete_checkpoints(run_dir: Path) -> list[int]:
     return sorted(int(p.name.split("_")[1]) for p in (run_dir / "hub").glob("complete_*"))
 
@@ -167,7 +172,7 @@ def _log_progress(run_dir: Path, *, episode: int, cfg: "StudyConfig", agents: in
         ref = previous or dict(episode=segment_start, wall_s=0.0, simulate_s=0.0, agents_s=0.0)
         ticks = max(episode - ref["episode"], 1)
         per_tick = (wall_s - ref["wall_s"]) / ticks
-        print(f"study: episode {episode:,}/{cfg.episodes:,} ({agents} agents), {wall_s:.0f} s, {per_tick:.3f} s per "
+        print(f"study: episode {episode:,}/{cfg.episodes:,} ({counted(agents)}), {wall_s:.0f} s, {per_tick:.3f} s per "
               f"tick (simulation {(timing['simulate_s'] - ref['simulate_s']) / ticks:.3f}, learners "
               f"{(timing['agents_s'] - ref['agents_s']) / ticks:.3f}{'' if previous else '; incl. start-up'}), "
               f"ETA {per_tick * (cfg.episodes - episode) / 60:.1f} min", flush=True)
@@ -343,7 +348,7 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=N * cfg.episodes, initial=N * start, unit="episode", desc=f"study ({N} agents)",
+        bar = tqdm(total=N * cfg.episodes, initial=N * start, unit="episode", desc=f"study ({counted(N)})",
                    smoothing=0.05)
     run = _run_batched if cfg.learner == "batched" else _run_sb3_workers
     try:
