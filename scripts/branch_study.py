@@ -36,23 +36,18 @@ import shutil
 from pathlib import Path
 
 from warpworm.study import StudyConfig
+from warpworm.study.recorded import choose_agents
 
 
-def pick_agents(info: dict, agents: list[int] | None) -> list[int]:
-    """Rows (into ``info["agents"]``) of the agent numbers ``agents``, in the study's order (every
-    row for None). Raises ValueError for repeated or unknown numbers or a batched study."""
-    numbers = [int(a["agent"]) for a in info["agents"]]
-    if agents is None:
-        return list(range(len(numbers)))
-    if len(set(agents)) != len(agents):
-        raise ValueError(f"--agents: give each agent once, got {','.join(map(str, agents))}")
-    unknown = sorted(set(agents) - set(numbers))
-    if unknown:
-        raise ValueError(f"--agents: {unknown} not in the study (its agents: {', '.join(map(str, numbers))})")
-    if info.get("learner", info["config"].get("learner", "sb3")) == "batched":
+def pick_agents(info: dict, agents: str | None) -> list[int]:
+    """Rows (into ``info["agents"]``) of the comma-separated agent numbers ``agents``, in the
+    study's order (every row for None). Raises ValueError for bad, repeated or unknown numbers
+    (:func:`warpworm.study.recorded.choose_agents`) or a batched study."""
+    rows = choose_agents(info, agents)
+    if agents is not None and info.get("learner", info["config"].get("learner", "sb3")) == "batched":
         raise ValueError("--agents: a batched study keeps all its agents' policies and optimisers in one file; "
                          "branch all of its agents")
-    return [r for r, n in enumerate(numbers) if n in set(agents)]
+    return sorted(rows)
 
 
 def _copy_part(src: Path, dst: Path, numbers: set[int] | None) -> None:
@@ -80,9 +75,9 @@ def _copy_state(src: Path, dst: Path, rows: list[int], n_agents: int) -> None:
     np.savez(dst, **{k: v[rows] for k, v in arrays.items()})
 
 
-def branch(source: Path, at: int, out: Path, changes: dict, agents: list[int] | None = None) -> dict:
+def branch(source: Path, at: int, out: Path, changes: dict, agents: str | None = None) -> dict:
     """Copy ``source``'s first ``at`` episodes and its checkpoint ``at`` to ``out`` with the config
-    ``changes`` -- of every agent, or of the agent numbers ``agents`` -- and return what
+    ``changes`` -- of every agent, or of the comma-separated agent numbers ``agents`` -- and return what
     ``branch.json`` records. Raises ValueError (with the reason) where ``source`` has no complete
     checkpoint ``at``, a result part straddles it, ``out`` exists or ``agents`` is not the study's."""
     info = json.loads((source / "study.json").read_text())
@@ -160,18 +155,12 @@ def main(argv: list[str] | None = None) -> int:
         changes["episodes"] = args.episodes
     if args.atrophy is not None:
         changes["atrophy"] = args.atrophy
-    agents = None
-    if args.agents is not None:
-        try:
-            agents = [int(t) for t in args.agents.split(",")]
-        except ValueError:
-            p.error(f"--agents must be comma-separated agent numbers, got {args.agents!r}")
     try:
-        record = branch(args.study, args.at, args.out, changes, agents)
+        record = branch(args.study, args.at, args.out, changes, args.agents)
     except ValueError as e:
         p.error(str(e))
     words = ", ".join(f"{k}: {a} -> {b}" for k, (a, b) in record["changes"].items()) or "nothing changed (a control)"
-    some = "" if agents is None else f"; agents {', '.join(map(str, record['agents']))}"
+    some = "" if args.agents is None else f"; agents {', '.join(map(str, record['agents']))}"
     print(f"{args.out}: {args.study} at episode {args.at:,}{some}; {words}\n"
           f"continue it with: python -m warpworm study --resume --out {args.out}")
     return 0

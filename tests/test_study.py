@@ -773,7 +773,7 @@ def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_stu
     finally:
         sys.path.pop(0)
     with pytest.raises(ValueError, match="batched study keeps all its agents"):
-        pick_agents({**info, "learner": "batched"}, [1])
+        pick_agents({**info, "learner": "batched"}, "1")
 
 
 def test_a_resumed_fatigue_study_keeps_each_muscles_capacity(tmp_path):
