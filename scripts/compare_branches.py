@@ -57,17 +57,16 @@ def compare(runs: list[Path], block: int) -> dict:
                          f"it changed {', '.join(records[0]['changes'])}")
     at = int(records[0]["at"])
     datas = [load(r) for r in runs]
-    shared = [int(a["agent"]) for a in datas[0]["agents"]
-              if all(int(a["agent"]) in agent_rows(d["agents"]) for d in datas[1:])]
+    row_maps = [agent_rows(d["agents"]) for d in datas]
+    shared = [n for n in row_maps[0] if all(n in rows for rows in row_maps[1:])]  # in the control's order
     if not shared:
         raise ValueError("the runs share no agent (a branch of some agents: branch the control with the same --agents)")
     out = []
-    for r, rec, d in zip(runs, records, datas):
+    for r, rec, d, row_of in zip(runs, records, datas, row_maps):
         changes = {k: v for k, v in rec["changes"].items() if k != "episodes"}
         label = ", ".join(f"{k} {b}" for k, (_, b) in changes.items()) or "control"
-        row_of = agent_rows(d["agents"])
         agents = []
-        for n in shared:  # the agents every run holds, in the control's order
+        for n in shared:
             a = d["agents"][row_of[n]]
             agents.append(dict(agent=n, corner=int(a["corner"]), seed=int(a["seed"]), **blocks(d, row_of[n], at, block)))
         out.append(dict(run=str(r), label=label, changes=changes, agents=agents))
