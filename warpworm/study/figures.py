@@ -44,10 +44,12 @@ def load(run_dir: str | Path) -> dict:
     out = {"agents": agents, "config": info["config"], "backend": info.get("backend", "local")}
     row_of = agent_rows(agents)
     numbers = t.column("agent").to_numpy()
-    strangers = sorted(set(np.unique(numbers).tolist()) - set(row_of))
-    if strangers:
+    lookup = np.full(max(int(numbers.max()), *row_of) + 1, -1, dtype=np.int64)  # agent number -> row
+    lookup[list(row_of)] = list(row_of.values())
+    agent = lookup[numbers]
+    if (agent < 0).any():
+        strangers = np.unique(numbers[agent < 0]).tolist()
         raise ValueError(f"{run_dir}: the results hold agents {strangers[:5]} that study.json does not list")
-    agent = np.array([row_of[int(n)] for n in numbers], dtype=np.int64)
     episode = t.column("episode").to_numpy()
     for k in ("reward", "distance_m", "success_tier", "unstable"):
         arr = np.full((N, E), np.nan)
