@@ -17,10 +17,14 @@ change against that control (the SB3 workers' source itself drew other numbers a
 study's control branch repeats the source's own episodes exactly, tested).
 ``branch.json`` in the branch records the source, N, the changes and the agents.
 
-``--agents`` branches some of the study's agents (numbers as in its ``study.json``; SB3-worker
-studies): the branch holds only their episodes, checkpoint and policies, and costs that share of
-the study to run on. The worlds do not interact and each SB3 agent draws from its own stream, so a
-branch of some agents runs their episodes exactly as a branch of all of them would (tested).
+``--agents`` branches some of the study's agents (numbers as in its ``study.json``): the branch
+holds only their episodes, checkpoint and policies, and costs that share of the study to run on.
+The worlds do not interact and every agent draws from its own streams, so in an SB3-worker study a
+branch of some agents runs their episodes exactly as a branch of all of them would (tested). The
+batched learner's agents go on from the same state with the same streams, but their numbers equal
+a branch of all agents only to float rounding (a batched matrix product's rounding depends on how
+many agents it holds), which the episodes then amplify: compare such a branch with a control of the
+same agents branched at the same N, which it matches draw for draw.
 
 Options that can change (the rest define the agents and stay): ``--reward-distance-unit`` (u [m] of
 the reward's distance term -(n / u)^2; :func:`warpworm.task.reward.reach_reward`), ``--episodes``
@@ -42,12 +46,8 @@ from warpworm.study.recorded import choose_agents
 def pick_agents(info: dict, agents: str | None) -> list[int]:
     """Rows (into ``info["agents"]``) of the comma-separated agent numbers ``agents``, in the
     study's order (every row for None). Raises ValueError for bad, repeated or unknown numbers
-    (:func:`warpworm.study.recorded.choose_agents`) or a batched study."""
-    rows = choose_agents(info, agents)
-    if agents is not None and info.get("learner", info["config"].get("learner", "sb3")) == "batched":
-        raise ValueError("--agents: a batched study keeps all its agents' policies and optimisers in one file; "
-                         "branch all of its agents")
-    return sorted(rows)
+    (:func:`warpworm.study.recorded.choose_agents`)."""
+    return sorted(choose_agents(info, agents))
 
 
 def _copy_part(src: Path, dst: Path, numbers: set[int] | None) -> None:
@@ -73,6 +73,17 @@ def _copy_state(src: Path, dst: Path, rows: list[int], n_agents: int) -> None:
     if bad:
         raise ValueError(f"{src}: {bad[0]} has shape {arrays[bad[0]].shape}, not one row per agent ({n_agents})")
     np.savez(dst, **{k: v[rows] for k, v in arrays.items()})
+
+
+def _copy_batched(src: Path, dst: Path, rows: list[int]) -> None:
+    """The batched learner's checkpoint (every agent's parameters, Adam moments, buffers and
+    streams in one file) with only the agents at ``rows``."""
+    import torch
+
+    from warpworm.learners import BatchedPPO
+
+    sd = torch.load(src, map_location="cpu", weights_only=True)
+    torch.save(BatchedPPO.select_agents(sd, rows), dst)
 
 
 def branch(source: Path, at: int, out: Path, changes: dict, agents: str | None = None) -> dict:
@@ -118,7 +129,10 @@ def branch(source: Path, at: int, out: Path, changes: dict, agents: str | None =
     shutil.copy2(hub / f"complete_{at:07d}", out / "hub")  # the one checkpoint the branch holds
     _copy_state(hub / f"state_{at:07d}.npz", out / "hub" / f"state_{at:07d}.npz", rows, len(info["agents"]))
     for p in policies:
-        shutil.copy2(p, out / "agents" / p.name)
+        if learner == "batched" and agents is not None:
+            _copy_batched(p, out / "agents" / p.name, rows)
+        else:
+            shutil.copy2(p, out / "agents" / p.name)
     if (source / "worm.toml").is_file():
         shutil.copy2(source / "worm.toml", out / "worm.toml")
     (out / "study.json").write_text(json.dumps({**info, "config": new_cfg, "agents": chosen}, indent=2))
@@ -141,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="switch atrophy on or off from the branch point on")
     p.add_argument("--agents", default=None, metavar="N,N",
                    help="branch only these agents (comma-separated numbers from the study's study.json; "
-                        "default all; SB3-worker studies)")
+                        "default all)")
     args = p.parse_args(argv)
     if not (args.study / "study.json").is_file():
         p.error(f"{args.study}: not a study directory (no study.json)")

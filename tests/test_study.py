@@ -767,13 +767,57 @@ def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_stu
                        (["--agents", "one"], "comma-separated agent numbers")):
         run = subprocess.run([*script, "--out", str(tmp_path / "x"), *bad], capture_output=True, text=True, timeout=120)
         assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from branch_study import pick_agents
-    finally:
-        sys.path.pop(0)
-    with pytest.raises(ValueError, match="batched study keeps all its agents"):
-        pick_agents({**info, "learner": "batched"}, "1")
+
+
+def test_a_branch_of_some_agents_of_a_batched_study_goes_on_with_their_state_and_streams(tmp_path):
+    """``branch_study.py --agents`` of a batched-learner study: the branch's learner file holds the
+    chosen agents' rows of every per-agent entry (parameters, Adam moments, buffers, streams), and
+    run on it draws exactly the random numbers a branch of all agents draws for them (their streams
+    at the end are equal, bit for bit), with episodes equal to that branch's to float rounding (the
+    batch's size sets the rounding of its matrix products)."""
+    import torch
+
+    from warpworm.learners import BatchedPPO
+
+    out = tmp_path / "source"
+    run_study(StudyConfig(**{**TINY, "learner": "batched"}), out, progress=False)
+    script = [sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20",
+              "--reward-distance-unit", "0.001"]
+    for name, extra in (("all", []), ("some", ["--agents", "3,1"])):
+        run = subprocess.run([*script, "--out", str(tmp_path / name), *extra], capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0, run.stderr
+    some = tmp_path / "some"
+    assert sorted(p.name for p in (some / "agents").iterdir()) == ["batched_ep0000020.pt"]
+    load_pt = lambda path: torch.load(path, map_location="cpu", weights_only=True)
+    full_sd, some_sd = load_pt(out / "agents" / "batched_ep0000020.pt"), load_pt(some / "agents" / "batched_ep0000020.pt")
+    assert some_sd["seeds"] == [full_sd["seeds"][1], full_sd["seeds"][3]] and some_sd["names"] == full_sd["names"]
+    for k in ("flat", "exp_avg", "exp_avg_sq", "last_obs", "last_episode_starts", "torch_rng", "np_rng_keys"):
+        assert torch.equal(some_sd[k], full_sd[k][[1, 3]]), k
+    for k in full_sd["buffer"]:
+        assert torch.equal(some_sd["buffer"][k], full_sd["buffer"][k][[1, 3]]), k
+    for k in ("np_rng_pos", "np_rng_has_gauss", "np_rng_cached"):
+        assert some_sd[k] == [full_sd[k][1], full_sd[k][3]], k
+    for k in ("adam_step", "pos", "num_timesteps", "n_updates", "progress_remaining"):
+        assert some_sd[k] == full_sd[k], k
+    for name in ("all", "some"):
+        run_study(StudyConfig(episodes=0), tmp_path / name, resume=True, progress=False)
+    a, b = load(tmp_path / "all"), load(some)
+    assert [x["agent"] for x in b["agents"]] == [1, 3] and b["reward"].shape == (2, 30)
+    for k in ("A", "lambda", "force", "reward", "distance_m", "success_tier"):
+        np.testing.assert_array_equal(b[k][:, :20], a[k][[1, 3], :20])  # the copied episodes
+    # after the branch point: the same streams drawn in the same order ...
+    end_all, end_some = load_pt(tmp_path / "all" / "agents" / "batched_final.pt"), load_pt(some / "agents" / "batched_final.pt")
+    for k in ("torch_rng", "np_rng_keys"):
+        assert torch.equal(end_some[k], end_all[k][[1, 3]]), k
+    assert end_some["np_rng_pos"] == [end_all["np_rng_pos"][1], end_all["np_rng_pos"][3]]
+    # ... and the same episodes to float32 rounding, amplified by ten episodes of learning and adaptation
+    for k in ("A", "lambda", "distance_m"):
+        np.testing.assert_allclose(b[k][:, 20:], a[k][[1, 3], 20:], rtol=1e-4, atol=0)
+    np.testing.assert_allclose(end_some["flat"], end_all["flat"][[1, 3]], rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match=r"rows \[4\] of a state of 4 agents"):
+        BatchedPPO.select_agents(full_sd, [1, 4])
+    with pytest.raises(ValueError, match="unknown state entries"):
+        BatchedPPO.select_agents({**full_sd, "extra": 1}, [1])
 
 
 def test_a_resumed_fatigue_study_keeps_each_muscles_capacity(tmp_path):

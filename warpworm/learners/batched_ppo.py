@@ -4,7 +4,8 @@ pass, advantage estimate and PPO update computed for all agents at once as batch
 Nothing is shared between the agents but the tensor op: each agent keeps its own parameters, Adam
 moments, rollout buffer and random streams (a ``torch.Generator`` for its action noise, a NumPy
 ``RandomState`` for its minibatch shuffles), and an agent's numbers do not depend on the other
-agents' data. Per agent the algorithm is SB3's ``PPO`` as the study builds it
+agents' data (their count sets only the rounding of the batched matrix products: see
+:meth:`BatchedPPO.select_agents`). Per agent the algorithm is SB3's ``PPO`` as the study builds it
 (``PPO("MlpPolicy", env, n_steps=2, seed=seed)``, otherwise SB3's defaults), step for step:
 
 - the policy is SB3's own ``ActorCriticPolicy``, built by SB3's ``PPO`` with the agent's seed (so
@@ -633,6 +634,32 @@ class BatchedPPO:
         for i, rs in enumerate(self.np_rngs):
             rs.set_state(("MT19937", keys[i], sd["np_rng_pos"][i], sd["np_rng_has_gauss"][i], sd["np_rng_cached"][i]))
         self._pending = None
+
+    _PER_AGENT = ("seeds", "flat", "exp_avg", "exp_avg_sq", "buffer", "last_obs", "last_episode_starts",
+                  "torch_rng", "np_rng_keys", "np_rng_pos", "np_rng_has_gauss", "np_rng_cached")
+    """The :meth:`state_dict` entries with one row per agent (the rest are shared counters and the layout)."""
+    _SHARED = ("names", "adam_step", "pos", "num_timesteps", "total_timesteps", "progress_remaining", "n_updates")
+
+    @classmethod
+    def select_agents(cls, sd: dict, rows: list[int]) -> dict:
+        """The :meth:`state_dict` ``sd`` of only the agents at ``rows`` (in that order): what a
+        ``BatchedPPO`` of their seeds loads to go on as those agents. Their streams, parameters,
+        moments and buffers are theirs alone; the numbers they then compute equal the full batch's to
+        float rounding, not bit for bit (a batched matrix product's rounding depends on how many
+        agents it holds: on the CPU, 2 agents taken from 4 give value estimates that can differ in the last
+        bit from the first step on).
+        Raises ValueError for rows outside ``sd`` or entries this layout does not know."""
+        n = len(sd["seeds"])
+        bad = [r for r in rows if not 0 <= int(r) < n]
+        if bad or not rows:
+            raise ValueError(f"BatchedPPO.select_agents: rows {bad or rows} of a state of {n} agents")
+        unknown = sorted(set(sd) - set(cls._PER_AGENT) - set(cls._SHARED))
+        if unknown:
+            raise ValueError(f"BatchedPPO.select_agents: unknown state entries {unknown}")
+        idx = [int(r) for r in rows]
+        pick = lambda v: ({k: pick(x) for k, x in v.items()} if isinstance(v, dict) else
+                          v[torch.as_tensor(idx)].clone() if isinstance(v, torch.Tensor) else [v[i] for i in idx])
+        return {k: pick(v) if k in cls._PER_AGENT else v for k, v in sd.items()}
 
     def save(self, path: str | Path) -> None:
         """:meth:`state_dict` to ``path`` atomically (written beside it, then renamed)."""
