@@ -646,9 +646,9 @@ class BatchedPPO:
         ``BatchedPPO`` of their seeds loads to go on as those agents. Their streams, parameters,
         moments and buffers are theirs alone; the numbers they then compute equal the full batch's to
         float rounding, not bit for bit (a batched matrix product's rounding depends on how many
-        agents it holds: on the CPU, 2 agents taken from 4 give value estimates that can differ in the last
-        bit from the first step on).
-        Raises ValueError for rows outside ``sd`` or entries this layout does not know."""
+        agents it holds: on the CPU, 2 agents taken from 4 give value estimates that can differ in
+        the last bit from the first step on). Raises ValueError for rows outside ``sd`` or entries
+        this layout does not know."""
         n = len(sd["seeds"])
         bad = [r for r in rows if not 0 <= int(r) < n]
         if bad or not rows:
