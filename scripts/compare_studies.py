@@ -11,7 +11,9 @@ at each agent's last episode the ceilings (mean lambda / lambda_0, the muscles b
 the cap) and, where the study ran with fatigue, the mean capacity f; and the mean activation of the
 muscles over the last 500 episodes (the muscles kept in use: mean A >= 0.1). Writes
 ``comparison.md`` and ``comparison.json`` to ``--out`` and, with ``--figure``, ``comparison.png``:
-per study, each muscle's final ceiling against its mean activation over the last 500 episodes.
+per study, each muscle's final ceiling against its mean activation over the last 500 episodes, and
+``reach.png``: per corner and condition, the share of agents that reached the target and that still
+hold it at the end, and every agent's first-success episode.
 
 Paired agents: the same corner and seed start from the same policy in every condition, so the
 script pairs them across conditions (studies of one condition pooled, e.g. one study per seed) and
@@ -355,12 +357,86 @@ def figure(rows: list[dict], path: Path) -> Path:
     return path
 
 
+def reach(rows: list[dict]) -> list[dict]:
+    """What ``reach.png`` draws: per condition (its studies pooled, a study given twice once) and
+    corner, ``agents``, ``reached``, ``held`` (from :func:`holding`; None where the rows carry no late
+    success rates) and every agent's ``first_successes`` (episode, None: never)."""
+    held = {(r["condition"], c): k["held"] for r in holding(rows)["conditions"] for c, k in r["corners"].items()}
+    out = []
+    for cond, rs in by_condition(rows).items():
+        corners = {}
+        for r in rs:
+            for c, x in r["corners"].items():
+                k = corners.setdefault(c, dict(agents=0, reached=0, first_successes=[]))
+                k["agents"] += x["agents"]
+                k["reached"] += x["reached"]
+                k["first_successes"] += x.get("first_successes", [])
+        for c, k in corners.items():
+            k["held"] = held.get((cond, c))
+        out.append(dict(condition=cond, corners=dict(sorted(corners.items(), key=lambda kv: int(kv[0])))))
+    return out
+
+
+def reach_figure(result: list[dict], path: Path, episodes: int | None = None) -> Path:
+    """``reach.png``: per corner and condition, the share of agents that reached the target (light bar)
+    and that still hold it at the end (dark bar; the light bar hatched where that is not known), with
+    ``reached/agents`` above each bar; below, every agent's first-success episode (log scale), the
+    agents that never reached on the "never" line above ``episodes``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    corners = sorted({int(c) for r in result for c in r["corners"]})
+    n = len(result)
+    width = 0.8 / n
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(max(6.0, 1.1 * len(corners) + 2.5), 6.4), sharex=True)
+    firsts = [f for r in result for k in r["corners"].values() for f in k["first_successes"] if f is not None]
+    never = 1.6 * max([episodes or 0, *firsts, 1])
+    rng = np.random.default_rng(0)  # horizontal jitter of the first-success dots only
+    for j, r in enumerate(result):
+        colour = f"C{j}"
+        for c in corners:
+            k = r["corners"].get(str(c))
+            if k is None or not k["agents"]:
+                continue
+            x = c - 0.4 + width * (j + 0.5)
+            top.bar(x, k["reached"] / k["agents"], width * 0.92, color=colour, alpha=0.35,
+                    hatch=None if k["held"] is not None else "///", edgecolor="white")
+            if k["held"] is not None:
+                top.bar(x, k["held"] / k["agents"], width * 0.92, color=colour)
+            top.text(x, k["reached"] / k["agents"] + 0.02, f"{k['reached']}/{k['agents']}", ha="center",
+                     va="bottom", fontsize=6)
+            f = np.array([never if v is None else v for v in k["first_successes"]], float)
+            if f.size:
+                bottom.scatter(x + rng.uniform(-0.3, 0.3, f.size) * width, f, s=12, color=colour,
+                               marker="o", alpha=0.8)
+    top.set_ylim(0, 1.18)
+    top.set_ylabel("share of agents")
+    top.set_title("reached the target (light) and still held it over the last 500 episodes (dark; hatched: "
+                  "late success not recorded)", fontsize=9)
+    top.legend(handles=[Patch(color=f"C{j}", label=r["condition"]) for j, r in enumerate(result)],
+               fontsize=7, loc="upper center", ncol=n, bbox_to_anchor=(0.5, -0.02), frameon=False)
+    bottom.set_yscale("log")
+    bottom.axhline(never, color="0.6", lw=0.8, ls=":")
+    bottom.text(corners[0] - 0.45, never, "never", va="bottom", fontsize=7, color="0.4")
+    if episodes:
+        bottom.axhline(episodes, color="0.6", lw=0.8)
+    bottom.set_ylabel("first success, episode")
+    bottom.set_xticks(corners, [f"corner {c}" for c in corners])
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("runs", nargs="+", type=Path,
                    help="study directories, or the comparison.json of an earlier comparison (its rows as they are)")
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--figure", action="store_true", help="also draw comparison.png")
+    p.add_argument("--figure", action="store_true", help="also draw comparison.png and reach.png")
     args = p.parse_args()
     missing = [str(r) for r in args.runs if not (r.suffix == ".json" and r.is_file()) and not (r / "study.json").exists()]
     if missing:
@@ -392,6 +468,8 @@ def main() -> None:
     print(md)
     if args.figure:
         print(f"wrote {figure(pool or rows, args.out / 'comparison.png')}")
+        episodes = max((r.get("episodes", 0) for r in rows), default=0) or None
+        print(f"wrote {reach_figure(reach(rows), args.out / 'reach.png', episodes)}")
 
 
 if __name__ == "__main__":

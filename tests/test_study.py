@@ -449,6 +449,30 @@ def test_compare_studies_tells_agents_that_hold_their_corner_from_those_that_los
     assert holding_table(holding([old])) == ""
 
 
+def test_compare_studies_reach_counts_what_its_figure_draws(tmp_path):
+    """``compare_studies.reach``: per condition and corner, the studies' agents and those that reached
+    pooled (a study given twice once), every first success joined, ``held`` from the late success
+    rates or None where the rows carry none; ``reach_figure`` draws them."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from compare_studies import HOLD, reach, reach_figure
+    finally:
+        sys.path.pop(0)
+    far = dict(run="far", condition="adaptation", episodes=8500,
+               corners={"1": dict(agents=2, reached=1, first_successes=[1500, None])})
+    near = dict(run="near", condition="adaptation", episodes=8500,
+                corners={"7": dict(agents=2, reached=2, first_successes=[5, 13], success_last=[HOLD, 0.0])})
+    other = dict(run="far-atrophy", condition="adaptation + atrophy", episodes=8500,
+                 corners={"1": dict(agents=2, reached=0, first_successes=[None, None])})
+    adapt, atrophy = reach([far, near, far, other])
+    assert list(adapt["corners"]) == ["1", "7"]
+    assert adapt["corners"]["1"] == dict(agents=2, reached=1, first_successes=[1500, None], held=None)
+    assert adapt["corners"]["7"] == dict(agents=2, reached=2, first_successes=[5, 13], held=1)
+    assert atrophy["condition"] == "adaptation + atrophy" and atrophy["corners"]["1"]["reached"] == 0
+    path = reach_figure([adapt, atrophy], tmp_path / "reach.png", episodes=8500)
+    assert path.stat().st_size > 10_000
+
+
 def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, tmp_path):
     """``scripts/where_runs_part.py``: a study against itself never parts; with atrophy the adaptive
     agents keep episode 1's actions and reward and part where the ceilings do, the fixed agents never."""
