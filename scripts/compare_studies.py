@@ -18,8 +18,9 @@ hold it at the end, and every agent's first-success episode.
 Paired agents: the same corner and seed start from the same policy in every condition, so the
 script pairs them across conditions (studies of one condition pooled, e.g. one study per seed) and
 counts, for each two conditions, the pairs where only one of the two reached the target, with the
-two-sided exact sign test over those pairs. They go under "Paired agents" in ``comparison.md`` and
-in ``paired.json``. Rows from a ``comparison.json`` written before agents carried their seeds take
+two-sided exact sign test over those pairs; where the rows carry late success rates, the same for
+holding the target at the end (see "Holding at the end"). They go under "Paired agents" in
+``comparison.md`` and in ``paired.json``. Rows from a ``comparison.json`` written before agents carried their seeds take
 no part in the pairing (the table says which).
 
 Pooled: where one condition has several studies (one study per seed, say), ``comparison.md`` also
@@ -123,12 +124,34 @@ def sign_test(a_only: int, b_only: int) -> float:
     return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n) if n else 1.0
 
 
+def _pair_counts(by_condition: dict[str, dict[tuple[int, int], bool]]) -> list[dict]:
+    """Per two conditions, over the (corner, seed) keys both have: the pairs, how many are True in
+    each, the pairs True in only one, and :func:`sign_test` over those."""
+    pairs = []
+    for a, b in combinations(by_condition, 2):
+        keys = sorted(by_condition[a].keys() & by_condition[b].keys())
+        if not keys:
+            continue
+        ya, yb = by_condition[a], by_condition[b]
+        a_only = sum(ya[k] and not yb[k] for k in keys)
+        b_only = sum(yb[k] and not ya[k] for k in keys)
+        pairs.append(dict(a=a, b=b, pairs=len(keys), reached_a=sum(ya[k] for k in keys),
+                          reached_b=sum(yb[k] for k in keys), a_only=a_only, b_only=b_only,
+                          p=sign_test(a_only, b_only), corners=sorted({c for c, _ in keys}),
+                          seeds=sorted({s for _, s in keys})))
+    return pairs
+
+
 def paired(rows: list[dict]) -> dict:
     """Agents paired by (corner, seed) across conditions; studies of one condition are pooled, and a
-    study given twice (the same ``run``) counts once. Returns ``{"pairs": [...], "unpaired_runs": [...]}``:
-    per two conditions the pairs found, how many reached in each, the pairs where only one did, and
-    :func:`sign_test` over those."""
+    study given twice (the same ``run``) counts once. Returns ``{"pairs": [...], "held_pairs": [...],
+    "unpaired_runs": [...]}``: per two conditions the pairs found, how many reached in each, the pairs
+    where only one did, and :func:`sign_test` over those; ``held_pairs`` the same for holding the
+    target at the end (reached, and success in at least :data:`HOLD` of the last 500 episodes; its
+    ``reached_a``/``reached_b`` count the agents that hold), over the agents whose rows carry late
+    success rates."""
     reached: dict[str, dict[tuple[int, int], bool]] = {}
+    held: dict[str, dict[tuple[int, int], bool]] = {}
     seen, unpaired = set(), []
     for r in rows:
         if r["run"] in seen:
@@ -138,25 +161,18 @@ def paired(rows: list[dict]) -> dict:
             unpaired.append(r["run"])
             continue
         agents = reached.setdefault(r["condition"], {})
+        holds = held.setdefault(r["condition"], {})
         for c, s in r["corners"].items():
-            for seed, first in zip(s["seeds"], s["first_successes"]):
+            late = s.get("success_last", [None] * len(s["seeds"]))
+            for seed, first, rate in zip(s["seeds"], s["first_successes"], late):
                 key = (int(c), seed)
                 if key in agents:
                     raise ValueError(f"corner {c}, seed {seed} appears twice under {r['condition']!r} "
                                      f"(again in {r['run']}): give each agent's study once")
                 agents[key] = first is not None
-    pairs = []
-    for a, b in combinations(reached, 2):
-        keys = sorted(reached[a].keys() & reached[b].keys())
-        if not keys:
-            continue
-        a_only = sum(reached[a][k] and not reached[b][k] for k in keys)
-        b_only = sum(reached[b][k] and not reached[a][k] for k in keys)
-        pairs.append(dict(a=a, b=b, pairs=len(keys), reached_a=sum(reached[a][k] for k in keys),
-                          reached_b=sum(reached[b][k] for k in keys), a_only=a_only, b_only=b_only,
-                          p=sign_test(a_only, b_only), corners=sorted({c for c, _ in keys}),
-                          seeds=sorted({s for _, s in keys})))
-    return dict(pairs=pairs, unpaired_runs=unpaired)
+                if rate is not None:
+                    holds[key] = first is not None and rate >= HOLD
+    return dict(pairs=_pair_counts(reached), held_pairs=_pair_counts(held), unpaired_runs=unpaired)
 
 
 def by_condition(rows: list[dict]) -> dict[str, list[dict]]:
@@ -317,6 +333,15 @@ def paired_table(result: dict) -> str:
     for q in result["pairs"]:
         lines.append(f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
                      f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |")
+    if result.get("held_pairs"):
+        lines += ["", f"Holding the target at the end (reached, and success in at least {HOLD:.0%} of the last "
+                  "500 episodes), over the paired agents whose rows carry late success rates; the sign test is over "
+                  "the pairs where only one of the two holds.", "",
+                  "| conditions (a; b) | pairs | hold, a | hold, b | only a | only b | sign test p |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
+        for q in result["held_pairs"]:
+            lines.append(f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
+                         f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |")
     if result["unpaired_runs"]:
         lines += ["", "Not paired (no seeds in these rows): " + ", ".join(result["unpaired_runs"])]
     return "\n".join(lines) + "\n"

@@ -346,6 +346,19 @@ def test_compare_studies_pairs_agents_by_corner_and_seed_across_conditions(tiny_
     with pytest.raises(ValueError, match="corner 1, seed 101 appears twice under 'adaptation'"):
         paired(rows + [row("s1-adapt-again", "adaptation", c1=[(101, 9)])])
     assert paired_table(paired(rows[:2])) == ""
+    assert result["held_pairs"] == []  # no row carries late success rates
+
+    # holding at the end: reached and success in at least HOLD of the last 500 episodes, paired over
+    # the agents whose rows have late success rates (s2's adaptation row has none)
+    rows[0]["corners"]["1"]["success_last"] = [0.9]
+    rows[0]["corners"]["2"]["success_last"] = [0.0]
+    rows[2]["corners"]["1"]["success_last"] = [0.0]
+    rows[2]["corners"]["2"]["success_last"] = [0.2]
+    rows[3]["corners"]["1"]["success_last"] = [0.0]
+    (h,) = paired(rows[:4])["held_pairs"]
+    assert (h["pairs"], h["reached_a"], h["reached_b"], h["a_only"], h["b_only"], h["corners"], h["seeds"]) == \
+        (2, 1, 0, 1, 0, [1, 2], [101])
+    assert "| adaptation; adaptation + atrophy | 2 | 1 | 0 | 1 | 0 | 1 |" in paired_table(paired(rows[:4]))
 
     study, _ = tiny_study  # a real study's summary carries each adaptive agent's seed and first success
     for c, s in summarise(study)["corners"].items():
