@@ -19,8 +19,9 @@ Paired agents: the same corner and seed start from the same policy in every cond
 script pairs them across conditions (studies of one condition pooled, e.g. one study per seed) and
 counts, for each two conditions, the pairs where only one of the two reached the target, with the
 two-sided exact sign test over those pairs; where the rows carry late success rates, the same for
-holding the target at the end (see "Holding at the end"). They go under "Paired agents" in
-``comparison.md`` and in ``paired.json``. Rows from a ``comparison.json`` written before agents carried their seeds take
+holding the target at the end (see "Holding at the end"), and, pair by pair, the muscles kept in
+use (mean A >= ``USED``): the median difference and the sign test over the pairs that differ. They
+go under "Paired agents" in ``comparison.md`` and in ``paired.json``. Rows from a ``comparison.json`` written before agents carried their seeds take
 no part in the pairing (the table says which).
 
 Pooled: where one condition has several studies (one study per seed, say), ``comparison.md`` also
@@ -149,9 +150,12 @@ def paired(rows: list[dict]) -> dict:
     where only one did, and :func:`sign_test` over those; ``held_pairs`` the same for holding the
     target at the end (reached, and success in at least :data:`HOLD` of the last 500 episodes; its
     ``reached_a``/``reached_b`` count the agents that hold), over the agents whose rows carry late
-    success rates."""
+    success rates; ``kept_pairs`` per two conditions the median of b's muscles kept in use (mean A
+    >= :data:`USED`) minus a's, the pairs where b keeps more or fewer and :func:`sign_test` over
+    those, over the agents whose rows carry mean activations."""
     reached: dict[str, dict[tuple[int, int], bool]] = {}
     held: dict[str, dict[tuple[int, int], bool]] = {}
+    kept: dict[str, dict[tuple[int, int], int]] = {}
     seen, unpaired = set(), []
     for r in rows:
         if r["run"] in seen:
@@ -162,9 +166,10 @@ def paired(rows: list[dict]) -> dict:
             continue
         agents = reached.setdefault(r["condition"], {})
         holds = held.setdefault(r["condition"], {})
+        uses = kept.setdefault(r["condition"], {})
         for c, s in r["corners"].items():
             late = s.get("success_last", [None] * len(s["seeds"]))
-            for seed, first, rate in zip(s["seeds"], s["first_successes"], late):
+            for i, (seed, first, rate) in enumerate(zip(s["seeds"], s["first_successes"], late)):
                 key = (int(c), seed)
                 if key in agents:
                     raise ValueError(f"corner {c}, seed {seed} appears twice under {r['condition']!r} "
@@ -172,7 +177,19 @@ def paired(rows: list[dict]) -> dict:
                 agents[key] = first is not None
                 if rate is not None:
                     holds[key] = first is not None and rate >= HOLD
-    return dict(pairs=_pair_counts(reached), held_pairs=_pair_counts(held), unpaired_runs=unpaired)
+                if "mean_activation" in s:
+                    uses[key] = int(np.sum(np.asarray(s["mean_activation"][i]) >= USED))
+    kept_pairs = []
+    for a, b in combinations(kept, 2):
+        keys = sorted(kept[a].keys() & kept[b].keys())
+        if keys:
+            diff = [kept[b][k] - kept[a][k] for k in keys]
+            more, fewer = sum(d > 0 for d in diff), sum(d < 0 for d in diff)
+            kept_pairs.append(dict(a=a, b=b, pairs=len(keys), median_b_minus_a=float(np.median(diff)),
+                                   b_more=more, b_fewer=fewer, p=sign_test(more, fewer),
+                                   corners=sorted({c for c, _ in keys})))
+    return dict(pairs=_pair_counts(reached), held_pairs=_pair_counts(held), kept_pairs=kept_pairs,
+                unpaired_runs=unpaired)
 
 
 def by_condition(rows: list[dict]) -> dict[str, list[dict]]:
@@ -342,6 +359,14 @@ def paired_table(result: dict) -> str:
         for q in result["held_pairs"]:
             lines.append(f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
                          f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |")
+    if result.get("kept_pairs"):
+        lines += ["", f"Muscles kept in use (mean A >= {USED} over the last 500 episodes), pair by pair: the median of "
+                  "b's count minus a's, and the pairs where b keeps more or fewer; the sign test is over those.", "",
+                  "| conditions (a; b) | corners | pairs | median, b - a | b more | b fewer | sign test p |",
+                  "|---|---|---:|---:|---:|---:|---:|"]
+        for q in result["kept_pairs"]:
+            lines.append(f"| {q['a']}; {q['b']} | {', '.join(map(str, q['corners']))} | {q['pairs']} | "
+                         f"{q['median_b_minus_a']:g} | {q['b_more']} | {q['b_fewer']} | {q['p']:.3g} |")
     if result["unpaired_runs"]:
         lines += ["", "Not paired (no seeds in these rows): " + ", ".join(result["unpaired_runs"])]
     return "\n".join(lines) + "\n"

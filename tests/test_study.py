@@ -359,6 +359,17 @@ def test_compare_studies_pairs_agents_by_corner_and_seed_across_conditions(tiny_
     assert (h["pairs"], h["reached_a"], h["reached_b"], h["a_only"], h["b_only"], h["corners"], h["seeds"]) == \
         (2, 1, 0, 1, 0, [1, 2], [101])
     assert "| adaptation; adaptation + atrophy | 2 | 1 | 0 | 1 | 0 | 1 |" in paired_table(paired(rows[:4]))
+    assert paired(rows[:4])["kept_pairs"] == []  # no row carries mean activations
+
+    # muscles kept in use (mean A >= 0.1), pair by pair, over the agents whose rows carry activations
+    for r, uses in ((rows[0], {"1": [0.1, 0.0, 0.5], "2": [0.0, 0.0, 0.0]}),
+                    (rows[2], {"1": [0.2, 0.3, 0.9], "2": [0.05, 0.0, 1.0]})):
+        for c, a in uses.items():
+            r["corners"][c]["mean_activation"] = [a]
+    (k,) = paired(rows[:4])["kept_pairs"]
+    assert (k["pairs"], k["median_b_minus_a"], k["b_more"], k["b_fewer"], k["p"], k["corners"]) == \
+        (2, 1.0, 2, 0, 0.5, [1, 2])
+    assert "| adaptation; adaptation + atrophy | 1, 2 | 2 | 1 | 2 | 0 | 0.5 |" in paired_table(paired(rows[:4]))
 
     study, _ = tiny_study  # a real study's summary carries each adaptive agent's seed and first success
     for c, s in summarise(study)["corners"].items():
