@@ -338,27 +338,25 @@ def use_table(result: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _count_rows(pairs: list[dict], yes: str) -> list[str]:
+    """The header and rows of a table of :func:`_pair_counts` results; ``yes`` names what is counted."""
+    rows = [f"| conditions (a; b) | pairs | {yes}, a | {yes}, b | only a | only b | sign test p |",
+            "|---|---:|---:|---:|---:|---:|---:|"]
+    return rows + [f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
+                   f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |" for q in pairs]
+
+
 def paired_table(result: dict) -> str:
     """``comparison.md``'s "Paired agents" section ('' when nothing pairs)."""
     if not result["pairs"]:
         return ""
     lines = ["", "## Paired agents", "",
              "Agents of the same corner and seed in two conditions; the sign test (two-sided, exact) is over "
-             "the pairs where only one of the two reached the target.", "",
-             "| conditions (a; b) | pairs | reached, a | reached, b | only a | only b | sign test p |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
-    for q in result["pairs"]:
-        lines.append(f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
-                     f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |")
+             "the pairs where only one of the two reached the target.", "", *_count_rows(result["pairs"], "reached")]
     if result.get("held_pairs"):
         lines += ["", f"Holding the target at the end (reached, and success in at least {HOLD:.0%} of the last "
                   "500 episodes), over the paired agents whose rows carry late success rates; the sign test is over "
-                  "the pairs where only one of the two holds.", "",
-                  "| conditions (a; b) | pairs | hold, a | hold, b | only a | only b | sign test p |",
-                  "|---|---:|---:|---:|---:|---:|---:|"]
-        for q in result["held_pairs"]:
-            lines.append(f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
-                         f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |")
+                  "the pairs where only one of the two holds.", "", *_count_rows(result["held_pairs"], "hold")]
     if result.get("kept_pairs"):
         lines += ["", f"Muscles kept in use (mean A >= {USED} over the last 500 episodes), pair by pair: the median of "
                   "b's count minus a's, and the pairs where b keeps more or fewer; the sign test is over those.", "",
