@@ -21,8 +21,9 @@ counts, for each two conditions, the pairs where only one of the two reached the
 two-sided exact sign test over those pairs; where the rows carry late success rates, the same for
 holding the target at the end (see "Holding at the end"), and, pair by pair, the muscles kept in
 use (mean A >= ``USED``): the median difference and the sign test over the pairs that differ. They
-go under "Paired agents" in ``comparison.md`` and in ``paired.json``. Rows from a ``comparison.json`` written before agents carried their seeds take
-no part in the pairing (the table says which).
+go under "Paired agents" in ``comparison.md`` and in ``paired.json``. Rows from a
+``comparison.json`` written before agents carried their seeds take no part in the pairing (the
+table says which).
 
 Pooled: where one condition has several studies (one study per seed, say), ``comparison.md`` also
 gets a "Pooled by condition" table, each condition's agents of a corner together (means over the
@@ -146,7 +147,7 @@ def _pair_counts(by_condition: dict[str, dict[tuple[int, int], bool]]) -> list[d
 def paired(rows: list[dict]) -> dict:
     """Agents paired by (corner, seed) across conditions; studies of one condition are pooled, and a
     study given twice (the same ``run``) counts once. Returns ``{"pairs": [...], "held_pairs": [...],
-    "unpaired_runs": [...]}``: per two conditions the pairs found, how many reached in each, the pairs
+    "kept_pairs": [...], "unpaired_runs": [...]}``: per two conditions the pairs found, how many reached in each, the pairs
     where only one did, and :func:`sign_test` over those; ``held_pairs`` the same for holding the
     target at the end (reached, and success in at least :data:`HOLD` of the last 500 episodes; its
     ``reached_a``/``reached_b`` count the agents that hold), over the agents whose rows carry late
