@@ -84,7 +84,7 @@ def test_missing_folders_are_one_line_errors(tmp_path):
 def test_a_study_resumes_with_its_own_learner(tmp_path):
     (tmp_path / "study.json").write_text(json.dumps(dict(config=dict(learner="batched"))))
     _assert_user_error(_cli("study", "--resume", "--learner", "sb3", "--out", str(tmp_path)), "study",
-                       "--learner sb3", "batched learner")
+                       "--learner sb3 (the study has --learner batched)")
 
 
 def test_unwritable_output_is_a_one_line_error(tmp_path):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import assert_first_rollout_matches
-from warpworm.study import StudyConfig, read_results, run_study, study_timing
+from warpworm.study import StudyConfig, read_results, resume_study, run_study, study_timing
 from warpworm.study.figures import load, make_all, results_table
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -173,7 +173,7 @@ def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
     run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
                           str(branch)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    run_study(StudyConfig(episodes=0), branch, resume=True, progress=False)
+    resume_study(branch, progress=False)
     again = load(branch)
     for k in ("A", "lambda", "reward", "distance_m"):
         np.testing.assert_array_equal(again[k], data[k])
@@ -707,7 +707,7 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
         run = subprocess.run([*script, "--at", "20", "--out", str(b), *extra], capture_output=True, text=True, timeout=120)
         assert run.returncode == 0, run.stderr
         assert f"warpworm study --resume --out {b}" in run.stdout
-        run_study(StudyConfig(episodes=0), b, resume=True, progress=False)
+        resume_study(b, progress=False)
         runs[name] = load(b)
     src = load(out)
     assert json.loads((tmp_path / "sloped" / "branch.json").read_text())["changes"] == {"reward_distance_unit": [1.0, 0.001]}
@@ -791,7 +791,7 @@ def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_stu
         for k in st.files:
             np.testing.assert_array_equal(st[k], full[k][[1, 3]])
     for name in ("all", "some"):
-        run_study(StudyConfig(episodes=0), tmp_path / name, resume=True, progress=False)
+        resume_study(tmp_path / name, progress=False)
     a, b = load(tmp_path / "all"), load(some)
     assert b["reward"].shape == (2, 30) and [x["agent"] for x in b["agents"]] == [1, 3]
     for k in ("A", "lambda", "force", "reward", "distance_m", "success_tier"):
@@ -803,7 +803,7 @@ def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_stu
     run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
                           str(tmp_path / "control")], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    run_study(StudyConfig(episodes=0), tmp_path / "control", resume=True, progress=False)
+    resume_study(tmp_path / "control", progress=False)
     compare = [sys.executable, str(ROOT / "scripts" / "compare_branches.py"), str(tmp_path / "control")]
     run = subprocess.run([*compare, str(some), "--block", "5", "--out", str(tmp_path / "cmp")],
                          capture_output=True, text=True, timeout=120)
@@ -848,7 +848,7 @@ def test_a_branch_of_some_agents_of_a_batched_study_goes_on_with_their_state_and
     for k in ("adam_step", "pos", "num_timesteps", "n_updates", "progress_remaining"):
         assert some_sd[k] == full_sd[k], k
     for name in ("all", "some"):
-        run_study(StudyConfig(episodes=0), tmp_path / name, resume=True, progress=False)
+        resume_study(tmp_path / name, progress=False)
     a, b = load(tmp_path / "all"), load(some)
     assert [x["agent"] for x in b["agents"]] == [1, 3] and b["reward"].shape == (2, 30)
     for k in ("A", "lambda", "force", "reward", "distance_m", "success_tier"):
@@ -880,7 +880,7 @@ def test_a_resumed_fatigue_study_keeps_each_muscles_capacity(tmp_path):
     run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
                           str(branch)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    run_study(StudyConfig(episodes=0), branch, resume=True, progress=False)
+    resume_study(branch, progress=False)
     src, again = load(out), load(branch)
     assert np.all(src["capacity"][:, 19] < 1.0)  # the muscles are tired at the checkpoint
     for k in ("A", "lambda", "reward", "distance_m", "capacity"):

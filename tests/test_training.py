@@ -95,6 +95,7 @@ def test_a_checkpoint_cut_off_mid_write_is_not_taken_for_complete(tmp_path, monk
     """The ckpt_*.npz marks a checkpoint complete, so it must appear whole or not at all (a SIGKILL
     during np.savez once left a truncated one that --resume could not load)."""
     from warpworm import training
+    from warpworm.rundir import files
 
     def cut_off(f, **arrays):
         f.write(b"PK\x03\x04 half a zip")
@@ -102,13 +103,13 @@ def test_a_checkpoint_cut_off_mid_write_is_not_taken_for_complete(tmp_path, monk
 
     target = tmp_path / "checkpoints" / "ckpt_0000010.npz"
     target.parent.mkdir()
-    monkeypatch.setattr(training.np, "savez", cut_off)
+    monkeypatch.setattr(files.np, "savez", cut_off)
     with pytest.raises(KeyboardInterrupt):
-        training._savez_atomic(target, dict(ceilings=np.ones(3)))
+        files.savez_atomic(target, dict(ceilings=np.ones(3)))
     assert not target.exists() and training._checkpoints(tmp_path) == []
     monkeypatch.undo()
-    training._savez_atomic(target, dict(ceilings=np.ones(3)))
-    assert training._checkpoints(tmp_path) == [(10, target)]
+    files.savez_atomic(target, dict(ceilings=np.ones(3)))
+    assert list(tmp_path.glob("checkpoints/.*")) == [] and training._checkpoints(tmp_path) == [(10, target)]
     assert np.load(target)["ceilings"].tolist() == [1.0, 1.0, 1.0]
 
 

@@ -16,8 +16,11 @@ import os
 import sys
 from pathlib import Path
 
+from .rundir.errors import RunFolderError
+from .rundir.resume import changeable_flags
+
 USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError,
-               PermissionError)
+               PermissionError, RunFolderError)
 """Exceptions that mean the command was asked for something it cannot do (reported in one line)."""
 
 _NO_CUDA_DRIVER = "Could not find or load the NVIDIA CUDA driver"
@@ -63,33 +66,41 @@ def build_parser() -> argparse.ArgumentParser:
     worm.add_argument("--dtype", default="float32", choices=["float32", "float64"], help="precision (default float32)")
     worm.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     tr = sub.add_parser("train", parents=[common], help="train the paper's PPO agent on the reaching task")
-    tr.add_argument("--corner", type=int, default=8, help="target corner 1-8 (default 8)")
-    tr.add_argument("--adaptive", action=argparse.BooleanOptionalAction, default=True,
+    # defaults are None where the flag sets a RunConfig field: a --resume compares only what is given
+    tr.add_argument("--corner", type=int, default=None, help="target corner 1-8 (default 8)")
+    tr.add_argument("--adaptive", action=argparse.BooleanOptionalAction, default=None,
                     help="muscle adaptation on/off (default on)")
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--seed", type=int, default=None, help="PPO and env seed (default 0)")
     tr.add_argument("--episodes", type=int, default=None, help="episodes in all (default 8,500, the paper's)")
-    tr.add_argument("--num-envs", type=int, default=1, help="worms stepped together for this agent (default 1)")
-    tr.add_argument("--device", default="cpu", help='simulation device, "cpu" or "cuda:0" (default cpu)')
-    tr.add_argument("--dtype", default="float32", choices=["float32", "float64"])
-    tr.add_argument("--control-steps", type=int, default=1, help="actions per episode (default 1, the paper's)")
+    tr.add_argument("--num-envs", type=int, default=None, help="worms stepped together for this agent (default 1)")
+    tr.add_argument("--device", default=None, help='simulation device, "cpu" or "cuda:0" (default cpu; on a '
+                                                   "--resume: the run's)")
+    tr.add_argument("--dtype", default=None, choices=["float32", "float64"], help="precision (default float32)")
+    tr.add_argument("--control-steps", type=int, default=None, help="actions per episode (default 1, the paper's)")
     tr.add_argument("--episode-duration", type=float, default=None,
                     help="T [s] an episode's activation is held (default: the worm config's, 0.35 s)")
-    tr.add_argument("--normalize", action="store_true", help="wrap the env in SB3's VecNormalize")
-    tr.add_argument("--atrophy", action="store_true",
-                    help="atrophy from disuse between episodes (beyond the paper; rate and floor from the worm config)")
-    tr.add_argument("--fatigue", action="store_true",
+    tr.add_argument("--normalize", action=argparse.BooleanOptionalAction, default=None,
+                    help="wrap the env in SB3's VecNormalize (default off)")
+    tr.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
+                    help="atrophy from disuse between episodes (beyond the paper; rate and floor from the worm config; "
+                         "default off)")
+    tr.add_argument("--fatigue", action=argparse.BooleanOptionalAction, default=None,
                     help="muscle fatigue within and rest between episodes (beyond the paper; tau_f, tau_r and the rest "
-                         "interval from the worm config's [fatigue]); adds each muscle's capacity to the observation")
-    tr.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (default 500)")
-    tr.add_argument("--learner", default="sb3", choices=["sb3", "batched"],
+                         "interval from the worm config's [fatigue]); adds each muscle's capacity to the observation "
+                         "(default off)")
+    tr.add_argument("--checkpoint-every", type=int, default=None, help="episodes between checkpoints (default 500)")
+    tr.add_argument("--learner", default=None, choices=["sb3", "batched"],
                     help="sb3: SB3's PPO.learn (the reference; default); batched: the study's batched PPO with one "
                          "agent, SB3's update for update, its update and rollout step CUDA graphs on the run's "
-                         "GPU with --device cuda:N (one env, no --normalize); --resume keeps the run's learner")
-    tr.add_argument("--record-every", type=int, default=0,
-                    help="record an evaluation rollout every N episodes into RUN/recordings (default off)")
-    tr.add_argument("--record-format", default="rrd", help="rrd, usd or rrd,usd (default rrd)")
+                         "GPU with --device cuda:N (one env, no --normalize)")
+    tr.add_argument("--record-every", type=int, default=None,
+                    help="record an evaluation rollout every N episodes into RUN/recordings (default 0: off)")
+    tr.add_argument("--record-format", default=None, help="rrd, usd or rrd,usd (default rrd)")
     tr.add_argument("--out", default=None, help="run directory (default runs/corner<C>-<adaptive|fixed>-seed<S>)")
-    tr.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    tr.add_argument("--resume", action="store_true",
+                    help="continue the run in --out from its newest readable checkpoint, as the same experiment: "
+                         f"only {changeable_flags('RunConfig', _TRAIN_FIELDS.values())} may differ from the run's own "
+                         "settings; any other setting flag given must equal the run's")
     tr.add_argument("--no-progress", action="store_true")
     ev = sub.add_parser("eval", parents=[common], help="evaluate a trained run")
     ev.add_argument("run", help="run directory")
@@ -125,35 +136,41 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", parents=[common],
                         help="the paper's study: corners x {adaptive, non-adaptive} x seeds PPO agents, "
                              "all worms in one batched simulation")
-    st.add_argument("--corners", default="1,2,3,4,5,6,7,8", help="comma-separated corners (default all 8)")
-    st.add_argument("--adaptive", default="both", choices=["both", "adaptive", "fixed"])
-    st.add_argument("--seeds", type=int, default=5,
+    # defaults are None where the flag sets a StudyConfig field: a --resume compares only what is given
+    st.add_argument("--corners", default=None, help="comma-separated corners (default all 8: 1,2,3,4,5,6,7,8)")
+    st.add_argument("--adaptive", default=None, choices=["both", "adaptive", "fixed"], help="muscle modes (default both)")
+    st.add_argument("--seeds", type=int, default=None,
                     help="seeds per corner and mode (default 5: --first-seed .. --first-seed + 4)")
-    st.add_argument("--first-seed", type=int, default=101,
+    st.add_argument("--first-seed", type=int, default=None,
                     help="the first PPO seed (default 101, the paper's; e.g. 103 with --seeds 2 adds seeds "
                          "103 and 104 to a study of seeds 101 and 102)")
     st.add_argument("--episodes", type=int, default=None, help="episodes per agent (default 8,500)")
-    st.add_argument("--device", default="cpu")
-    st.add_argument("--dtype", default="float32", choices=["float32", "float64"])
+    st.add_argument("--device", default=None, help="simulation device (default cpu; on a --resume: the study's)")
+    st.add_argument("--dtype", default=None, choices=["float32", "float64"], help="precision (default float32)")
     st.add_argument("--learner", default=None, choices=["sb3", "batched"],
                     help="sb3: each agent SB3's own PPO in --workers processes (the reference; default); batched: "
                          "all agents' PPO in this process as batched tensor ops (SB3's update for update; on the "
-                         "study's CUDA device with --device cuda:N); --resume keeps the study's learner")
-    st.add_argument("--workers", type=int, default=0,
-                    help="agent processes of the sb3 learner (default: one per core)")
-    st.add_argument("--checkpoint-every", type=int, default=500, help="episodes between checkpoints (even)")
+                         "study's CUDA device with --device cuda:N)")
+    st.add_argument("--workers", type=int, default=None,
+                    help="agent processes of the sb3 learner (default 0: one per core)")
+    st.add_argument("--checkpoint-every", type=int, default=None,
+                    help="episodes between checkpoints (even; default 500)")
     st.add_argument("--episode-duration", type=float, default=None, help="T [s] (default 0.35)")
-    st.add_argument("--atrophy", action="store_true",
-                    help="atrophy from disuse between episodes for every worm (beyond the paper)")
-    st.add_argument("--fatigue", action="store_true",
-                    help="muscle fatigue within and rest between episodes for every worm (beyond the paper)")
+    st.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
+                    help="atrophy from disuse between episodes for every worm (beyond the paper; default off)")
+    st.add_argument("--fatigue", action=argparse.BooleanOptionalAction, default=None,
+                    help="muscle fatigue within and rest between episodes for every worm (beyond the paper; "
+                         "default off)")
     st.add_argument("--worm-config", default=None, metavar="TOML",
                     help="a worm config for every worm, e.g. a design of warpworm codesign (default: the bundled worm)")
-    st.add_argument("--reward-distance-unit", type=float, default=1.0, metavar="U",
+    st.add_argument("--reward-distance-unit", type=float, default=None, metavar="U",
                     help="u [m] of the reward's distance term -(n/u)^2 (default 1: the paper's -n^2 in metres; "
                          "0.001 gives it a slope inside each reward tier, beyond the paper)")
     st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
-    st.add_argument("--resume", action="store_true", help="continue the study in --out from its last checkpoint")
+    st.add_argument("--resume", action="store_true",
+                    help="continue the study in --out from its newest readable checkpoint, as the same experiment: "
+                         f"only {changeable_flags('StudyConfig', _STUDY_FIELDS.values())} may differ from the "
+                         "study's own settings; any other setting flag given must equal the study's")
     st.add_argument("--backend", default="local", choices=["local", "ray"],
                     help="local: one batched simulation here; ray: shard the agents over Ray workers (warpworm[ray])")
     st.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
@@ -237,16 +254,10 @@ def _run(args: argparse.Namespace) -> int:
                 print(path)
             return 0
         from .study import StudyConfig, run_study
-        from .study.runner import counted
+        from .study.runner import counted, resume_study_config
 
-        modes = {"both": [True, False], "adaptive": [True], "fixed": [False]}[args.adaptive]
-        cfg = StudyConfig(corners=_corner_list(args.corners), adaptive=modes, seeds=args.seeds,
-                          base_seed=args.first_seed,
-                          episodes=args.episodes or (0 if args.resume else 8500), device=args.device, dtype=args.dtype,
-                          workers=args.workers, checkpoint_every=args.checkpoint_every, learner=args.learner or "sb3",
-                          episode_duration=args.episode_duration, atrophy=args.atrophy,
-                          fatigue=args.fatigue, worm_config=args.worm_config,
-                          reward_distance_unit=args.reward_distance_unit)
+        given = _study_settings(args)
+        cfg = resume_study_config(args.out, **given) if args.resume else StudyConfig(**given)
         if args.backend == "ray":
             from .study.distributed import run_study_ray
 
@@ -287,18 +298,8 @@ def _run(args: argparse.Namespace) -> int:
             print(f"{args.run}: {res['episodes']} episodes, reward {res['mean_reward']:.4f} +- {res['std_reward']:.4f}, "
                   f"distance {res['mean_distance_mm']:.3f} mm, success {100 * res['success_rate']:.0f}%")
             return 0
-        if args.resume:
-            overrides = {} if args.episodes is None else {"episodes": args.episodes}
-            cfg = training.load_run_config(args.out, **overrides)
-        else:
-            cfg = training.RunConfig(corner=args.corner, adaptive=args.adaptive, seed=args.seed,
-                                     episodes=8500 if args.episodes is None else args.episodes,
-                                     num_envs=args.num_envs, device=args.device, dtype=args.dtype,
-                                     control_steps=args.control_steps, normalize=args.normalize,
-                                     episode_duration=args.episode_duration, record_every=args.record_every,
-                                     record_formats=args.record_format,
-                                     checkpoint_every=args.checkpoint_every, atrophy=args.atrophy,
-                                     fatigue=args.fatigue, learner=args.learner)
+        given = _train_settings(args)
+        cfg = training.load_run_config(args.out, **given) if args.resume else training.RunConfig(**given)
         out = args.out or training.default_run_dir(cfg)
         if args.out is None:
             _check_new_run_dir(out, "run", "run.json")
@@ -325,6 +326,38 @@ def _run(args: argparse.Namespace) -> int:
         rows = run_demo(worlds=args.worlds, device=args.device, dtype=args.dtype, progress=not args.no_progress)
         return 0 if all(abs(r["error"]) < 0.01 and not r["nonfinite"] for r in rows) else 1
     return 2
+
+
+_TRAIN_FIELDS = dict(corner="corner", adaptive="adaptive", seed="seed", episodes="episodes", num_envs="num_envs",
+                     device="device", dtype="dtype", control_steps="control_steps",
+                     episode_duration="episode_duration", normalize="normalize", atrophy="atrophy",
+                     fatigue="fatigue", checkpoint_every="checkpoint_every", learner="learner",
+                     record_every="record_every", record_format="record_formats")
+"""``warpworm train``'s flags (argparse dest) that set a :class:`~warpworm.training.RunConfig` field."""
+
+
+def _train_settings(args: argparse.Namespace) -> dict:
+    """The RunConfig fields the user gave on the command line (flags left out are None: not given)."""
+    return {field: getattr(args, dest) for dest, field in _TRAIN_FIELDS.items() if getattr(args, dest) is not None}
+
+
+_STUDY_FIELDS = dict(corners="corners", adaptive="adaptive", seeds="seeds", first_seed="base_seed", episodes="episodes",
+                     device="device", dtype="dtype", workers="workers", checkpoint_every="checkpoint_every",
+                     episode_duration="episode_duration", atrophy="atrophy", fatigue="fatigue",
+                     worm_config="worm_config", reward_distance_unit="reward_distance_unit", learner="learner")
+"""``warpworm study``'s flags (argparse dest) that set a :class:`~warpworm.study.StudyConfig` field."""
+
+_MODES = {"both": [True, False], "adaptive": [True], "fixed": [False]}
+
+
+def _study_settings(args: argparse.Namespace) -> dict:
+    """The StudyConfig fields the user gave on the command line (flags left out are None: not given)."""
+    given = {field: getattr(args, dest) for dest, field in _STUDY_FIELDS.items() if getattr(args, dest) is not None}
+    if "corners" in given:
+        given["corners"] = _corner_list(given["corners"])
+    if "adaptive" in given:
+        given["adaptive"] = _MODES[given["adaptive"]]
+    return given
 
 
 def _codesign(args: argparse.Namespace) -> int:
@@ -405,10 +438,12 @@ def _devices_asked(args: argparse.Namespace) -> list[tuple[str, str, str]]:
     or a run's own device where --device is left out) and what to do where it is not there."""
     if args.command == "study" and args.backend == "ray" and args.ray_address:
         return []  # the cluster's machines, not this one, simulate
-    if args.command == "train" and args.resume:
-        device = _run_config(args.out).get("device", "cpu")  # --resume goes on with the run's own settings
-        return [(device, f"the run's device {device} (its run.json)",
-                 "continue the run on a machine that has it (--resume keeps the run's settings)")]
+    if args.command in ("train", "study") and args.resume and getattr(args, "device", None) is None:
+        stored = (_run_config(args.out) if args.command == "train" else _study_info(args.out).get("config", {}))
+        device = stored.get("device", "cpu")  # --resume goes on where the run was, unless --device moves it
+        return [(device, f"the {'run' if args.command == 'train' else 'study'}'s device {device} (its "
+                         f"{'run' if args.command == 'train' else 'study'}.json)",
+                 "continue it on a machine that has it, or move it with --device")]
     if getattr(args, "device", None) is not None:
         return [(args.device, f"--device {args.device}", "use --device cpu")]
     if args.command in ("eval", "record") and args.run is not None:
@@ -525,20 +560,28 @@ def _check_worm(args) -> None:
 
 def _check_train(args) -> None:
     _at_least(args.episodes, 1, "--episodes")
-    if args.resume:
-        if args.out is None:
-            raise ValueError("--resume needs --out RUN_DIR, the run to continue")
-        _run_config(args.out)
-        return
-    _check_corner(args.corner)
+    if args.corner is not None:
+        _check_corner(args.corner)
     _at_least(args.num_envs, 1, "--num-envs")
     _at_least(args.control_steps, 1, "--control-steps")
     _at_least(args.checkpoint_every, 1, "--checkpoint-every")
     _at_least(args.record_every, 0, "--record-every")
     _positive(args.episode_duration, "--episode-duration")
-    formats = [f.strip() for f in args.record_format.split(",")]
-    if not formats or any(f not in ("rrd", "usd") for f in formats):
-        raise ValueError(f"--record-format {args.record_format!r}: expected rrd, usd or rrd,usd")
+    if args.record_format is not None:
+        formats = [f.strip() for f in args.record_format.split(",")]
+        if not formats or any(f not in ("rrd", "usd") for f in formats):
+            raise ValueError(f"--record-format {args.record_format!r}: expected rrd, usd or rrd,usd")
+    if args.resume:
+        if args.out is None:
+            raise ValueError("--resume needs --out RUN_DIR, the run to continue")
+        _run_config(args.out)
+        from .rundir.resume import check_resume
+        from .training import RunConfig, stored_run_config
+
+        check_resume(RunConfig, stored_run_config(args.out), _train_settings(args), Path(args.out),
+                     offered=_TRAIN_FIELDS.values())
+        _check_writable_dir(args.out, "--out")
+        return
     if args.out is not None:
         _check_new_run_dir(args.out, "run", "run.json")
 
@@ -576,7 +619,8 @@ def _check_record(args) -> None:
 
 
 def _check_study(args) -> None:
-    _corner_list(args.corners)
+    if args.corners is not None:
+        _corner_list(args.corners)
     _at_least(args.seeds, 1, "--seeds")
     _at_least(args.first_seed, 0, "--first-seed")
     _at_least(args.episodes, 1, "--episodes")
@@ -593,7 +637,7 @@ def _check_study(args) -> None:
     from .study.runner import StudyConfig
 
     n_steps = StudyConfig.n_steps
-    if args.checkpoint_every < 1 or args.checkpoint_every % n_steps:
+    if args.checkpoint_every is not None and (args.checkpoint_every < 1 or args.checkpoint_every % n_steps):
         raise ValueError(f"--checkpoint-every must be a positive multiple of {n_steps} (checkpoints fall on PPO "
                          f"updates, every {n_steps} episodes), got {args.checkpoint_every}")
     if args.resume:
@@ -601,10 +645,11 @@ def _check_study(args) -> None:
         if not (Path(args.out) / "study.json").exists():
             raise FileNotFoundError(f"--resume: {args.out} holds no study (no study.json); "
                                     "give the --out of an earlier warpworm study")
-        stored = json.loads((Path(args.out) / "study.json").read_text()).get("config", {}).get("learner", "sb3")
-        if args.learner is not None and args.learner != stored:
-            raise ValueError(f"--learner {args.learner}: the study in {args.out} runs the {stored} learner (its "
-                             f"checkpoints are that learner's); resume without --learner or with --learner {stored}")
+        from .rundir.resume import check_resume
+        from .study.runner import StudyConfig, stored_study_config
+
+        check_resume(StudyConfig, stored_study_config(args.out), _study_settings(args), Path(args.out),
+                     offered=_STUDY_FIELDS.values())
         _check_writable_dir(args.out, "--out")
     else:
         _check_new_run_dir(args.out, "study", "study.json")
@@ -653,7 +698,7 @@ def _check_codesign(args) -> None:
     _at_least(args.train_seeds, 1, "--train-seeds")
     _at_least(args.workers, 0, "--workers")
     _positive(args.episode_duration, "--episode-duration")
-    out = Path(args.out) if args.out is not None else p / "codesign"
+    out = Path(args.out) if args.out is not None else Path(args.run) / "codesign"
     _check_writable_dir(out, "--out")
     if (out / "codesign.json").exists():
         raise FileExistsError(f"--out {out} already holds a codesign (codesign.json); choose another --out")

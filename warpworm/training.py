@@ -12,7 +12,13 @@ A run directory holds:
   before a checkpoint has been learned from;
 - ``recordings/``     -- with ``--record-every N``: an evaluation rollout every N episodes;
 - ``model.zip``, ``ceilings.npy`` (final, ``(num_envs, muscles)`` Pa), ``summary.json`` (with ``host``,
-  the machine it ran on: :func:`warpworm.host.describe_host`).
+  the machine it ran on: :func:`warpworm.host.describe_host`);
+- ``history.jsonl`` -- one line per start and resume (time, host, PID, device, changed settings);
+- ``.warpworm.lock`` -- the writer lock (:mod:`warpworm.rundir.lock`).
+
+Trust: ``model.zip``, ``ckpt_*.zip`` and ``*.vecnormalize.pkl`` are SB3's own formats, which are
+pickles: loading a run folder (``eval``, ``record --run``, ``--resume``, :func:`load_policy`) runs
+code stored in it, so load only runs you trust. The other files load without pickle.
 
 Two learners train the same agent (``learner``): ``"sb3"`` (default), SB3's own ``PPO.learn``; and
 ``"batched"``, the study's :class:`~warpworm.learners.BatchedPPO` with one agent, which is SB3's PPO
@@ -23,25 +29,39 @@ had not stopped); ``model.zip`` and the checkpoints' ``.zip`` are SB3 ``PPO`` fi
 so ``warpworm eval`` and :func:`load_policy` read both kinds of run. It takes one env and no
 ``VecNormalize``; its TensorBoard log has the episode scalars, not SB3's ``train/`` losses.
 
-``--resume`` continues from the newest checkpoint: the CSV is cut back to that checkpoint's
-episode count and training goes on from there, so the record has every episode exactly once
-(the episodes between the checkpoint and the kill are simulated again, with the restored policy).
+``--resume`` continues the same experiment from the newest checkpoint that reads whole: the CSV is
+cut back to that checkpoint's episode count and training goes on from there, so the record has
+every episode exactly once (the episodes between the checkpoint and the kill are simulated again,
+with the restored policy). A checkpoint that cannot be read (a truncated or corrupt file) is passed
+over with a one-line note and its files kept in ``checkpoints/unreadable/``; nothing in the folder
+changes until the checkpoint resumed from has been read completely. Only the settings that
+:mod:`warpworm.rundir.resume` calls changeable may differ on a resume. One process writes a run
+folder at a time (:func:`warpworm.rundir.writer_lock`); ``history.jsonl`` has a line per start and
+resume (host, device, what changed).
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
-import os
+import pickle
+import sys
 import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from .host import describe_host
+from .rundir import NoReadableCheckpoint, WriteFailed, writer_lock
+from .rundir.files import (Unreadable, newest_readable, read_bytes, read_npz, read_sb3_zip, read_torch,
+                           rewrite_csv_atomic, save_npy_atomic, save_sb3_atomic, savez_atomic, set_aside,
+                           write_text_atomic)
+from .rundir.resume import append_history, check_resume, experiment_differences
 from .task import WormReachVectorEnv
 from .task.sb3 import SB3WormVecEnv
 
@@ -98,12 +118,21 @@ class RunConfig:
         return self
 
 
-def load_run_config(run_dir: str | Path, **overrides) -> RunConfig:
-    """The settings stored in ``run_dir/run.json``, with ``overrides`` (e.g. more episodes)."""
+def stored_run_config(run_dir: str | Path) -> dict:
+    """``run_dir/run.json`` as a full settings dict (fields a run of an older warpworm lacks: their defaults)."""
     path = Path(run_dir) / "run.json"
     if not path.exists():
         raise FileNotFoundError(f"{run_dir}: no warpworm run here (run.json missing)")
-    return dataclasses.replace(RunConfig(**json.loads(path.read_text())), **overrides)
+    return dataclasses.asdict(RunConfig(**json.loads(path.read_text())))
+
+
+def load_run_config(run_dir: str | Path, **given) -> RunConfig:
+    """The settings stored in ``run_dir/run.json``, with the changes ``given`` for a resume (e.g. more
+    episodes). A given experiment-defining setting that differs from the stored one raises
+    :class:`~warpworm.rundir.ResumeMismatch` (:mod:`warpworm.rundir.resume`)."""
+    stored = stored_run_config(run_dir)
+    check_resume(RunConfig, stored, given, Path(run_dir))
+    return dataclasses.replace(RunConfig(**stored), **given)
 
 
 def default_run_dir(cfg: RunConfig) -> Path:
@@ -129,16 +158,9 @@ def _make_env(cfg: RunConfig):
     return env, venv
 
 
-def _savez_atomic(path: Path, arrays: dict) -> None:
-    """``np.savez`` to a temporary name, then rename: a run killed mid-write leaves no truncated
-    ``ckpt_*.npz`` (whose presence marks a checkpoint complete) for ``--resume`` to trip over."""
-    tmp = path.with_name(path.name + ".partial")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, path)
-
-
 def _checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
+    """``(episodes, ckpt_<episodes>.npz)`` of the run's checkpoints, oldest first (the ``.npz`` is
+    written last and marks a checkpoint complete)."""
     found = []
     for p in (run_dir / "checkpoints").glob("ckpt_*.npz"):
         try:
@@ -148,15 +170,59 @@ def _checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
-def _truncate_csv(path: Path, episodes: int) -> None:
-    """Keep the header and the rows of episodes < ``episodes``."""
-    if not path.exists():
-        return
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    kept = rows[:1] + [r for r in rows[1:] if r and int(r[0]) < episodes]
-    with open(path, "w", newline="") as f:
-        csv.writer(f).writerows(kept)
+class _Checkpoint(NamedTuple):
+    """A checkpoint read whole: the env's state, the SB3 model zip's bytes, the VecNormalize wrapper
+    (without its env) and the batched learner's state dict."""
+
+    episodes: int
+    env_state: dict
+    model_zip: bytes
+    vecnormalize: object | None
+    learner_state: dict | None
+
+
+def _checkpoint_files(run_dir: Path, n: int) -> list[Path]:
+    stem = run_dir / "checkpoints" / f"ckpt_{n:07d}"
+    return [stem.with_suffix(s) for s in (".npz", ".zip", ".vecnormalize.pkl", ".pt")]
+
+
+def _read_checkpoint(run_dir: Path, n: int, cfg: RunConfig) -> _Checkpoint:
+    """Every file of checkpoint ``n``, read whole (:class:`~warpworm.rundir.files.Unreadable` if one is not)."""
+    stem = run_dir / "checkpoints" / f"ckpt_{n:07d}"
+    state = read_npz(stem.with_suffix(".npz"))
+    model_zip = read_sb3_zip(stem.with_suffix(".zip"))
+    norm = learner = None
+    if cfg.normalize:
+        path = stem.with_suffix(".vecnormalize.pkl")
+        try:
+            norm = pickle.loads(read_bytes(path))  # SB3's VecNormalize.load, without its env
+        except Unreadable:
+            raise
+        except Exception as err:
+            raise Unreadable(path, f"not a readable pickle ({type(err).__name__}: {err})") from None
+    if cfg.learner == "batched":
+        learner = read_torch(stem.with_suffix(".pt"))
+    return _Checkpoint(n, state, model_zip, norm, learner)
+
+
+def _resume_point(run_dir: Path, cfg: RunConfig) -> tuple[_Checkpoint | None, dict]:
+    """The newest checkpoint that reads whole (None if the run has none), and ``{episodes: why}`` of
+    the newer ones passed over, whose files are moved to ``checkpoints/unreadable/`` with a one-line
+    note on stderr.
+    :class:`~warpworm.rundir.NoReadableCheckpoint` if there are checkpoints and none reads."""
+    numbers = [n for n, _ in _checkpoints(run_dir)]
+    n, ckpt, bad = newest_readable(numbers, lambda m: _read_checkpoint(run_dir, m, cfg))
+    if ckpt is None and bad:
+        raise NoReadableCheckpoint(
+            f"{run_dir}: no checkpoint can be read ({'; '.join(str(e) for _, e in bad)}); nothing was changed. "
+            "Restore a good copy of a checkpoint's files, or start a new run in another --out")
+    if bad:
+        for m, _ in bad:
+            set_aside(_checkpoint_files(run_dir, m), run_dir / "checkpoints" / "unreadable")
+        print(f"warpworm train: {run_dir}: {'; '.join(f'checkpoint {m} cannot be read ({e})' for m, e in bad)}; "
+              f"resuming from checkpoint {n}; the unreadable files are kept in {run_dir}/checkpoints/unreadable/",
+              file=sys.stderr, flush=True)
+    return ckpt, {str(m): str(e) for m, e in bad}
 
 
 class _EpisodeLog:
@@ -166,11 +232,13 @@ class _EpisodeLog:
     def __init__(self, cfg: RunConfig, run_dir: Path, start: int, muscles: int, progress: bool):
         self.cfg, self.episodes, self.last_ckpt, self.rewards = cfg, start, start, []
         path = run_dir / "episodes.csv"
-        _truncate_csv(path, start)
-        new_file = not path.exists() or start == 0
-        self.file = open(path, "w" if new_file else "a", newline="")
-        self.writer = csv.writer(self.file)
-        if new_file:
+        if path.exists():  # a resume: the rows past its checkpoint go, in one rename
+            rewrite_csv_atomic(path, lambda row: int(row[0]) < start)
+            self.file = open(path, "a", newline="")
+            self.writer = csv.writer(self.file)
+        else:
+            self.file = open(path, "w", newline="")
+            self.writer = csv.writer(self.file)
             self.writer.writerow(_csv_header(muscles))
         self.bar = None
         if progress:
@@ -209,7 +277,7 @@ class _EpisodeLog:
         stem = run_dir / "checkpoints" / f"ckpt_{self.episodes:07d}"
         save_learner(stem)
         self.file.flush()
-        _savez_atomic(stem.with_suffix(".npz"), env.get_state())
+        savez_atomic(stem.with_suffix(".npz"), env.get_state())
         self.last_ckpt = self.episodes
 
     def close(self) -> None:
@@ -255,48 +323,73 @@ class _Recorder:
 
 
 def train(cfg: RunConfig, run_dir: str | Path | None = None, *, resume: bool = False, progress: bool = True) -> dict:
-    """Train (or resume) one PPO agent; returns the run summary (also in ``summary.json``)."""
+    """Train (or resume) one PPO agent; returns the run summary (also in ``summary.json``).
+
+    Holds ``run_dir``'s writer lock throughout (:func:`warpworm.rundir.writer_lock`). With
+    ``resume``, ``cfg``'s experiment-defining settings must equal the stored ones
+    (:func:`load_run_config` builds such a ``cfg`` from the changes a user gives)."""
+    run_dir = Path(run_dir) if run_dir is not None else default_run_dir(cfg)
+    if resume and not (run_dir / "run.json").exists():
+        raise FileNotFoundError(f"--resume: no run in {run_dir} (run.json missing)")
+    cfg.validate()  # before the folder is made or locked
+    with writer_lock(run_dir, "warpworm train"):
+        return _train_locked(cfg, run_dir, resume, progress)
+
+
+def _train_locked(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool) -> dict:
     import torch
 
-    if cfg.torch_threads:
-        torch.set_num_threads(int(cfg.torch_threads))
-    run_dir = Path(run_dir) if run_dir is not None else default_run_dir(cfg)
+    changed = {}
     if resume:
-        if not (run_dir / "run.json").exists():
-            raise FileNotFoundError(f"--resume: no run in {run_dir} (run.json missing)")
+        stored = stored_run_config(run_dir)
+        wrong = experiment_differences(RunConfig, stored, cfg)
+        if wrong:
+            check_resume(RunConfig, stored, {k: v[1] for k, v in wrong.items()}, run_dir)  # raises, naming them
+        now = dataclasses.asdict(cfg)
+        changed = {k: (v, now[k]) for k, v in stored.items() if now[k] != v}
     elif (run_dir / "run.json").exists():
         raise FileExistsError(f"{run_dir} already holds a run; use --resume to continue it or another --out")
     cfg.validate()
+    if cfg.torch_threads:
+        torch.set_num_threads(int(cfg.torch_threads))
     t0 = time.perf_counter()
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "checkpoints").mkdir(exist_ok=True)
-    (run_dir / "run.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
     env, venv = _make_env(cfg)
-    start, ckpt = 0, None
-    ckpts = _checkpoints(run_dir) if resume else []
-    if ckpts:
-        start, ckpt = ckpts[-1]
-        data = np.load(ckpt)
-        env.set_state({k: data[k] for k in ("ceilings", "prev_action", "episodes_done", "capacity")
-                       if k in data.files})
+    ckpt, fell_back = _resume_point(run_dir, cfg) if resume else (None, {})
+    # the checkpoint is read whole: from here on the run folder changes
+    start = 0 if ckpt is None else ckpt.episodes
+    (run_dir / "checkpoints").mkdir(exist_ok=True)
+    write_text_atomic(run_dir / "run.json", json.dumps(dataclasses.asdict(cfg), indent=2))
+    append_history(run_dir, "resume" if resume else "start", start, device=cfg.device, changed=changed,
+                   fell_back=fell_back)
+    if ckpt is not None:
+        env.set_state({k: ckpt.env_state[k] for k in ("ceilings", "prev_action", "episodes_done", "capacity")
+                       if k in ckpt.env_state})
     log = _EpisodeLog(cfg, run_dir, start, env.muscle_count, progress)
     learn = _learn_batched if cfg.learner == "batched" else _learn_sb3
     try:
         model, extra = learn(cfg, run_dir, env, venv, ckpt, log, _Recorder(cfg, run_dir, start))
+        log.close()
+        save_sb3_atomic(model, run_dir / "model.zip")
+        if cfg.normalize:
+            save_sb3_atomic(model.get_env(), run_dir / "vecnormalize.pkl")
+        save_npy_atomic(run_dir / "ceilings.npy", env.ceilings)
+        savez_atomic(run_dir / "final_state.npz", env.get_state())
+        summary = summarize(run_dir)
+        summary.update(wall_s=time.perf_counter() - t0, learner=cfg.learner, **extra,
+                       host=describe_host(str(env.device)))
+        write_text_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
+    except OSError as err:
+        newest = (f"its newest checkpoint, at {log.last_ckpt} episodes, is intact" if log.last_ckpt
+                  else "it has no checkpoint yet")
+        raise WriteFailed(f"could not write to {run_dir} ({err.strerror or err}); {newest}: free space or fix "
+                          f"the permission, then continue with warpworm train --resume --out {run_dir}") from err
     finally:
         log.close()
-    model.save(str(run_dir / "model.zip"))
-    if cfg.normalize:
-        model.get_env().save(str(run_dir / "vecnormalize.pkl"))
-    np.save(run_dir / "ceilings.npy", env.ceilings)
-    np.savez(run_dir / "final_state.npz", **env.get_state())
-    summary = summarize(run_dir)
-    summary.update(wall_s=time.perf_counter() - t0, learner=cfg.learner, **extra, host=describe_host(str(env.device)))
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
 
-def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log: _EpisodeLog, recorder: _Recorder):
+def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint | None, log: _EpisodeLog,
+               recorder: _Recorder):
     """SB3's ``PPO.learn`` on the run's env; returns (the model, {})."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -305,8 +398,9 @@ def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log:
 
     if ckpt is not None:
         if cfg.normalize:
-            venv = VecNormalize.load(str(ckpt.with_suffix(".vecnormalize.pkl")), venv.venv)
-        model = PPO.load(str(ckpt.with_suffix(".zip")), env=venv, device=cfg.policy_device,
+            inner, venv = venv.venv, ckpt.vecnormalize
+            venv.set_venv(inner)
+        model = PPO.load(io.BytesIO(ckpt.model_zip), env=venv, device=cfg.policy_device,
                          tensorboard_log=str(run_dir / "tb"))
         set_random_seed(cfg.seed + log.episodes)
     else:
@@ -318,9 +412,9 @@ def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log:
                         tensorboard_log=str(run_dir / "tb"), verbose=0)
 
     def save_model(stem: Path) -> None:
-        model.save(str(stem.with_suffix(".zip")))
+        save_sb3_atomic(model, stem.with_suffix(".zip"))
         if cfg.normalize:
-            model.get_env().save(str(stem.with_suffix(".vecnormalize.pkl")))
+            save_sb3_atomic(model.get_env(), stem.with_suffix(".vecnormalize.pkl"))
 
     def policy(obs):
         venv_now = model.get_env()
@@ -349,7 +443,7 @@ def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log:
     return model, {}
 
 
-def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, log: _EpisodeLog,
+def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint | None, log: _EpisodeLog,
                    recorder: _Recorder):
     """The run's agent as a one-agent :class:`~warpworm.learners.BatchedPPO`, on the simulation's
     device when that is CUDA: SB3's ``learn`` loop step for step (the same transitions, stop,
@@ -366,7 +460,7 @@ def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, 
     learner = BatchedPPO(env.single_observation_space, env.single_action_space, [cfg.seed], device=device,
                          total_timesteps=total, ppo_kwargs=dict(n_steps=cfg.n_steps))
     if ckpt is not None:
-        learner.load(ckpt.with_suffix(".pt"))
+        learner.load_state_dict(ckpt.learner_state)
         learner.total_timesteps = total
     # as SB3's learn resets SB3WormVecEnv: seeded by PPO(seed=...) at the start, unseeded after PPO.load
     obs, _ = env.reset(seed=cfg.seed if ckpt is None else None, options={"keep_muscles": True})
@@ -376,7 +470,7 @@ def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: Path | None, 
 
     def save_learner(stem: Path) -> None:
         learner.save(stem.with_suffix(".pt"))
-        learner.sb3_model(0).save(str(stem.with_suffix(".zip")))
+        save_sb3_atomic(learner.sb3_model(0), stem.with_suffix(".zip"))
 
     def after_update() -> None:
         """SB3's rollout start: checkpoint, recording, the TensorBoard scalars."""
@@ -436,8 +530,6 @@ def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: boo
     """(env, policy, cfg) of a finished run: a fresh vector env with the run's settings and final
     ceilings / previous action, and ``policy(obs) -> actions`` (deterministic; observations
     normalised with the run's VecNormalize statistics when it used them)."""
-    import pickle
-
     from stable_baselines3 import PPO
 
     run_dir = Path(run_dir)
@@ -447,7 +539,7 @@ def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: boo
     env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive if adaptive is None else adaptive,
                              device=device or cfg.device, dtype=cfg.dtype, control_steps=cfg.control_steps,
                              episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue)
-    final = np.load(run_dir / "final_state.npz")
+    final = np.load(run_dir / "final_state.npz", allow_pickle=False)
     env.set_state({k: final[k] for k in ("ceilings", "prev_action", "capacity") if k in final.files})
     model = PPO.load(str(run_dir / "model.zip"), device="cpu")
     norm = None
@@ -474,8 +566,8 @@ def evaluate(run_dir: str | Path, episodes: int = 20, *, device: str | None = No
     cfg = RunConfig(**json.loads((run_dir / "run.json").read_text()))
     cfg = dataclasses.replace(cfg, device=device or cfg.device, adaptive=False, normalize=False)
     env, venv = _make_env(cfg)
-    lam = np.load(run_dir / "ceilings.npy")
-    final = np.load(run_dir / "final_state.npz")
+    lam = np.load(run_dir / "ceilings.npy", allow_pickle=False)
+    final = np.load(run_dir / "final_state.npz", allow_pickle=False)
     env.set_state({"ceilings": lam, **{k: final[k] for k in ("prev_action", "capacity") if k in final.files}})
     if (run_dir / "vecnormalize.pkl").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)

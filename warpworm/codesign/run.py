@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from ..host import describe_host
+from ..rundir import writer_lock
+from ..rundir.files import write_text_atomic
 from ..task.reward import SUCCESS_RADIUS
 from ..worm import LatticeWormConfig, build_lattice_worm
 from .design import Design, check_muscles, write_design
@@ -69,16 +71,25 @@ def build_designs(ranking: MuscleRanking, ks: list[int], corners: list[int], sub
     return designs
 
 
-def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corners: list[int] | None = None,
-                 random_subsets: int = 20, seed: int = 0, last: int = DEFAULT_LAST, iterations: int = 12,
-                 episode_duration: float | None = None, dtype: str = "float32", device: str = "cpu",
-                 progress: bool = True, command: str = "", train_episodes: int = 0, train_seeds: int = 1,
-                 train_workers: int = 0, train_learner: str = "sb3") -> dict:
-    """Rank, prune, verify and report (see the module docstring); returns the JSON record."""
+def run_codesign(study_dir: str | Path, out: str | Path, **kwargs) -> dict:
+    """Rank, prune, verify and report (see the module docstring; keywords: :func:`_run_codesign`'s);
+    returns the JSON record. Holds ``out``'s writer lock throughout (:func:`warpworm.rundir.writer_lock`);
+    the study is only read, and may still be running."""
+    out = Path(out)
+    with writer_lock(out, "warpworm codesign"):
+        if (out / "codesign.json").exists():
+            raise FileExistsError(f"{out} already holds a codesign (codesign.json); choose another --out")
+        return _run_codesign(Path(study_dir), out, **kwargs)
+
+
+def _run_codesign(study_dir: Path, out: Path, *, ks: list[int], corners: list[int] | None = None,
+                  random_subsets: int = 20, seed: int = 0, last: int = DEFAULT_LAST, iterations: int = 12,
+                  episode_duration: float | None = None, dtype: str = "float32", device: str = "cpu",
+                  progress: bool = True, command: str = "", train_episodes: int = 0, train_seeds: int = 1,
+                  train_workers: int = 0, train_learner: str = "sb3") -> dict:
     import time
 
     t_start = time.perf_counter()
-    study_dir, out = Path(study_dir), Path(out)
     base = LatticeWormConfig.from_toml()
     ranking = rank_muscles(study_dir, last=last, corners=corners, lambda0=base.force_ceiling)
     corners = sorted(ranking.corners)
@@ -166,8 +177,8 @@ def run_codesign(study_dir: str | Path, out: str | Path, *, ks: list[int], corne
                 workers=train_workers, learner=train_learner, progress=progress))
         record["timing_train_s"] = time.perf_counter() - t_train
     record["timing"] = dict(search_s=search_s, searched_designs=len(reach), wall_s=time.perf_counter() - t_start)
-    (out / "results.md").write_text(results_markdown(record))
-    (out / "codesign.json").write_text(json.dumps(record, indent=1))
+    write_text_atomic(out / "results.md", results_markdown(record))
+    write_text_atomic(out / "codesign.json", json.dumps(record, indent=1))
     return record
 
 

@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import os
 import random
 import warnings
 from dataclasses import dataclass
@@ -663,10 +662,10 @@ class BatchedPPO:
 
     def save(self, path: str | Path) -> None:
         """:meth:`state_dict` to ``path`` atomically (written beside it, then renamed)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".partial")
-        torch.save(self.state_dict(), tmp)
-        os.replace(tmp, path)
+        from ..rundir.files import atomic_output
+
+        with atomic_output(path) as tmp:
+            torch.save(self.state_dict(), tmp)
 
     def load(self, path: str | Path) -> None:
         """Restore a :meth:`save` file."""

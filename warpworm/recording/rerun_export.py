@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, atomic_output, drawn_radii, layout_offsets, radius_scales
+from ..rundir.files import atomic_output
+from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, drawn_radii, layout_offsets, radius_scales
 
 STRUCTURE_RGB = (123, 63, 160)
 JUNCTION_RGB = (20, 20, 20)

@@ -248,20 +248,3 @@ def check_output_path(path: str | Path | None, suffixes: tuple[str, ...]) -> Pat
     return path
 
 
-class atomic_output:
-    """Context manager giving a temporary path beside ``path``; renamed onto ``path`` on success,
-    removed on failure (no half-written file is ever left under the requested name)."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self.tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
-
-    def __enter__(self) -> Path:
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            os.replace(self.tmp, self.path)
-        elif self.tmp.exists():
-            self.tmp.unlink()
-        return False

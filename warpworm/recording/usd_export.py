@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from .rerun_export import STRUCTURE_RGB, activation_colors
-from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, atomic_output, drawn_radii, layout_offsets, radius_scales
+from ..rundir.files import atomic_output
+from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, drawn_radii, layout_offsets, radius_scales
 
 
 def _extent(points: np.ndarray, pad: float):

@@ -94,6 +94,8 @@ def worker_main(conn, agents: list[dict], obs_dim: int, act_dim: int, first_obs:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.utils import set_random_seed
 
+    from ..rundir.files import save_sb3_atomic
+
     torch.set_num_threads(1)
     warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
     LockstepView = make_view_class()
@@ -122,7 +124,7 @@ def worker_main(conn, agents: list[dict], obs_dim: int, act_dim: int, first_obs:
         def _on_rollout_start(self) -> None:
             n = self.done_episodes
             if n > start_episode and n % checkpoint_every == 0:
-                self.model.save(str(ckpt_dir / f"agent{self.aid:03d}_ep{n:07d}.zip"))
+                save_sb3_atomic(self.model, ckpt_dir / f"agent{self.aid:03d}_ep{n:07d}.zip")
                 saved[self.aid] = n
 
         def _on_step(self) -> bool:
@@ -136,9 +138,11 @@ def worker_main(conn, agents: list[dict], obs_dim: int, act_dim: int, first_obs:
             remaining = episodes - start_episode
             model.learn(total_timesteps=model.num_timesteps + remaining + n_steps, callback=_Stop(aid),
                         reset_num_timesteps=start_episode == 0)
-            model.save(str(ckpt_dir / f"agent{aid:03d}_final.zip"))
+            save_sb3_atomic(model, ckpt_dir / f"agent{aid:03d}_final.zip")
         except EOFError:
             pass
+        except OSError as exc:  # a write that failed: the hub reports it as such
+            errors.append(("OSError", exc.errno, exc.strerror or str(exc)))
         except Exception as exc:  # reported to the hub
             errors.append(repr(exc))
         finally:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..host import host_words
+from ..rundir.files import atomic_output, write_text_atomic
 from ..plotting import MUSCLE_COLOUR, STRUCTURE_COLOUR, _pyplot
 from .runner import counted, read_results, study_timing
 
@@ -109,7 +110,8 @@ def _save(fig, out: Path, name: str) -> list[Path]:
     paths = []
     for ext in ("png", "pdf"):
         p = out / f"{name}.{ext}"
-        fig.savefig(p, dpi=130)
+        with atomic_output(p) as tmp:  # a study's figures are redrawn beside a running study
+            fig.savefig(tmp, dpi=130, format=ext)
         paths.append(p)
     _pyplot().close(fig)
     return paths
@@ -400,5 +402,5 @@ def make_all(run_dir: str | Path, *, agent: int | None = None, device: str = "cp
         worm = build_lattice_worm(LatticeWormConfig.from_toml(run_dir / "worm.toml"), device=device)
     paths += activation_heatmap(data, out, worm=worm, device=device)
     md = out / "results.md"
-    md.write_text(results_table(data) + agent_table(data) + timing_section(run_dir) + host_section(run_dir))
+    write_text_atomic(md, results_table(data) + agent_table(data) + timing_section(run_dir) + host_section(run_dir))
     return paths + [md]

@@ -36,10 +36,22 @@ Run directory:
   batched learner's acting and updates), ``io_s`` (results, checkpoints); and ``host``, the machine
   this segment ran on (:func:`warpworm.host.describe_host`: CPU model, GPU, package versions).
 
-``--resume`` restarts from the newest complete checkpoint: result parts beyond it are dropped
-and every agent and worm continues from there, so each (agent, episode) appears exactly once.
-(``sb3`` agents reload their PPO and are reseeded with seed + episode; ``batched`` agents restore
-their random streams, so a resumed batched study goes on as if it had not stopped.)
+- ``history.jsonl``      -- one line per start and resume (time, host, PID, device, changed settings);
+- ``.warpworm.lock``     -- the writer lock: one process writes a study folder at a time
+  (:mod:`warpworm.rundir.lock`).
+
+``--resume`` continues the same experiment (:mod:`warpworm.rundir.resume`: only the episodes, the
+checkpoint interval, the devices and the worker count may change) from the newest complete
+checkpoint that reads whole -- its hub state, every agent's file and every result part before it:
+result parts beyond it are dropped and every agent and worm continues from there, so each (agent,
+episode) appears exactly once. (``sb3`` agents reload their PPO and are reseeded with seed +
+episode; ``batched`` agents restore their random streams, so a resumed batched study goes on as if
+it had not stopped.) A checkpoint that does not read whole is passed over with a one-line note, its
+files kept in ``unreadable/<episode>/``; nothing in the folder changes before the checkpoint resumed
+from has been read.
+
+Trust: the agents' ``*.zip`` files are SB3 pickles (loading them runs code; resume or rank only
+studies you trust); everything else loads without pickle.
 """
 
 from __future__ import annotations
@@ -49,6 +61,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +69,10 @@ from pathlib import Path
 import numpy as np
 
 from ..host import describe_host
+from ..rundir import NoReadableCheckpoint, WriteFailed, writer_lock
+from ..rundir.files import (Unreadable, atomic_output, newest_readable, read_npz, read_parquet, read_sb3_zip,
+                            read_torch, save_sb3_atomic, savez_atomic, set_aside, write_text_atomic)
+from ..rundir.resume import append_history, check_resume, experiment_differences
 
 MUSCLE_COLUMNS = ("A", "lambda", "force", "strain")
 LEARNERS = ("sb3", "batched")
@@ -149,10 +166,8 @@ def _write_part(run_dir: Path, rows: dict, start: int, end: int) -> None:
             cols[k] = pa.FixedSizeListArray.from_arrays(pa.array(flat.reshape(-1)), flat.shape[1])
         else:
             cols[k] = pa.array(v)
-    path = run_dir / "results" / f"part-{start:07d}-{end:07d}.parquet"
-    tmp = path.with_suffix(".partial")
-    pq.write_table(pa.table(cols), tmp)
-    os.replace(tmp, path)
+    with atomic_output(run_dir / "results" / f"part-{start:07d}-{end:07d}.parquet") as tmp:
+        pq.write_table(pa.table(cols), tmp)
 
 
 def _log_progress(run_dir: Path, *, episode: int, cfg: "StudyConfig", agents: int, segment_start: int,
@@ -251,21 +266,22 @@ def _episodes_on_disk(run_dir: Path) -> int:
     return end
 
 
-def study_worm_config(cfg: StudyConfig, run_dir: Path, *, resume: bool = False):
+def study_worm_config(cfg: StudyConfig, run_dir: Path, *, resume: bool = False, copy: bool = True):
     """The worm config of a study: None for the bundled worm, else the config read from
-    ``cfg.worm_config`` (copied to ``RUN_DIR/worm.toml``), or on ``resume`` from that copy."""
+    ``cfg.worm_config`` (copied to ``RUN_DIR/worm.toml`` unless ``copy`` is False), or on ``resume``
+    from that copy."""
     import shutil
 
     from ..worm import LatticeWormConfig
 
-    copy = Path(run_dir) / "worm.toml"
-    if resume and copy.exists():
-        return LatticeWormConfig.from_toml(copy)
+    kept = Path(run_dir) / "worm.toml"
+    if resume and kept.exists():
+        return LatticeWormConfig.from_toml(kept)
     if cfg.worm_config is None:
         return None
     worm_config = LatticeWormConfig.from_toml(cfg.worm_config)
-    if not (copy.exists() and copy.samefile(cfg.worm_config)):
-        shutil.copyfile(cfg.worm_config, copy)
+    if copy and not (kept.exists() and kept.samefile(cfg.worm_config)):
+        shutil.copyfile(cfg.worm_config, kept)
     return worm_config
 
 
@@ -309,39 +325,152 @@ def _append_rows(rows: dict, episode: int, agents: list[dict], rew: np.ndarray, 
         rows["capacity"] += list(np.asarray(final_info["capacity"], dtype=np.float32))
 
 
+def stored_study_config(run_dir: str | Path) -> dict:
+    """``run_dir/study.json``'s settings as a full dict (fields a study of an older warpworm lacks: their defaults)."""
+    path = Path(run_dir) / "study.json"
+    if not path.exists():
+        raise FileNotFoundError(f"--resume: no study in {run_dir} (study.json missing)")
+    return dataclasses.asdict(StudyConfig(**json.loads(path.read_text())["config"]))
+
+
+def resume_study_config(run_dir: str | Path, **given) -> StudyConfig:
+    """The settings of the study in ``run_dir`` with the changes ``given`` for a resume; a given
+    experiment-defining setting that differs from the stored one raises
+    :class:`~warpworm.rundir.ResumeMismatch` (:mod:`warpworm.rundir.resume`)."""
+    stored = stored_study_config(run_dir)
+    check_resume(StudyConfig, stored, given, Path(run_dir))
+    return dataclasses.replace(StudyConfig(**stored), **given)
+
+
+def resume_study(run_dir: str | Path, *, progress: bool = True, **given) -> dict:
+    """Resume the study in ``run_dir`` with the changes ``given`` (e.g. ``episodes=...``); returns its summary."""
+    return run_study(resume_study_config(run_dir, **given), run_dir, resume=True, progress=progress)
+
+
+class _StudyCheckpoint:
+    """A checkpoint of a study read whole: the hub's env state, and every agent's file checked
+    (``sb3``: each zip's CRCs) or loaded (``batched``: the learner's state dict)."""
+
+    def __init__(self, episodes: int, env_state: dict, learner_state: dict | None):
+        self.episodes, self.env_state, self.learner_state = episodes, env_state, learner_state
+
+
+def _checkpoint_files(run_dir: Path, n: int, cfg: StudyConfig, agents: list[dict]) -> list[Path]:
+    files = [run_dir / "hub" / f"complete_{n:07d}", run_dir / "hub" / f"state_{n:07d}.npz"]
+    if cfg.learner == "batched":
+        return files + [run_dir / "agents" / f"batched_ep{n:07d}.pt"]
+    return files + [run_dir / "agents" / f"agent{a['agent']:03d}_ep{n:07d}.zip" for a in agents]
+
+
+def _read_study_checkpoint(run_dir: Path, n: int, cfg: StudyConfig, agents: list[dict], parts: dict) -> _StudyCheckpoint:
+    """Checkpoint ``n`` read whole, with the result parts of the episodes before it (``parts``: a
+    cache of the parts already read); :class:`~warpworm.rundir.files.Unreadable` if anything is not."""
+    state = read_npz(run_dir / "hub" / f"state_{n:07d}.npz")
+    learner_state = None
+    if cfg.learner == "batched":
+        learner_state = read_torch(run_dir / "agents" / f"batched_ep{n:07d}.pt")
+    else:
+        for a in agents:
+            read_sb3_zip(run_dir / "agents" / f"agent{a['agent']:03d}_ep{n:07d}.zip")
+    covered = 0
+    for a, b, path in _part_spans(run_dir):
+        if b > n:
+            if a < n:
+                raise Unreadable(path, f"a result part that straddles checkpoint {n}")
+            continue
+        if a > covered:
+            raise Unreadable(run_dir / "results" / f"part-{covered:07d}-{a:07d}.parquet",
+                             f"missing (episodes {covered}-{a - 1} of checkpoint {n} have no results)")
+        if path not in parts:
+            parts[path] = read_parquet(path)
+        covered = max(covered, b)
+    if covered < n:
+        raise Unreadable(run_dir / "results" / f"part-{covered:07d}-{n:07d}.parquet",
+                         f"missing (episodes {covered}-{n - 1} of checkpoint {n} have no results)")
+    return _StudyCheckpoint(n, state, learner_state)
+
+
+def _part_spans(run_dir: Path) -> list[tuple[int, int, Path]]:
+    """``(first, end, path)`` of the study's own result parts, in order."""
+    spans = []
+    for p in (run_dir / "results").glob("part-*.parquet"):
+        try:
+            a, b = (int(x) for x in p.stem.split("-")[1:3])
+        except ValueError:
+            continue
+        spans.append((a, b, p))
+    return sorted(spans)
+
+
+def _study_resume_point(run_dir: Path, cfg: StudyConfig, agents: list[dict]) -> tuple[_StudyCheckpoint | None, dict]:
+    """The newest complete checkpoint that reads whole (None if the study has none) and ``{episode:
+    why}`` of newer ones passed over (their files moved to ``unreadable/<episode>/``, with a note).
+    :class:`~warpworm.rundir.NoReadableCheckpoint` if there are checkpoints and none reads."""
+    parts: dict = {}
+    n, ckpt, bad = newest_readable(_complete_checkpoints(run_dir),
+                                   lambda m: _read_study_checkpoint(run_dir, m, cfg, agents, parts))
+    if ckpt is None and bad:
+        raise NoReadableCheckpoint(
+            f"{run_dir}: no complete checkpoint can be read ({'; '.join(f'{m}: {e}' for m, e in bad)}); nothing "
+            "was changed. Restore a good copy of the files named, or start a new study in another --out")
+    for m, _ in bad:
+        set_aside(_checkpoint_files(run_dir, m, cfg, agents), run_dir / "unreadable" / f"{m:07d}")
+    if bad:
+        print(f"warpworm study: {run_dir}: {'; '.join(f'checkpoint {m} cannot be read ({e})' for m, e in bad)}; "
+              f"resuming from {'checkpoint ' + str(n) if n is not None else 'the start'}; the unreadable files are "
+              f"kept in {run_dir}/unreadable/", file=sys.stderr, flush=True)
+    return ckpt, {str(m): str(e) for m, e in bad}
+
+
 def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True) -> dict:
-    """Run (or resume) a study; returns its summary."""
+    """Run (or resume) a study; returns its summary.
+
+    Holds ``run_dir``'s writer lock throughout (:func:`warpworm.rundir.writer_lock`). With
+    ``resume``, ``cfg``'s experiment-defining settings must equal the stored ones
+    (:func:`resume_study` / :func:`resume_study_config` build such a ``cfg`` from the changes given)."""
     t_call = time.perf_counter()
+    run_dir = Path(run_dir)
+    if resume and not (run_dir / "study.json").exists():
+        raise FileNotFoundError(f"--resume: no study in {run_dir} (study.json missing)")
+    cfg.validate()
+    with writer_lock(run_dir, "warpworm study"):
+        return _run_study_locked(cfg, run_dir, resume, progress, t_call)
+
+
+def _run_study_locked(cfg: StudyConfig, run_dir: Path, resume: bool, progress: bool, t_call: float) -> dict:
     from ..task import WormReachVectorEnv
 
-    run_dir = Path(run_dir)
+    changed = {}
     if resume:
-        if not (run_dir / "study.json").exists():
-            raise FileNotFoundError(f"--resume: no study in {run_dir} (study.json missing)")
-        stored = json.loads((run_dir / "study.json").read_text())["config"]
-        cfg = dataclasses.replace(StudyConfig(**stored), episodes=cfg.episodes if cfg.episodes else stored["episodes"])
+        stored = stored_study_config(run_dir)
+        wrong = experiment_differences(StudyConfig, stored, cfg)
+        if wrong:
+            check_resume(StudyConfig, stored, {k: v[1] for k, v in wrong.items()}, run_dir)  # raises, naming them
+        now = dataclasses.asdict(cfg)
+        changed = {k: (v, now[k]) for k, v in stored.items() if now[k] != v}
     elif (run_dir / "study.json").exists():
         raise FileExistsError(f"{run_dir} already holds a study; use --resume or another --out")
-    cfg.validate()
     agents = cfg.agents()
     N = len(agents)
-    for sub in ("results", "agents", "hub"):
-        (run_dir / sub).mkdir(parents=True, exist_ok=True)
-    worm_config = study_worm_config(cfg, run_dir, resume=resume)
-    (run_dir / "study.json").write_text(json.dumps(dict(config=dataclasses.asdict(cfg), learner=cfg.learner,
-                                                        agents=agents), indent=2))
+    worm_config = study_worm_config(cfg, run_dir, resume=resume, copy=False)
     env = WormReachVectorEnv(N, targets=[a["corner"] for a in agents], adaptive=[a["adaptive"] for a in agents],
                              device=cfg.device, dtype=cfg.dtype, episode_duration=cfg.episode_duration,
                              seed=cfg.base_seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue, config=worm_config,
                              reward_distance_unit=cfg.reward_distance_unit)
-    start = 0
-    done_ckpts = _complete_checkpoints(run_dir) if resume else []
-    if done_ckpts:
-        start = done_ckpts[-1]
-        st = np.load(run_dir / "hub" / f"state_{start:07d}.npz")
-        env.set_state({k: st[k] for k in st.files})  # what env.get_state() saved, capacities included
-    for part in (run_dir / "results").glob("part-*"):
-        if int(part.name.split("-")[1]) >= start:
+    ckpt, fell_back = _study_resume_point(run_dir, cfg, agents) if resume else (None, {})
+    # the checkpoint is read whole: from here on the study folder changes
+    start = 0 if ckpt is None else ckpt.episodes
+    for sub in ("results", "agents", "hub"):
+        (run_dir / sub).mkdir(parents=True, exist_ok=True)
+    study_worm_config(cfg, run_dir, resume=resume)
+    write_text_atomic(run_dir / "study.json", json.dumps(dict(config=dataclasses.asdict(cfg), learner=cfg.learner,
+                                                              agents=agents), indent=2))
+    append_history(run_dir, "resume" if resume else "start", start, device=cfg.device, changed=changed,
+                   fell_back=fell_back)
+    if ckpt is not None:
+        env.set_state(ckpt.env_state)  # what env.get_state() saved, capacities included
+    for a, _, part in _part_spans(run_dir):
+        if a >= start:
             part.unlink()  # episodes past the checkpoint are run again
     obs, _ = env.reset(options={"keep_muscles": True})
     bar = None
@@ -352,15 +481,21 @@ def run_study(cfg: StudyConfig, run_dir: str | Path, *, resume: bool = False, pr
                    smoothing=0.05)
     run = _run_batched if cfg.learner == "batched" else _run_sb3_workers
     try:
-        timing, extra = run(cfg, run_dir, env, agents, obs, start, bar, t_call)
+        timing, extra = run(cfg, run_dir, env, agents, obs, start, bar, t_call,
+                            None if ckpt is None else ckpt.learner_state)
+        savez_atomic(run_dir / "hub" / "final_state.npz", env.get_state())
+        summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, learner=cfg.learner, **extra,
+                       setup_s=timing.pop("setup_s"), wall_s=timing.pop("wall_s"), **timing, device=str(env.device),
+                       host=describe_host(str(env.device)))
+        write_text_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
+    except OSError as err:
+        done = _complete_checkpoints(run_dir)
+        newest = f"its newest checkpoint, at {done[-1]} episodes, is intact" if done else "it has no checkpoint yet"
+        raise WriteFailed(f"could not write to {run_dir} ({err.strerror or err}); {newest}: free space or fix "
+                          f"the permission, then continue with warpworm study --resume --out {run_dir}") from err
     finally:
         if bar is not None:
             bar.close()
-    np.savez(run_dir / "hub" / "final_state.npz", **env.get_state())
-    summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, learner=cfg.learner, **extra,
-                   setup_s=timing.pop("setup_s"), wall_s=timing.pop("wall_s"), **timing, device=str(env.device),
-                   host=describe_host(str(env.device)))
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
 
@@ -398,7 +533,7 @@ class _Parts:
         return dict(self.timing, setup_s=self.setup_s, wall_s=time.perf_counter() - self.t_start)
 
 
-def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call):
+def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call, learner_state=None):
     """The ``sb3`` learner: SB3 PPO agents in worker processes (:mod:`.agents`), in lockstep."""
     from ..task.sb3 import sb3_infos
     from .agents import worker_main
@@ -433,7 +568,7 @@ def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call):
                 kind, acts, saved = c.recv()
                 saved_by.update(saved)
                 if kind == "error":
-                    raise RuntimeError(f"an agent worker failed: {acts}")
+                    _raise_worker_error(acts)
                 if kind == "done":
                     finished += 1
                     continue
@@ -443,7 +578,7 @@ def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call):
             timing["agents_s"] += time.perf_counter() - t0
             for n in sorted(pending):
                 if len(saved_by) == N and min(saved_by.values()) >= n:
-                    (run_dir / "hub" / f"complete_{n:07d}").write_text(json.dumps(dict(episode=n)))
+                    write_text_atomic(run_dir / "hub" / f"complete_{n:07d}", json.dumps(dict(episode=n)))
                     del pending[n]
             if finished == len(conns):
                 break
@@ -458,7 +593,7 @@ def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call):
                                     for i in g}))
             t0 = time.perf_counter()
             if parts.record(episode, rew, infos["final_info"], t0):
-                np.savez(run_dir / "hub" / f"state_{episode + 1:07d}.npz", **env.get_state())
+                savez_atomic(run_dir / "hub" / f"state_{episode + 1:07d}.npz", env.get_state())
                 pending[episode + 1] = True
             episode += 1
             timing["io_s"] += time.perf_counter() - t0
@@ -470,7 +605,16 @@ def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call):
     return parts.finish(), dict(workers=workers)
 
 
-def _run_batched(cfg, run_dir, env, agents, obs, start, bar, t_call):
+def _raise_worker_error(errors: list) -> None:
+    """An agent worker's failure on the hub: a failed write (``("OSError", errno, text)``) as
+    :class:`OSError`, so the study reports it as a write that failed; anything else as a bug."""
+    for err in errors:
+        if isinstance(err, tuple) and err[0] == "OSError":
+            raise OSError(err[1], err[2])
+    raise RuntimeError(f"an agent worker failed: {errors}")
+
+
+def _run_batched(cfg, run_dir, env, agents, obs, start, bar, t_call, learner_state=None):
     """The ``batched`` learner: every agent's SB3 PPO as one :class:`~warpworm.learners.BatchedPPO`
     in this process, stepping with the simulation in lockstep (the same transitions, the same
     stop and checkpoint points as the ``sb3`` workers' ``model.learn``)."""
@@ -484,12 +628,12 @@ def _run_batched(cfg, run_dir, env, agents, obs, start, bar, t_call):
     # waiting on cores the simulation holds makes every op a scheduler time slice
     torch.set_num_threads(1)
     try:
-        return _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device)
+        return _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device, learner_state)
     finally:
         torch.set_num_threads(threads)
 
 
-def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device):
+def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device, learner_state):
     from ..learners import BatchedPPO
     from ..timing import timed
     from .agents import _spaces
@@ -500,7 +644,7 @@ def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device):
     learner = BatchedPPO(obs_space, act_space, [a["seed"] for a in agents], device=device,
                          total_timesteps=cfg.episodes + cfg.n_steps, ppo_kwargs=dict(n_steps=cfg.n_steps))
     if start:
-        learner.load(ckpt_dir / f"batched_ep{start:07d}.pt")
+        learner.load_state_dict(learner_state)
         learner.total_timesteps = cfg.episodes + cfg.n_steps
     learner.reset(obs)
     parts = _Parts(cfg, run_dir, agents, start, bar, t_call)
@@ -517,12 +661,12 @@ def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device):
         if parts.record(episode, rew, infos["final_info"], t0):
             n = episode + 1
             learner.save(ckpt_dir / f"batched_ep{n:07d}.pt")
-            np.savez(run_dir / "hub" / f"state_{n:07d}.npz", **env.get_state())
-            (run_dir / "hub" / f"complete_{n:07d}").write_text(json.dumps(dict(episode=n)))
+            savez_atomic(run_dir / "hub" / f"state_{n:07d}.npz", env.get_state())
+            write_text_atomic(run_dir / "hub" / f"complete_{n:07d}", json.dumps(dict(episode=n)))
         timing["io_s"] += time.perf_counter() - t0
     t0 = time.perf_counter()
     learner.save(ckpt_dir / "batched_final.pt")
     for i, a in enumerate(agents):
-        learner.sb3_model(i).save(str(ckpt_dir / f"agent{a['agent']:03d}_final.zip"))
+        save_sb3_atomic(learner.sb3_model(i), ckpt_dir / f"agent{a['agent']:03d}_final.zip")
     timing["io_s"] += time.perf_counter() - t0
     return parts.finish(), dict(workers=0, **learner.report())
