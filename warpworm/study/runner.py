@@ -50,7 +50,7 @@ it had not stopped.) A checkpoint that does not read whole is passed over with a
 files kept in ``unreadable/<episode>/``; nothing in the folder changes before the checkpoint resumed
 from has been read.
 
-Trust: the agents' ``*.zip`` files are SB3 pickles (loading them runs code; resume or rank only
+Trust: the agents' ``*.zip`` files are SB3 pickles (loading them runs code; resume or replay only
 studies you trust); everything else loads without pickle.
 """
 
