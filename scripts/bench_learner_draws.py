@@ -26,8 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from warpworm.learners.batched_ppo import minibatch_permutations  # noqa: E402
+from warpworm.learners.batched_ppo import minibatch_permutations
 
 
 def mean_ms(fn, repeats: int) -> float:

@@ -43,9 +43,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
 
 def study_obs_dim(device: str) -> int:
     """The study's observation size, from the bundled worm: one env on ``device`` (the learners'

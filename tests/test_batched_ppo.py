@@ -16,8 +16,8 @@ casts Box observations to float32 (``obs.float()``), so a ``policy.double()`` fa
 mismatch in the first ``Linear``; the batched learner is float32 for the same reason.
 """
 
+import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -288,15 +288,19 @@ def test_minibatch_permutations_are_numpys_own_draws(n):
     assert all(a.randint(2**31) == b.randint(2**31) for a, b in zip(fast, slow))
 
 
+def _script(name: str):
+    """The benchmark ``scripts/<name>.py`` imported as a module (scripts/ is not a package)."""
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
     """scripts/bench_learners.py --parts: every part of the batched learner's tick is timed, each
     inside the part that calls it, and the methods and functions it wraps are restored after;
     --profile lists the host ops with the most self time (on the CPU no GPU rows)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-    try:
-        import bench_learners
-    finally:
-        sys.path.pop(0)
+    bench_learners = _script("bench_learners")
     import warpworm.learners.batched_ppo as bp
     shuffles, to_host = bp.minibatch_permutations, torch.Tensor.cpu
     out, threads = tmp_path / "bench.json", torch.get_num_threads()
@@ -324,11 +328,7 @@ def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
 def test_bench_learner_draws_times_both_ways(tmp_path):
     """scripts/bench_learner_draws.py times SB3's draws and the learner's and writes them; bad
     arguments are refused."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-    try:
-        import bench_learner_draws
-    finally:
-        sys.path.pop(0)
+    bench_learner_draws = _script("bench_learner_draws")
     out = tmp_path / "draws.json"
     assert bench_learner_draws.main(["--agents", "3", "--repeats", "2", "--json", str(out)]) == 0
     rec = json.loads(out.read_text())
