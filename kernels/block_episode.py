@@ -202,10 +202,10 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                     ca = zero
                     cb = zero
                     if on_spring:
-                        ja = springs.elem_a[q]
-                        jb = springs.elem_b[q]
-                        ca, cb = spring_couples(Qs[ja], Qs[jb], oms[ja], oms[jb], springs.stiffness[q],
-                                                springs.damping[q], springs.rest_rotation[q])
+                        ja = springs.spring_elem_a[q]
+                        jb = springs.spring_elem_b[q]
+                        ca, cb = spring_couples(Qs[ja], Qs[jb], oms[ja], oms[jb], springs.spring_stiffness[q],
+                                                springs.spring_damping[q], springs.spring_rest_rotation[q])
                     wp.tile_scatter_masked(spring_a_t, q, ca, on_spring)
                     wp.tile_scatter_masked(spring_b_t, q, cb, on_spring)
 

@@ -165,7 +165,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     def make_dynamic_step(with_pairs: bool, with_springs: bool):
         """``dynamic_step`` (and its per-rod CPU form ``rod_substep``) with the joint/muscle force
         gather and the rotational-spring couple gather compiled in only when the model has them
-        (each costs ~13% of a rod-only substep on the CPU)."""
+        (a model without them pays nothing for them)."""
 
         @wp.func
         def start_force(force_ext: vec3, stress: vec3, stress_prev: vec3, has_prev: wp.bool,
@@ -221,13 +221,13 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             s_prev = zero
             if vp >= 0:
                 s_prev = stress[j - 1]
-            f = start_force(force_ext[n], s, s_prev, vp >= 0, pairs.node_offsets, pairs.node_items, pair_force, n)
+            f = start_force(force_ext[n], s, s_prev, vp >= 0, pairs.node_pair_offsets, pairs.node_pair_items, pair_force, n)
             v_start, x_start = kick_rod_node(rods, n, f, v[n], x[n], dt, h)
             v_end = zero
             x_end = zero
             if vn < 0:
                 m = n + 1
-                f_end = end_force(force_ext[m], s, pairs.node_offsets, pairs.node_items, pair_force, m)
+                f_end = end_force(force_ext[m], s, pairs.node_pair_offsets, pairs.node_pair_items, pair_force, m)
                 v_end, x_end = kick_rod_node(rods, m, f_end, v[m], x[m], dt, h)
 
             # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
@@ -242,7 +242,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 bend_prev = bend[vp]
                 twist_prev = twist[vp]
             c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, couple[j], couple_ext[j],
-                             springs.elem_offsets, springs.elem_items, spring_a, spring_b, j)
+                             springs.elem_spring_offsets, springs.elem_spring_items, spring_a, spring_b, j)
             om_new, Q_new = kick_rod_element(rods, j, c, omega[j], dilatation[j], Q[j], dt, h)
             return v_start, x_start, v_end, x_end, om_new, Q_new
 
@@ -328,7 +328,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             Qa = Q[w, e0]
             oma = omega[w, e0]
             stress_a, couple_a, e_a, l_a = rod_element_loads(rods, e0, xa, xb, va, vb, Qa, oma)
-            f = start_force(node_force_ext[w, n0], stress_a, zero, False, pairs.node_offsets, pairs.node_items,
+            f = start_force(node_force_ext[w, n0], stress_a, zero, False, pairs.node_pair_offsets, pairs.node_pair_items,
                             pair_force[w], n0)
             v_new, x_new = kick_rod_node(rods, n0, f, va, xa, dt, h)
             v[w, n0] = v_new
@@ -349,14 +349,14 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 stress_b, couple_b, e_b, l_b = rod_element_loads(rods, j, xb, xc, vb, vc, Qb, omb)
                 bend, twist = rod_voronoi_loads(rods, k, Qa, Qb, l_a, l_b)
                 # node n: both adjacent elements are done
-                f = start_force(node_force_ext[w, n], stress_b, stress_a, True, pairs.node_offsets, pairs.node_items,
+                f = start_force(node_force_ext[w, n], stress_b, stress_a, True, pairs.node_pair_offsets, pairs.node_pair_items,
                                 pair_force[w], n)
                 v_new, x_new = kick_rod_node(rods, n, f, vb, xb, dt, h)
                 v[w, n] = v_new
                 x[w, n] = x_new
                 # element j - 1: both adjacent Voronoi points are done
                 c = total_couple(bend, twist, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext[w, j - 1],
-                                 springs.elem_offsets, springs.elem_items, spring_couple_a[w], spring_couple_b[w],
+                                 springs.elem_spring_offsets, springs.elem_spring_items, spring_couple_a[w], spring_couple_b[w],
                                  j - 1)
                 om_new, Q_new = kick_rod_element(rods, j - 1, c, oma, e_a, Qa, dt, h)
                 omega[w, j - 1] = om_new
@@ -377,12 +377,12 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             # the last element and the end node
             jl = e0 + ne - 1
             c = total_couple(zero, zero, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext[w, jl],
-                             springs.elem_offsets, springs.elem_items, spring_couple_a[w], spring_couple_b[w], jl)
+                             springs.elem_spring_offsets, springs.elem_spring_items, spring_couple_a[w], spring_couple_b[w], jl)
             om_new, Q_new = kick_rod_element(rods, jl, c, oma, e_a, Qa, dt, h)
             omega[w, jl] = om_new
             Q[w, jl] = Q_new
             m = n0 + ne
-            f = end_force(node_force_ext[w, m], stress_a, pairs.node_offsets, pairs.node_items, pair_force[w], m)
+            f = end_force(node_force_ext[w, m], stress_a, pairs.node_pair_offsets, pairs.node_pair_items, pair_force[w], m)
             v_new, x_new = kick_rod_node(rods, m, f, vb, xb, dt, h)
             v[w, m] = v_new
             x[w, m] = x_new

@@ -79,9 +79,9 @@ def joint_kernels(dtype) -> SimpleNamespace:
         muscle, the muscle's new strain record max(old, chord strain). Returns (force, m, record):
         m is the muscle whose record to store, or -1. The arguments after p are one world's rows;
         ``capacity`` (the muscles' capacities at the substep's start) is read only with fatigue on."""
-        a = pairs.node_a[p]
-        b = pairs.node_b[p]
-        m = pairs.muscle[p]
+        a = pairs.pair_node_a[p]
+        b = pairs.pair_node_b[p]
+        m = pairs.pair_muscle[p]
         act = scalar(0.0)
         ceiling = scalar(0.0)
         area = scalar(0.0)
@@ -92,7 +92,7 @@ def joint_kernels(dtype) -> SimpleNamespace:
             if pairs.fatigue_on != 0:  # the capacity at the substep's midpoint, where the loads are taken
                 act = act * capacity_after(capacity[m], act, pairs.inv_fatigue_time, pairs.inv_recovery_time,
                                            scalar(0.5) * pairs.fatigue_dt)
-        f = pair_force_value(x[a], x[b], v[a], v[b], pairs.stiffness[p], pairs.damping[p], pairs.rest_offset[p], m,
+        f = pair_force_value(x[a], x[b], v[a], v[b], pairs.pair_stiffness[p], pairs.pair_damping[p], pairs.pair_rest_offset[p], m,
                              act, ceiling, area)
         recorded = int(-1)
         record = scalar(0.0)
@@ -150,10 +150,10 @@ def joint_kernels(dtype) -> SimpleNamespace:
     ):
         """Rotational spring-damper couples on both elements of every element pair."""
         w, s = wp.tid()
-        ja = springs.elem_a[s]
-        jb = springs.elem_b[s]
-        ca, cb = spring_couples(Q[w, ja], Q[w, jb], omega[w, ja], omega[w, jb], springs.stiffness[s],
-                                springs.damping[s], springs.rest_rotation[s])
+        ja = springs.spring_elem_a[s]
+        jb = springs.spring_elem_b[s]
+        ca, cb = spring_couples(Q[w, ja], Q[w, jb], omega[w, ja], omega[w, jb], springs.spring_stiffness[s],
+                                springs.spring_damping[s], springs.spring_rest_rotation[s])
         couple_a[w, s] = ca
         couple_b[w, s] = cb
 

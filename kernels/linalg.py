@@ -197,8 +197,8 @@ def linalg_funcs(dtype) -> SimpleNamespace:
         s2 = scalar(0.5) - scalar(0.5) * cos_theta  # sin^2(theta/2), exact for cos(theta) >= 0.5
         if s2 < scalar(THETA_SERIES_MAX_S2):
             # small angle (every Voronoi point of a resolved rod): theta / sin(theta) as its
-            # series in s2 (below), to an ulp or two -- the acos and sin calls below cost ~20% of
-            # a CPU substep. PyElastica's theta + 1e-14 changes theta / sin(theta) by
+            # series in s2 (below), to an ulp or two, sparing the acos and sin calls below.
+            # PyElastica's theta + 1e-14 changes theta / sin(theta) by
             # ~theta * 1e-14 / 3 relative, below float64 resolution here.
             return v * (scalar(-0.5) * theta_over_sin(s2))
         theta = wp.acos(cos_theta) + scalar(1.0e-14)

@@ -9,7 +9,7 @@ passes (:mod:`.rod`, :mod:`.joints`); fusing saves two launches and one pass ove
 substep (see ``scripts/bench_worm.py``).
 
 The unfused passes (``element_loads`` -> ``voronoi_loads`` -> ``pair_forces``) give bitwise the
-same result; the solver picks per device whichever measured faster (``RodSolver(fused_loads=...)``).
+same result (``RodSolver(path="passes_unfused")`` runs them, to time them apart).
 """
 
 

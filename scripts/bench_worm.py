@@ -8,7 +8,7 @@ warpworm steps {1, 16, 256} worlds (``--worlds`` to change) of the default worm 
 joints; ``assets/lattice_worm.toml``) with random activations in [0, 1] at lambda_0, in one
 batched simulation, timed as wall seconds per substep after a warm-up (compilation, graph
 capture). PyElastica has no batching: its baseline is one worm per simulator
-(``scripts/pyelastica_worm.py``), timed per step at the same dt, and N worlds cost N times
+(``warpworm.reference.pyelastica_worm``), timed per step at the same dt, and N worlds cost N times
 that (measured directly for 16 worms without --quick). The table is printed last; --json saves
 device, dt, cases[{num_worlds, warpworm_s_per_substep, pyelastica_s_per_substep, speedup,
 pyelastica_measured, paths{path: {s_per_substep, worm_substeps_per_s}}}], kernel_breakdown_s
@@ -27,17 +27,14 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import warp as wp
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from pyelastica_worm import pyelastica_worm  # noqa: E402
-
-from warpworm.worm import LatticeWormConfig, build_lattice_worm  # noqa: E402
+from warpworm.reference import pyelastica_worm
+from warpworm.worm import LatticeWormConfig, build_lattice_worm
 
 
 def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng, path: str | None = None,
@@ -65,19 +62,14 @@ def kernel_breakdown(worlds: int, device: str, dtype: str, repeats: int = 200) -
     per-episode ones), each timed as a captured graph of ``repeats`` launches replayed after a
     warm-up."""
     worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
-    solver = worm.solver(path="passes")
+    solver, unfused = worm.solver(path="passes"), worm.solver(path="passes_unfused")
     state, control = worm.model.state(), worm.model.control()
     control.set_activations(np.random.default_rng(0).uniform(0.0, 1.0, (worlds, worm.muscle_count)))
     solver.step(state, control, 10)
     mask = wp.ones(worlds, dtype=wp.int32, device=device)
-    def loads(fused):
-        solver.fused_loads = fused
-        solver._launch_loads(state, control)
-
-    default = solver.fused_loads
     calls = {
-        "loads, fused (1 launch)": lambda: loads(True),
-        "loads, unfused (3 launches)": lambda: loads(False),
+        "loads, fused (1 launch)": lambda: solver._launch_loads(state, control),
+        "loads, unfused (3 launches)": lambda: unfused._launch_loads(state, control),
         "dynamic_step": lambda: solver._launch_dynamic(state, control, solver.dt),
         "kinematic_half_step (per call)": lambda: solver._kinematic_half_step(state),
         "flag_nonfinite (per call)": lambda: solver._flag_nonfinite(state),
@@ -94,7 +86,6 @@ def kernel_breakdown(worlds: int, device: str, dtype: str, repeats: int = 200) -
         wp.capture_launch(cap.graph)
         wp.synchronize_device(device)
         out[name] = (time.perf_counter() - t0) / repeats
-    solver.fused_loads = default
     return out
 
 

@@ -28,7 +28,7 @@ def main() -> None:
     p.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     p.add_argument("--worlds", type=int, default=4096)
     p.add_argument("--substeps", type=int, default=200, help="substeps of the profiled call")
-    p.add_argument("--path", default="episode", choices=["episode", "passes", "per_rod"])
+    p.add_argument("--path", default="episode", choices=["episode", "passes", "passes_unfused", "per_rod"])
     p.add_argument("--block-dim", type=int, default=None, help="threads per block of the episode kernel")
     p.add_argument("--blocks-per-sm", type=int, default=1,
                    help="resident blocks per multiprocessor the compiler budgets registers for (episode kernel)")

@@ -1,4 +1,5 @@
-"""The lattice worm in PyElastica 1.0 -- the baseline of ``scripts/bench_worm.py``.
+"""The lattice worm in PyElastica 1.0 (``warpworm.reference.pyelastica_worm``), the baseline of
+``scripts/bench_worm.py``: its terminus displacement and time per step.
 
     python scripts/pyelastica_worm.py --activation 1.0 --duration 0.4
 
@@ -16,23 +17,8 @@ import time
 
 import numpy as np
 
-from warpworm.reference import pyelastica_from_builder
-from warpworm.worm import LatticeWormConfig, build_lattice_worm, lattice_worm_builder
-
-
-def pyelastica_worm(activation, dt: float, config: LatticeWormConfig | None = None, force_ceiling=None):
-    """(sim, rods, stepper, terminus_fn) of the lattice worm in PyElastica with per-muscle activation."""
-    config = config or LatticeWormConfig.from_toml()
-    builder, parts = lattice_worm_builder(config)
-    sim, rods, stepper = pyelastica_from_builder(builder, dt, activation=activation, force_ceiling=force_ceiling)
-    top = [j for j in parts["junctions"] if j["level"] == config.levels - 1]
-
-    def terminus() -> np.ndarray:
-        pts = [0.5 * (rods[j["right_rod"]].position_collection[:, j["node"]]
-                      + rods[j["left_rod"]].position_collection[:, j["node"]]) for j in top]
-        return np.mean(pts, axis=0)
-
-    return sim, rods, stepper, terminus
+from warpworm.reference import pyelastica_worm
+from warpworm.worm import LatticeWormConfig, build_lattice_worm
 
 
 def main() -> None:

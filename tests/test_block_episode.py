@@ -175,10 +175,11 @@ def test_the_default_path_and_its_reason(device):
         assert solver.path == "per_rod" and "CPU" in solver.path_reason
     else:  # the worm fits an H100's (and a V100's) shared memory in float32
         assert solver.path == "episode" and "fit shared memory" in solver.path_reason
-    assert worm.solver(per_rod=False).path == "passes"
+    assert worm.solver(path="passes").path == "passes" and worm.solver(path="passes").path_reason == "requested"
     assert worm.solver(path="episode").block_dim == episode_block_dim(worm.model) == 576
-    with pytest.raises(ValueError, match="contradicts"):
-        worm.solver(per_rod=True, path="episode")
+    for old in (dict(per_rod=True), dict(fused_loads=False)):  # one switch: path
+        with pytest.raises(TypeError):
+            worm.solver(**old)
     with pytest.raises(ValueError, match="path must be one of"):
         worm.solver(path="tiles")
     with pytest.raises(ValueError, match="block_dim"):

@@ -43,7 +43,7 @@ def test_capacity_follows_the_closed_form_under_constant_activation(device, dtyp
 def test_every_path_gives_the_same_bits_on_the_cpu(dtype):
     activations = np.random.default_rng(1).uniform(0.0, 1.0, (3, 42))
     runs = {p: _run("cpu", dtype, p, activations, FAST)[2] for p in PATHS}
-    for p in ("passes", "episode"):
+    for p in ("passes", "passes_unfused", "episode"):
         np.testing.assert_array_equal(runs[p].positions(), runs["per_rod"].positions())
         np.testing.assert_array_equal(runs[p].muscle_capacities(), runs["per_rod"].muscle_capacities())
 

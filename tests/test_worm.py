@@ -205,11 +205,11 @@ def test_float32_and_float64_termini_agree_after_an_episode(device):
 def test_fused_and_unfused_load_passes_agree_bitwise(device):
     acts = np.random.default_rng(6).uniform(0, 1, (3, 42))
     out = []
-    for fused in (True, False):
+    for path in ("passes", "passes_unfused"):
         worm = build_lattice_worm(num_worlds=3, dtype="float32", device=device)
         state, control = worm.model.state(), worm.model.control()
         control.set_activations(acts)
-        worm.solver(fused_loads=fused, per_rod=False).step(state, control, 200)
+        worm.solver(path=path).step(state, control, 200)
         out.append((state.positions(), state.muscle_strains()))
     np.testing.assert_array_equal(out[0][0], out[1][0])
     np.testing.assert_array_equal(out[0][1], out[1][1])
@@ -220,11 +220,11 @@ def test_per_rod_and_per_element_substeps_agree_bitwise(device, dtype):
     last bit, joints, muscles and rotational springs included."""
     acts = np.random.default_rng(7).uniform(0, 1, (3, 42))
     out = []
-    for per_rod in (True, False):
+    for path in ("per_rod", "passes"):
         worm = build_lattice_worm(num_worlds=3, dtype=dtype, device=device)
         state, control = worm.model.state(), worm.model.control()
         control.set_activations(acts)
-        worm.solver(per_rod=per_rod).step(state, control, 200)
+        worm.solver(path=path).step(state, control, 200)
         out.append((state.positions(), state.velocities(), state.directors(), state.angular_velocities(),
                     state.muscle_strains()))
     for a, b in zip(*out):

@@ -30,7 +30,8 @@ import warp as wp
 
 from .connections import JointSpec, MuscleSpec, RotationalSpringSpec, pack_connections
 from .geometry import directors_from_tangents
-from .kernels import linalg_funcs, wp_dtype
+from .kernels import wp_dtype
+from .kernels.model_arrays import ModelArray, model_arrays, warp_type
 from .model import Model, RodInfo, compute_strains
 
 #: Timoshenko shear correction factor of a circular cross-section (PyElastica's alpha_c).
@@ -357,12 +358,11 @@ class RodAssemblyBuilder:
             setattr(host, name, values)
         _upload_connections(arrays, conn, scalar, device)
         # where each rod starts in the packed arrays (for the per-rod substep kernel)
-        for name, values in (("rod_elem_start", [r.element_start for r in rods]),
-                             ("rod_elem_count", [r.elements for r in rods]),
-                             ("rod_node_start", [r.node_start for r in rods]),
-                             ("rod_vor_start", [r.voronoi_start for r in rods])):
-            setattr(host, name, np.asarray(values, dtype=np.int32))
-            setattr(arrays, name, wp.array(getattr(host, name), dtype=wp.int32, device=device))
+        layout = dict(rod_elem_start=[r.element_start for r in rods], rod_elem_count=[r.elements for r in rods],
+                      rod_node_start=[r.node_start for r in rods], rod_vor_start=[r.voronoi_start for r in rods])
+        for a in model_arrays(source="layout"):
+            setattr(host, a.name, np.asarray(layout[a.name], dtype=np.int32))
+            setattr(arrays, a.name, _device_array(getattr(host, a.name), a, scalar, device))
         model = Model(
             num_worlds=int(num_worlds), device=device, dtype=scalar, rods=rods,
             node_count=node0, element_count=el0, voronoi_count=vor0, host=host, arrays=arrays,
@@ -375,11 +375,7 @@ class RodAssemblyBuilder:
 
     def _pack(self) -> SimpleNamespace:
         """Concatenate all rods into float64/int32 NumPy arrays (per world)."""
-        cols: dict[str, list] = {k: [] for k in (
-            "elem_node0", "elem_vor_prev", "elem_vor_next", "vor_elem", "rest_len", "rest_vor_len",
-            "shear_diag", "bend_diag", "inertia_diag", "node_mass", "node_damping", "elem_rot_damping",
-            "node_clamped", "elem_clamped", "x_rest", "Q_rest", "node_force", "elem_couple", "elem_radius",
-        )}
+        cols: dict[str, list] = {a.name: [] for a in model_arrays(source="rods")}
         node0 = el0 = vor0 = 0
         for spec in self._rods:
             n = spec.elements
@@ -420,55 +416,47 @@ class RodAssemblyBuilder:
             cols["elem_radius"].append(r)
             node0, el0, vor0 = node0 + n + 1, el0 + n, vor0 + n - 1
         out = {}
-        for k, parts in cols.items():
-            arr = np.concatenate([np.asarray(p) for p in parts], axis=0)
-            if k in ("elem_node0", "elem_vor_prev", "elem_vor_next", "vor_elem", "node_clamped", "elem_clamped"):
-                arr = arr.astype(np.int32)
-            out[k] = arr
-        # Voronoi-less assemblies still need non-empty device arrays for the kernels' inputs
-        for k, shape in (("vor_elem", ()), ("rest_vor_len", ()), ("bend_diag", (3,))):
-            if out[k].shape[0] == 0:
-                out[k] = np.zeros((0, *shape), dtype=out[k].dtype)
+        for a in model_arrays(source="rods"):
+            out[a.name] = np.concatenate([np.asarray(p) for p in cols[a.name]], axis=0).astype(_host_dtype(a.kind))
+        # Voronoi-less assemblies still need correctly shaped (empty) arrays for the kernels' inputs
+        for a in model_arrays(source="rods"):
+            if out[a.name].shape[0] == 0:
+                out[a.name] = np.zeros((0, *_entry_shape(a.kind)), dtype=out[a.name].dtype)
         return SimpleNamespace(**out)
 
 
+def _host_dtype(kind: str):
+    return np.int32 if kind == "int32" else np.float64
+
+
+def _entry_shape(kind: str) -> tuple[int, ...]:
+    return {"int32": (), "scalar": (), "vec3": (3,), "mat33": (3, 3)}[kind]
+
+
+def _device_array(values: np.ndarray, entry: ModelArray, scalar, device: str, *, at_least_one: bool = False) -> wp.array:
+    """``values`` of the declared ``entry`` as a Warp array in the model precision ``scalar``
+    (``at_least_one``: an empty array becomes one zero entry, as the kernel inputs of a model
+    without connections need)."""
+    np_dtype = np.int32 if entry.kind == "int32" else (np.float64 if scalar == wp.float64 else np.float32)
+    values = np.asarray(values).astype(np_dtype)
+    if at_least_one and values.shape[0] == 0:
+        values = np.zeros((1, *values.shape[1:]), dtype=np_dtype)
+    return wp.array(np.ascontiguousarray(values), dtype=warp_type(entry.kind, scalar), device=device)
+
+
 def _upload(host: SimpleNamespace, scalar, device: str) -> SimpleNamespace:
-    """Device copies of the packed arrays in the model precision (rest strains added later)."""
-    t = linalg_funcs(scalar)
-    np_scalar = np.float64 if scalar == wp.float64 else np.float32
-    kinds = {
-        "vec3": ("shear_diag", "bend_diag", "inertia_diag", "x_rest"),
-        "mat33": ("Q_rest",),
-        "int32": ("elem_node0", "elem_vor_prev", "elem_vor_next", "vor_elem", "node_clamped", "elem_clamped"),
-        "scalar": ("rest_len", "rest_vor_len", "node_mass", "elem_radius"),
-    }
-    wp_types = {"vec3": t.vec3, "mat33": t.mat33, "int32": wp.int32, "scalar": t.scalar}
-    out = {}
-    for kind, names in kinds.items():
-        for name in names:
-            values = getattr(host, name)
-            values = values if kind == "int32" else values.astype(np_scalar)
-            out[name] = wp.array(np.ascontiguousarray(values), dtype=wp_types[kind], device=device)
-    out["inv_inertia_diag"] = wp.array((1.0 / host.inertia_diag).astype(np_scalar), dtype=t.vec3, device=device)
+    """Device copies of the packed rod arrays in the model precision (rest strains added later)."""
+    out = {a.name: _device_array(getattr(host, a.name), a, scalar, device)
+           for a in model_arrays(source="rods") if a.device}
+    (inv,) = model_arrays(source="derived")
+    out[inv.name] = _device_array(1.0 / host.inertia_diag, inv, scalar, device)
     return SimpleNamespace(**out)
 
 
 def _upload_connections(arrays: SimpleNamespace, conn: dict, scalar, device: str) -> None:
     """Device copies of the connection arrays (at least one entry each, for kernel inputs)."""
-    t = linalg_funcs(scalar)
-    np_scalar = np.float64 if scalar == wp.float64 else np.float32
-    for name, values in conn.items():
-        if values.dtype == np.int32:
-            dtype, values = wp.int32, values
-        elif values.ndim == 3:
-            dtype, values = t.mat33, values.astype(np_scalar)
-        elif values.ndim == 2:
-            dtype, values = t.vec3, values.astype(np_scalar)
-        else:
-            dtype, values = t.scalar, values.astype(np_scalar)
-        if values.shape[0] == 0:
-            values = np.zeros((1, *values.shape[1:]), dtype=values.dtype)
-        setattr(arrays, name, wp.array(np.ascontiguousarray(values), dtype=dtype, device=device))
+    for a in model_arrays(source="connections"):
+        setattr(arrays, a.name, _device_array(conn[a.name], a, scalar, device, at_least_one=True))
 
 
 def _set_rest_strains(model: Model) -> None:

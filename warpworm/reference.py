@@ -236,6 +236,28 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
     return sim, rods, ea.PositionVerlet()
 
 
+def pyelastica_worm(activation, dt: float, config=None, force_ceiling=None):
+    """(sim, rods, stepper, terminus_fn) of the lattice worm in PyElastica with per-muscle activation
+    (``config``: a :class:`~warpworm.worm.LatticeWormConfig`, default the bundled worm), built from
+    the same description as warpworm's worm (:func:`warpworm.worm.lattice_worm_builder`) through
+    :func:`pyelastica_from_builder`: 12 helices + 42 muscles as ``CosseratRod``s, 126 ``FreeJoint``s,
+    ``FixedConstraint`` on the helix bases, ``AnalyticalLinearDamper`` on every rod, the muscles'
+    active tension as forcing, ``PositionVerlet``. ``terminus_fn()`` is the terminus position [m]."""
+    from .worm import LatticeWormConfig, lattice_worm_builder
+
+    config = config or LatticeWormConfig.from_toml()
+    builder, parts = lattice_worm_builder(config)
+    sim, rods, stepper = pyelastica_from_builder(builder, dt, activation=activation, force_ceiling=force_ceiling)
+    top = [j for j in parts["junctions"] if j["level"] == config.levels - 1]
+
+    def terminus() -> np.ndarray:
+        pts = [0.5 * (rods[j["right_rod"]].position_collection[:, j["node"]]
+                      + rods[j["left_rod"]].position_collection[:, j["node"]]) for j in top]
+        return np.mean(pts, axis=0)
+
+    return sim, rods, stepper, terminus
+
+
 def crossing_helices_builder(*, rotational_spring: bool = False) -> RodAssemblyBuilder:
     """A small sub-assembly of the lattice worm for cross-checks: right helix 0 and left helix 1
     (clamped at the base) joined at their level-1 crossing, and one muscle from that junction to

@@ -10,10 +10,13 @@ closing half drift (dt/2) on the last substep. Each kernel is launched once over
 ``(num_worlds, max(elements, pairs))`` or ``(num_worlds, elements)``: two launches per substep
 (three with rotational springs). No Python loop over worlds, rods or joints.
 
-On the CPU the default is the per-rod form (``per_rod``): ``[pair_forces] -> [element_pair_couples]
--> rod_substep``, the last over ``(num_worlds, rods)``, one thread walking each rod and doing the
-loads and the kick/drift of its elements and nodes in one pass (one launch per substep for rods
-without connections; bitwise the same result).
+``path="passes_unfused"`` splits the load launch into its three passes (element loads, Voronoi
+loads, pair forces; bitwise the same result), to time them apart.
+
+On the CPU the default is the per-rod form (``path="per_rod"``): ``[pair_forces] ->
+[element_pair_couples] -> rod_substep``, the last over ``(num_worlds, rods)``, one thread walking
+each rod and doing the loads and the kick/drift of its elements and nodes in one pass (one launch
+per substep for rods without connections; bitwise the same result).
 After the substeps one ``flag_nonfinite`` launch marks the worlds whose state holds a NaN/inf.
 
 On CUDA the default is the episode kernel (``path="episode"``, :mod:`warpworm.kernels.block_episode`):
@@ -39,11 +42,11 @@ import warp as wp
 from .kernels import all_kernels
 from .kernels.block_episode import block_episode_kernel, block_episode_shared_bytes
 from .fatigue import MuscleFatigue
-from .kernels.model_arrays import model_structs
+from .kernels.model_arrays import STRUCTS, model_arrays, model_structs
 from .model import Control, Model, State
 
 #: the ways :class:`RodSolver` can run a substep (see its docstring)
-PATHS = ("episode", "passes", "per_rod")
+PATHS = ("episode", "passes", "passes_unfused", "per_rod")
 #: threads per block of the episode kernel are at most this (CUDA's limit)
 MAX_BLOCK_DIM = 1024
 
@@ -75,7 +78,8 @@ def choose_path(model: Model, requested: str | None = None, *, fatigue: bool = F
     """``(path, reason)``: how :class:`RodSolver` steps ``model`` on its device.
 
     ``requested=None`` picks the default: on CUDA the episode kernel where one world's tiles fit the
-    device's shared memory per block, else the per-element passes; on the CPU the per-rod pass.
+    device's shared memory per block, else the per-element passes; on the CPU the per-rod pass
+    (measured fastest there: docs/performance.md).
     An explicit ``"episode"`` that cannot fit raises ``ValueError`` with the reason.
     """
     if requested is not None and requested not in PATHS:
@@ -110,32 +114,20 @@ def pack_model_arrays(model: Model, node_damp_factor: wp.array, elem_damp_rate: 
     rods (with the damping factors of the solver's dt), node pairs and muscles (with the fatigue
     law's constants, ``fatigue_on = 0`` where ``fatigue`` is None), rotational springs."""
     structs = model_structs(model.dtype)
-    a = model.arrays
-    rods = structs.RodArrays()
-    for name in ("elem_node0", "elem_vor_prev", "elem_vor_next", "vor_elem", "rest_len", "shear_diag", "rest_sigma",
-                 "inertia_diag", "inv_inertia_diag", "elem_clamped", "Q_rest", "rest_vor_len", "bend_diag",
-                 "rest_kappa", "node_mass", "node_clamped", "x_rest", "rod_elem_start", "rod_elem_count",
-                 "rod_node_start", "rod_vor_start"):
-        setattr(rods, name, getattr(a, name))
-    rods.node_damp_factor, rods.elem_damp_rate = node_damp_factor, elem_damp_rate
-    pairs = structs.PairArrays()
-    for field, name in (("node_a", "pair_node_a"), ("node_b", "pair_node_b"), ("stiffness", "pair_stiffness"),
-                        ("damping", "pair_damping"), ("rest_offset", "pair_rest_offset"), ("muscle", "pair_muscle"),
-                        ("muscle_area", "muscle_area"), ("muscle_rest_length", "muscle_rest_length"),
-                        ("muscle_first_pair", "muscle_first_pair"), ("muscle_node_first", "muscle_node_first"),
-                        ("muscle_node_last", "muscle_node_last"), ("node_offsets", "node_pair_offsets"),
-                        ("node_items", "node_pair_items")):
-        setattr(pairs, field, getattr(a, name))
     scalar = model.types.scalar
-    pairs.fatigue_on = wp.int32(0 if fatigue is None else 1)
-    pairs.inv_fatigue_time = scalar(0.0 if fatigue is None else 1.0 / fatigue.fatigue_time)
-    pairs.inv_recovery_time = scalar(0.0 if fatigue is None else 1.0 / fatigue.recovery_time)
-    pairs.fatigue_dt = scalar(dt)
-    springs = structs.SpringArrays()
-    for field, name in (("elem_a", "spring_elem_a"), ("elem_b", "spring_elem_b"), ("stiffness", "spring_stiffness"),
-                        ("damping", "spring_damping"), ("rest_rotation", "spring_rest_rotation"),
-                        ("elem_offsets", "elem_spring_offsets"), ("elem_items", "elem_spring_items")):
-        setattr(springs, field, getattr(a, name))
+    made_here = dict(node_damp_factor=node_damp_factor, elem_damp_rate=elem_damp_rate,
+                     fatigue_on=wp.int32(0 if fatigue is None else 1),
+                     inv_fatigue_time=scalar(0.0 if fatigue is None else 1.0 / fatigue.fatigue_time),
+                     inv_recovery_time=scalar(0.0 if fatigue is None else 1.0 / fatigue.recovery_time),
+                     fatigue_dt=scalar(dt))
+    out = []
+    for key, name in STRUCTS.items():
+        struct = getattr(structs, name)()
+        for entry in model_arrays(struct=key):
+            value = made_here[entry.name] if entry.source == "solver" else getattr(model.arrays, entry.name)
+            setattr(struct, entry.name, value)
+        out.append(struct)
+    rods, pairs, springs = out
     return rods, pairs, springs
 
 
@@ -179,38 +171,27 @@ class RodSolver:
         use_graph: capture and replay ``step`` calls as graphs (default: on where Warp
             supports it, i.e. CUDA and CPU).
         check_stability: raise for a dt beyond the stability estimate.
-        fused_loads: one fused load launch per substep (default: on for CUDA, where it saves
-            launches and a pass over the state; off for the CPU, where the three separate passes
-            measured faster -- see ``scripts/bench_worm.py --breakdown``). Bitwise the same results.
-            Applies to the per-element passes (``per_rod=False``).
-        per_rod: one ``rod_substep`` launch per substep with one thread per rod, walking its
-            elements in order (default: on for the CPU, where a launch runs its threads one after
-            another and this pass measured 1.3x faster than the per-element passes -- 36.1 vs
-            47.5 us (float32) per substep for 12 rods of 40 elements, before the series of
-            ``kernels/linalg.py`` took it to 23.8 us (README, Performance); off for CUDA,
-            which needs a thread per element). Joint/muscle forces and rotational-spring couples
-            are launched before it. Bitwise the same results as the per-element passes.
         path: ``"episode"`` (the whole ``step(k)`` in one launch, one block per world, its state in
             shared memory: the CUDA default where it fits), ``"passes"`` (the per-element passes,
-            two launches per substep: the reference, and the CUDA fallback) or ``"per_rod"`` (the
-            CPU default). ``None`` chooses (:func:`choose_path`); :attr:`path` and
-            :attr:`path_reason` say what was chosen and why. ``per_rod=True/False`` is the older
-            spelling of ``"per_rod"``/``"passes"``.
+            two launches per substep: the reference, and the CUDA fallback), ``"passes_unfused"``
+            (the same with the load launch split into its three passes, for timing them) or
+            ``"per_rod"`` (one thread per rod: the CPU default). All give bitwise the same result on
+            the CPU. ``None`` chooses (:func:`choose_path`); :attr:`path` and :attr:`path_reason`
+            say what was chosen and why.
         block_dim: threads per block of the episode kernel (default :func:`episode_block_dim`).
         blocks_per_sm: resident blocks per multiprocessor that the CUDA compiler budgets the episode
             kernel's registers for (``__launch_bounds__(block_dim, blocks_per_sm)``, 1-32; default 1:
             the block size's own cap). A tuning hint for CUDA: more resident blocks, fewer registers
-            per thread and more spills; the physics is the same (on the CPU it changes nothing).
-            On an H100 the default worm with 2 runs 5 % faster at 4,096 worlds and 53 % slower
-            at 1-80 (docs/performance.md).
+            per thread and more spills; the physics is the same (on the CPU it changes nothing;
+            measurements in docs/performance.md).
         fatigue: a :class:`~warpworm.fatigue.MuscleFatigue` to scale every muscle's tension by its
             capacity ``state.muscle_capacity`` and advance the capacity every substep (all paths,
             the same law); None (default): no fatigue, the capacity is neither read nor changed.
     """
 
     def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True,
-                 fused_loads: bool | None = None, per_rod: bool | None = None, path: str | None = None,
-                 block_dim: int | None = None, fatigue: MuscleFatigue | None = None, blocks_per_sm: int = 1):
+                 path: str | None = None, block_dim: int | None = None, fatigue: MuscleFatigue | None = None,
+                 blocks_per_sm: int = 1):
         if fatigue is not None and not isinstance(fatigue, MuscleFatigue):
             raise TypeError(f"fatigue must be a warpworm.MuscleFatigue or None, got {type(fatigue).__name__}")
         self.fatigue = fatigue if model.muscle_count else None
@@ -230,14 +211,7 @@ class RodSolver:
                 f"~{self.dt_estimate:.3g} s of this model", UserWarning, stacklevel=2,
             )
         self.use_graph = True if use_graph is None else bool(use_graph)
-        self.fused_loads = wp.get_device(model.device).is_cuda if fused_loads is None else bool(fused_loads)
-        if per_rod is not None:
-            legacy = "per_rod" if per_rod else "passes"
-            if path is not None and path != legacy:
-                raise ValueError(f"per_rod={per_rod!r} contradicts path={path!r}")
-            path = legacy
         self.path, self.path_reason = choose_path(model, path, fatigue=self.fatigue is not None)
-        self.per_rod = self.path == "per_rod"
         self.block_dim = episode_block_dim(model) if block_dim is None else int(block_dim)
         if not 1 <= self.block_dim <= MAX_BLOCK_DIM:
             raise ValueError(f"block_dim must be 1..{MAX_BLOCK_DIM} threads, got {block_dim!r}")
@@ -258,14 +232,16 @@ class RodSolver:
         # the intermediates of a substep in device memory: every world's for the passes, the pair
         # forces and spring couples for the per-rod pass; the episode kernel keeps them in shared
         # memory, so its solver holds one-world placeholders
-        W = model.num_worlds if self.path == "passes" else 1
-        Wc = model.num_worlds if self.path in ("passes", "per_rod") else 1
+        passes = self.path in ("passes", "passes_unfused")
+        W = model.num_worlds if passes else 1
+        Wc = model.num_worlds if passes or self.path == "per_rod" else 1
         self.elem_stress = wp.zeros((W, E), dtype=t.vec3, device=dev)
         self.elem_couple = wp.zeros((W, E), dtype=t.vec3, device=dev)
         self.elem_dilatation = wp.ones((W, E), dtype=t.scalar, device=dev)
         self.vor_bend = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
         self.vor_twist = wp.zeros((W, max(V, 1)), dtype=t.vec3, device=dev)
-        self.elem_length = wp.zeros((W, E), dtype=t.scalar, device=dev)  # unfused passes only
+        W_unfused = model.num_worlds if self.path == "passes_unfused" else 1
+        self.elem_length = wp.zeros((W_unfused, E), dtype=t.scalar, device=dev)  # unfused passes only
         self.pair_force = wp.zeros((Wc, max(model.pair_count, 1)), dtype=t.vec3, device=dev)
         self.spring_couple_a = wp.zeros((Wc, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
         self.spring_couple_b = wp.zeros((Wc, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
@@ -302,7 +278,7 @@ class RodSolver:
 
     def _loads_and_kick(self, state: State, control: Control, drift: float) -> None:
         """Internal loads at the midpoint, then kick + damping + a drift of ``drift`` seconds."""
-        if self.per_rod:
+        if self.path == "per_rod":
             self._launch_connections(state, control)
             self._launch_rod_substep(state, control, drift)
         else:
@@ -344,10 +320,11 @@ class RodSolver:
             state.x, state.v, state.Q, state.omega])
 
     def _launch_loads(self, state: State, control: Control) -> None:
-        """The fused load pass, plus the rotational springs where the model has them."""
+        """The load pass (fused, or its three passes with ``path="passes_unfused"``), plus the
+        rotational springs where the model has them."""
         m = self.model
         W, E, dev = m.num_worlds, m.element_count, m.device
-        if self.fused_loads:
+        if self.path == "passes":
             wp.launch(self._loads.substep_loads, dim=(W, max(E, m.pair_count)), device=dev, inputs=[
                 wp.int32(E), wp.int32(m.pair_count), self._rods, self._pairs, state.x, state.v, state.Q, state.omega,
                 control.activation, control.force_ceiling, self.elem_stress, self.elem_couple, self.elem_dilatation,
