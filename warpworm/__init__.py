@@ -50,7 +50,7 @@ def _attach_source_kernels() -> None:
 
 _attach_source_kernels()
 
-from .builder import RodAssemblyBuilder  # noqa: E402
+from .builder import RodAssemblyBuilder, damping_constant_protocol  # noqa: E402
 from .fatigue import MuscleFatigue  # noqa: E402
 from .geometry import helix_nodes, straight_rod_nodes  # noqa: E402
 from .model import Control, Model, State  # noqa: E402
@@ -65,6 +65,7 @@ __all__ = [
     "Model",
     "MuscleFatigue",
     "RodAssemblyBuilder",
+    "damping_constant_protocol",
     "RodSolver",
     "State",
     "build_lattice_worm",

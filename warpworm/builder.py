@@ -49,8 +49,8 @@ class _RodSpec:
     density: float
     youngs_modulus: float
     shear_modulus: float
-    damping: float
-    rotational_damping: np.ndarray  # (N,)
+    damping: np.ndarray  # (N + 1,) gamma_t per node [N s/m]
+    rotational_damping: np.ndarray  # (N,) gamma_r per element [N m s]
     clamped_nodes: set = field(default_factory=set)
     clamped_elements: set = field(default_factory=set)
     node_forces: dict = field(default_factory=dict)
@@ -69,6 +69,28 @@ def _positive(value, name: str) -> float:
     if not (np.isfinite(v) and v > 0.0):
         raise ValueError(f"{name} must be positive and finite, got {value!r}")
     return v
+
+
+def damping_constant_protocol(nodes, radius, density: float, damping_constant: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(damping, rotational_damping)`` for :meth:`RodAssemblyBuilder.add_rod` that reproduce
+    PyElastica's deprecated ``AnalyticalLinearDamper(damping_constant=c)`` protocol on a rod of
+    these ``nodes`` [m], ``radius`` [m] (a number or per element) and ``density`` [kg/m^3]:
+    gamma_t = c m per node (so every node's velocity decays as exp(-c dt)) and gamma_r = c m_e per
+    element, with PyElastica's element mass (the mean of its two nodes' masses, the end elements
+    also taking half of their end node's). ``damping_constant`` c [1/s]; the per-node masses are
+    the builder's (half of each adjacent element's rho A l_hat)."""
+    c = _non_negative(damping_constant, "damping_constant")
+    x = np.asarray(nodes, dtype=np.float64)
+    lh = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    r = np.broadcast_to(np.asarray(radius, dtype=np.float64), lh.shape)
+    half = 0.5 * _positive(density, "density") * np.pi * r**2 * lh
+    mass = np.zeros(lh.size + 1)
+    mass[:-1] += half
+    mass[1:] += half
+    element_mass = 0.5 * (mass[1:] + mass[:-1])
+    element_mass[0] += 0.5 * mass[0]
+    element_mass[-1] += 0.5 * mass[-1]
+    return c * mass, c * element_mass
 
 
 def _non_negative(value, name: str) -> float:
@@ -142,7 +164,7 @@ class RodAssemblyBuilder:
         poisson_ratio: float = DEFAULT_POISSON_RATIO,
         directors=None,
         normal=None,
-        damping: float = 0.0,
+        damping=0.0,
         rotational_damping=None,
         name: str | None = None,
     ) -> int:
@@ -159,11 +181,14 @@ class RodAssemblyBuilder:
                 local); default from the tangents (see :func:`directors_from_tangents`).
             normal: d1 direction for the default directors (projected per element); default
                 is a parallel-transported (twist-free) frame.
-            damping: translational damping gamma_t [N s/m] (PyElastica's
-                ``AnalyticalLinearDamper``, ``translational_damping_constant``); 0 = none.
+            damping: translational damping gamma_t [N s/m], a number or ``(N + 1,)`` per node
+                (PyElastica's ``AnalyticalLinearDamper``, ``translational_damping_constant``);
+                0 = none. :func:`damping_constant_protocol` gives PyElastica's deprecated
+                ``damping_constant`` form as per-node and per-element values.
             rotational_damping: gamma_r [N m s], a number or ``(N,)``; default
-                ``damping * r^2 / 4`` per element, which damps bending rotation at the
-                translational rate (our choice).
+                ``damping * r^2 / 4`` per element (per-node ``damping``: the mean of the
+                element's two nodes), which damps bending rotation at the translational rate
+                (our choice).
             name: label for the rod (default ``rod<index>``).
         """
         x = np.asarray(nodes, dtype=np.float64)
@@ -193,9 +218,20 @@ class RodAssemblyBuilder:
             G = E / (2.0 * (1.0 + nu))
         else:
             G = _positive(shear_modulus, "shear_modulus")
-        gamma_t = _non_negative(damping, "damping")
+        if np.ndim(damping) == 0:
+            g = _non_negative(damping, "damping")
+            gamma_t = np.full(n_el + 1, g)
+            default_gamma_r = g * r**2 / 4.0
+        else:
+            gamma_t = np.asarray(damping, dtype=np.float64)
+            if gamma_t.shape != (n_el + 1,):
+                raise ValueError(f"damping must be a number or have shape ({n_el + 1},) (one per node), "
+                                 f"got {gamma_t.shape}")
+            if not np.all(np.isfinite(gamma_t) & (gamma_t >= 0.0)):
+                raise ValueError("damping must be >= 0 and finite at every node")
+            default_gamma_r = 0.5 * (gamma_t[:-1] + gamma_t[1:]) * r**2 / 4.0
         if rotational_damping is None:
-            gamma_r = gamma_t * r**2 / 4.0
+            gamma_r = default_gamma_r
         else:
             gamma_r = np.broadcast_to(np.asarray(rotational_damping, dtype=np.float64), (n_el,)).copy()
             if not np.all(np.isfinite(gamma_r) & (gamma_r >= 0.0)):
@@ -398,7 +434,7 @@ class RodAssemblyBuilder:
             mass[:-1] += half
             mass[1:] += half
             cols["node_mass"].append(mass)
-            cols["node_damping"].append(np.full(n + 1, spec.damping))
+            cols["node_damping"].append(spec.damping)
             cols["elem_rot_damping"].append(spec.rotational_damping)
             cols["node_clamped"].append(np.isin(np.arange(n + 1), list(spec.clamped_nodes)).astype(np.int32))
             cols["elem_clamped"].append(np.isin(np.arange(n), list(spec.clamped_elements)).astype(np.int32))

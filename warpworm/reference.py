@@ -218,9 +218,9 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
             torques[:, j] += c
         if np.any(forces) or np.any(torques):
             sim.add_forcing_to(rod).using(_ConstantLoads, forces=forces, torques=torques)
-        if spec.damping > 0 or spec.rotational_damping[0] > 0:
-            sim.dampen(rod).using(ea.AnalyticalLinearDamper, translational_damping_constant=spec.damping,
-                                  rotational_damping_constant=float(spec.rotational_damping[0]), time_step=dt)
+        if np.any(spec.damping > 0) or np.any(spec.rotational_damping > 0):
+            sim.dampen(rod).using(ea.AnalyticalLinearDamper, translational_damping_constant=_uniform_or_array(spec.damping),
+                                  rotational_damping_constant=_uniform_or_array(spec.rotational_damping), time_step=dt)
     for jt in builder._joints:
         connect = sim.connect(rods[jt.rod_a], rods[jt.rod_b], jt.node_a, jt.node_b)
         if np.any(jt.rest_offset != 0.0):
@@ -234,6 +234,12 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
         sim.add_forcing_to(rods[spec.rod]).using(_MuscleTension, force=act[m] * lam[m] * spec.area)
     sim.finalize()
     return sim, rods, ea.PositionVerlet()
+
+
+def _uniform_or_array(values: np.ndarray):
+    """A damping constant for PyElastica: one number where every entry is the same, else the array
+    (PyElastica's physical protocol divides and multiplies elementwise)."""
+    return float(values[0]) if np.all(values == values[0]) else np.asarray(values, dtype=np.float64)
 
 
 def pyelastica_worm(activation, dt: float, config=None, force_ceiling=None):
