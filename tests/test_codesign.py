@@ -222,7 +222,7 @@ def test_codesign_end_to_end(study, tmp_path, capsys):
 
     assert rec["host"]["packages"]["warp-lang"] == rec["warp"] == wp.config.version
     assert rec["machine"] == f"{rec['host']['machine']}, {rec['host']['cpu_cores']} CPU cores"
-    assert f"Ran on: " in md and f"warp-lang {wp.config.version}" in md
+    assert "Ran on: " in md and f"warp-lang {wp.config.version}" in md
     # without a random baseline the report says so instead of "none of the k"
     from warpworm.codesign.report import results_markdown
 
@@ -290,17 +290,14 @@ def _study_copy(study: Path, name: str, seed: int | None = None, adaptive: bool 
 
 
 def test_compare_rankings_counts_shared_muscles_of_single_agents(study, monkeypatch):
-    """scripts/compare_rankings.py: each successful agent ranked on its own; the synthetic study's one
+    """``warpworm compare-rankings``: each successful agent ranked on its own; the synthetic study's one
     successful agent of corner 8 (seed 101) compared with itself in a copy of the study shares its
     whole top-k: a "repeat" when the copy is the same condition, "same seed" when it is another
     condition or the other adaptive mode, "same condition" when it is another seed; a pair that
     differs in two ways is left out, and so are the unsuccessful agents; chance is k^2 / 42."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        import compare_rankings
-        from compare_rankings import compare, markdown
-    finally:
-        sys.path.pop(0)
+    from warpworm.analysis import rankings
+    from warpworm.analysis.rankings import compare, markdown
+
     same = study.parent / "." / study.name
     rec = compare([study, same], corner=8, ks=[3, 6], last=20)
     assert rec["agents"] == {str(study): [dict(seed=101, adaptive=True)]} and rec["muscles"] == 42
@@ -343,22 +340,35 @@ def test_compare_rankings_counts_shared_muscles_of_single_agents(study, monkeypa
     assert [p["kind"] for p in compare([study, pruned], corner=8, ks=[3], last=20)["pairs"]] == ["same seed"]
     with pytest.raises(ValueError, match="more than the worms' 42 muscles"):
         compare([study], corner=8, ks=[43], last=20)
-    full = compare_rankings.agent_scores
-    monkeypatch.setattr(compare_rankings, "agent_scores",
+    full = rankings.agent_scores
+    monkeypatch.setattr(rankings, "agent_scores",
                         lambda s, c, n: {k: v[:6] for k, v in full(s, c, n).items()} if s == pruned else full(s, c, n))
     with pytest.raises(ValueError, match=r"different numbers of muscles \(6, 42\)"):
-        compare_rankings.compare([study, pruned], corner=8, ks=[3], last=20)
+        rankings.compare([study, pruned], corner=8, ks=[3], last=20)
+
+
+def test_compare_rankings_command_writes_its_tables(study, tmp_path, capfd):
+    """``warpworm compare-rankings STUDY... --corner C --out DIR``: rankings.md (printed too) and
+    rankings.json; a bad corner or a folder that is not a study is one line on stderr."""
+    from test_analysis import cli_ok, cli_refuses
+
+    copy = _study_copy(study, "copy-for-the-command")
+    cli_ok("compare-rankings", study, copy, "--corner", "8", "--k", "1,3", "--last", "20", "--out", tmp_path / "r")
+    md = (tmp_path / "r" / "rankings.md").read_text()
+    assert "(one condition) | 1 | 3 |" in md and md in capfd.readouterr().out
+    rec = json.loads((tmp_path / "r" / "rankings.json").read_text())
+    assert rec["ks"] == [1, 3] and rec["pairs"][0]["kind"] == "repeat"
+    assert "--corner must be a corner 1-8" in cli_refuses(capfd, "compare-rankings", study, "--corner", "9", "--out",
+                                                          tmp_path / "x")
+    assert "no study.json" in cli_refuses(capfd, "compare-rankings", tmp_path, "--corner", "8", "--out", tmp_path / "x")
 
 
 def test_compare_rankings_counts_ties_as_the_mean_over_random_tie_breaks():
     """Muscles with equal scores (e.g. at A = 1 and the cap) tie: in the top k each of g tied muscles
     with r places left is in with probability r / g, and two agents' shared count is the mean over
     independent tie-breaks; without ties it is the plain count."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from compare_rankings import expected_shared
-    finally:
-        sys.path.pop(0)
+    from warpworm.analysis.rankings import expected_shared
+
     x = np.array([4000.0, 4000.0, 4000.0, 10.0, 3000.0])
     p, tie = top_k_membership(x, 2)
     np.testing.assert_allclose(p, [2 / 3, 2 / 3, 2 / 3, 0.0, 0.0])

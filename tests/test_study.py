@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from conftest import assert_first_rollout_matches
+from test_analysis import cli_ok, cli_refuses
+from warpworm.analysis.branch import branch as branch_study
 from warpworm.study import StudyConfig, read_results, resume_study, run_study, study_timing
 from warpworm.study.figures import load, make_all, results_table
 
@@ -74,7 +76,7 @@ def test_figures_render(tiny_study):
     assert "Partial" not in md and "Extrapolated" not in md
     import warp as wp  # the machine the study ran on, from summary.json's host record
 
-    assert f"## Machine\n\n" in md and f"warp-lang {wp.config.version}" in md and "CPU cores" in md
+    assert "## Machine\n\n" in md and f"warp-lang {wp.config.version}" in md and "CPU cores" in md
 
 
 def test_lockstep_agent_equals_the_same_agent_trained_alone(tmp_path):
@@ -170,9 +172,7 @@ def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
         np.testing.assert_allclose(batched.predict_values(obs).numpy(), sb3.predict_values(obs).numpy(), rtol=0, atol=1e-4)
     # the batched learner restores its random streams from the checkpoint: a control branch repeats the study
     branch = tmp_path / "branch"
-    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
-                          str(branch)], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
+    branch_study(out, 20, branch, {})
     resume_study(branch, progress=False)
     again = load(branch)
     for k in ("A", "lambda", "reward", "distance_m"):
@@ -279,16 +279,12 @@ def test_results_table_says_how_many_agents_a_first_success_mean_is_over():
     assert "| 4 +- 1 (2 of 3) | never (0 of 3) |" in row
 
 
-def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
-    """``scripts/compare_studies.py`` takes a study directory or an earlier ``comparison.json``:
-    the same rows, the same table; anything else is refused with the reason."""
+def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path, capfd):
+    """``warpworm compare`` takes a study directory or an earlier ``comparison.json``: the same rows,
+    the same table; anything else is refused with the reason."""
     study, _ = tiny_study
-    script = [sys.executable, str(ROOT / "scripts" / "compare_studies.py")]
-    first = subprocess.run([*script, str(study), "--out", str(tmp_path / "a")], capture_output=True, text=True)
-    assert first.returncode == 0, first.stderr
-    again = subprocess.run([*script, str(tmp_path / "a" / "comparison.json"), str(study), "--out",
-                            str(tmp_path / "b")], capture_output=True, text=True)
-    assert again.returncode == 0, again.stderr
+    cli_ok("compare", study, "--out", tmp_path / "a")
+    cli_ok("compare", tmp_path / "a" / "comparison.json", study, "--out", tmp_path / "b")
     rows_a = json.loads((tmp_path / "a" / "comparison.json").read_text())
     rows_b = json.loads((tmp_path / "b" / "comparison.json").read_text())
     assert rows_b == rows_a + rows_a
@@ -304,207 +300,18 @@ def test_a_comparison_json_stands_in_for_its_study(tiny_study, tmp_path):
         a = data["A"][i, -500:]
         assert row["saturated_last"] == [float(np.mean((a == 0) | (a == 1)))]
         assert row["success_distance_last_mm"] == [None]  # 0.02 s episodes never reach a corner
-    bad = subprocess.run([*script, str(tmp_path / "nothing"), "--out", str(tmp_path / "c")], capture_output=True,
-                         text=True)
-    assert bad.returncode != 0 and "neither a study directory" in bad.stderr
+        assert len(row["seeds"]) == len(row["first_successes"]) == row["agents"]  # each agent's seed, for pairing
+        assert sum(f is not None for f in row["first_successes"]) == row["reached"]
+    assert "neither a study directory" in cli_refuses(capfd, "compare", tmp_path / "nothing", "--out", tmp_path / "c")
+    cli_ok("compare", study, study, "--out", tmp_path / "d", "--figure")  # one condition: nothing pairs
+    assert (tmp_path / "d" / "reach.png").stat().st_size > 0 and not (tmp_path / "d" / "paired.json").exists()
 
 
-def test_compare_studies_pairs_agents_by_corner_and_seed_across_conditions(tiny_study):
-    """``compare_studies.paired``: studies of one condition pool, a study given twice counts once, rows
-    without seeds stay out (and are named), one agent given by two studies is refused; the sign test is
-    the exact two-sided binomial one (the values quoted in docs/muscle-options.md)."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from compare_studies import paired, paired_table, sign_test, summarise
-    finally:
-        sys.path.pop(0)
-    assert [round(sign_test(*n), 4) for n in [(10, 0), (0, 8), (2, 0), (9, 1), (7, 1), (2, 1), (0, 0)]] == \
-        [0.002, 0.0078, 0.5, 0.0215, 0.0703, 1.0, 1.0]
-    with pytest.raises(ValueError, match=">= 0"):
-        sign_test(-1, 2)
-
-    def row(run, condition, **corners):
-        return dict(run=run, condition=condition, corners={
-            c[1:]: dict(seeds=[s for s, _ in agents], first_successes=[f for _, f in agents])
-            for c, agents in corners.items()})
-
-    rows = [row("s1-adapt", "adaptation", c1=[(101, 5)], c2=[(101, None)]),
-            row("s2-adapt", "adaptation", c1=[(102, 7)], c3=[(102, 40)]),
-            row("s1-atrophy", "adaptation + atrophy", c1=[(101, None)], c2=[(101, 3)]),
-            row("s2-atrophy", "adaptation + atrophy", c1=[(102, None)]),
-            row("s1-adapt", "adaptation", c1=[(101, 5)], c2=[(101, None)]),
-            dict(run="old/comparison.json", condition="adaptation + atrophy + fatigue",
-                 corners={"1": dict(agents=1, reached=0)})]
-    result = paired(rows)
-    assert result["unpaired_runs"] == ["old/comparison.json"]
-    (q,) = result["pairs"]
-    assert (q["a"], q["b"], q["pairs"], q["reached_a"], q["reached_b"], q["a_only"], q["b_only"]) == \
-        ("adaptation", "adaptation + atrophy", 3, 2, 1, 2, 1)
-    assert q["p"] == 1.0 and q["corners"] == [1, 2] and q["seeds"] == [101, 102]
-    md = paired_table(result)
-    assert "| adaptation; adaptation + atrophy | 3 | 2 | 1 | 2 | 1 | 1 |" in md and "old/comparison.json" in md
-    with pytest.raises(ValueError, match="corner 1, seed 101 appears twice under 'adaptation'"):
-        paired(rows + [row("s1-adapt-again", "adaptation", c1=[(101, 9)])])
-    assert paired_table(paired(rows[:2])) == ""
-    assert result["held_pairs"] == []  # no row carries late success rates
-
-    # holding at the end: reached and success in at least HOLD of the last 500 episodes, paired over
-    # the agents whose rows have late success rates (s2's adaptation row has none)
-    rows[0]["corners"]["1"]["success_last"] = [0.9]
-    rows[0]["corners"]["2"]["success_last"] = [0.0]
-    rows[2]["corners"]["1"]["success_last"] = [0.0]
-    rows[2]["corners"]["2"]["success_last"] = [0.2]
-    rows[3]["corners"]["1"]["success_last"] = [0.0]
-    (h,) = paired(rows[:4])["held_pairs"]
-    assert (h["pairs"], h["reached_a"], h["reached_b"], h["a_only"], h["b_only"], h["corners"], h["seeds"]) == \
-        (2, 1, 0, 1, 0, [1, 2], [101])
-    assert "| adaptation; adaptation + atrophy | 2 | 1 | 0 | 1 | 0 | 1 |" in paired_table(paired(rows[:4]))
-    assert paired(rows[:4])["kept_pairs"] == []  # no row carries mean activations
-
-    # muscles kept in use (mean A >= 0.1), pair by pair, over the agents whose rows carry activations
-    for r, uses in ((rows[0], {"1": [0.1, 0.0, 0.5], "2": [0.0, 0.0, 0.0]}),
-                    (rows[2], {"1": [0.2, 0.3, 0.9], "2": [0.05, 0.0, 1.0]})):
-        for c, a in uses.items():
-            r["corners"][c]["mean_activation"] = [a]
-    (k,) = paired(rows[:4])["kept_pairs"]
-    assert (k["pairs"], k["median_b_minus_a"], k["b_more"], k["b_fewer"], k["p"], k["corners"]) == \
-        (2, 1.0, 2, 0, 0.5, [1, 2])
-    assert "| adaptation; adaptation + atrophy | 1, 2 | 2 | 1 | 2 | 0 | 0.5 |" in paired_table(paired(rows[:4]))
-
-    study, _ = tiny_study  # a real study's summary carries each adaptive agent's seed and first success
-    for c, s in summarise(study)["corners"].items():
-        assert len(s["seeds"]) == len(s["first_successes"]) == s["agents"]
-        assert sum(f is not None for f in s["first_successes"]) == s["reached"]
-
-
-def test_compare_studies_pools_a_conditions_studies_corner_by_corner():
-    """``compare_studies.pooled``: one row per condition with its studies' agents of each corner
-    together -- counts summed, agent-weighted means, the first success over the agents that reached,
-    per-muscle lists and seeds joined, a study given twice once; nothing when every condition has a
-    single study."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from compare_studies import pooled, table
-    finally:
-        sys.path.pop(0)
-
-    def corner(agents, reached, first, lam, cap_f, seeds, firsts):
-        return dict(agents=agents, reached=reached, first_success=first, best_reward=lam, lambda_mean=lam,
-                    below_lambda0=10 * lam, at_cap=lam, kept_in_use=20 * lam, capacity_mean=cap_f,
-                    final_lambda=[[lam] * 3] * agents, mean_activation=[[0.5] * 3] * agents,
-                    seeds=seeds, first_successes=firsts)
-
-    a1 = dict(run="s1", condition="adaptation", episodes=8500,
-              corners={"1": corner(1, 1, 100.0, 1.0, None, [101], [100]),
-                       "2": corner(1, 0, None, 2.0, None, [101], [None])})
-    a2 = dict(run="s2", condition="adaptation", episodes=8500,
-              corners={"1": corner(3, 2, 400.0, 2.0, None, [102, 103, 104], [300, None, 500])})
-    f1 = dict(run="f1", condition="adaptation + fatigue", episodes=8500,
-              corners={"1": corner(1, 0, None, 1.0, 0.9, [101], [None])})
-    assert pooled([a1, f1]) == []
-    adapt, fatigue = pooled([a1, a2, a1, f1])
-    assert (adapt["condition"], adapt["studies"], adapt["run"], adapt["episodes"]) == ("adaptation", 2, "s1 + s2", [8500])
-    c1 = adapt["corners"]["1"]
-    assert (c1["agents"], c1["reached"]) == (4, 3)
-    assert c1["first_success"] == pytest.approx((100 + 2 * 400) / 3)
-    assert c1["lambda_mean"] == pytest.approx((1.0 + 3 * 2.0) / 4) and c1["kept_in_use"] == pytest.approx(35.0)
-    assert c1["capacity_mean"] is None and len(c1["final_lambda"]) == 4
-    assert c1["seeds"] == [101, 102, 103, 104] and c1["first_successes"] == [100, 300, None, 500]
-    assert "success_last" not in c1  # the rows carry no late success rates
-    a1["corners"]["1"].update(success_last=[0.9], success_distance_last_mm=[0.8], saturated_last=[0.97])
-    a2["corners"]["1"].update(success_last=[0.0, 0.0, 1.0])  # an older row: no late distances
-    c1 = pooled([a1, a2])[0]["corners"]["1"]
-    assert c1["success_last"] == [0.9, 0.0, 0.0, 1.0] and c1["success_distance_last_mm"] == [0.8] + ["n/a"] * 3
-    assert adapt["corners"]["2"]["first_success"] is None and adapt["corners"]["2"]["agents"] == 1
-    assert fatigue["corners"]["1"]["capacity_mean"] == pytest.approx(0.9) and fatigue["studies"] == 1
-    md = table([adapt, fatigue])
-    assert "| adaptation | 1 | 1.750 | 3 of 4 (300) | 1.75 |" in md and "| adaptation + fatigue | 1 |" in md
-
-
-def test_compare_studies_counts_muscles_by_use_and_ceiling():
-    """``compare_studies.use_by_ceiling``: per condition (a study given twice once), each agent's
-    muscles by use (unused < 0.1 <= in part < 0.9 <= in full use) and by final ceiling range, and the
-    muscles in full use below lambda_0 per agent."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from compare_studies import use_by_ceiling, use_table
-    finally:
-        sys.path.pop(0)
-    a = dict(run="s1", condition="adaptation + atrophy", corners={
-        "1": dict(final_lambda=[[0.5, 0.55, 0.8, 1.0, 1.6, 2.0]], mean_activation=[[0.0, 0.95, 1.0, 0.5, 0.05, 0.9]]),
-        "2": dict(final_lambda=[[0.7, 1.2]], mean_activation=[[0.09, 0.1]])})
-    b = dict(run="s2", condition="adaptation", corners={"1": dict(final_lambda=[[1.5]], mean_activation=[[1.0]])})
-    atrophy, adapt = use_by_ceiling([a, b, a])
-    assert (atrophy["condition"], atrophy["agents"], atrophy["muscles"]) == ("adaptation + atrophy", 2, 8)
-    assert atrophy["counts"] == dict(unused=[1, 1, 0, 1], part=[0, 0, 2, 0], full=[1, 1, 0, 1])
-    assert atrophy["full_below_lambda0_per_agent"] == pytest.approx(1.0)
-    assert adapt["counts"]["full"] == [0, 0, 0, 1] and adapt["full_below_lambda0_per_agent"] == 0.0
-    md = use_table([atrophy, adapt])
-    assert "| adaptation + atrophy | 2 | in full use | 1 | 1 | 0 | 1 | 1.0 |" in md
-    assert "| adaptation | 1 | unused | 0 | 0 | 0 | 0 |  |" in md
-
-
-def test_compare_studies_tells_agents_that_hold_their_corner_from_those_that_lost_it():
-    """``compare_studies.holding``: of the agents that reached, those with success in at least HOLD
-    of their last 500 episodes hold their corner, the others lost it; a study given twice counts
-    once, and rows without late success rates are named and left out."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from compare_studies import HOLD, holding, holding_table
-    finally:
-        sys.path.pop(0)
-    a = dict(run="s1", condition="adaptation", corners={
-        "7": dict(agents=3, first_successes=[13, 40, None], success_last=[HOLD, HOLD - 0.1, 0.0])})
-    b = dict(run="s2", condition="adaptation", corners={"7": dict(agents=1, first_successes=[5], success_last=[0.95],
-                                                                  success_distance_last_mm=[0.83], saturated_last=[0.97])})
-    old = dict(run="s0", condition="adaptation + atrophy", corners={"7": dict(agents=1, first_successes=[9])})
-    result = holding([a, b, a, old])
-    assert result["without"] == ["s0"] and [r["condition"] for r in result["conditions"]] == ["adaptation"]
-    k = result["conditions"][0]["corners"]["7"]
-    assert (k["agents"], k["reached"], k["held"], k["lost"]) == (4, 3, 2, 1)
-    assert k["success_last"] == [HOLD, HOLD - 0.1, 0.0, 0.95]
-    md = holding_table(result)
-    assert k["success_distance_last_mm"] == ["n/a"] * 3 + [0.83] and k["saturated_last"][3] == 0.97
-    assert "| adaptation | 7 | 4 | 3 | 2 | 1 | 50%, 40%, 0%, 95% | n/a, n/a, n/a, 0.83 | n/a, n/a, n/a, 97% |" in md
-    lost = dict(run="s3", condition="adaptation", corners={"7": dict(agents=1, first_successes=[5], success_last=[0.0],
-                                                                     success_distance_last_mm=[None], saturated_last=[1.0])})
-    assert "| 0% | - | 100% |" in holding_table(holding([lost]))
-    assert "rows): s0" in md
-    assert holding_table(holding([old])) == ""
-
-
-def test_compare_studies_reach_counts_what_its_figure_draws(tmp_path):
-    """``compare_studies.reach``: per condition and corner, the studies' agents and those that reached
-    pooled (a study given twice once), every first success joined, ``held`` from the late success
-    rates or None where the rows carry none; ``reach_figure`` draws them."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from compare_studies import HOLD, reach, reach_figure
-    finally:
-        sys.path.pop(0)
-    far = dict(run="far", condition="adaptation", episodes=8500,
-               corners={"1": dict(agents=2, reached=1, first_successes=[1500, None])})
-    near = dict(run="near", condition="adaptation", episodes=8500,
-                corners={"7": dict(agents=2, reached=2, first_successes=[5, 13], success_last=[HOLD, 0.0])})
-    other = dict(run="far-atrophy", condition="adaptation + atrophy", episodes=8500,
-                 corners={"1": dict(agents=2, reached=0, first_successes=[None, None])})
-    adapt, atrophy = reach([far, near, far, other])
-    assert list(adapt["corners"]) == ["1", "7"]
-    assert adapt["corners"]["1"] == dict(agents=2, reached=1, first_successes=[1500, None], held=None)
-    assert adapt["corners"]["7"] == dict(agents=2, reached=2, first_successes=[5, 13], held=1)
-    assert atrophy["condition"] == "adaptation + atrophy" and atrophy["corners"]["1"]["reached"] == 0
-    path = reach_figure([adapt, atrophy], tmp_path / "reach.png", episodes=8500)
-    assert path.stat().st_size > 10_000
-
-
-def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, tmp_path):
-    """``scripts/where_runs_part.py``: a study against itself never parts; with atrophy the adaptive
+def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, tmp_path, capfd):
+    """``warpworm where-runs-part``: a study against itself never parts; with atrophy the adaptive
     agents keep episode 1's actions and reward and part where the ceilings do, the fixed agents never."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from where_runs_part import parting
-    finally:
-        sys.path.pop(0)
+    from warpworm.analysis.parting import parting
+
     out, _ = tiny_study
     atrophy = tmp_path / "atrophy"
     run_study(StudyConfig(**TINY, atrophy=True), atrophy, progress=False)
@@ -524,12 +331,14 @@ def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, t
         assert (a["A"][i, 0] == b["A"][i, 0]).all() and a["reward"][i, 0] == b["reward"][i, 0]
     with pytest.raises(ValueError, match="capacity"):
         parting(a, b, columns=("reward", "capacity"))
-    script = [sys.executable, str(ROOT / "scripts" / "where_runs_part.py"), str(out), str(atrophy)]
-    subprocess.run([*script, "--out", str(tmp_path / "cmp")], check=True, capture_output=True, timeout=120)
+    cli_ok("where-runs-part", out, atrophy, "--out", tmp_path / "cmp")
     md = (tmp_path / "cmp" / "part.md").read_text()
     assert md.count("| never |") == 2 and json.loads((tmp_path / "cmp" / "part.json").read_text())["atol"] == 0.0
-    bad = subprocess.run([*script, "--out", str(tmp_path / "x"), "--atol", "-1"], capture_output=True, text=True)
-    assert bad.returncode == 2 and "--atol must be >= 0" in bad.stderr
+    assert capfd.readouterr().out.endswith(md + "\n")  # printed as written
+    assert "--atol must be at least 0" in cli_refuses(capfd, "where-runs-part", out, atrophy, "--out", tmp_path / "x",
+                                                      "--atol", "-1")
+    assert "not in both studies" in cli_refuses(capfd, "where-runs-part", out, atrophy, "--out", tmp_path / "x",
+                                                "--columns", "reward,capacity")
 
 
 def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
@@ -548,9 +357,9 @@ def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
     assert stop.value.code == 2 and "--first-seed must be at least 0, got -1" in capsys.readouterr().err
 
 
-def _refuses_a_fatigue_study(script: list[str], out: Path, tmp_path: Path, words: str) -> tuple[Path, dict]:
-    """Run ``script`` on a copy of the study ``out`` marked as run with fatigue on: it must refuse
-    with ``words``. Returns the copy's folder and its study.json content."""
+def _refuses_a_fatigue_study(verb: str, out: Path, tmp_path: Path, capfd, words: str) -> tuple[Path, dict]:
+    """Run ``warpworm VERB`` on a copy of the study ``out`` marked as run with fatigue on: it must
+    refuse with ``words``. Returns the copy's folder and its study.json content."""
     tired = tmp_path / "tired"
     tired.mkdir(exist_ok=True)
     if not (tired / "results").exists():
@@ -558,20 +367,16 @@ def _refuses_a_fatigue_study(script: list[str], out: Path, tmp_path: Path, words
     info = json.loads((out / "study.json").read_text())
     info["config"]["fatigue"] = True
     (tired / "study.json").write_text(json.dumps(info))
-    run = subprocess.run([*script[:2], str(tired), "--out", str(tmp_path / "x")], capture_output=True, text=True)
-    assert run.returncode == 2 and words in run.stderr, run.stderr
+    assert words in cli_refuses(capfd, verb, tired, "--out", tmp_path / "x")
     return tired, info
 
 
-def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny_study, tmp_path):
-    """``scripts/replay_at_ceilings.py``: every replayed episode gives back the study's distance bit for
-    bit; a fixed agent's ceilings never move, so swapping them changes nothing; an adaptive agent's
-    only grow, so the reference forces need no activation above 1. Bad input is refused by name."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from replay_at_ceilings import KINDS, replay, replay_cases, replay_error
-    finally:
-        sys.path.pop(0)
+def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny_study, tmp_path, capfd):
+    """``warpworm replay``: every replayed episode gives back the study's distance bit for bit; a
+    fixed agent's ceilings never move, so swapping them changes nothing; an adaptive agent's only
+    grow, so the reference forces need no activation above 1. Bad input is refused by name."""
+    from warpworm.analysis.replay import KINDS, replay, replay_cases, replay_error
+
     out, _ = tiny_study
     data = load(out)
     cases, skipped = replay_cases(data, list(range(len(data["agents"]))), "5", last=3)
@@ -591,27 +396,23 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
     nan = float("nan")  # an unstable episode is given back where its replay is unstable too
     assert replay_error(np.array([1.0, nan]), np.array([1.0, nan])) == 0.0
     assert replay_error(np.array([1.0, 2.0]), np.array([1.0, nan])) == np.inf
-    script = [sys.executable, str(ROOT / "scripts" / "replay_at_ceilings.py"), str(out)]
-    run = subprocess.run([*script, "--reference", "5", "--last", "2", "--agents", "1", "--out", str(tmp_path / "r")],
-                         capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
+    cli_ok("replay", out, "--reference", "5", "--last", "2", "--agents", "1", "--out", tmp_path / "r")
     md = (tmp_path / "r" / "replay.md").read_text()
     assert "| bit for bit |" in md and (tmp_path / "r" / "replay.png").stat().st_size > 0
-    assert json.loads((tmp_path / "r" / "replay.json").read_text())["agents"][0]["agent"] == 1
+    rec = json.loads((tmp_path / "r" / "replay.json").read_text())
+    assert rec["agents"][0]["agent"] == 1 and rec["command"].startswith(f"warpworm replay {out} --reference 5")
     for bad, words in ((["--last", "0"], "--last must be at least 1"), (["--agents", "9"], "[9] not in the study"),
                        (["--reference", "0"], "episode number >= 1"), (["--reference", "31"], "has episodes 1-30"),
                        (["--agents", "1,1"], "give each agent once"),
                        ([], "none of the chosen agents has a reference episode")):
-        run = subprocess.run([*script, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
-        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
-    tired, info = _refuses_a_fatigue_study(script, out, tmp_path, "fatigue on cannot be replayed")
-    run = subprocess.run([*script[:2], str(tmp_path), "--out", str(tmp_path / "x")], capture_output=True, text=True)
-    assert run.returncode == 2 and "not a study directory" in run.stderr
+        assert words in cli_refuses(capfd, "replay", out, *bad, "--out", tmp_path / "x"), bad
+    assert not (tmp_path / "x").exists()
+    tired, info = _refuses_a_fatigue_study("replay", out, tmp_path, capfd, "fatigue on cannot be replayed")
+    assert "no study.json" in cli_refuses(capfd, "replay", tmp_path, "--out", tmp_path / "x")
     info["config"].update(fatigue=False, worm_config="/elsewhere/worm.toml")  # run with a worm config, copy lost
     (tired / "study.json").write_text(json.dumps(info))
-    run = subprocess.run([*script[:2], str(tired), "--reference", "5", "--out", str(tmp_path / "x")],
-                         capture_output=True, text=True)
-    assert run.returncode == 2 and "its copy (worm.toml in the study folder) is missing" in run.stderr
+    assert "its copy (worm.toml in the study folder) is missing" in cli_refuses(
+        capfd, "replay", tired, "--reference", "5", "--out", tmp_path / "x")
 
 
 def test_recorded_observations_are_the_ones_the_agents_acted_on(tiny_study):
@@ -639,14 +440,11 @@ def test_recorded_observations_are_the_ones_the_agents_acted_on(tiny_study):
         recorded_observations(tired, 0, range(3), obs[0], layout, env.lambda0)
 
 
-def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study, tmp_path):
-    """``scripts/update_signal.py``: pairs within a rollout, their tiers, contrasts and which draw the
+def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study, tmp_path, capfd):
+    """``warpworm update-signal``: pairs within a rollout, their tiers, contrasts and which draw the
     advantage favours, by hand and on the tiny study; bad windows and studies are refused by name."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from update_signal import pair_signal, rollout_pairs
-    finally:
-        sys.path.pop(0)
+    from warpworm.analysis.update_signal import pair_signal, rollout_pairs
+
     j, l = rollout_pairs(np.arange(10, 16), 2)
     assert j.tolist() == [10, 12, 14] and l.tolist() == [11, 13, 15]
     j, l = rollout_pairs(np.arange(3, 9), 3)  # rollouts 3-5 and 6-8: three pairs each
@@ -664,10 +462,7 @@ def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study,
     assert s["reward_contrast_single_tier"] == pytest.approx((1e-7 + 1e-10) / 2)
     assert s["value_contrast"] == 0.0  # the median of 2e-4, 0 and 0
     out, _ = tiny_study
-    script = [sys.executable, str(ROOT / "scripts" / "update_signal.py"), str(out)]
-    run = subprocess.run([*script, "--last", "20", "--out", str(tmp_path / "s")], capture_output=True, text=True,
-                         timeout=300)
-    assert run.returncode == 0, run.stderr
+    cli_ok("update-signal", out, "--last", "20", "--out", tmp_path / "s")
     rows = json.loads((tmp_path / "s" / "signal.json").read_text())["agents"]
     assert [r["agent"] for r in rows] == [0, 1, 2, 3] and all(r["checkpoints"] == [10, 20] for r in rows)
     for r in rows:
@@ -677,13 +472,12 @@ def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study,
     assert (tmp_path / "s" / "signal.png").stat().st_size > 0
     for bad, words in ((["--last", "1"], "--last must be at least 2"), (["--last", "25"], "no checkpoint"),
                        (["--last", "30"], "start at the first episode"), (["--agents", "9"], "[9] not in the study")):
-        run = subprocess.run([*script, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=300)
-        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
-    _refuses_a_fatigue_study(script, out, tmp_path, "fatigue on cannot be read")
+        assert words in cli_refuses(capfd, "update-signal", out, *bad, "--out", tmp_path / "x"), bad
+    _refuses_a_fatigue_study("update-signal", out, tmp_path, capfd, "fatigue on cannot be read")
 
 
-def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(tiny_study, tmp_path):
-    """``scripts/branch_study.py``: a branch keeps the source's episodes before the checkpoint and
+def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(tiny_study, tmp_path, capfd):
+    """``warpworm branch``: a branch keeps the source's episodes before the checkpoint and
     continues with ``--resume``; with nothing changed (the control) and with the reward's distance
     unit changed it draws the same first actions after the branch point, and its rewards follow
     its own formula. Bad branch points and options are refused by name."""
@@ -700,13 +494,12 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
         with pytest.raises(ValueError, match="reward_distance_unit must be a positive length"):
             WormReachVectorEnv(1, reward_distance_unit=bad)
     out, _ = tiny_study
-    script = [sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out)]
     runs = {}
     for name, extra in (("control", []), ("sloped", ["--reward-distance-unit", "0.001"])):
         b = tmp_path / name
-        run = subprocess.run([*script, "--at", "20", "--out", str(b), *extra], capture_output=True, text=True, timeout=120)
-        assert run.returncode == 0, run.stderr
-        assert f"warpworm study --resume --out {b}" in run.stdout
+        cli_ok("branch", out, "--at", "20", "--out", b, *extra)
+        assert f"continue it with: warpworm study --resume --out {b}\n" in capfd.readouterr().out
+        assert (b / ".warpworm.lock").read_text() == ""  # written under the folder's lock, let go
         resume_study(b, progress=False)
         runs[name] = load(b)
     src = load(out)
@@ -725,21 +518,15 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
                        (["--at", "20", "--out", str(tmp_path / "control")], "exists; branch into a new folder")):
         if "--out" not in bad:
             bad = [*bad, "--out", str(tmp_path / "x")]
-        run = subprocess.run([*script, *bad], capture_output=True, text=True, timeout=120)
-        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
-    run = subprocess.run([*script[:2], str(tmp_path), "--at", "20", "--out", str(tmp_path / "x")], capture_output=True, text=True)
-    assert run.returncode == 2 and "not a study directory" in run.stderr
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from compare_studies import condition
-    finally:
-        sys.path.pop(0)
+        assert words in cli_refuses(capfd, "branch", out, *bad), bad
+    assert not (tmp_path / "x").exists()
+    assert "no study.json" in cli_refuses(capfd, "branch", tmp_path, "--at", "20", "--out", tmp_path / "x")
+    from warpworm.analysis.branches import markdown
+    from warpworm.analysis.compare import condition
+
     assert condition(runs["control"]["config"]) == "adaptation" == condition({})  # older studies: the paper's reward
     assert condition(runs["sloped"]["config"]) == "adaptation + reward -(n/0.001 m)^2"
-    compare = [sys.executable, str(ROOT / "scripts" / "compare_branches.py")]
-    run = subprocess.run([*compare, str(tmp_path / "control"), str(tmp_path / "sloped"), "--block", "4", "--out",
-                          str(tmp_path / "cmp")], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
+    cli_ok("compare-branches", tmp_path / "control", tmp_path / "sloped", "--block", "4", "--out", tmp_path / "cmp")
     got = json.loads((tmp_path / "cmp" / "branches.json").read_text())
     assert [r["label"] for r in got["runs"]] == ["control", "reward_distance_unit 0.001"] and got["at"] == 20
     for r, name in zip(got["runs"], ("control", "sloped")):
@@ -749,11 +536,8 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
             assert ag["success"][0] == np.mean(d["success_tier"][k, 20:24] == 2)
             assert ag["median_mm"][2] == pytest.approx(1e3 * np.median(d["distance_m"][k, 28:30]), rel=1e-12)
     assert (tmp_path / "cmp" / "branches.png").stat().st_size > 0
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        from compare_branches import markdown
-    finally:
-        sys.path.pop(0)
+    assert got["command"] == f"warpworm compare-branches {tmp_path / 'control'} {tmp_path / 'sloped'} --block 4 --out " \
+                             f"{tmp_path / 'cmp'}"
     longer = {**got, "runs": [got["runs"][0], {**got["runs"][1], "agents": [  # a branch run on past its control's end
         {**ag, "first_episodes": [*ag["first_episodes"], 33], "success": [*ag["success"], 1.0],
          "median_mm": [*ag["median_mm"], 0.5]} for ag in got["runs"][1]["agents"]]}]}
@@ -763,24 +547,21 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
     for bad, words in (([str(tmp_path / "sloped"), str(tmp_path / "control")], "must be the control"),
                        ([str(out), str(tmp_path / "sloped")], "not a branch"),
                        ([str(tmp_path / "control")], "at least one branch")):
-        run = subprocess.run([*compare, *bad, "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
-        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
+        assert words in cli_refuses(capfd, "compare-branches", *bad, "--out", tmp_path / "x"), bad
 
 
-def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_study, tmp_path):
-    """``branch_study.py --agents``: the branch holds only the chosen agents (their episodes, the hub's
+def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_study, tmp_path, capfd):
+    """``warpworm branch --agents``: the branch holds only the chosen agents (their episodes, the hub's
     rows, their policies), keeps the grid's agent numbers, and runs on exactly as those agents do in
     a branch of all of them (the worlds do not interact; each SB3 agent has its own stream). The
     figures, compare_branches (over the shared agents) and bad --agents values work by number."""
     from warpworm.study.figures import make_all
 
     out, _ = tiny_study
-    script = [sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20",
-              "--reward-distance-unit", "0.001"]
+    branch = ["branch", out, "--at", "20", "--reward-distance-unit", "0.001"]
     for name, extra in (("all", []), ("some", ["--agents", "3,1"])):
-        run = subprocess.run([*script, "--out", str(tmp_path / name), *extra], capture_output=True, text=True, timeout=120)
-        assert run.returncode == 0, run.stderr
-    assert "agents 1, 3" in run.stdout
+        cli_ok(*branch, "--out", tmp_path / name, *extra)
+    assert "agents 1, 3" in capfd.readouterr().out
     some = tmp_path / "some"
     info = json.loads((some / "study.json").read_text())
     assert [a["agent"] for a in info["agents"]] == [1, 3] and info["config"]["agent_ids"] == [1, 3]
@@ -800,25 +581,19 @@ def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_stu
     make_all(some)
     table = (some / "figures" / "results.md").read_text()
     assert "| 1 | 2 | non-adaptive |" in table and "| 3 | 7 | non-adaptive |" in table
-    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
-                          str(tmp_path / "control")], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
+    branch_study(out, 20, tmp_path / "control", {})
     resume_study(tmp_path / "control", progress=False)
-    compare = [sys.executable, str(ROOT / "scripts" / "compare_branches.py"), str(tmp_path / "control")]
-    run = subprocess.run([*compare, str(some), "--block", "5", "--out", str(tmp_path / "cmp")],
-                         capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
+    cli_ok("compare-branches", tmp_path / "control", some, "--block", "5", "--out", tmp_path / "cmp")
     got = json.loads((tmp_path / "cmp" / "branches.json").read_text())
     assert [[ag["agent"] for ag in r["agents"]] for r in got["runs"]] == [[1, 3], [1, 3]]
     assert got["runs"][1]["agents"][1]["success"][0] == np.mean(b["success_tier"][1, 20:25] == 2)
     for bad, words in ((["--agents", "1,9"], "[9] not in the study"), (["--agents", "1,1"], "give each agent once"),
                        (["--agents", "one"], "comma-separated agent numbers")):
-        run = subprocess.run([*script, "--out", str(tmp_path / "x"), *bad], capture_output=True, text=True, timeout=120)
-        assert run.returncode == 2 and words in run.stderr, (bad, run.stderr)
+        assert words in cli_refuses(capfd, *branch, "--out", tmp_path / "x", *bad), bad
 
 
 def test_a_branch_of_some_agents_of_a_batched_study_goes_on_with_their_state_and_streams(tmp_path):
-    """``branch_study.py --agents`` of a batched-learner study: the branch's learner file holds the
+    """``warpworm branch --agents`` of a batched-learner study: the branch's learner file holds the
     chosen agents' rows of every per-agent entry (parameters, Adam moments, buffers, streams), and
     run on it draws exactly the random numbers a branch of all agents draws for them (their streams
     at the end are equal, bit for bit), with episodes equal to that branch's to float rounding (the
@@ -829,11 +604,8 @@ def test_a_branch_of_some_agents_of_a_batched_study_goes_on_with_their_state_and
 
     out = tmp_path / "source"
     run_study(StudyConfig(**{**TINY, "learner": "batched"}), out, progress=False)
-    script = [sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20",
-              "--reward-distance-unit", "0.001"]
-    for name, extra in (("all", []), ("some", ["--agents", "3,1"])):
-        run = subprocess.run([*script, "--out", str(tmp_path / name), *extra], capture_output=True, text=True, timeout=120)
-        assert run.returncode == 0, run.stderr
+    for name, agents in (("all", None), ("some", "3,1")):
+        branch_study(out, 20, tmp_path / name, {"reward_distance_unit": 0.001}, agents)
     some = tmp_path / "some"
     assert sorted(p.name for p in (some / "agents").iterdir()) == ["batched_ep0000020.pt"]
     load_pt = lambda path: torch.load(path, map_location="cpu", weights_only=True)
@@ -877,9 +649,7 @@ def test_a_resumed_fatigue_study_keeps_each_muscles_capacity(tmp_path):
     run_study(cfg, out, progress=False)
     assert "capacity" in np.load(out / "hub" / "state_0000020.npz").files
     branch = tmp_path / "branch"
-    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "branch_study.py"), str(out), "--at", "20", "--out",
-                          str(branch)], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
+    branch_study(out, 20, branch, {})
     resume_study(branch, progress=False)
     src, again = load(out), load(branch)
     assert np.all(src["capacity"][:, 19] < 1.0)  # the muscles are tired at the checkpoint

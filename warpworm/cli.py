@@ -6,6 +6,10 @@ written, a Warp device this machine does not have -- ends in one line on stderr,
 simulation starts; ``warpworm --debug ...`` raises it with its traceback instead. Any other
 exception is a bug and keeps its traceback. Warp's start-up and module-load lines are shown only
 with ``--verbose``.
+
+The commands that read finished studies (``compare``, ``branch``, ``compare-branches``,
+``compare-rankings``, ``replay``, ``update-signal``, ``where-runs-part``) are the modules of
+:mod:`warpworm.analysis`: each gives its command's arguments and runs it.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ import os
 import sys
 from pathlib import Path
 
+from .analysis import VERBS as ANALYSES
+from .analysis import module as analysis_module
 from .rundir.errors import RunFolderError
 from .rundir.resume import changeable_flags
 
@@ -211,7 +217,16 @@ def build_parser() -> argparse.ArgumentParser:
                         help="how far a study (running or stopped) is: episodes on disk, measured "
                              "rate, time left (from RUN_DIR/hub/progress.jsonl; quick, no figures)")
     pg.add_argument("run", help="study directory")
+    _add_analyses(sub, common)
     return parser
+
+
+def _add_analyses(sub, common: argparse.ArgumentParser) -> None:
+    """A command per module of :mod:`warpworm.analysis`, with the module's help line and arguments."""
+    for verb in ANALYSES:
+        analysis = analysis_module(verb)
+        analysis.add_arguments(sub.add_parser(verb, parents=[common], help=analysis.HELP,
+                                              description=analysis.__doc__.split("\n")[0]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -246,6 +261,8 @@ def _run(args: argparse.Namespace) -> int:
     _start_warp(args.verbose)
     for device, source, fix in _devices_asked(args):
         _check_device(device, source, fix)
+    if args.command in ANALYSES:
+        return analysis_module(args.command).run(args)
     if args.command in ("study", "figures"):
         if args.command == "figures":
             from .study.figures import make_all
@@ -449,6 +466,9 @@ def _devices_asked(args: argparse.Namespace) -> list[tuple[str, str, str]]:
     if args.command in ("eval", "record") and args.run is not None:
         device = _run_config(args.run).get("device", "cpu")
         return [(device, f"the run's device {device} (its run.json)", "add --device cpu")]
+    if args.command == "replay":
+        device = _study_info(args.study).get("config", {}).get("device", "cpu")
+        return [(device, f"the study's device {device} (its study.json)", "add --device cpu")]
     return []
 
 
@@ -720,8 +740,75 @@ def _check_progress(args) -> None:
     _progress_logs(args.run)
 
 
-_CHECKS = dict(demo=_check_demo, worm=_check_worm, train=_check_train, eval=_check_eval, record=_check_record,
-               study=_check_study, figures=_check_figures, progress=_check_progress, codesign=_check_codesign)
+def _check_study_agents(study: Path, agents: str | None) -> None:
+    """``study`` is a study folder and ``agents`` (``--agents``) names some of its agents."""
+    from .study.recorded import choose_agents
+
+    choose_agents(_study_info(study), agents)
+
+
+def _check_compare(args) -> None:
+    neither = [str(r) for r in args.runs if not (r.suffix == ".json" and r.is_file()) and not (r / "study.json").exists()]
+    if neither:
+        raise FileNotFoundError("neither a study directory (study.json missing) nor a comparison.json: "
+                                + ", ".join(neither))
+    _check_writable_dir(args.out, "--out")
+
+
+def _check_branch(args) -> None:
+    _check_study_agents(args.study, args.agents)
+    u = args.reward_distance_unit
+    if u is not None and not 0 < u < float("inf"):
+        raise ValueError(f"--reward-distance-unit must be a positive length [m], got {u}")
+    _check_writable_dir(args.out, "--out")
+
+
+def _check_compare_branches(args) -> None:
+    _at_least(args.block, 1, "--block")
+    if len(args.runs) < 2:
+        raise ValueError("give the control and at least one branch")
+    _check_writable_dir(args.out, "--out")
+
+
+def _check_compare_rankings(args) -> None:
+    from .codesign.run import parse_ks
+
+    _check_corner(args.corner)
+    for study in args.studies:
+        _study_info(study)
+    parse_ks(args.k)
+    _at_least(args.last, 1, "--last")
+    _check_writable_dir(args.out, "--out")
+
+
+def _check_replay(args) -> None:
+    _check_study_agents(args.study, args.agents)
+    _at_least(args.last, 1, "--last")
+    _check_writable_dir(args.out, "--out")
+
+
+def _check_update_signal(args) -> None:
+    _check_study_agents(args.study, args.agents)
+    _at_least(args.last, 2, "--last")
+    _check_writable_dir(args.out, "--out")
+
+
+def _check_where_runs_part(args) -> None:
+    from .analysis.parting import parse_columns
+
+    _study_info(args.first)
+    _study_info(args.second)
+    if not parse_columns(args.columns):
+        raise ValueError(f"--columns {args.columns!r}: give comma-separated result columns, e.g. reward,A")
+    _at_least(args.atol, 0, "--atol")
+    _check_writable_dir(args.out, "--out")
+
+
+_CHECKS = {"demo": _check_demo, "worm": _check_worm, "train": _check_train, "eval": _check_eval,
+           "record": _check_record, "study": _check_study, "figures": _check_figures, "progress": _check_progress,
+           "codesign": _check_codesign, "compare": _check_compare, "branch": _check_branch,
+           "compare-branches": _check_compare_branches, "compare-rankings": _check_compare_rankings,
+           "replay": _check_replay, "update-signal": _check_update_signal, "where-runs-part": _check_where_runs_part}
 
 
 def _default_patterns():

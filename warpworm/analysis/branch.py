@@ -1,10 +1,10 @@
 """Branch a finished (or stopped) study at one of its checkpoints, with a changed option, to run on.
 
-    python scripts/branch_study.py runs/adapt --at 8000 --reward-distance-unit 0.001 --out runs/adapt-sloped-8000
-    python -m warpworm study --resume --out runs/adapt-sloped-8000 --no-progress
+    warpworm branch runs/adapt --at 8000 --reward-distance-unit 0.001 --out runs/adapt-sloped-8000
+    warpworm study --resume --out runs/adapt-sloped-8000 --no-progress
 
-    python scripts/branch_study.py runs/adapt --at 8000 --out runs/adapt-control-8000   # the control: nothing changed
-    python scripts/branch_study.py runs/adapt --at 8000 --agents 2,3 --reward-distance-unit 0.001 --out runs/adapt-sloped-8000-23
+    warpworm branch runs/adapt --at 8000 --out runs/adapt-control-8000   # the control: nothing changed
+    warpworm branch runs/adapt --at 8000 --agents 2,3 --reward-distance-unit 0.001 --out runs/adapt-sloped-8000-23
 
 What would the agents have done from episode N on had the task been different? The branch holds
 the study's first N episodes (its result parts, the hub's checkpoint N with the ceilings and
@@ -15,7 +15,9 @@ stopped study. On resuming, the SB3 workers reseed each agent's random stream at
 branched at the same N with nothing changed draw the same random numbers from N on: compare a
 change against that control (the SB3 workers' source itself drew other numbers after N; a batched
 study's control branch repeats the source's own episodes exactly, tested).
-``branch.json`` in the branch records the source, N, the changes and the agents.
+``branch.json`` in the branch records the source, N, the changes and the agents. The branch is
+written under its folder's writer lock (:func:`warpworm.rundir.writer_lock`), its JSON files whole
+or not at all.
 
 ``--agents`` branches some of the study's agents (numbers as in its ``study.json``): the branch
 holds only their episodes, checkpoint and policies, and costs that share of the study to run on.
@@ -39,8 +41,10 @@ import json
 import shutil
 from pathlib import Path
 
-from warpworm.study import StudyConfig
-from warpworm.study.recorded import choose_agents
+from ..rundir import writer_lock
+from ..rundir.files import write_text_atomic
+from ..study import StudyConfig
+from ..study.recorded import choose_agents
 
 
 def pick_agents(info: dict, agents: str | None) -> list[int]:
@@ -80,23 +84,26 @@ def _copy_batched(src: Path, dst: Path, rows: list[int]) -> None:
     streams in one file) with only the agents at ``rows``."""
     import torch
 
-    from warpworm.learners import BatchedPPO
+    from ..learners import BatchedPPO
 
     sd = torch.load(src, map_location="cpu", weights_only=True)
     torch.save(BatchedPPO.select_agents(sd, rows), dst)
 
 
-def branch(source: Path, at: int, out: Path, changes: dict, agents: str | None = None) -> dict:
-    """Copy ``source``'s first ``at`` episodes and its checkpoint ``at`` to ``out`` with the config
-    ``changes`` -- of every agent, or of the comma-separated agent numbers ``agents`` -- and return what
-    ``branch.json`` records. Raises ValueError (with the reason) where ``source`` has no complete
-    checkpoint ``at``, a result part straddles it, ``out`` exists or ``agents`` is not the study's."""
-    info = json.loads((source / "study.json").read_text())
-    cfg = info["config"]
-    rows = pick_agents(info, agents)
-    chosen = [info["agents"][r] for r in rows]
-    hub = source / "hub"
-    complete = sorted(int(p.name.split("_")[1]) for p in hub.glob("complete_*"))
+def _policies(source: Path, info: dict, chosen: list[dict], at: int) -> list[Path]:
+    """The policies saved at episode ``at`` of the ``chosen`` agents: SB3 workers' zips, or the batched
+    learner's one file of all agents."""
+    learner = info.get("learner", info["config"].get("learner", "sb3"))
+    agents_dir = source / "agents"
+    if learner == "batched":
+        return [agents_dir / f"batched_ep{at:07d}.pt"]
+    return [agents_dir / f"agent{int(a['agent']):03d}_ep{at:07d}.zip" for a in chosen]
+
+
+def _check_source(source: Path, at: int, out: Path, policies: list[Path]) -> list[tuple[Path, int, int]]:
+    """Raise ValueError where ``source`` cannot be branched at ``at`` into ``out``; else return its
+    result parts with their first and last episodes (``part-<a>-<b>``)."""
+    complete = sorted(int(p.name.split("_")[1]) for p in (source / "hub").glob("complete_*"))
     if at not in complete:
         raise ValueError(f"{source}: no complete checkpoint at episode {at:,} "
                          f"(its checkpoints: {', '.join(f'{n:,}' for n in complete) or 'none'})")
@@ -108,77 +115,93 @@ def branch(source: Path, at: int, out: Path, changes: dict, agents: str | None =
         raise ValueError(f"{source}: the result part {straddling[0]} straddles episode {at:,}")
     if (source / "shards").exists():
         raise ValueError(f"{source}: a Ray-sharded study; branch one of its shards instead")
-    learner = info.get("learner", cfg.get("learner", "sb3"))
-    agents_dir = source / "agents"
-    policies = ([agents_dir / f"batched_ep{at:07d}.pt"] if learner == "batched" else
-                [agents_dir / f"agent{int(a['agent']):03d}_ep{at:07d}.zip" for a in chosen])
     missing = [p.name for p in policies if not p.is_file()]
     if missing:
         raise ValueError(f"{source}: the policies saved at episode {at:,} are missing ({', '.join(missing[:3])})")
+    return spans
+
+
+def branch(source: Path, at: int, out: Path, changes: dict, agents: str | None = None) -> dict:
+    """Copy ``source``'s first ``at`` episodes and its checkpoint ``at`` to ``out`` with the config
+    ``changes`` -- of every agent, or of the comma-separated agent numbers ``agents`` -- and return what
+    ``branch.json`` records. Raises ValueError (with the reason) where ``source`` has no complete
+    checkpoint ``at``, a result part straddles it, ``out`` exists or ``agents`` is not the study's."""
+    info = json.loads((source / "study.json").read_text())
+    cfg = info["config"]
+    rows = pick_agents(info, agents)
+    chosen = [info["agents"][r] for r in rows]
+    policies = _policies(source, info, chosen, at)
+    spans = _check_source(source, at, out, policies)
     new_cfg = {**cfg, **changes}
     if agents is not None:
         new_cfg["agent_ids"] = [int(a["agent"]) for a in chosen]  # the grid's numbers
     if new_cfg["episodes"] <= at:
         raise ValueError(f"--episodes must be more than the branch point {at:,}, got {new_cfg['episodes']:,}")
+    defaults = dataclasses.asdict(StudyConfig())  # a study written before an option existed ran with its default
+    record = dict(source=str(source), at=at, changes={k: [cfg.get(k, defaults[k]), v] for k, v in changes.items()},
+                  agents=[int(a["agent"]) for a in chosen])
+    with writer_lock(out, "warpworm branch"):
+        _copy_checkpoint(source, out, at, spans, rows, info, policies, agents is not None)
+        write_text_atomic(out / "study.json", json.dumps({**info, "config": new_cfg, "agents": chosen}, indent=2))
+        write_text_atomic(out / "branch.json", json.dumps(record, indent=2))
+    return record
+
+
+def _copy_checkpoint(source: Path, out: Path, at: int, spans: list, rows: list[int], info: dict,
+                     policies: list[Path], some: bool) -> None:
+    """Into ``out``: the result parts before ``at``, the hub's checkpoint ``at``, the policies saved
+    there and the worm config copy, each of the agents at ``rows`` (all of them unless ``some``)."""
+    chosen = [info["agents"][r] for r in rows]
     for sub in ("results", "hub", "agents"):
         (out / sub).mkdir(parents=True)
-    numbers = None if agents is None else {int(a["agent"]) for a in chosen}
+    numbers = {int(a["agent"]) for a in chosen} if some else None
     for p, a, b in spans:
         if b <= at:
             _copy_part(p, out / "results" / p.name, numbers)
+    hub = source / "hub"
     shutil.copy2(hub / f"complete_{at:07d}", out / "hub")  # the one checkpoint the branch holds
     _copy_state(hub / f"state_{at:07d}.npz", out / "hub" / f"state_{at:07d}.npz", rows, len(info["agents"]))
     for p in policies:
-        if learner == "batched" and agents is not None:
+        if p.suffix == ".pt" and some:
             _copy_batched(p, out / "agents" / p.name, rows)
         else:
             shutil.copy2(p, out / "agents" / p.name)
     if (source / "worm.toml").is_file():
         shutil.copy2(source / "worm.toml", out / "worm.toml")
-    (out / "study.json").write_text(json.dumps({**info, "config": new_cfg, "agents": chosen}, indent=2))
-    defaults = dataclasses.asdict(StudyConfig())  # a study written before an option existed ran with its default
-    record = dict(source=str(source), at=at, changes={k: [cfg.get(k, defaults[k]), v] for k, v in changes.items()},
-                  agents=[int(a["agent"]) for a in chosen])
-    (out / "branch.json").write_text(json.dumps(record, indent=2))
-    return record
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("study", type=Path, help="the study to branch (with study.json, hub/, agents/ and results/)")
-    p.add_argument("--at", type=int, required=True, help="the checkpoint episode to branch at")
-    p.add_argument("--out", type=Path, required=True, help="the new study folder (must not exist)")
-    p.add_argument("--reward-distance-unit", type=float, default=None, metavar="U",
-                   help="u [m] of the reward's distance term -(n/u)^2 from the branch point on (the paper's: 1)")
-    p.add_argument("--episodes", type=int, default=None, help="the study's new last episode (default: the source's)")
-    p.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
-                   help="switch atrophy on or off from the branch point on")
-    p.add_argument("--agents", default=None, metavar="N,N",
-                   help="branch only these agents (comma-separated numbers from the study's study.json; "
-                        "default all)")
-    args = p.parse_args(argv)
-    if not (args.study / "study.json").is_file():
-        p.error(f"{args.study}: not a study directory (no study.json)")
-    changes = {}
-    if args.reward_distance_unit is not None:
-        u = args.reward_distance_unit
-        if not (u > 0 and u < float("inf")):
-            p.error(f"--reward-distance-unit must be a positive length [m], got {u}")
-        changes["reward_distance_unit"] = u
-    if args.episodes is not None:
-        changes["episodes"] = args.episodes
-    if args.atrophy is not None:
-        changes["atrophy"] = args.atrophy
-    try:
-        record = branch(args.study, args.at, args.out, changes, args.agents)
-    except ValueError as e:
-        p.error(str(e))
+HELP = ("branch a study at one of its checkpoints, with an option changed, into a new study folder to "
+        "continue with warpworm study --resume")
+"""The command's line in ``warpworm --help``."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``warpworm branch``'s arguments."""
+    parser.add_argument("study", type=Path, help="the study to branch (with study.json, hub/, agents/ and results/)")
+    parser.add_argument("--at", type=int, required=True, help="the checkpoint episode to branch at")
+    parser.add_argument("--out", type=Path, required=True, help="the new study folder (must not exist)")
+    parser.add_argument("--reward-distance-unit", type=float, default=None, metavar="U",
+                        help="u [m] of the reward's distance term -(n/u)^2 from the branch point on (the paper's: 1)")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="the study's new last episode (default: the source's)")
+    parser.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
+                        help="switch atrophy on or off from the branch point on")
+    parser.add_argument("--agents", default=None, metavar="N,N",
+                        help="branch only these agents (comma-separated numbers from the study's study.json; "
+                             "default all)")
+
+
+def given_changes(args: argparse.Namespace) -> dict:
+    """The study config fields the flags change (those given)."""
+    given = dict(reward_distance_unit=args.reward_distance_unit, episodes=args.episodes, atrophy=args.atrophy)
+    return {k: v for k, v in given.items() if v is not None}
+
+
+def run(args: argparse.Namespace) -> int:
+    """``warpworm branch``: write the branch and say how to continue it."""
+    record = branch(args.study, args.at, args.out, given_changes(args), args.agents)
     words = ", ".join(f"{k}: {a} -> {b}" for k, (a, b) in record["changes"].items()) or "nothing changed (a control)"
     some = "" if args.agents is None else f"; agents {', '.join(map(str, record['agents']))}"
     print(f"{args.out}: {args.study} at episode {args.at:,}{some}; {words}\n"
-          f"continue it with: python -m warpworm study --resume --out {args.out}")
+          f"continue it with: warpworm study --resume --out {args.out}")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,11 +1,11 @@
 """How alike are the muscle rankings of single agents, within a study and across studies?
 
-    python scripts/compare_rankings.py runs/adapt runs/atrophy runs/fatigue --corner 8 --k 6,12,20 --out docs/rankings
+    warpworm compare-rankings runs/adapt runs/atrophy runs/fatigue --corner 8 --k 6,12,20 --out docs/rankings
 
 Each successful agent of ``--corner`` in each study is ranked on its own by ``warpworm codesign``'s
 score (:func:`warpworm.codesign.ranking.rank_muscles`: the mean force per unit area A lambda [Pa] a
 muscle produced in the agent's successful episodes among its last ``--last`` episodes). For every
-pair of agents the script counts the muscles their top-k lists share, for each k, and reports the
+pair of agents the comparison counts the muscles their top-k lists share, for each k, and reports the
 pairs grouped as:
 
 - "within": two seeds of one study;
@@ -40,9 +40,10 @@ from pathlib import Path
 
 import numpy as np
 
-from warpworm.codesign.ranking import DEFAULT_LAST, rank_muscles, read_study_tail, top_k_membership
-from warpworm.codesign.run import parse_ks
-from warpworm.study.runner import StudyConfig
+from ..codesign.ranking import DEFAULT_LAST, rank_muscles, read_study_tail, top_k_membership
+from ..codesign.run import parse_ks
+from ..study.runner import StudyConfig
+from .common import write_report
 
 
 CONDITION_KEYS = ("atrophy", "fatigue", "dtype", "episodes", "episode_duration", "n_steps")
@@ -159,30 +160,25 @@ def _count(v: float) -> str:
     return str(int(round(v))) if abs(v - round(v)) < 1e-9 else f"{v:.1f}"
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("studies", nargs="+", type=Path, help="study directories (with their results/*.parquet)")
-    p.add_argument("--corner", type=int, required=True, help="the corner whose agents are ranked (1-8)")
-    p.add_argument("--k", default="6,12,20", help="comma-separated list lengths (default 6,12,20)")
-    p.add_argument("--last", type=int, default=DEFAULT_LAST,
-                   help=f"episodes at the end of each agent's run that the score looks at (default {DEFAULT_LAST})")
-    p.add_argument("--out", type=Path, required=True)
-    args = p.parse_args()
-    if not 1 <= args.corner <= 8:
-        raise SystemExit(f"compare_rankings.py: error: --corner must be 1..8, got {args.corner}")
-    missing = [str(s) for s in args.studies if not (s / "study.json").exists()]
-    if missing:
-        raise SystemExit(f"compare_rankings.py: error: not a study directory (study.json missing): {', '.join(missing)}")
-    try:
-        rec = compare(args.studies, args.corner, parse_ks(args.k), args.last)
-    except ValueError as e:
-        raise SystemExit(f"compare_rankings.py: error: {e}") from None
-    args.out.mkdir(parents=True, exist_ok=True)
+HELP = "how many muscles the top-k rankings of single agents share, within and across studies"
+"""The command's line in ``warpworm --help``."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``warpworm compare-rankings``' arguments."""
+    parser.add_argument("studies", nargs="+", type=Path, metavar="STUDY",
+                        help="study directories (with their results/*.parquet)")
+    parser.add_argument("--corner", type=int, required=True, help="the corner whose agents are ranked (1-8)")
+    parser.add_argument("--k", default="6,12,20", help="comma-separated list lengths (default 6,12,20)")
+    parser.add_argument("--last", type=int, default=DEFAULT_LAST,
+                        help=f"episodes at the end of each agent's run that the score looks at (default {DEFAULT_LAST})")
+    parser.add_argument("--out", type=Path, required=True, help="folder for rankings.md and rankings.json")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``warpworm compare-rankings``: the pairs of ``--corner``'s agents, written to ``--out``."""
+    rec = compare(args.studies, args.corner, parse_ks(args.k), args.last)
     md = markdown(rec)
-    (args.out / "rankings.md").write_text(md)
-    (args.out / "rankings.json").write_text(json.dumps(rec, indent=1))
+    write_report(args.out, {"rankings.md": md, "rankings.json": rec}, indent=1)
     print(md)
-
-
-if __name__ == "__main__":
-    main()
+    return 0

@@ -1,8 +1,8 @@
 """Branches of one study against their control, block by block after the branch point.
 
-    python scripts/compare_branches.py runs/adapt-control-8000 runs/adapt-sloped-8000 --out docs/branch-8000
+    warpworm compare-branches runs/adapt-control-8000 runs/adapt-sloped-8000 --out docs/branch-8000
 
-Each run is a branch made by ``scripts/branch_study.py`` from the same study at the same episode N
+Each run is a branch made by ``warpworm branch`` (:mod:`warpworm.analysis.branch`) from the same study at the same episode N
 (its ``branch.json`` says so); the first is the control (nothing changed). Per agent and per block
 of ``--block`` episodes from N on: the success rate (n < d = 1 mm) and the median distance to the
 target [mm], for the control and each branch, over the agents all runs hold (a branch made with
@@ -15,15 +15,15 @@ run has no such block. Writes ``branches.md``, ``branches.json`` and
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import agent_rows, episodes_per_agent, load
-from warpworm.task.reward import SUCCESS_RADIUS
+from ..plotting import _pyplot, save_figure
+from ..study.figures import agent_rows, episodes_per_agent, load
+from ..task.reward import SUCCESS_RADIUS
+from .common import or_nan, stamp, write_report
 
 
 def blocks(data: dict, i: int, start: int, block: int) -> dict:
@@ -47,7 +47,7 @@ def compare(runs: list[Path], block: int) -> dict:
     for r in runs:
         path = r / "branch.json"
         if not path.is_file():
-            raise ValueError(f"{r}: not a branch (no branch.json; make one with scripts/branch_study.py)")
+            raise ValueError(f"{r}: not a branch (no branch.json; make one with warpworm branch)")
         records.append(json.loads(path.read_text()))
     if len({(str(Path(rec["source"]).resolve()), rec["at"]) for rec in records}) != 1:
         raise ValueError("the runs are branches of different studies or points: " +
@@ -94,16 +94,14 @@ def markdown(result: dict, meta: dict) -> str:
 
 
 def figure(result: dict, path: Path) -> Path:
-    from warpworm.plotting import _pyplot, save_figure
-
+    """``branches.png``: per agent, each run's median distance per block [mm] against the success radius."""
     plt = _pyplot()
-
     agents = result["runs"][0]["agents"]
     fig, axes = plt.subplots(1, len(agents), figsize=(3.0 * len(agents), 3.2), sharey=True, squeeze=False)
     for k, ax in enumerate(axes[0]):
         for run in result["runs"]:
             b = run["agents"][k]
-            ax.plot(b["first_episodes"], [np.nan if m is None else m for m in b["median_mm"]], "o-", ms=3,
+            ax.plot(b["first_episodes"], or_nan(b["median_mm"]), "o-", ms=3,
                     label=run["label"])
         ax.axhline(1e3 * SUCCESS_RADIUS, color="k", lw=0.8, ls="--")
         ax.set_title(f"agent {agents[k]['agent']}, corner {agents[k]['corner']}", fontsize=9)
@@ -114,30 +112,24 @@ def figure(result: dict, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("runs", type=Path, nargs="+", help="the control branch, then the branches to compare with it")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--block", type=int, default=100, help="episodes per block (default 100)")
-    args = p.parse_args(argv)
-    if args.block < 1:
-        p.error(f"--block must be at least 1, got {args.block}")
-    if len(args.runs) < 2:
-        p.error("give the control and at least one branch")
-    try:
-        result = compare(args.runs, args.block)
-    except (ValueError, FileNotFoundError) as e:
-        p.error(str(e))
-    words = sys.argv[1:] if argv is None else argv
-    meta = dict(command="python scripts/compare_branches.py " + " ".join(words), date=datetime.date.today().isoformat())
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "branches.json").write_text(json.dumps(dict(**meta, **result), indent=2))
+HELP = "branches of one study against their control, block by block after the branch point"
+"""The command's line in ``warpworm --help``."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``warpworm compare-branches``' arguments."""
+    parser.add_argument("runs", type=Path, nargs="+", metavar="BRANCH",
+                        help="the control branch, then the branches to compare with it")
+    parser.add_argument("--out", type=Path, required=True, help="folder for branches.md, branches.json and branches.png")
+    parser.add_argument("--block", type=int, default=100, help="episodes per block (default 100)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``warpworm compare-branches``: the blocks of every run, written to ``--out``."""
+    result = compare(args.runs, args.block)
+    meta = stamp(args)
     md = markdown(result, meta)
-    (args.out / "branches.md").write_text(md)
+    write_report(args.out, {"branches.json": dict(**meta, **result), "branches.md": md}, indent=2)
     figure(result, args.out / "branches.png")
     print(md)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,12 +1,12 @@
 """Where do two studies' runs of the same agents part? Episode by episode, agent by agent.
 
-    python scripts/where_runs_part.py runs/adapt runs/atrophy --out docs/part-adapt-atrophy
+    warpworm where-runs-part runs/adapt runs/atrophy --out docs/part-adapt-atrophy
 
 Agents are paired by (corner, seed, adaptive mode): in two studies they start from the same policy,
 so their episodes agree until something separates them -- another muscle option (atrophy changes
 the ceilings from the first adaptation step on), another device or Warp version (float32 rounding,
 which PPO then amplifies), or a bug that couples agents. For every pair, over the episodes both
-studies have, the script reports the first episode (1-based) in which any of ``--columns`` differs
+studies have, the analysis reports the first episode (1-based) in which any of ``--columns`` differs
 by more than ``--atol`` (0: bit for bit), which columns differ there, and in how many of the
 compared episodes the two runs differ. Vector columns (A, lambda, force, strain, capacity: one value
 per muscle) differ where any muscle does. Agents of one study without a partner in the other are
@@ -16,12 +16,12 @@ listed, not compared. Writes ``part.md`` and ``part.json`` to ``--out`` and prin
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import load
+from ..study.figures import load
+from .common import write_report
 
 COLUMNS = ("reward", "distance_m", "A", "lambda")
 """Compared by default: what the agent did (A, its activations), what it got (reward, distance in m)
@@ -66,6 +66,7 @@ def parting(a: dict, b: dict, columns=COLUMNS, atol: float = 0.0) -> dict:
 
 
 def table(result: dict, names: tuple[str, str]) -> str:
+    """``part.md``: one row per pair, then a line per agent without a partner."""
     lines = [f"# Where the runs of {names[0]} and {names[1]} part", "",
              "| corner | seed | adaptive | episodes compared | first episode that differs | columns that differ there | episodes that differ |",
              "|---:|---:|---|---:|---:|---|---:|"]
@@ -78,32 +79,33 @@ def table(result: dict, names: tuple[str, str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    p.add_argument("first", type=Path, help="a study directory (with study.json and results/)")
-    p.add_argument("second", type=Path, help="another study directory")
-    p.add_argument("--columns", default=",".join(COLUMNS),
-                   help=f"result columns to compare, comma-separated (default: {','.join(COLUMNS)})")
-    p.add_argument("--atol", type=float, default=0.0,
-                   help="absolute difference above which a value counts as different, in the column's "
-                        "unit (default 0: bit for bit)")
-    p.add_argument("--out", type=Path, required=True, help="folder for part.md and part.json")
-    args = p.parse_args()
-    if args.atol < 0:
-        p.error(f"--atol must be >= 0, got {args.atol}")
-    columns = tuple(c.strip() for c in args.columns.split(",") if c.strip())
-    try:
-        result = parting(load(args.first), load(args.second), columns, args.atol)
-    except (ValueError, FileNotFoundError) as e:
-        p.error(str(e))
-    args.out.mkdir(parents=True, exist_ok=True)
+HELP = "the first episode in which two studies' runs of the same agents differ"
+"""The command's line in ``warpworm --help``."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``warpworm where-runs-part``'s arguments."""
+    parser.add_argument("first", type=Path, metavar="STUDY_A", help="a study directory (with study.json and results/)")
+    parser.add_argument("second", type=Path, metavar="STUDY_B", help="another study directory")
+    parser.add_argument("--columns", default=",".join(COLUMNS),
+                        help=f"result columns to compare, comma-separated (default: {','.join(COLUMNS)})")
+    parser.add_argument("--atol", type=float, default=0.0,
+                        help="absolute difference above which a value counts as different, in the column's "
+                             "unit (default 0: bit for bit)")
+    parser.add_argument("--out", type=Path, required=True, help="folder for part.md and part.json")
+
+
+def parse_columns(text: str) -> tuple[str, ...]:
+    """``--columns``: the comma-separated column names, blanks left out."""
+    return tuple(c.strip() for c in text.split(",") if c.strip())
+
+
+def run(args: argparse.Namespace) -> int:
+    """``warpworm where-runs-part``: pair the two studies' agents and write where they part to ``--out``."""
+    names = parse_columns(args.columns)
+    result = parting(load(args.first), load(args.second), names, args.atol)
     md = table(result, (str(args.first), str(args.second)))
-    (args.out / "part.md").write_text(md)
-    (args.out / "part.json").write_text(json.dumps(dict(first=str(args.first), second=str(args.second),
-                                                        columns=list(columns), atol=args.atol, **result), indent=1))
+    write_report(args.out, {"part.md": md, "part.json": dict(first=str(args.first), second=str(args.second),
+                                                             columns=list(names), atol=args.atol, **result)}, indent=1)
     print(md)
-
-
-if __name__ == "__main__":
-    main()
+    return 0

@@ -1,11 +1,11 @@
 """Did an agent's policy leave its corner, or did its ceilings move under its action? Replay and swap.
 
-    python scripts/replay_at_ceilings.py runs/adapt --out docs/replay-adapt          # every agent that reached
-    python scripts/replay_at_ceilings.py runs/adapt --agents 2,3 --reference first-success --last 50 --out /tmp/r
+    warpworm replay runs/adapt --out docs/replay-adapt          # every agent that reached
+    warpworm replay runs/adapt --agents 2,3 --reference first-success --last 50 --out /tmp/r
 
 Each episode of the task is one action A held for T seconds from rest, and a muscle's tension is
 A lambda pi r^2: the activation A [0-1] and the ceiling lambda [Pa] enter the physics only as
-their product. For every chosen agent the script takes its **reference** episode (by default its
+their product. For every chosen agent the replay takes its **reference** episode (by default its
 last success; ``first-success`` or a 1-based episode number instead) and its **final** episodes
 (the last ``--last`` ones; the policy is stochastic, so one draw does not decide), and replays
 through the task's own env (the study's worm, dtype and episode duration; one world per replay,
@@ -37,16 +37,15 @@ an unstable recorded episode counts as given back where its replay is unstable t
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import episodes_per_agent
-from warpworm.study.recorded import read_study
-from warpworm.task.reward import SUCCESS_RADIUS
+from ..plotting import _pyplot, save_figure
+from ..study.figures import episodes_per_agent
+from ..study.recorded import read_study
+from ..task.reward import SUCCESS_RADIUS
+from .common import add_study_arguments, agent_fields, or_nan, stamp, task_env, write_report
 
 KINDS = ("final, as recorded", "ceilings alone", "policy alone", "reference forces")
 """The replays of every final episode, in the order of the module docstring."""
@@ -102,9 +101,7 @@ def replay_cases(data: dict, agents: list[int], reference: str, last: int) -> tu
             rows += [(a_f, l_f), (a_r, l_f), (a_f, l_r), (np.minimum(scaled, 1.0), l_f)]
         driven = a_r >= DRIVEN
         change = data["lambda"][i, finals[-1]][driven] / l_r[driven] if driven.any() else np.array([np.nan])
-        ag = data["agents"][i]
-        cases.append(dict(agent=int(ag["agent"]), corner=int(ag["corner"]), seed=int(ag["seed"]),
-                          adaptive=bool(ag["adaptive"]), reference_episode=r + 1,
+        cases.append(dict(**agent_fields(data["agents"][i]), reference_episode=r + 1,
                           final_episodes=[finals[0] + 1, finals[-1] + 1],
                           recorded_mm=[1e3 * float(data["distance_m"][i, e]) for e in [r, *finals]],
                           muscles_clipped=clipped, driven=int(driven.sum()),
@@ -118,38 +115,38 @@ def replay(cases: list[dict], config: dict, worm_toml: Path | None) -> None:
     """Run every case's rows in one batch of the task's env and summarise them into the case:
     the replay check, and per kind the median distance, the success fraction and the median
     error along rest -> target (all in mm)."""
-    from warpworm.task import WormReachVectorEnv
-    from warpworm.worm import LatticeWormConfig
-
-    worm_config = LatticeWormConfig.from_toml(worm_toml) if worm_toml is not None else None
     corners = [c["corner"] for c in cases for _ in c["rows"]]
-    env = WormReachVectorEnv(len(corners), targets=corners, adaptive=False, device=config.get("device", "cpu"),
-                             dtype=config.get("dtype", "float32"), episode_duration=config.get("episode_duration"),
-                             config=worm_config)
+    env = task_env(config, corners, worm_toml, device=config.get("device", "cpu"))
     env.set_state(dict(ceilings=np.array([lam for c in cases for _, lam in c["rows"]])))
     env.reset()
     _, _, _, _, info = env.step(np.array([a for c in cases for a, _ in c["rows"]]))
     record = info["final_info"]
-    rest = env.worm.rest_terminus
     start = 0
     for c in cases:
         rows = slice(start, start + len(c["rows"]))
         start = rows.stop
-        target, terminus = record["target"][rows], record["terminus"][rows]
-        toward = (target - rest) / np.linalg.norm(target - rest, axis=1, keepdims=True)
-        dist = 1e3 * record["distance"][rows]
-        past = 1e3 * np.einsum("ij,ij->i", terminus - target, toward)
-        replayed = np.concatenate([dist[:1], dist[1::len(KINDS)]])  # the reference and each final as recorded
-        c["replay_error_mm"] = replay_error(replayed, np.asarray(c["recorded_mm"]))
-        c["reference_mm"], c["reference_past_mm"] = float(dist[0]), float(past[0])
-        c["unstable_replays"] = int(record["unstable"][rows].sum())
-        c["kinds"] = {}
-        for k, name in enumerate(KINDS):
-            d, p = dist[1 + k::len(KINDS)], past[1 + k::len(KINDS)]
-            with np.errstate(invalid="ignore"):  # unstable replays (NaN) count as misses
-                c["kinds"][name] = dict(median_mm=float(np.nanmedian(d)) if np.isfinite(d).any() else None,
-                                        success=float(np.mean(d < 1e3 * SUCCESS_RADIUS)),
-                                        median_past_mm=float(np.nanmedian(p)) if np.isfinite(p).any() else None)
+        _summarise_case(c, {k: record[k][rows] for k in ("target", "terminus", "distance", "unstable")},
+                        env.worm.rest_terminus)
+
+
+def _summarise_case(c: dict, record: dict, rest: np.ndarray) -> None:
+    """Into the case ``c``: its replays' check and per-kind summaries, from the ``record`` of its
+    rows (target and terminus [m], distance [m], unstable) and the rest terminus ``rest`` [m]."""
+    target, terminus = record["target"], record["terminus"]
+    toward = (target - rest) / np.linalg.norm(target - rest, axis=1, keepdims=True)
+    dist = 1e3 * record["distance"]
+    past = 1e3 * np.einsum("ij,ij->i", terminus - target, toward)
+    replayed = np.concatenate([dist[:1], dist[1::len(KINDS)]])  # the reference and each final as recorded
+    c["replay_error_mm"] = replay_error(replayed, np.asarray(c["recorded_mm"]))
+    c["reference_mm"], c["reference_past_mm"] = float(dist[0]), float(past[0])
+    c["unstable_replays"] = int(record["unstable"].sum())
+    c["kinds"] = {}
+    for k, name in enumerate(KINDS):
+        d, p = dist[1 + k::len(KINDS)], past[1 + k::len(KINDS)]
+        with np.errstate(invalid="ignore"):  # unstable replays (NaN) count as misses
+            c["kinds"][name] = dict(median_mm=float(np.nanmedian(d)) if np.isfinite(d).any() else None,
+                                    success=float(np.mean(d < 1e3 * SUCCESS_RADIUS)),
+                                    median_past_mm=float(np.nanmedian(p)) if np.isfinite(p).any() else None)
 
 
 def replay_error(replayed: np.ndarray, recorded: np.ndarray) -> float:
@@ -194,17 +191,15 @@ def markdown(cases: list[dict], skipped: list[dict], meta: dict) -> str:
 
 
 def figure(cases: list[dict], path: Path, title: str) -> Path:
-    from warpworm.plotting import _pyplot, save_figure
-
+    """``replay.png``: per agent, the reference episode's distance and each replay kind's median
+    distance over the final episodes [mm], against the success radius."""
     plt = _pyplot()
-
     names = ("reference", *KINDS)
     fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * len(cases) + 2), 4.0))
     width = 0.8 / len(names)
     x = np.arange(len(cases))
     for k, name in enumerate(names):
-        values = [c["reference_mm"] if k == 0 else c["kinds"][name]["median_mm"] for c in cases]
-        values = [np.nan if v is None else v for v in values]
+        values = or_nan(c["reference_mm"] if k == 0 else c["kinds"][name]["median_mm"] for c in cases)
         ax.bar(x + (k - (len(names) - 1) / 2) * width, values, width, label=name)
     ax.axhline(1e3 * SUCCESS_RADIUS, color="k", lw=0.8, ls="--", label="success radius")
     ax.set_xticks(x, [f"agent {c['agent']}\ncorner {c['corner']}" for c in cases])
@@ -214,54 +209,41 @@ def figure(cases: list[dict], path: Path, title: str) -> Path:
     return save_figure(fig, path)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("study", type=Path, help="study directory (with results/ and study.json)")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--agents", default=None, help="comma-separated agent numbers (default: every agent)")
-    p.add_argument("--reference", type=parse_reference, default="last-success",
-                   help="last-success (default), first-success or a 1-based episode number")
-    p.add_argument("--last", type=int, default=50, help="how many final episodes to replay (default 50)")
-    p.add_argument("--device", default=None, help="Warp device of the replays (default: the study's)")
-    args = p.parse_args(argv)
-    if args.last < 1:
-        p.error(f"--last must be at least 1, got {args.last}")
-    try:
-        data, chosen, worm_toml = read_study(args.study, args.agents, fatigue_refusal=(
-            "cannot be replayed from its results (the tension depends on each muscle's capacity at the episode's start)"))
-    except ValueError as e:
-        p.error(str(e))
-    cfg = data["config"]
-    try:
-        cases, skipped = replay_cases(data, chosen, args.reference, args.last)
-    except ValueError as e:
-        p.error(str(e))
+HELP = "replay a study's recorded episodes with the ceilings and the actions swapped"
+"""The command's line in ``warpworm --help``."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``warpworm replay``'s arguments."""
+    add_study_arguments(parser, "results/ and study.json", "replay.md, replay.json and replay.png")
+    parser.add_argument("--reference", type=parse_reference, default="last-success",
+                        help="last-success (default), first-success or a 1-based episode number")
+    parser.add_argument("--last", type=int, default=50, help="how many final episodes to replay (default 50)")
+    parser.add_argument("--device", default=None, help="Warp device of the replays (default: the study's)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``warpworm replay``: replay the chosen agents' episodes and write the report to ``--out``."""
+    data, chosen, worm_toml = read_study(args.study, args.agents, fatigue_refusal=(
+        "cannot be replayed from its results (the tension depends on each muscle's capacity at the episode's start)"))
+    cases, skipped = replay_cases(data, chosen, args.reference, args.last)
     if not cases:
-        p.error("none of the chosen agents has a reference episode (none reached its corner)")
-    cfg = {**cfg, "device": args.device or cfg.get("device", "cpu")}
+        raise ValueError("none of the chosen agents has a reference episode (none reached its corner)")
+    cfg = {**data["config"], "device": args.device or data["config"].get("device", "cpu")}
     replay(cases, cfg, worm_toml)
-    from warpworm.host import describe_host, host_words
+    from ..host import describe_host, host_words
 
     host = describe_host(cfg["device"])
-    words = sys.argv[1:] if argv is None else argv
-    meta = dict(study=str(args.study), command="python scripts/replay_at_ceilings.py " + " ".join(words),
-                date=datetime.date.today().isoformat(), warp=host["packages"]["warp-lang"],
-                machine=host_words(host), device=cfg["device"],
-                dtype=cfg.get("dtype", "float32"), reference=args.reference, last=args.last)
+    meta = dict(study=str(args.study), **stamp(args), warp=host["packages"]["warp-lang"], machine=host_words(host),
+                device=cfg["device"], dtype=cfg.get("dtype", "float32"), reference=args.reference, last=args.last)
     left_out = [dict(agent=int(data["agents"][i]["agent"]), corner=int(data["agents"][i]["corner"])) for i in skipped]
     for c in cases:
         c.pop("rows")
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "replay.json").write_text(json.dumps(dict(**meta, kinds=list(KINDS), driven_threshold=DRIVEN,
-                                                          success_radius_m=SUCCESS_RADIUS, agents=cases,
-                                                          never_reached=left_out), indent=2))
     md = markdown(cases, left_out, meta)
-    (args.out / "replay.md").write_text(md)
+    write_report(args.out, {"replay.json": dict(**meta, kinds=list(KINDS), driven_threshold=DRIVEN,
+                                                success_radius_m=SUCCESS_RADIUS, agents=cases, never_reached=left_out),
+                            "replay.md": md}, indent=2)
     figure(cases, args.out / "replay.png", f"{args.study.name}: reference episode ({args.reference}) and the "
                                            f"last {args.last} episodes, replayed and swapped")
     print(md)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

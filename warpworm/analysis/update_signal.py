@@ -1,7 +1,7 @@
 """Do an agent's PPO updates still point at its target? Reward tiers against the value net, per rollout.
 
-    python scripts/update_signal.py runs/adapt --out docs/signal-adapt                # the last 500 episodes
-    python scripts/update_signal.py runs/adapt --agents 2,3 --last 1000 --out /tmp/s
+    warpworm update-signal runs/adapt --out docs/signal-adapt                # the last 500 episodes
+    warpworm update-signal runs/adapt --agents 2,3 --last 1000 --out /tmp/s
 
 The task's reward is R = -n^2 + phi(n) (n [m] the distance to the target; phi = 2 inside d = 1 mm,
 0.5 from d to 2d, else 0), so between the edges of a tier the only contrast between two episodes is
@@ -12,7 +12,7 @@ normalisation keeps that order; with the study's 2-episode rollouts it makes the
 differ by well over 1e-8, and 0 where they are equal). Float32 resolves rewards near 2 and 0.5 to
 1.2e-7 and 3e-8, so within a tier many pairs' rewards are stored equal. Over each chosen agent's
 last ``--last`` episodes (the study's very last rollout, which ends training before its update,
-left out) the script reads, per pair of episodes within a rollout:
+left out) the analysis reads, per pair of episodes within a rollout:
 
 - whether the two lie in different reward tiers (**straddling**: the reward then ranks them by
   distance, whatever the value net says) or in one;
@@ -37,15 +37,14 @@ do not); so is a window that starts where the agent has no checkpoint.
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import episodes_per_agent
-from warpworm.study.recorded import agent_policy, checkpoints, read_study, recorded_observations
+from ..plotting import _pyplot, save_figure
+from ..study.figures import episodes_per_agent
+from ..study.recorded import agent_policy, checkpoints, read_study, recorded_observations
+from .common import add_study_arguments, agent_fields, or_nan, stamp, task_env, write_report
 
 
 def policy_readout(policy, obs: np.ndarray) -> dict:
@@ -56,7 +55,7 @@ def policy_readout(policy, obs: np.ndarray) -> dict:
     with torch.no_grad():
         o = torch.as_tensor(obs, dtype=torch.float32, device=policy.device)
         dist = policy.get_distribution(o).distribution
-        mean, std = dist.mean.double(), dist.stddev.double()
+        std = dist.stddev.double()
         outside = dist.cdf(torch.zeros_like(dist.mean)).double() + 1.0 - dist.cdf(torch.ones_like(dist.mean)).double()
         return dict(value=policy.predict_values(o).double().cpu().numpy().ravel(),
                     std=std.cpu().numpy(), clipped=outside.cpu().numpy())
@@ -134,8 +133,7 @@ def agent_signal(run_dir: Path, data: dict, i: int, last: int, start_obs: np.nda
         trained = j < E - (E % n_steps or n_steps)
         j, l = j[trained], l[trained]
     A = data["A"][i, window]
-    return dict(agent=int(ag["agent"]), corner=int(ag["corner"]), seed=int(ag["seed"]), adaptive=bool(ag["adaptive"]),
-                episodes=[int(window[0]) + 1, int(window[-1]) + 1], checkpoints=blocks,
+    return dict(**agent_fields(ag), episodes=[int(window[0]) + 1, int(window[-1]) + 1], checkpoints=blocks,
                 success=float(np.mean(tier == 2)), median_value=float(np.median(value)),
                 policy_std=float(np.median(np.concatenate(std))), clipped_draws=float(np.mean(np.concatenate(clipped))),
                 activations_at_bounds=float(np.mean((A == 0.0) | (A == 1.0))),
@@ -178,21 +176,19 @@ def markdown(rows: list[dict], meta: dict) -> str:
 
 
 def figure(rows: list[dict], path: Path, title: str) -> Path:
-    from warpworm.plotting import _pyplot, save_figure
-
+    """``signal.png``: per agent, the median reward and value contrasts [reward units] (left) and the
+    shares of straddling and aligned pairs with the success over the window (right)."""
     plt = _pyplot()
-
     x = np.arange(len(rows))
     labels = [f"agent {r['agent']}\ncorner {r['corner']}" for r in rows]
     fig, (left, right) = plt.subplots(1, 2, figsize=(max(8.0, 0.9 * len(rows) + 4), 3.8))
-    nan = lambda v: np.nan if v is None else v
-    left.semilogy(x, [nan(r["reward_contrast_single_tier"]) for r in rows], "o", label="reward, single-tier pairs")
-    left.semilogy(x, [nan(r["value_contrast"]) for r in rows], "s", label="value net")
+    left.semilogy(x, or_nan(r["reward_contrast_single_tier"] for r in rows), "o", label="reward, single-tier pairs")
+    left.semilogy(x, or_nan(r["value_contrast"] for r in rows), "s", label="value net")
     left.set_xticks(x, labels, fontsize=7)
     left.set_ylabel("median contrast within a rollout\n[reward units]")
     left.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     right.bar(x - 0.2, [r["straddling"] / max(r["pairs"], 1) for r in rows], 0.4, label="pairs straddling a tier")
-    right.bar(x + 0.2, [nan(r["aligned_single_tier"]) for r in rows], 0.4, label="single-tier pairs: closer draw reinforced")
+    right.bar(x + 0.2, or_nan(r["aligned_single_tier"] for r in rows), 0.4, label="single-tier pairs: closer draw reinforced")
     right.plot(x, [r["success"] for r in rows], "kD", ms=5, label="success over the window")
     right.axhline(0.5, color="grey", lw=0.8, ls=":")
     right.set_ylim(0, 1.05)
@@ -203,50 +199,32 @@ def figure(rows: list[dict], path: Path, title: str) -> Path:
     return save_figure(fig, path)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("study", type=Path, help="study directory (with results/, agents/ and study.json)")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--agents", default=None, help="comma-separated agent numbers (default: every agent)")
-    p.add_argument("--last", type=int, default=500,
-                   help="episodes at the end of each agent's run to read (default 500); the window must start "
-                        "at a checkpoint")
-    args = p.parse_args(argv)
-    if args.last < 2:
-        p.error(f"--last must be at least 2 (pairs of episodes), got {args.last}")
-    try:
-        data, chosen, toml = read_study(args.study, args.agents, fatigue_refusal=(
-            "cannot be read: its observation holds each muscle's capacity at the episode's start, which the results "
-            "do not"))
-    except ValueError as e:
-        p.error(str(e))
-    cfg = data["config"]
-    from warpworm.task import WormReachVectorEnv
-    from warpworm.worm import LatticeWormConfig
+HELP = "what ordered each PPO update of a study's agents: reward tiers against the value net"
+"""The command's line in ``warpworm --help``."""
 
-    env = WormReachVectorEnv(len(chosen), targets=[int(data["agents"][i]["corner"]) for i in chosen],
-                             adaptive=False, dtype=cfg.get("dtype", "float32"),
-                             episode_duration=cfg.get("episode_duration"),
-                             config=LatticeWormConfig.from_toml(toml) if toml is not None else None)
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``warpworm update-signal``'s arguments."""
+    add_study_arguments(parser, "results/, agents/ and study.json", "signal.md, signal.json and signal.png")
+    parser.add_argument("--last", type=int, default=500,
+                        help="episodes at the end of each agent's run to read (default 500); the window must start "
+                             "at a checkpoint")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``warpworm update-signal``: read the chosen agents' update signal and write the report to ``--out``."""
+    data, chosen, toml = read_study(args.study, args.agents, fatigue_refusal=(
+        "cannot be read: its observation holds each muscle's capacity at the episode's start, which the results "
+        "do not"))
+    env = task_env(data["config"], [int(data["agents"][i]["corner"]) for i in chosen], toml)
     start_obs, _ = env.reset(seed=0)
     dims = dict(layout=env.observation_layout, lambda0=env.lambda0)
-    try:
-        rows = [agent_signal(args.study, data, i, args.last, start_obs[k], dims) for k, i in enumerate(chosen)]
-    except (ValueError, FileNotFoundError) as e:
-        p.error(str(e))
-    from warpworm.host import describe_host, host_words
+    rows = [agent_signal(args.study, data, i, args.last, start_obs[k], dims) for k, i in enumerate(chosen)]
+    from ..host import describe_host, host_words
 
-    words = sys.argv[1:] if argv is None else argv
-    meta = dict(study=str(args.study), command="python scripts/update_signal.py " + " ".join(words),
-                date=datetime.date.today().isoformat(), machine=host_words(describe_host("cpu")), last=args.last)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "signal.json").write_text(json.dumps(dict(**meta, agents=rows), indent=2))
+    meta = dict(study=str(args.study), **stamp(args), machine=host_words(describe_host("cpu")), last=args.last)
     md = markdown(rows, meta)
-    (args.out / "signal.md").write_text(md)
+    write_report(args.out, {"signal.json": dict(**meta, agents=rows), "signal.md": md}, indent=2)
     figure(rows, args.out / "signal.png", f"{args.study.name}: the last {args.last} episodes' update signal")
     print(md)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,6 +1,6 @@
 """Compare studies that differ in their muscle options (adaptation, atrophy, fatigue), corner by corner.
 
-    python scripts/compare_studies.py runs/adapt runs/atrophy runs/fatigue --out docs/muscle-options --figure
+    warpworm compare runs/adapt runs/atrophy runs/fatigue --out docs/muscle-options --figure
 
 A run may also be the ``comparison.json`` of an earlier comparison: its rows are taken as they are
 (a study summarised where its per-episode results are, compared where the others are).
@@ -16,7 +16,7 @@ per study, each muscle's final ceiling against its mean activation over the last
 hold it at the end, and every agent's first-success episode.
 
 Paired agents: the same corner and seed start from the same policy in every condition, so the
-script pairs them across conditions (studies of one condition pooled, e.g. one study per seed) and
+comparison pairs them across conditions (studies of one condition pooled, e.g. one study per seed) and
 counts, for each two conditions, the pairs where only one of the two reached the target, with the
 two-sided exact sign test over those pairs; where the rows carry late success rates, the same for
 holding the target at the end (see "Holding at the end"), and, pair by pair, the muscles kept in
@@ -55,8 +55,10 @@ from pathlib import Path
 
 import numpy as np
 
-from warpworm.study.figures import load, rolling_mean
-from warpworm.worm import LatticeWormConfig
+from ..plotting import _pyplot, save_figure
+from ..study.figures import load, rolling_mean
+from ..worm import LatticeWormConfig
+from .common import write_report
 
 USED = 0.1  # mean activation from which a muscle counts as kept in use
 FULL = 0.9  # mean activation from which a muscle counts as in full use
@@ -79,42 +81,55 @@ def condition(config: dict) -> str:
 
 
 def summarise(run: Path, last: int = 500) -> dict:
+    """The study ``run``'s row of the comparison: per corner, its adaptive agents summarised at the
+    end (:func:`_corner_summary`) over their last ``last`` episodes."""
     data = load(run)
-    lam0 = LatticeWormConfig.from_toml().force_ceiling
-    cap = LatticeWormConfig.from_toml().force_ceiling_cap
+    worm = LatticeWormConfig.from_toml()
     roll = rolling_mean(data["reward"], data["unstable"])
     out = dict(run=str(run), condition=condition(data["config"]), episodes=int(data["reward"].shape[1]), corners={})
     for c in sorted({a["corner"] for a in data["agents"] if a["adaptive"]}):
         ids = [r for r, a in enumerate(data["agents"]) if a["corner"] == c and a["adaptive"]]  # rows of load()
-        firsts, lam_end, used, cap_end, late, near, bang = [], [], [], [], [], [], []
-        seeds = [int(data["agents"][i]["seed"]) for i in ids]
-        for i in ids:
-            n = int(np.isfinite(data["reward"][i]).sum())
-            hit = np.nonzero(data["success_tier"][i, :n] == 2)[0]
-            firsts.append(hit[0] + 1 if len(hit) else np.nan)
-            lam_end.append(data["lambda"][i, n - 1] / lam0)
-            window = slice(max(0, n - last), n)  # the agent's last `last` episodes
-            a = data["A"][i, window]
-            used.append(np.nanmean(a, axis=0))
-            won = data["success_tier"][i, window] == 2
-            late.append(float(np.mean(won)))
-            near.append(float(1e3 * np.median(data["distance_m"][i, window][won])) if won.any() else None)
-            bang.append(float(np.mean((a == 0.0) | (a == 1.0))))
-            if "capacity" in data:
-                cap_end.append(data["capacity"][i, n - 1])
-        lam_end, used = np.array(lam_end), np.array(used)
-        f = np.array(firsts, float)
-        out["corners"][c] = dict(
-            agents=len(ids), best_reward=float(np.mean([np.nanmax(roll[i]) for i in ids])),
-            reached=int(np.isfinite(f).sum()), first_success=float(np.nanmean(f)) if np.isfinite(f).any() else None,
-            lambda_mean=float(lam_end.mean()), below_lambda0=float(np.mean(np.sum(lam_end < 1.0 - 1e-9, axis=1))),
-            at_cap=float(np.mean(np.sum(lam_end >= cap - 1e-6, axis=1))),
-            kept_in_use=float(np.mean(np.sum(used >= USED, axis=1))),
-            capacity_mean=float(np.mean(cap_end)) if cap_end else None,
-            final_lambda=lam_end.tolist(), mean_activation=used.tolist(),
-            seeds=seeds, first_successes=[None if np.isnan(x) else int(x) for x in f], success_last=late,
-            success_distance_last_mm=near, saturated_last=bang)
+        ends = [_agent_end(data, i, worm.force_ceiling, last) for i in ids]
+        out["corners"][c] = _corner_summary(ends, [np.nanmax(roll[i]) for i in ids],
+                                            [int(data["agents"][i]["seed"]) for i in ids], worm.force_ceiling_cap)
     return out
+
+
+def _agent_end(data: dict, i: int, lam0: float, last: int) -> dict:
+    """Row ``i`` of :func:`~warpworm.study.figures.load`'s arrays at its end: its first success
+    (episode, NaN: never), its ceilings at its last episode / ``lam0`` [Pa], and over its last ``last``
+    episodes each muscle's mean activation, the success rate, the median distance of the successes
+    [mm] (None: none) and the share of activations at exactly 0 or 1; its capacities at its last
+    episode where the study has them (else None)."""
+    n = int(np.isfinite(data["reward"][i]).sum())
+    hit = np.nonzero(data["success_tier"][i, :n] == 2)[0]
+    window = slice(max(0, n - last), n)  # the agent's last `last` episodes
+    a = data["A"][i, window]
+    won = data["success_tier"][i, window] == 2
+    return dict(first=hit[0] + 1 if len(hit) else np.nan, lam_end=data["lambda"][i, n - 1] / lam0,
+                used=np.nanmean(a, axis=0), late=float(np.mean(won)),
+                near=float(1e3 * np.median(data["distance_m"][i, window][won])) if won.any() else None,
+                bang=float(np.mean((a == 0.0) | (a == 1.0))),
+                capacity=data["capacity"][i, n - 1] if "capacity" in data else None)
+
+
+def _corner_summary(ends: list[dict], best: list[float], seeds: list[int], cap: float) -> dict:
+    """A corner's column values from its agents' :func:`_agent_end` records, their best rolling
+    rewards and seeds; ``cap``: the ceilings' cap in lambda_0."""
+    lam_end, used = np.array([e["lam_end"] for e in ends]), np.array([e["used"] for e in ends])
+    f = np.array([e["first"] for e in ends], float)
+    cap_end = [e["capacity"] for e in ends if e["capacity"] is not None]
+    return dict(
+        agents=len(ends), best_reward=float(np.mean(best)),
+        reached=int(np.isfinite(f).sum()), first_success=float(np.nanmean(f)) if np.isfinite(f).any() else None,
+        lambda_mean=float(lam_end.mean()), below_lambda0=float(np.mean(np.sum(lam_end < 1.0 - 1e-9, axis=1))),
+        at_cap=float(np.mean(np.sum(lam_end >= cap - 1e-6, axis=1))),
+        kept_in_use=float(np.mean(np.sum(used >= USED, axis=1))),
+        capacity_mean=float(np.mean(cap_end)) if cap_end else None,
+        final_lambda=lam_end.tolist(), mean_activation=used.tolist(),
+        seeds=seeds, first_successes=[None if np.isnan(x) else int(x) for x in f],
+        success_last=[e["late"] for e in ends], success_distance_last_mm=[e["near"] for e in ends],
+        saturated_last=[e["bang"] for e in ends])
 
 
 def sign_test(a_only: int, b_only: int) -> float:
@@ -180,17 +195,23 @@ def paired(rows: list[dict]) -> dict:
                     holds[key] = first is not None and rate >= HOLD
                 if "mean_activation" in s:
                     uses[key] = int(np.sum(np.asarray(s["mean_activation"][i]) >= USED))
-    kept_pairs = []
+    return dict(pairs=_pair_counts(reached), held_pairs=_pair_counts(held), kept_pairs=_kept_pairs(kept),
+                unpaired_runs=unpaired)
+
+
+def _kept_pairs(kept: dict[str, dict[tuple[int, int], int]]) -> list[dict]:
+    """Per two conditions, over the (corner, seed) keys both have: the median of b's muscles kept in
+    use minus a's, the pairs where b keeps more or fewer, and :func:`sign_test` over those."""
+    pairs = []
     for a, b in combinations(kept, 2):
         keys = sorted(kept[a].keys() & kept[b].keys())
         if keys:
             diff = [kept[b][k] - kept[a][k] for k in keys]
             more, fewer = sum(d > 0 for d in diff), sum(d < 0 for d in diff)
-            kept_pairs.append(dict(a=a, b=b, pairs=len(keys), median_b_minus_a=float(np.median(diff)),
-                                   b_more=more, b_fewer=fewer, p=sign_test(more, fewer),
-                                   corners=sorted({c for c, _ in keys})))
-    return dict(pairs=_pair_counts(reached), held_pairs=_pair_counts(held), kept_pairs=kept_pairs,
-                unpaired_runs=unpaired)
+            pairs.append(dict(a=a, b=b, pairs=len(keys), median_b_minus_a=float(np.median(diff)),
+                              b_more=more, b_fewer=fewer, p=sign_test(more, fewer),
+                              corners=sorted({c for c, _ in keys})))
+    return pairs
 
 
 def by_condition(rows: list[dict]) -> dict[str, list[dict]]:
@@ -317,8 +338,14 @@ def holding_table(result: dict) -> str:
             bang = ", ".join(NOT_RECORDED if v == NOT_RECORDED else f"{v:.0%}" for v in k["saturated_last"])
             lines.append(f"| {r['condition']} | {c} | {k['agents']} | {k['reached']} | {k['held']} | {k['lost']} | {rates} "
                          f"| {near} | {bang} |")
-    if result["without"]:
-        lines += ["", "Not counted (no late success rates in these rows): " + ", ".join(result["without"])]
+    return _section(lines, "Not counted (no late success rates in these rows)", result["without"])
+
+
+def _section(lines: list[str], left_out: str, runs: list[str]) -> str:
+    """A section of ``comparison.md``: its ``lines``, then, where ``runs`` were left out of it, a line
+    ``left_out`` naming them."""
+    if runs:
+        lines += ["", f"{left_out}: " + ", ".join(runs)]
     return "\n".join(lines) + "\n"
 
 
@@ -366,9 +393,7 @@ def paired_table(result: dict) -> str:
         for q in result["kept_pairs"]:
             lines.append(f"| {q['a']}; {q['b']} | {', '.join(map(str, q['corners']))} | {q['pairs']} | "
                          f"{q['median_b_minus_a']:g} | {q['b_more']} | {q['b_fewer']} | {q['p']:.3g} |")
-    if result["unpaired_runs"]:
-        lines += ["", "Not paired (no seeds in these rows): " + ", ".join(result["unpaired_runs"])]
-    return "\n".join(lines) + "\n"
+    return _section(lines, "Not paired (no seeds in these rows)", result["unpaired_runs"])
 
 
 def table(rows: list[dict]) -> str:
@@ -385,11 +410,9 @@ def table(rows: list[dict]) -> str:
 
 
 def figure(rows: list[dict], path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """``comparison.png``: per study (or pooled condition), each muscle's final ceiling
+    (lambda / lambda_0) against its mean activation over the last 500 episodes."""
+    plt = _pyplot()
     fig, axes = plt.subplots(1, len(rows), figsize=(4.2 * len(rows), 3.6), sharey=True, squeeze=False)
     for ax, r in zip(axes[0], rows):
         for c, s in r["corners"].items():
@@ -400,10 +423,7 @@ def figure(rows: list[dict], path: Path) -> Path:
     axes[0, 0].set_ylabel("lambda / lambda_0 at the end")
     axes[0, -1].legend(fontsize=7)
     fig.suptitle("each muscle of each adaptive agent: final ceiling against use")
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=130)
 
 
 def reach(rows: list[dict]) -> list[dict]:
@@ -431,11 +451,9 @@ def reach_figure(result: list[dict], path: Path, episodes: int | None = None) ->
     and that still hold it at the end (dark bar; the light bar hatched where that is not known), with
     ``reached/agents`` above each bar; below, every agent's first-success episode (log scale), the
     agents that never reached on the "never" line above ``episodes``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
+
+    plt = _pyplot()
 
     corners = sorted({int(c) for r in result for c in r["corners"]})
     n = len(result)
@@ -474,52 +492,44 @@ def reach_figure(result: list[dict], path: Path, episodes: int | None = None) ->
         bottom.axhline(episodes, color="0.6", lw=0.8)
     bottom.set_ylabel("first success, episode")
     bottom.set_xticks(corners, [f"corner {c}" for c in corners])
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=130)
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("runs", nargs="+", type=Path,
-                   help="study directories, or the comparison.json of an earlier comparison (its rows as they are)")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--figure", action="store_true", help="also draw comparison.png and reach.png")
-    args = p.parse_args()
-    missing = [str(r) for r in args.runs if not (r.suffix == ".json" and r.is_file()) and not (r / "study.json").exists()]
-    if missing:
-        raise SystemExit(f"compare_studies.py: error: neither a study directory (study.json missing) nor a "
-                         f"comparison.json: {', '.join(missing)}")
-    rows = [row for r in args.runs for row in (json.loads(r.read_text()) if r.suffix == ".json" else [summarise(r)])]
-    args.out.mkdir(parents=True, exist_ok=True)
-    try:
-        pairs = paired(rows)
-    except ValueError as err:
-        raise SystemExit(f"compare_studies.py: error: {err}") from None
-    pool = pooled(rows)
+HELP = ("compare studies of different muscle options corner by corner, agents paired by corner and seed "
+        "across them")
+"""The command's line in ``warpworm --help``."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``warpworm compare``'s arguments."""
+    parser.add_argument("runs", nargs="+", type=Path, metavar="STUDY",
+                        help="study directories, or the comparison.json of an earlier comparison (its rows as they are)")
+    parser.add_argument("--out", type=Path, required=True, help="folder for comparison.md and its JSON files")
+    parser.add_argument("--figure", action="store_true", help="also draw comparison.png and reach.png")
+
+
+def markdown(rows: list[dict], pool: list[dict], use: list[dict], hold: dict, pairs: dict) -> str:
+    """``comparison.md``: the table of the rows, the pooled table (where a condition has several
+    studies), then the "Use and ceiling", "Holding at the end" and "Paired agents" sections."""
     md = table(rows)
     if pool:
         md += ("\n## Pooled by condition\n\nEach condition's studies together, corner by corner (means over the "
                "agents; the first success over those that reached).\n\n" + table(pool))
-    use = use_by_ceiling(rows)
-    hold = holding(rows)
-    md += use_table(use) + holding_table(hold) + paired_table(pairs)
-    (args.out / "comparison.md").write_text(md)
-    (args.out / "comparison.json").write_text(json.dumps(rows, indent=1))
-    if pairs["pairs"]:
-        (args.out / "paired.json").write_text(json.dumps(pairs, indent=1))
-    (args.out / "use_by_ceiling.json").write_text(json.dumps(use, indent=1))
-    if hold["conditions"]:
-        (args.out / "holding.json").write_text(json.dumps(hold, indent=1))
-    if pool:
-        (args.out / "pooled.json").write_text(json.dumps(pool, indent=1))
+    return md + use_table(use) + holding_table(hold) + paired_table(pairs)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``warpworm compare``: summarise the studies, compare them and write the report to ``--out``."""
+    rows = [row for r in args.runs for row in (json.loads(r.read_text()) if r.suffix == ".json" else [summarise(r)])]
+    pairs, pool, use, hold = paired(rows), pooled(rows), use_by_ceiling(rows), holding(rows)
+    md = markdown(rows, pool, use, hold, pairs)
+    write_report(args.out, {"comparison.md": md, "comparison.json": rows,
+                            "paired.json": pairs if pairs["pairs"] else None, "use_by_ceiling.json": use,
+                            "holding.json": hold if hold["conditions"] else None, "pooled.json": pool or None},
+                 indent=1)
     print(md)
     if args.figure:
         print(f"wrote {figure(pool or rows, args.out / 'comparison.png')}")
         episodes = max((r.get("episodes", 0) for r in rows), default=0) or None
         print(f"wrote {reach_figure(reach(rows), args.out / 'reach.png', episodes)}")
-
-
-if __name__ == "__main__":
-    main()
+    return 0
