@@ -28,8 +28,8 @@ from .episode import episode_kernels
 from .fatigue import fatigue_kernels
 from .integrate import integrate_kernels
 from .joints import joint_kernels
-from .loads import load_kernels
 from .linalg import linalg_funcs, wp_dtype
+from .loads import load_kernels
 from .observe import observe_kernels
 from .rod import rod_kernels
 
@@ -38,10 +38,25 @@ def all_kernels(dtype) -> SimpleNamespace:
     """Define every kernel of one precision before any is launched, so that precision's Warp
     module is hashed and compiled once (defining a kernel later would force a rebuild)."""
     return SimpleNamespace(
-        rod=rod_kernels(dtype), joints=joint_kernels(dtype), fatigue=fatigue_kernels(dtype), loads=load_kernels(dtype),
+        rod=rod_kernels(dtype),
+        joints=joint_kernels(dtype),
+        fatigue=fatigue_kernels(dtype),
+        loads=load_kernels(dtype),
         integrate=integrate_kernels(dtype),
-        observe=observe_kernels(dtype), episode=episode_kernels(dtype),
+        observe=observe_kernels(dtype),
+        episode=episode_kernels(dtype),
     )
 
 
-__all__ = ["all_kernels", "episode_kernels", "fatigue_kernels", "integrate_kernels", "joint_kernels", "linalg_funcs", "load_kernels", "observe_kernels", "rod_kernels", "wp_dtype"]
+__all__ = [
+    "all_kernels",
+    "episode_kernels",
+    "fatigue_kernels",
+    "integrate_kernels",
+    "joint_kernels",
+    "linalg_funcs",
+    "load_kernels",
+    "observe_kernels",
+    "rod_kernels",
+    "wp_dtype",
+]

@@ -30,7 +30,6 @@ a Warp module of its own. Shared memory per block: :func:`block_episode_shared_b
 """
 
 import functools
-from types import SimpleNamespace
 
 import warp as wp
 
@@ -55,22 +54,48 @@ def _tile_bytes(count: int, item_bytes: int) -> int:
     return (raw + _TILE_ALIGN - 1) // _TILE_ALIGN * _TILE_ALIGN
 
 
-def block_episode_shared_bytes(scalar_bytes: int, nodes: int, elements: int, voronoi: int, pairs: int,
-                               springs: int, muscles: int, fatigue: bool = False) -> int:
+def block_episode_shared_bytes(
+    scalar_bytes: int,
+    nodes: int,
+    elements: int,
+    voronoi: int,
+    pairs: int,
+    springs: int,
+    muscles: int,
+    fatigue: bool = False,
+) -> int:
     """Shared memory [bytes] one block of the episode kernel requests: the state tiles (x, v on
     nodes; Q, omega on elements; the muscle strain record and, with ``fatigue``, the capacities)
     and the intermediates (element stress, couple and dilatation; Voronoi bend and twist couples;
     pair forces; spring couples), each padded to 16 bytes, plus Warp's static reservation."""
     v3, m33, s = 3 * scalar_bytes, 9 * scalar_bytes, scalar_bytes
     tiles = [(nodes, v3), (nodes, v3), (elements, m33), (elements, v3), (muscles, s)] + [(muscles, s)] * bool(fatigue)
-    tiles += [(elements, v3), (elements, v3), (elements, s), (voronoi, v3), (voronoi, v3), (pairs, v3),
-              (springs, v3), (springs, v3)]
+    tiles += [
+        (elements, v3),
+        (elements, v3),
+        (elements, s),
+        (voronoi, v3),
+        (voronoi, v3),
+        (pairs, v3),
+        (springs, v3),
+        (springs, v3),
+    ]
     return sum(_tile_bytes(n, b) for n, b in tiles) + STATIC_SHARED_BYTES
 
 
 @functools.cache
-def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_count: int, spring_count: int,
-                         muscles: int, block_dim: int, fatigue: bool = False, blocks_per_sm: int = 1):
+def block_episode_kernel(
+    dtype,
+    nodes: int,
+    elements: int,
+    voronoi: int,
+    pair_count: int,
+    spring_count: int,
+    muscles: int,
+    block_dim: int,
+    fatigue: bool = False,
+    blocks_per_sm: int = 1,
+):
     """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
     compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
     block_dim=block_dim)``; on the CPU a block runs as one lane (the same kernel, serial).
@@ -204,8 +229,15 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                     if on_spring:
                         ja = springs.spring_elem_a[q]
                         jb = springs.spring_elem_b[q]
-                        ca, cb = spring_couples(Qs[ja], Qs[jb], oms[ja], oms[jb], springs.spring_stiffness[q],
-                                                springs.spring_damping[q], springs.spring_rest_rotation[q])
+                        ca, cb = spring_couples(
+                            Qs[ja],
+                            Qs[jb],
+                            oms[ja],
+                            oms[jb],
+                            springs.spring_stiffness[q],
+                            springs.spring_damping[q],
+                            springs.spring_rest_rotation[q],
+                        )
                     wp.tile_scatter_masked(spring_a_t, q, ca, on_spring)
                     wp.tile_scatter_masked(spring_b_t, q, cb, on_spring)
 
@@ -223,8 +255,27 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                 Q_new = rods.Q_rest[j]
                 if valid:  # a lane past the last element reads nothing that another lane writes
                     v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
-                        rods, pairs, springs, j, dt, drift, node_force_ext[w], elem_couple_ext[w], xs, vs, Qs, oms,
-                        stress_t, couple_t, dil_t, bend_t, twist_t, pair_t, spring_a_t, spring_b_t)
+                        rods,
+                        pairs,
+                        springs,
+                        j,
+                        dt,
+                        drift,
+                        node_force_ext[w],
+                        elem_couple_ext[w],
+                        xs,
+                        vs,
+                        Qs,
+                        oms,
+                        stress_t,
+                        couple_t,
+                        dil_t,
+                        bend_t,
+                        twist_t,
+                        pair_t,
+                        spring_a_t,
+                        spring_b_t,
+                    )
                 wp.tile_scatter_masked(vs, n, v_start, valid)
                 wp.tile_scatter_masked(xs, n, x_start, valid)
                 wp.tile_scatter_masked(vs, n + 1, v_end, valid and last)
@@ -238,8 +289,9 @@ def block_episode_kernel(dtype, nodes: int, elements: int, voronoi: int, pair_co
                     on_muscle = lane + it * stride < M_count
                     c_new = scalar(1.0)
                     if on_muscle:
-                        c_new = capacity_after(cap_t[mi], act_w[mi], pairs.inv_fatigue_time, pairs.inv_recovery_time,
-                                               dt)
+                        c_new = capacity_after(
+                            cap_t[mi], act_w[mi], pairs.inv_fatigue_time, pairs.inv_recovery_time, dt
+                        )
                     wp.tile_scatter_masked(cap_t, mi, c_new, on_muscle)
 
         # sticky non-finite flag of the world (as ``flag_nonfinite``)

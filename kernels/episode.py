@@ -1,6 +1,5 @@
 """Episode bookkeeping on the device: masked per-world resets and the packed per-step readback."""
 
-
 import functools
 from types import SimpleNamespace
 

@@ -36,8 +36,7 @@ def fatigue_kernels(dtype) -> SimpleNamespace:
     PairArrays = model_structs(dtype).PairArrays
 
     @wp.func
-    def capacity_after(f0: scalar, activation: scalar, inv_fatigue_time: scalar, inv_recovery_time: scalar,
-                       t: scalar):
+    def capacity_after(f0: scalar, activation: scalar, inv_fatigue_time: scalar, inv_recovery_time: scalar, t: scalar):
         """The capacity [-] after t seconds at constant activation from capacity f0 (closed form)."""
         rest = scalar(1.0) - activation
         rate = activation * inv_fatigue_time + rest * inv_recovery_time  # > 0: both times are finite
@@ -52,8 +51,9 @@ def fatigue_kernels(dtype) -> SimpleNamespace:
     ):
         """One substep (``pairs.fatigue_dt``) of the fatigue law for every world and muscle."""
         w, m = wp.tid()
-        capacity[w, m] = capacity_after(capacity[w, m], activation[w, m], pairs.inv_fatigue_time,
-                                        pairs.inv_recovery_time, pairs.fatigue_dt)
+        capacity[w, m] = capacity_after(
+            capacity[w, m], activation[w, m], pairs.inv_fatigue_time, pairs.inv_recovery_time, pairs.fatigue_dt
+        )
 
     @wp.kernel(enable_backward=False, module=la.module)
     def rest_capacity(
@@ -69,8 +69,9 @@ def fatigue_kernels(dtype) -> SimpleNamespace:
             return
         capacity[w, m] = capacity_after(capacity[w, m], scalar(0.0), scalar(0.0), inv_recovery_time, rest_time)
 
-    return SimpleNamespace(capacity_after=capacity_after, advance_capacity=advance_capacity,
-                           rest_capacity=rest_capacity)
+    return SimpleNamespace(
+        capacity_after=capacity_after, advance_capacity=advance_capacity, rest_capacity=rest_capacity
+    )
 
 
 __all__ = ["fatigue_kernels"]

@@ -15,7 +15,6 @@ Both kernels are launched over elements, ``dim=(num_worlds, elements_per_world)`
 every node and element is written by exactly one thread (no atomics, no races).
 """
 
-
 import functools
 from types import SimpleNamespace
 from typing import Any
@@ -84,8 +83,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         Q[w, j] = Q_new
 
     @wp.func
-    def gathered_pair_force(offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
-                            pair_force: Any, n: wp.int32):
+    def gathered_pair_force(
+        offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32), pair_force: Any, n: wp.int32
+    ):
         """Sum of the pair forces on node ``n``: +F for items ``2p`` (node a), -F for ``2p + 1``.
         ``pair_force`` is one world's row of pair forces: an array view or a shared-memory tile."""
         f = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
@@ -98,8 +98,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         return f
 
     @wp.func
-    def gathered_couple(offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
-                        couple_a: Any, couple_b: Any, j: wp.int32):
+    def gathered_couple(
+        offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32), couple_a: Any, couple_b: Any, j: wp.int32
+    ):
         """Sum of the element-pair couples on element ``j`` (items ``2s`` side a, ``2s + 1`` side b);
         ``couple_a``/``couple_b`` are one world's rows (array views or shared-memory tiles)."""
         c = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
@@ -113,8 +114,16 @@ def integrate_kernels(dtype) -> SimpleNamespace:
 
     @wp.func
     def kick_node(
-        f: vec3, v: vec3, x: vec3, mass: scalar, damp: scalar, dt: scalar, h: scalar,
-        clamped: wp.int32, x_rest: wp.array(dtype=vec3), n: wp.int32,
+        f: vec3,
+        v: vec3,
+        x: vec3,
+        mass: scalar,
+        damp: scalar,
+        dt: scalar,
+        h: scalar,
+        clamped: wp.int32,
+        x_rest: wp.array(dtype=vec3),
+        n: wp.int32,
     ):
         """Return the new (v, x) of one node: kick, clamp, damp, drift, clamp."""
         v_new = v + dt * (f * (scalar(1.0) / mass))
@@ -125,8 +134,17 @@ def integrate_kernels(dtype) -> SimpleNamespace:
 
     @wp.func
     def kick_element(
-        c: vec3, om: vec3, e: scalar, inv_inertia: vec3, damp_rate: vec3, dt: scalar, h: scalar,
-        clamped: wp.int32, Q: mat33, Q_rest: wp.array(dtype=mat33), j: wp.int32,
+        c: vec3,
+        om: vec3,
+        e: scalar,
+        inv_inertia: vec3,
+        damp_rate: vec3,
+        dt: scalar,
+        h: scalar,
+        clamped: wp.int32,
+        Q: mat33,
+        Q_rest: wp.array(dtype=mat33),
+        j: wp.int32,
     ):
         """Return the new (omega, Q) of one element under the local couple c: kick, clamp, damp, drift."""
         om_new = om + dt * (wp.cw_mul(inv_inertia, c) * e)
@@ -139,20 +157,29 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     @wp.func
     def kick_rod_node(rods: RodArrays, n: wp.int32, f: vec3, v: vec3, x: vec3, dt: scalar, h: scalar):
         """:func:`kick_node` of node n with the model's mass, damping and clamp."""
-        v_new, x_new = kick_node(f, v, x, rods.node_mass[n], rods.node_damp_factor[n], dt, h, rods.node_clamped[n],
-                                 rods.x_rest, n)
+        v_new, x_new = kick_node(
+            f, v, x, rods.node_mass[n], rods.node_damp_factor[n], dt, h, rods.node_clamped[n], rods.x_rest, n
+        )
         return v_new, x_new
 
     @wp.func
     def kick_rod_element(rods: RodArrays, j: wp.int32, c: vec3, om: vec3, e: scalar, Q: mat33, dt: scalar, h: scalar):
         """:func:`kick_element` of element j with the model's inertia, damping and clamp."""
-        om_new, Q_new = kick_element(c, om, e, rods.inv_inertia_diag[j], rods.elem_damp_rate[j], dt, h,
-                                     rods.elem_clamped[j], Q, rods.Q_rest, j)
+        om_new, Q_new = kick_element(
+            c, om, e, rods.inv_inertia_diag[j], rods.elem_damp_rate[j], dt, h, rods.elem_clamped[j], Q, rods.Q_rest, j
+        )
         return om_new, Q_new
 
     @wp.func
-    def element_couple_sum(bend_next: vec3, twist_next: vec3, bend_prev: vec3, twist_prev: vec3, has_prev: wp.bool,
-                           couple: vec3, couple_ext: vec3):
+    def element_couple_sum(
+        bend_next: vec3,
+        twist_next: vec3,
+        bend_prev: vec3,
+        twist_prev: vec3,
+        has_prev: wp.bool,
+        couple: vec3,
+        couple_ext: vec3,
+    ):
         """Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external; the
         Voronoi terms of a missing neighbour are passed as zeros (and has_prev False)."""
         bend = bend_next
@@ -168,9 +195,16 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         (a model without them pays nothing for them)."""
 
         @wp.func
-        def start_force(force_ext: vec3, stress: vec3, stress_prev: vec3, has_prev: wp.bool,
-                        offsets: wp.array(dtype=wp.int32), items: wp.array(dtype=wp.int32),
-                        pair_force: Any, n: wp.int32):
+        def start_force(
+            force_ext: vec3,
+            stress: vec3,
+            stress_prev: vec3,
+            has_prev: wp.bool,
+            offsets: wp.array(dtype=wp.int32),
+            items: wp.array(dtype=wp.int32),
+            pair_force: Any,
+            n: wp.int32,
+        ):
             """Force on the start node n of an element: its stress minus the previous element's
             (if any) + the external force ``force_ext`` + joints/muscles (``pair_force``: one
             world's row, an array view or a shared-memory tile)."""
@@ -182,8 +216,14 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             return f
 
         @wp.func
-        def end_force(force_ext: vec3, stress: vec3, offsets: wp.array(dtype=wp.int32),
-                      items: wp.array(dtype=wp.int32), pair_force: Any, m: wp.int32):
+        def end_force(
+            force_ext: vec3,
+            stress: vec3,
+            offsets: wp.array(dtype=wp.int32),
+            items: wp.array(dtype=wp.int32),
+            pair_force: Any,
+            m: wp.int32,
+        ):
             """Force on the end node m of a rod: minus the last element's stress + external + joints."""
             f = force_ext - stress
             if wp.static(with_pairs):
@@ -191,10 +231,20 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             return f
 
         @wp.func
-        def total_couple(bend_next: vec3, twist_next: vec3, bend_prev: vec3, twist_prev: vec3, has_prev: wp.bool,
-                         couple: vec3, couple_ext: vec3,
-                         spring_offsets: wp.array(dtype=wp.int32), spring_items: wp.array(dtype=wp.int32),
-                         spring_couple_a: Any, spring_couple_b: Any, j: wp.int32):
+        def total_couple(
+            bend_next: vec3,
+            twist_next: vec3,
+            bend_prev: vec3,
+            twist_prev: vec3,
+            has_prev: wp.bool,
+            couple: vec3,
+            couple_ext: vec3,
+            spring_offsets: wp.array(dtype=wp.int32),
+            spring_items: wp.array(dtype=wp.int32),
+            spring_couple_a: Any,
+            spring_couple_b: Any,
+            j: wp.int32,
+        ):
             """The couple on element j: Voronoi bend/twist terms, its own couple, the external couple
             ``couple_ext`` and the rotational springs (one world's rows of their couples)."""
             c = element_couple_sum(bend_next, twist_next, bend_prev, twist_prev, has_prev, couple, couple_ext)
@@ -203,10 +253,28 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             return c
 
         @wp.func
-        def element_kick(rods: RodArrays, pairs: PairArrays, springs: SpringArrays, j: wp.int32, dt: scalar, h: scalar,
-                         force_ext: Any, couple_ext: Any, x: Any, v: Any, Q: Any, omega: Any, stress: Any,
-                         couple: Any, dilatation: Any, bend: Any, twist: Any, pair_force: Any, spring_a: Any,
-                         spring_b: Any):
+        def element_kick(
+            rods: RodArrays,
+            pairs: PairArrays,
+            springs: SpringArrays,
+            j: wp.int32,
+            dt: scalar,
+            h: scalar,
+            force_ext: Any,
+            couple_ext: Any,
+            x: Any,
+            v: Any,
+            Q: Any,
+            omega: Any,
+            stress: Any,
+            couple: Any,
+            dilatation: Any,
+            bend: Any,
+            twist: Any,
+            pair_force: Any,
+            spring_a: Any,
+            spring_b: Any,
+        ):
             """Kick, clamp, damp and drift (by h) of element j, its start node and, for the last element
             of a rod, its end node. Every argument after h is one world's row (an array view in the
             passes, a shared tile in the episode kernel). Returns the new (v, x) of the start node,
@@ -221,7 +289,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             s_prev = zero
             if vp >= 0:
                 s_prev = stress[j - 1]
-            f = start_force(force_ext[n], s, s_prev, vp >= 0, pairs.node_pair_offsets, pairs.node_pair_items, pair_force, n)
+            f = start_force(
+                force_ext[n], s, s_prev, vp >= 0, pairs.node_pair_offsets, pairs.node_pair_items, pair_force, n
+            )
             v_start, x_start = kick_rod_node(rods, n, f, v[n], x[n], dt, h)
             v_end = zero
             x_end = zero
@@ -241,8 +311,20 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             if vp >= 0:
                 bend_prev = bend[vp]
                 twist_prev = twist[vp]
-            c = total_couple(bend_next, twist_next, bend_prev, twist_prev, vp >= 0, couple[j], couple_ext[j],
-                             springs.elem_spring_offsets, springs.elem_spring_items, spring_a, spring_b, j)
+            c = total_couple(
+                bend_next,
+                twist_next,
+                bend_prev,
+                twist_prev,
+                vp >= 0,
+                couple[j],
+                couple_ext[j],
+                springs.elem_spring_offsets,
+                springs.elem_spring_items,
+                spring_a,
+                spring_b,
+                j,
+            )
             om_new, Q_new = kick_rod_element(rods, j, c, omega[j], dilatation[j], Q[j], dt, h)
             return v_start, x_start, v_end, x_end, om_new, Q_new
 
@@ -275,9 +357,27 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             """
             w, j = wp.tid()
             v_start, x_start, v_end, x_end, om, Qn = element_kick(
-                rods, pairs, springs, j, dt, h, node_force_ext[w], elem_couple_ext[w], x[w], v[w], Q[w], omega[w],
-                elem_stress[w], elem_couple[w], elem_dilatation[w], vor_bend[w], vor_twist[w], pair_force[w],
-                spring_couple_a[w], spring_couple_b[w])
+                rods,
+                pairs,
+                springs,
+                j,
+                dt,
+                h,
+                node_force_ext[w],
+                elem_couple_ext[w],
+                x[w],
+                v[w],
+                Q[w],
+                omega[w],
+                elem_stress[w],
+                elem_couple[w],
+                elem_dilatation[w],
+                vor_bend[w],
+                vor_twist[w],
+                pair_force[w],
+                spring_couple_a[w],
+                spring_couple_b[w],
+            )
             n = rods.elem_node0[j]
             v[w, n] = v_start
             x[w, n] = x_start
@@ -328,8 +428,16 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             Qa = Q[w, e0]
             oma = omega[w, e0]
             stress_a, couple_a, e_a, l_a = rod_element_loads(rods, e0, xa, xb, va, vb, Qa, oma)
-            f = start_force(node_force_ext[w, n0], stress_a, zero, False, pairs.node_pair_offsets, pairs.node_pair_items,
-                            pair_force[w], n0)
+            f = start_force(
+                node_force_ext[w, n0],
+                stress_a,
+                zero,
+                False,
+                pairs.node_pair_offsets,
+                pairs.node_pair_items,
+                pair_force[w],
+                n0,
+            )
             v_new, x_new = kick_rod_node(rods, n0, f, va, xa, dt, h)
             v[w, n0] = v_new
             x[w, n0] = x_new
@@ -349,15 +457,34 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 stress_b, couple_b, e_b, l_b = rod_element_loads(rods, j, xb, xc, vb, vc, Qb, omb)
                 bend, twist = rod_voronoi_loads(rods, k, Qa, Qb, l_a, l_b)
                 # node n: both adjacent elements are done
-                f = start_force(node_force_ext[w, n], stress_b, stress_a, True, pairs.node_pair_offsets, pairs.node_pair_items,
-                                pair_force[w], n)
+                f = start_force(
+                    node_force_ext[w, n],
+                    stress_b,
+                    stress_a,
+                    True,
+                    pairs.node_pair_offsets,
+                    pairs.node_pair_items,
+                    pair_force[w],
+                    n,
+                )
                 v_new, x_new = kick_rod_node(rods, n, f, vb, xb, dt, h)
                 v[w, n] = v_new
                 x[w, n] = x_new
                 # element j - 1: both adjacent Voronoi points are done
-                c = total_couple(bend, twist, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext[w, j - 1],
-                                 springs.elem_spring_offsets, springs.elem_spring_items, spring_couple_a[w], spring_couple_b[w],
-                                 j - 1)
+                c = total_couple(
+                    bend,
+                    twist,
+                    bend_prev,
+                    twist_prev,
+                    has_prev,
+                    couple_a,
+                    elem_couple_ext[w, j - 1],
+                    springs.elem_spring_offsets,
+                    springs.elem_spring_items,
+                    spring_couple_a[w],
+                    spring_couple_b[w],
+                    j - 1,
+                )
                 om_new, Q_new = kick_rod_element(rods, j - 1, c, oma, e_a, Qa, dt, h)
                 omega[w, j - 1] = om_new
                 Q[w, j - 1] = Q_new
@@ -376,13 +503,27 @@ def integrate_kernels(dtype) -> SimpleNamespace:
 
             # the last element and the end node
             jl = e0 + ne - 1
-            c = total_couple(zero, zero, bend_prev, twist_prev, has_prev, couple_a, elem_couple_ext[w, jl],
-                             springs.elem_spring_offsets, springs.elem_spring_items, spring_couple_a[w], spring_couple_b[w], jl)
+            c = total_couple(
+                zero,
+                zero,
+                bend_prev,
+                twist_prev,
+                has_prev,
+                couple_a,
+                elem_couple_ext[w, jl],
+                springs.elem_spring_offsets,
+                springs.elem_spring_items,
+                spring_couple_a[w],
+                spring_couple_b[w],
+                jl,
+            )
             om_new, Q_new = kick_rod_element(rods, jl, c, oma, e_a, Qa, dt, h)
             omega[w, jl] = om_new
             Q[w, jl] = Q_new
             m = n0 + ne
-            f = end_force(node_force_ext[w, m], stress_a, pairs.node_pair_offsets, pairs.node_pair_items, pair_force[w], m)
+            f = end_force(
+                node_force_ext[w, m], stress_a, pairs.node_pair_offsets, pairs.node_pair_items, pair_force[w], m
+            )
             v_new, x_new = kick_rod_node(rods, m, f, vb, xb, dt, h)
             v[w, m] = v_new
             x[w, m] = x_new
@@ -395,6 +536,11 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     #: per (with_pairs, with_springs): the kick of one element and its nodes, shared with the
     #: one-launch episode kernel (:mod:`.block_episode`)
     element_kicks = {key: kernels[2] for key, kernels in variants.items()}
-    return SimpleNamespace(kinematic_half_step=kinematic_half_step, dynamic_steps=dynamic_steps,
-                           dynamic_step=dynamic_steps[(True, True)], rod_substeps=rod_substeps,
-                           element_kicks=element_kicks, element_drift=element_drift)
+    return SimpleNamespace(
+        kinematic_half_step=kinematic_half_step,
+        dynamic_steps=dynamic_steps,
+        dynamic_step=dynamic_steps[(True, True)],
+        rod_substeps=rod_substeps,
+        element_kicks=element_kicks,
+        element_drift=element_drift,
+    )

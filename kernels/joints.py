@@ -29,7 +29,6 @@ frame, ``T = kt Q_b^T phi - nut (Q_b^T w_b - Q_a^T w_a)``, and applied as ``-Q_a
 ``+Q_b T`` on b (local frames).
 """
 
-
 import functools
 from types import SimpleNamespace
 from typing import Any
@@ -53,8 +52,17 @@ def joint_kernels(dtype) -> SimpleNamespace:
 
     @wp.func
     def pair_force_value(
-        xa: vec3, xb: vec3, va: vec3, vb: vec3, stiffness: scalar, damping: scalar, rest_offset: vec3,
-        m: wp.int32, activation: scalar, force_ceiling: scalar, muscle_area: scalar,
+        xa: vec3,
+        xb: vec3,
+        va: vec3,
+        vb: vec3,
+        stiffness: scalar,
+        damping: scalar,
+        rest_offset: vec3,
+        m: wp.int32,
+        activation: scalar,
+        force_ceiling: scalar,
+        muscle_area: scalar,
     ):
         """Force [N] on node a of a pair (node b gets its negative) from the nodes' positions and
         velocities: the spring-damper, plus, if ``m >= 0``, the tension A lambda pi r^2 of muscle m
@@ -73,8 +81,16 @@ def joint_kernels(dtype) -> SimpleNamespace:
         return wp.abs(chord / rest_length - scalar(1.0))
 
     @wp.func
-    def pair_load(pairs: PairArrays, p: wp.int32, x: Any, v: Any, activation: Any, force_ceiling: Any,
-                  muscle_strain_max: Any, capacity: Any):
+    def pair_load(
+        pairs: PairArrays,
+        p: wp.int32,
+        x: Any,
+        v: Any,
+        activation: Any,
+        force_ceiling: Any,
+        muscle_strain_max: Any,
+        capacity: Any,
+    ):
         """Pair p: the force on its node a (node b gets its negative) and, for the first pair of a
         muscle, the muscle's new strain record max(old, chord strain). Returns (force, m, record):
         m is the muscle whose record to store, or -1. The arguments after p are one world's rows;
@@ -90,16 +106,29 @@ def joint_kernels(dtype) -> SimpleNamespace:
             ceiling = force_ceiling[m]
             area = pairs.muscle_area[m]
             if pairs.fatigue_on != 0:  # the capacity at the substep's midpoint, where the loads are taken
-                act = act * capacity_after(capacity[m], act, pairs.inv_fatigue_time, pairs.inv_recovery_time,
-                                           scalar(0.5) * pairs.fatigue_dt)
-        f = pair_force_value(x[a], x[b], v[a], v[b], pairs.pair_stiffness[p], pairs.pair_damping[p], pairs.pair_rest_offset[p], m,
-                             act, ceiling, area)
+                act = act * capacity_after(
+                    capacity[m], act, pairs.inv_fatigue_time, pairs.inv_recovery_time, scalar(0.5) * pairs.fatigue_dt
+                )
+        f = pair_force_value(
+            x[a],
+            x[b],
+            v[a],
+            v[b],
+            pairs.pair_stiffness[p],
+            pairs.pair_damping[p],
+            pairs.pair_rest_offset[p],
+            m,
+            act,
+            ceiling,
+            area,
+        )
         recorded = int(-1)
         record = scalar(0.0)
         if m >= 0:
             if pairs.muscle_first_pair[m] == p:
-                strain = chord_strain(x[pairs.muscle_node_first[m]], x[pairs.muscle_node_last[m]],
-                                      pairs.muscle_rest_length[m])
+                strain = chord_strain(
+                    x[pairs.muscle_node_first[m]], x[pairs.muscle_node_last[m]], pairs.muscle_rest_length[m]
+                )
                 recorded = m
                 record = wp.max(muscle_strain_max[m], strain)
         return f, recorded, record
@@ -118,21 +147,29 @@ def joint_kernels(dtype) -> SimpleNamespace:
         capacity: wp.array2d(dtype=scalar),
     ):
         """:func:`pair_load` of pair p in world w, stored."""
-        f, m, record = pair_load(pairs, p, x[w], v[w], activation[w], force_ceiling[w], muscle_strain_max[w],
-                                 capacity[w])
+        f, m, record = pair_load(
+            pairs, p, x[w], v[w], activation[w], force_ceiling[w], muscle_strain_max[w], capacity[w]
+        )
         pair_force_out[w, p] = f
         if m >= 0:
             muscle_strain_max[w, m] = record
 
     @wp.func
-    def spring_couples(Qa: mat33, Qb: mat33, om_a: vec3, om_b: vec3, stiffness: scalar, damping: scalar,
-                       rest_rotation: mat33):
+    def spring_couples(
+        Qa: mat33, Qb: mat33, om_a: vec3, om_b: vec3, stiffness: scalar, damping: scalar, rest_rotation: mat33
+    ):
         """The couples (on a, on b; local frames) [N m] of one rotational spring-damper."""
         dev = wp.transpose(Qa * wp.transpose(Qb)) * rest_rotation
         identity = mat33(
-            scalar(1.0), scalar(0.0), scalar(0.0),
-            scalar(0.0), scalar(1.0), scalar(0.0),
-            scalar(0.0), scalar(0.0), scalar(1.0),
+            scalar(1.0),
+            scalar(0.0),
+            scalar(0.0),
+            scalar(0.0),
+            scalar(1.0),
+            scalar(0.0),
+            scalar(0.0),
+            scalar(0.0),
+            scalar(1.0),
         )
         phi = inv_rotate(identity, wp.transpose(dev))
         dev_omega = wp.transpose(Qb) * om_b - wp.transpose(Qa) * om_a
@@ -152,11 +189,23 @@ def joint_kernels(dtype) -> SimpleNamespace:
         w, s = wp.tid()
         ja = springs.spring_elem_a[s]
         jb = springs.spring_elem_b[s]
-        ca, cb = spring_couples(Q[w, ja], Q[w, jb], omega[w, ja], omega[w, jb], springs.spring_stiffness[s],
-                                springs.spring_damping[s], springs.spring_rest_rotation[s])
+        ca, cb = spring_couples(
+            Q[w, ja],
+            Q[w, jb],
+            omega[w, ja],
+            omega[w, jb],
+            springs.spring_stiffness[s],
+            springs.spring_damping[s],
+            springs.spring_rest_rotation[s],
+        )
         couple_a[w, s] = ca
         couple_b[w, s] = cb
 
-    return SimpleNamespace(pair_force=pair_force, pair_load=pair_load, pair_force_value=pair_force_value,
-                           chord_strain=chord_strain,
-                           spring_couples=spring_couples, element_pair_couples=element_pair_couples)
+    return SimpleNamespace(
+        pair_force=pair_force,
+        pair_load=pair_load,
+        pair_force_value=pair_force_value,
+        chord_strain=chord_strain,
+        spring_couples=spring_couples,
+        element_pair_couples=element_pair_couples,
+    )

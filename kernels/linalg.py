@@ -12,7 +12,6 @@ Conventions (identical to PyElastica 1.0):
   turns right-handedly about d_i along the rod.
 """
 
-
 import functools
 import math
 from types import SimpleNamespace
@@ -77,26 +76,32 @@ def estrin(coeffs: tuple, scalar, vec3=None):
         c1 = float(coeffs[1]) if n == 2 else 0.0
         if vec3 is None:
             if n == 1:
+
                 @wp.func
                 def p(x: scalar):
                     return scalar(c0)
             else:
+
                 @wp.func
                 def p(x: scalar):
                     return scalar(c0) + scalar(c1) * x
         elif n == 1:
+
             @wp.func
             def p(x: vec3):
                 return vec3(scalar(c0), scalar(c0), scalar(c0))
         else:
+
             @wp.func
             def p(x: vec3):
                 return vec3(scalar(c0), scalar(c0), scalar(c0)) + scalar(c1) * x
+
         return p
     h = 1 << ((n - 1).bit_length() - 1)
     squarings = h.bit_length() - 1
     lo, hi = estrin(coeffs[:h], scalar, vec3), estrin(coeffs[h:], scalar, vec3)
     if vec3 is None:
+
         @wp.func
         def p(x: scalar):
             xh = x
@@ -104,12 +109,14 @@ def estrin(coeffs: tuple, scalar, vec3=None):
                 xh = xh * xh
             return lo(x) + xh * hi(x)
     else:
+
         @wp.func
         def p(x: vec3):
             xh = x
             for _ in range(wp.static(squarings)):
                 xh = wp.cw_mul(xh, xh)
             return lo(x) + wp.cw_mul(xh, hi(x))
+
     return p
 
 
@@ -149,9 +156,15 @@ def linalg_funcs(dtype) -> SimpleNamespace:
             bw0 = b * w0
             bw1 = b * w1
             return mat33(
-                one - b * (w1 * w1 + w2 * w2), aw2 + bw0 * w1, -aw1 + bw0 * w2,
-                -aw2 + bw0 * w1, one - b * (w0 * w0 + w2 * w2), aw0 + bw1 * w2,
-                aw1 + bw0 * w2, -aw0 + bw1 * w2, one - b * (w0 * w0 + w1 * w1),
+                one - b * (w1 * w1 + w2 * w2),
+                aw2 + bw0 * w1,
+                -aw1 + bw0 * w2,
+                -aw2 + bw0 * w1,
+                one - b * (w0 * w0 + w2 * w2),
+                aw0 + bw1 * w2,
+                aw1 + bw0 * w2,
+                -aw0 + bw1 * w2,
+                one - b * (w0 * w0 + w1 * w1),
             )
         theta = wp.length(omega)
         u = omega / (theta + scalar(1.0e-14))
@@ -164,9 +177,15 @@ def linalg_funcs(dtype) -> SimpleNamespace:
         u2 = u[2]
         one = scalar(1.0)
         return mat33(
-            one - c1 * (u1 * u1 + u2 * u2), s * u2 + c1 * u0 * u1, -s * u1 + c1 * u0 * u2,
-            -s * u2 + c1 * u0 * u1, one - c1 * (u0 * u0 + u2 * u2), s * u0 + c1 * u1 * u2,
-            s * u1 + c1 * u0 * u2, -s * u0 + c1 * u1 * u2, one - c1 * (u0 * u0 + u1 * u1),
+            one - c1 * (u1 * u1 + u2 * u2),
+            s * u2 + c1 * u0 * u1,
+            -s * u1 + c1 * u0 * u2,
+            -s * u2 + c1 * u0 * u1,
+            one - c1 * (u0 * u0 + u2 * u2),
+            s * u0 + c1 * u1 * u2,
+            s * u1 + c1 * u0 * u2,
+            -s * u0 + c1 * u1 * u2,
+            one - c1 * (u0 * u0 + u1 * u1),
         )
 
     @wp.func
@@ -218,6 +237,12 @@ def linalg_funcs(dtype) -> SimpleNamespace:
         return result
 
     return SimpleNamespace(
-        scalar=scalar, vec3=vec3, mat33=mat33, module=module,
-        rotation_matrix=rotation_matrix, rotate=rotate, exp_near0=exp_near0, inv_rotate=inv_rotate,
+        scalar=scalar,
+        vec3=vec3,
+        mat33=mat33,
+        module=module,
+        rotation_matrix=rotation_matrix,
+        rotate=rotate,
+        exp_near0=exp_near0,
+        inv_rotate=inv_rotate,
     )

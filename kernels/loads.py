@@ -12,7 +12,6 @@ The unfused passes (``element_loads`` -> ``voronoi_loads`` -> ``pair_forces``) g
 same result (``RodSolver(path="passes_unfused")`` runs them, to time them apart).
 """
 
-
 import functools
 from types import SimpleNamespace
 
@@ -114,5 +113,6 @@ def load_kernels(dtype) -> SimpleNamespace:
         w, p = wp.tid()
         pair_force(w, p, pairs, x, v, activation, force_ceiling, pair_force_out, muscle_strain_max, capacity)
 
-    return SimpleNamespace(substep_loads=substep_loads, element_loads=element_loads, voronoi_loads=voronoi_loads,
-                           pair_forces=pair_forces)
+    return SimpleNamespace(
+        substep_loads=substep_loads, element_loads=element_loads, voronoi_loads=voronoi_loads, pair_forces=pair_forces
+    )

@@ -62,8 +62,15 @@ MODEL_ARRAYS: tuple[ModelArray, ...] = (
     # --- rods: per element, Voronoi point, node and rod (struct field order = this order)
     _a("elem_node0", "int32", "elements", "", "rods", "rods", "start node of each element (its end node is the next)"),
     _a("elem_vor_prev", "int32", "elements", "", "rods", "rods", "Voronoi point before the element, or -1"),
-    _a("elem_vor_next", "int32", "elements", "", "rods", "rods",
-       "Voronoi point after the element, or -1 (last of its rod)"),
+    _a(
+        "elem_vor_next",
+        "int32",
+        "elements",
+        "",
+        "rods",
+        "rods",
+        "Voronoi point after the element, or -1 (last of its rod)",
+    ),
     _a("vor_elem", "int32", "voronoi", "", "rods", "rods", "the element before each Voronoi point"),
     _a("rest_len", "scalar", "elements", "m", "rods", "rods", "rest length l_hat"),
     _a("shear_diag", "vec3", "elements", "N", "rods", "rods", "diag(alpha_c G A, alpha_c G A, E A)"),
@@ -79,8 +86,15 @@ MODEL_ARRAYS: tuple[ModelArray, ...] = (
     _a("node_clamped", "int32", "nodes", "", "rods", "rods", "1: the node's position is clamped"),
     _a("x_rest", "vec3", "nodes", "m", "rods", "rods", "node positions of the rest shape"),
     _a("node_damp_factor", "scalar", "nodes", "", "rods", "solver", "exp(-gamma_t dt / m)"),
-    _a("elem_damp_rate", "vec3", "elements", "", "rods", "solver",
-       "-gamma_r dt J^-1 (the damping factor is exp(e * rate))"),
+    _a(
+        "elem_damp_rate",
+        "vec3",
+        "elements",
+        "",
+        "rods",
+        "solver",
+        "-gamma_r dt J^-1 (the damping factor is exp(e * rate))",
+    ),
     _a("rod_elem_start", "int32", "rods", "", "rods", "layout", "first element of each rod"),
     _a("rod_elem_count", "int32", "rods", "", "rods", "layout", "elements of each rod"),
     _a("rod_node_start", "int32", "rods", "", "rods", "layout", "first node of each rod"),
@@ -89,10 +103,26 @@ MODEL_ARRAYS: tuple[ModelArray, ...] = (
     _a("elem_radius", "scalar", "elements", "m", None, "rods", "element radius"),
     _a("node_damping", "scalar", "nodes", "N s/m", None, "rods", "translational damping gamma_t", device=False),
     _a("elem_rot_damping", "scalar", "elements", "N m s", None, "rods", "rotational damping gamma_r", device=False),
-    _a("node_force", "vec3", "nodes", "N", None, "rods",
-       "default constant node force, gravity included (the Control's initial value)", device=False),
-    _a("elem_couple", "vec3", "elements", "N m", None, "rods",
-       "default constant couple, material frame (the Control's initial value)", device=False),
+    _a(
+        "node_force",
+        "vec3",
+        "nodes",
+        "N",
+        None,
+        "rods",
+        "default constant node force, gravity included (the Control's initial value)",
+        device=False,
+    ),
+    _a(
+        "elem_couple",
+        "vec3",
+        "elements",
+        "N m",
+        None,
+        "rods",
+        "default constant couple, material frame (the Control's initial value)",
+        device=False,
+    ),
     # --- node pairs (joints and muscle tension) and muscles
     _a("pair_node_a", "int32", "pairs", "", "pairs", "connections", "first node of each pair"),
     _a("pair_node_b", "int32", "pairs", "", "pairs", "connections", "second node of each pair"),
@@ -105,8 +135,15 @@ MODEL_ARRAYS: tuple[ModelArray, ...] = (
     _a("muscle_first_pair", "int32", "muscles", "", "pairs", "connections", "the muscle's first pair"),
     _a("muscle_node_first", "int32", "muscles", "", "pairs", "connections", "the muscle's first node"),
     _a("muscle_node_last", "int32", "muscles", "", "pairs", "connections", "the muscle's last node"),
-    _a("node_pair_offsets", "int32", "nodes + 1", "", "pairs", "connections",
-       "pairs acting on node n: node_pair_items[offsets[n]:offsets[n+1]]"),
+    _a(
+        "node_pair_offsets",
+        "int32",
+        "nodes + 1",
+        "",
+        "pairs",
+        "connections",
+        "pairs acting on node n: node_pair_items[offsets[n]:offsets[n+1]]",
+    ),
     _a("node_pair_items", "int32", "2 pairs", "", "pairs", "connections", "2 p (node a of pair p) or 2 p + 1 (node b)"),
     _a("fatigue_on", "int32", "", "", "pairs", "solver", "1: the tension is scaled by the muscle's capacity"),
     _a("inv_fatigue_time", "scalar", "", "1/s", "pairs", "solver", "1 / tau_f"),
@@ -118,10 +155,24 @@ MODEL_ARRAYS: tuple[ModelArray, ...] = (
     _a("spring_stiffness", "scalar", "springs", "N m/rad", "springs", "connections", "spring stiffness"),
     _a("spring_damping", "scalar", "springs", "N m s/rad", "springs", "connections", "spring damping"),
     _a("spring_rest_rotation", "mat33", "springs", "", "springs", "connections", "relative rotation at rest"),
-    _a("elem_spring_offsets", "int32", "elements + 1", "", "springs", "connections",
-       "springs acting on element j: elem_spring_items[offsets[j]:offsets[j+1]]"),
-    _a("elem_spring_items", "int32", "2 springs", "", "springs", "connections",
-       "2 s (side a of spring s) or 2 s + 1 (side b)"),
+    _a(
+        "elem_spring_offsets",
+        "int32",
+        "elements + 1",
+        "",
+        "springs",
+        "connections",
+        "springs acting on element j: elem_spring_items[offsets[j]:offsets[j+1]]",
+    ),
+    _a(
+        "elem_spring_items",
+        "int32",
+        "2 springs",
+        "",
+        "springs",
+        "connections",
+        "2 s (side a of spring s) or 2 s + 1 (side b)",
+    ),
 )
 """Every array of the model, once: name, kind, length, unit, kernel struct, who makes it."""
 
@@ -130,8 +181,9 @@ STRUCTS = {"rods": "RodArrays", "pairs": "PairArrays", "springs": "SpringArrays"
 
 def model_arrays(*, struct: str | None = None, source: str | None = None) -> tuple[ModelArray, ...]:
     """The entries of :data:`MODEL_ARRAYS` of one kernel ``struct`` and/or one ``source`` (None: any)."""
-    return tuple(a for a in MODEL_ARRAYS if (struct is None or a.struct == struct) and
-                 (source is None or a.source == source))
+    return tuple(
+        a for a in MODEL_ARRAYS if (struct is None or a.struct == struct) and (source is None or a.source == source)
+    )
 
 
 def warp_type(kind: str, dtype):
@@ -146,10 +198,20 @@ def model_structs(dtype) -> SimpleNamespace:
     those of :data:`MODEL_ARRAYS` in its order."""
     out = {}
     for key, name in STRUCTS.items():
-        fields = {a.name: wp.array(dtype=warp_type(a.kind, dtype)) if a.is_array else warp_type(a.kind, dtype)
-                  for a in model_arrays(struct=key)}
-        cls = type(name, (), {"__annotations__": fields, "__module__": __name__, "__qualname__": name,
-                              "__doc__": f"The model's {key} arrays (warpworm.kernels.model_arrays.MODEL_ARRAYS)."})
+        fields = {
+            a.name: wp.array(dtype=warp_type(a.kind, dtype)) if a.is_array else warp_type(a.kind, dtype)
+            for a in model_arrays(struct=key)
+        }
+        cls = type(
+            name,
+            (),
+            {
+                "__annotations__": fields,
+                "__module__": __name__,
+                "__qualname__": name,
+                "__doc__": f"The model's {key} arrays (warpworm.kernels.model_arrays.MODEL_ARRAYS).",
+            },
+        )
         out[name] = wp.struct(cls)
     return SimpleNamespace(**out)
 

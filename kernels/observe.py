@@ -1,6 +1,5 @@
 """Per-world reductions over the state."""
 
-
 import functools
 from types import SimpleNamespace
 

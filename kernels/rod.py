@@ -28,7 +28,6 @@ both are gathered per node/element in :mod:`.integrate` (no atomics). The per-el
 per-Voronoi parts are ``@wp.func``s, launched together by :mod:`.loads`.
 """
 
-
 import functools
 from types import SimpleNamespace
 from typing import Any
@@ -70,8 +69,18 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return l, t, e, sigma, inv_l, inv_lh
 
     @wp.func
-    def element_load_values(xa: vec3, xb: vec3, va: vec3, vb: vec3, Qj: mat33, om: vec3, lh: scalar,
-                            shear: vec3, sigma_hat: vec3, inertia: vec3):
+    def element_load_values(
+        xa: vec3,
+        xb: vec3,
+        va: vec3,
+        vb: vec3,
+        Qj: mat33,
+        om: vec3,
+        lh: scalar,
+        shear: vec3,
+        sigma_hat: vec3,
+        inertia: vec3,
+    ):
         """One element from its node positions/velocities, directors and angular velocity:
         returns (stress Q^T n / e (lab), element-local couple, dilatation e, length l)."""
         l, t, e, sigma, inv_l, inv_lh = element_geometry(xa, xb, Qj, lh)
@@ -85,8 +94,9 @@ def rod_kernels(dtype) -> SimpleNamespace:
     @wp.func
     def rod_element_loads(rods: RodArrays, j: wp.int32, xa: vec3, xb: vec3, va: vec3, vb: vec3, Qj: mat33, om: vec3):
         """:func:`element_load_values` of element j with the model's rest values and stiffness."""
-        stress, couple, e, l = element_load_values(xa, xb, va, vb, Qj, om, rods.rest_len[j], rods.shear_diag[j],
-                                                   rods.rest_sigma[j], rods.inertia_diag[j])
+        stress, couple, e, l = element_load_values(
+            xa, xb, va, vb, Qj, om, rods.rest_len[j], rods.shear_diag[j], rods.rest_sigma[j], rods.inertia_diag[j]
+        )
         return stress, couple, e, l
 
     @wp.func
@@ -104,8 +114,9 @@ def rod_kernels(dtype) -> SimpleNamespace:
     ):
         """Element j: stress Q^T n / e (lab) and the element-local couples; stores e; returns l."""
         n0 = rods.elem_node0[j]
-        stress, couple, e, l = rod_element_loads(rods, j, x[w, n0], x[w, n0 + 1], v[w, n0], v[w, n0 + 1], Q[w, j],
-                                                 omega[w, j])
+        stress, couple, e, l = rod_element_loads(
+            rods, j, x[w, n0], x[w, n0 + 1], v[w, n0], v[w, n0 + 1], Q[w, j], omega[w, j]
+        )
         elem_stress[w, j] = stress
         elem_couple[w, j] = couple
         elem_dilatation[w, j] = e
@@ -118,8 +129,7 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return inv_rotate(Qa, Qb) * inv_dh
 
     @wp.func
-    def voronoi_load_values(Qa: mat33, Qb: mat33, l_a: scalar, l_b: scalar, dh: scalar, bend: vec3,
-                            kappa_hat: vec3):
+    def voronoi_load_values(Qa: mat33, Qb: mat33, l_a: scalar, l_b: scalar, dh: scalar, bend: vec3, kappa_hat: vec3):
         """The Voronoi point between two elements (directors Qa, Qb, lengths l_a, l_b): returns
         (tau / eps^3, (kappa x tau) D_hat / eps^3), both in the local frame."""
         inv_dh = scalar(1.0) / dh

@@ -37,8 +37,13 @@ def env_rate(num_envs: int, device: str, episodes: int, path: str | None = None)
     for _ in range(steps):
         env.step(rng.uniform(0, 1, (num_envs, 42)))
     wall = time.perf_counter() - t0
-    return dict(num_envs=num_envs, path=env.solver.path, steps=steps, episodes_per_s=steps * num_envs / wall,
-                s_per_step=wall / steps)
+    return dict(
+        num_envs=num_envs,
+        path=env.solver.path,
+        steps=steps,
+        episodes_per_s=steps * num_envs / wall,
+        s_per_step=wall / steps,
+    )
 
 
 def ppo_rate(num_envs: int, device: str, episodes: int) -> dict:
@@ -80,8 +85,15 @@ def main() -> None:
             print(f"  {n} envs, {envs[-1]['path']}: {envs[-1]['episodes_per_s']:.1f} episodes/s", flush=True)
     ppo = [] if args.no_ppo else [ppo_rate(n, args.device, max(args.ppo_episodes, 4 * n)) for n in (1, counts[-1])]
     dev = wp.get_device(args.device)
-    result = dict(device=str(dev), device_name=dev.name, warp=wp.__version__, date=time.strftime("%Y-%m-%d"),
-                  command=" ".join(["python"] + sys.argv), env=envs, ppo=ppo)
+    result = dict(
+        device=str(dev),
+        device_name=dev.name,
+        warp=wp.__version__,
+        date=time.strftime("%Y-%m-%d"),
+        command=" ".join(["python"] + sys.argv),
+        env=envs,
+        ppo=ppo,
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))

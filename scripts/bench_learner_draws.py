@@ -54,17 +54,30 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = dict(
         shuffles_per_update_ms=dict(
-            sb3=mean_ms(lambda: np.stack([np.stack([rs.permutation(2) for rs in rngs]) for _ in range(10)]), args.repeats),
-            batched=mean_ms(lambda: minibatch_permutations(rngs, 10, 2), args.repeats)),
+            sb3=mean_ms(
+                lambda: np.stack([np.stack([rs.permutation(2) for rs in rngs]) for _ in range(10)]), args.repeats
+            ),
+            batched=mean_ms(lambda: minibatch_permutations(rngs, 10, 2), args.repeats),
+        ),
         noise_per_tick_ms=dict(
-            stacked=mean_ms(lambda: torch.stack([torch.empty((1, 42)).normal_(generator=g) for g in gens], out=buf),
-                            args.repeats),
-            in_place=mean_ms(noise_in_place, args.repeats)))
+            stacked=mean_ms(
+                lambda: torch.stack([torch.empty((1, 42)).normal_(generator=g) for g in gens], out=buf), args.repeats
+            ),
+            in_place=mean_ms(noise_in_place, args.repeats),
+        ),
+    )
     for name, r in rows.items():
         print(f"{name}: " + ", ".join(f"{k} {v:.3f}" for k, v in r.items()))
-    out = dict(date=datetime.date.today().isoformat(), command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
-               platform=platform.platform(), cpu_count=os.cpu_count(), torch=torch.__version__, agents=args.agents,
-               repeats=args.repeats, **rows)
+    out = dict(
+        date=datetime.date.today().isoformat(),
+        command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        platform=platform.platform(),
+        cpu_count=os.cpu_count(),
+        torch=torch.__version__,
+        agents=args.agents,
+        repeats=args.repeats,
+        **rows,
+    )
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2))

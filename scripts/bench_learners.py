@@ -111,16 +111,24 @@ def _batched_learner(n: int, obs_dim: int, device: str, cuda_graph: bool | None 
     from warpworm.study.agents import _spaces
 
     obs_space, act_space = _spaces(obs_dim, 42)
-    learner = BatchedPPO(obs_space, act_space, [101 + i for i in range(n)], total_timesteps=10 ** 9, device=device,
-                         ppo_kwargs=dict(n_steps=2), cuda_graph=cuda_graph)
+    learner = BatchedPPO(
+        obs_space,
+        act_space,
+        [101 + i for i in range(n)],
+        total_timesteps=10**9,
+        device=device,
+        ppo_kwargs=dict(n_steps=2),
+        cuda_graph=cuda_graph,
+    )
     learner.reset(np.zeros((n, obs_dim), np.float32))
     rng = np.random.default_rng(0)
     dones = np.ones(n, bool)
 
     def tick():
         learner.act()
-        learner.observe(rng.standard_normal((n, obs_dim)).astype(np.float32),
-                        rng.standard_normal(n).astype(np.float32), dones)
+        learner.observe(
+            rng.standard_normal((n, obs_dim)).astype(np.float32), rng.standard_normal(n).astype(np.float32), dones
+        )
 
     return learner, tick
 
@@ -151,6 +159,7 @@ def bench_batched_parts(n: int, obs_dim: int, device: str, ticks: int, warmup: i
         def wrapper(*args, **kwargs):
             with timed(spent, label):
                 return fn(*args, **kwargs)
+
         return wrapper
 
     replay, act, to_host, shuffles = learner._replay, learner.act, torch.Tensor.cpu, bp.minibatch_permutations
@@ -164,9 +173,13 @@ def bench_batched_parts(n: int, obs_dim: int, device: str, ticks: int, warmup: i
 
     learner._replay = lambda part, fn, state: clocked(f"replay: {part}", replay)(part, fn, state)
     learner.act = clocked("act", act_timing_its_copy)
-    for name, label in (("_noise", "act: noise"), ("predict_values", "observe: values of the last observations"),
-                        ("compute_returns_and_advantage", "observe: GAE"), ("train", "observe: train"),
-                        ("observe", "observe")):
+    for name, label in (
+        ("_noise", "act: noise"),
+        ("predict_values", "observe: values of the last observations"),
+        ("compute_returns_and_advantage", "observe: GAE"),
+        ("train", "observe: train"),
+        ("observe", "observe"),
+    ):
         setattr(learner, name, clocked(label, getattr(learner, name)))
     bp.minibatch_permutations = clocked("train: shuffles", shuffles)
     try:
@@ -178,9 +191,14 @@ def bench_batched_parts(n: int, obs_dim: int, device: str, ticks: int, warmup: i
         bp.minibatch_permutations = shuffles
     parts = {k: v / ticks * 1e3 for k, v in sorted(spent.items())}
     parts["outside act and observe (the synthetic data, the final sync)"] = (
-        out["s_per_tick"] * 1e3 - parts["act"] - parts["observe"])
-    out.update(warmup=warmup, cuda_graph=learner.cuda_graph, eager_fallbacks=dict(learner.eager_fallbacks),
-               parts_ms_per_tick=parts)
+        out["s_per_tick"] * 1e3 - parts["act"] - parts["observe"]
+    )
+    out.update(
+        warmup=warmup,
+        cuda_graph=learner.cuda_graph,
+        eager_fallbacks=dict(learner.eager_fallbacks),
+        parts_ms_per_tick=parts,
+    )
     return out
 
 
@@ -206,21 +224,36 @@ def bench_batched_profile(n: int, obs_dim: int, device: str, ticks: int, warmup:
     for a, b in sorted((e.time_range.start, e.time_range.end) for e in on_gpu):  # the union of the intervals [us]
         busy_us += max(0.0, b - max(a, end))
         end = max(end, b)
-    per_tick = lambda us: us / ticks / 1e3  # us in all -> ms per tick
-    host = sorted((a for a in prof.key_averages() if a.device_type == DeviceType.CPU),
-                  key=lambda a: -a.self_cpu_time_total)[:top]
+
+    def per_tick(us):  # us in all -> ms per tick
+        return us / ticks / 1e3
+
+    host = sorted(
+        (a for a in prof.key_averages() if a.device_type == DeviceType.CPU), key=lambda a: -a.self_cpu_time_total
+    )[:top]
     kernels: defaultdict[str, list[float]] = defaultdict(lambda: [0, 0.0])
     for e in on_gpu:
         kernels[e.name][0] += 1
         kernels[e.name][1] += e.time_range.end - e.time_range.start
-    out = dict(ticks=ticks, warmup=warmup, cuda_graph=learner.cuda_graph, wall_ms_per_tick_profiled=wall / ticks * 1e3,
-               host_ops=[dict(name=a.key, calls_per_tick=a.count / ticks, self_ms_per_tick=per_tick(a.self_cpu_time_total))
-                         for a in host])
+    out = dict(
+        ticks=ticks,
+        warmup=warmup,
+        cuda_graph=learner.cuda_graph,
+        wall_ms_per_tick_profiled=wall / ticks * 1e3,
+        host_ops=[
+            dict(name=a.key, calls_per_tick=a.count / ticks, self_ms_per_tick=per_tick(a.self_cpu_time_total))
+            for a in host
+        ],
+    )
     if cuda:
-        out.update(gpu_events_per_tick=len(on_gpu) / ticks,
-                   gpu_busy_ms_per_tick=per_tick(busy_us) if on_gpu else None,
-                   gpu_ops=[dict(name=k, calls_per_tick=c / ticks, ms_per_tick=per_tick(us))
-                            for k, (c, us) in sorted(kernels.items(), key=lambda kv: -kv[1][1])[:top]])
+        out.update(
+            gpu_events_per_tick=len(on_gpu) / ticks,
+            gpu_busy_ms_per_tick=per_tick(busy_us) if on_gpu else None,
+            gpu_ops=[
+                dict(name=k, calls_per_tick=c / ticks, ms_per_tick=per_tick(us))
+                for k, (c, us) in sorted(kernels.items(), key=lambda kv: -kv[1][1])[:top]
+            ],
+        )
         if not on_gpu:
             out["note"] = "the profiler recorded no GPU events (is CUPTI available?)"
     return out
@@ -270,17 +303,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ticks", type=int, default=40, help="timed ticks (default 40: 20 PPO updates)")
     ap.add_argument("--warmup", type=int, default=4, help="untimed ticks first (default 4)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as the study's learners)")
-    ap.add_argument("--learners", default="sb3_loop,batched",
-                    help="comma-separated: sb3_loop, batched (on CUDA its update and rollout step replayed as CUDA graphs), "
-                         "batched_eager (the same, launched op by op); default sb3_loop,batched")
+    ap.add_argument(
+        "--learners",
+        default="sb3_loop,batched",
+        help="comma-separated: sb3_loop, batched (on CUDA its update and rollout step replayed as CUDA graphs), "
+        "batched_eager (the same, launched op by op); default sb3_loop,batched",
+    )
     ap.add_argument("--obs-dim", type=int, default=None, help="observation size (default: the study's worm)")
-    ap.add_argument("--parts", action="store_true",
-                    help="also split the batched learner's tick into its parts (host wall time per tick, ms)")
-    ap.add_argument("--profile", action="store_true",
-                    help="also profile the batched learner's tick (torch.profiler): the GPU's busy time per tick "
-                         "against the wall time, and the host ops and GPU kernels that take the most")
-    ap.add_argument("--top", type=int, default=12,
-                    help="with --profile: how many host ops and GPU kernels to list, most time first (default 12)")
+    ap.add_argument(
+        "--parts",
+        action="store_true",
+        help="also split the batched learner's tick into its parts (host wall time per tick, ms)",
+    )
+    ap.add_argument(
+        "--profile",
+        action="store_true",
+        help="also profile the batched learner's tick (torch.profiler): the GPU's busy time per tick "
+        "against the wall time, and the host ops and GPU kernels that take the most",
+    )
+    ap.add_argument(
+        "--top",
+        type=int,
+        default=12,
+        help="with --profile: how many host ops and GPU kernels to list, most time first (default 12)",
+    )
     ap.add_argument("--json", default=None, help="also write the results here")
     args = ap.parse_args(argv)
     if args.ticks < 1 or args.warmup < 0 or args.threads < 1 or args.top < 1:
@@ -297,46 +343,80 @@ def main(argv: list[str] | None = None) -> int:
     obs_dim = args.obs_dim or study_obs_dim(args.device)
     import stable_baselines3
 
-    out = dict(date=datetime.date.today().isoformat(), command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
-               platform=platform.platform(), machine=platform.machine(), processor=platform.processor(),
-               cpu_count=os.cpu_count(), torch=torch.__version__, stable_baselines3=stable_baselines3.__version__,
-               device=args.device, gpu=torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else None,
-               threads=args.threads, obs_dim=obs_dim, act_dim=42, n_steps=2, rows=[])
-    fns = dict(sb3_loop=bench_sb3_loop, batched=bench_batched,
-               batched_eager=lambda *a: bench_batched(*a, cuda_graph=False))  # on CUDA: without the captured graphs
+    out = dict(
+        date=datetime.date.today().isoformat(),
+        command=" ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        platform=platform.platform(),
+        machine=platform.machine(),
+        processor=platform.processor(),
+        cpu_count=os.cpu_count(),
+        torch=torch.__version__,
+        stable_baselines3=stable_baselines3.__version__,
+        device=args.device,
+        gpu=torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else None,
+        threads=args.threads,
+        obs_dim=obs_dim,
+        act_dim=42,
+        n_steps=2,
+        rows=[],
+    )
+    fns = dict(
+        sb3_loop=bench_sb3_loop, batched=bench_batched, batched_eager=lambda *a: bench_batched(*a, cuda_graph=False)
+    )  # on CUDA: without the captured graphs
     for n in (int(x) for x in args.agents.split(",")):
         for name in args.learners.split(","):
             r = fns[name](n, obs_dim, args.device, args.ticks, args.warmup)
             row = dict(agents=n, learner=name, **r)
             out["rows"].append(row)
-            ops = (f" ({r['ops_per_two_ticks']} tensor ops per two ticks, {r['view_ops_per_two_ticks']} of them views)"
-                   if "ops_per_two_ticks" in r else "")
-            print(f"{name:13s} {n:4d} agents on {args.device}: {r['s_per_tick'] * 1e3:8.2f} ms per tick{ops}", flush=True)
+            ops = (
+                f" ({r['ops_per_two_ticks']} tensor ops per two ticks, {r['view_ops_per_two_ticks']} of them views)"
+                if "ops_per_two_ticks" in r
+                else ""
+            )
+            print(
+                f"{name:13s} {n:4d} agents on {args.device}: {r['s_per_tick'] * 1e3:8.2f} ms per tick{ops}", flush=True
+            )
         if args.parts:
             r = bench_batched_parts(n, obs_dim, args.device, args.ticks, args.warmup)
             out["rows"].append(dict(agents=n, learner="batched_parts", **r))
-            print(f"batched, {n} agents on {args.device}, its tick in parts (host wall time, inclusive; "
-                  f"{r['s_per_tick'] * 1e3:.2f} ms per tick in all):")
+            print(
+                f"batched, {n} agents on {args.device}, its tick in parts (host wall time, inclusive; "
+                f"{r['s_per_tick'] * 1e3:.2f} ms per tick in all):"
+            )
             for label, ms_ in r["parts_ms_per_tick"].items():
                 print(f"  {ms_:8.3f} ms  {label}")
         if args.profile:
             r = bench_batched_profile(n, obs_dim, args.device, args.ticks, args.warmup, top=args.top)
             out["rows"].append(dict(agents=n, learner="batched_profile", **r))
             busy = r.get("gpu_busy_ms_per_tick")
-            print(f"batched, {n} agents on {args.device}, profiled: {r['wall_ms_per_tick_profiled']:.2f} ms per tick"
-                  + ("" if busy is None else f", the GPU busy {busy:.2f} ms of it"
-                     f" ({r['gpu_events_per_tick']:.0f} kernels and copies per tick)") + (f"; {r['note']}" if "note" in r else ""))
-            for kind, rows, key in (("host ops (self time)", r["host_ops"], "self_ms_per_tick"),
-                                    ("GPU kernels and copies", r.get("gpu_ops", []), "ms_per_tick")):
+            print(
+                f"batched, {n} agents on {args.device}, profiled: {r['wall_ms_per_tick_profiled']:.2f} ms per tick"
+                + (
+                    ""
+                    if busy is None
+                    else f", the GPU busy {busy:.2f} ms of it"
+                    f" ({r['gpu_events_per_tick']:.0f} kernels and copies per tick)"
+                )
+                + (f"; {r['note']}" if "note" in r else "")
+            )
+            for kind, rows, key in (
+                ("host ops (self time)", r["host_ops"], "self_ms_per_tick"),
+                ("GPU kernels and copies", r.get("gpu_ops", []), "ms_per_tick"),
+            ):
                 if rows:
                     print(f"  {kind}, ms per tick:")
                 for o in rows:
                     print(f"  {o[key]:8.3f} ms  {o['calls_per_tick']:7.1f} x  {o['name'][:90]}")
     by = {(r["agents"], r["learner"]): r["s_per_tick"] for r in out["rows"] if r["learner"] in LEARNERS}
-    print(f"\n{out['date']}, torch {out['torch']}, SB3 {out['stable_baselines3']}, {out['platform']}, "
-          f"{out['cpu_count']} CPUs, {args.threads} torch thread(s), device {args.device}")
+    print(
+        f"\n{out['date']}, torch {out['torch']}, SB3 {out['stable_baselines3']}, {out['platform']}, "
+        f"{out['cpu_count']} CPUs, {args.threads} torch thread(s), device {args.device}"
+    )
     names = args.learners.split(",")
-    ms = lambda v: "-" if v is None else f"{v * 1e3:.2f}"
+
+    def ms(v):
+        return "-" if v is None else f"{v * 1e3:.2f}"
+
     ratio = "sb3_loop" in names and "batched" in names
     print("| agents | " + " | ".join(f"{k} [ms/tick]" for k in names) + (" | sb3_loop / batched |" if ratio else " |"))
     print("|---:|" + "---:|" * (len(names) + ratio))

@@ -29,16 +29,30 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         acts = Path(tmp) / "acts.npy"  # a different random pattern per worm (identical worms would dedupe in USD)
         np.save(acts, np.random.default_rng(0).uniform(0, 1, (16, 42)))
-        res = record(activation=str(acts), rrd=Path(tmp) / "b.rrd", usd=Path(tmp) / "b.usdc", worms=16, episodes=4,
-                     frame_stride=7, corner=8, device=args.device)
+        res = record(
+            activation=str(acts),
+            rrd=Path(tmp) / "b.rrd",
+            usd=Path(tmp) / "b.usdc",
+            worms=16,
+            episodes=4,
+            frame_stride=7,
+            corner=8,
+            device=args.device,
+        )
     res.pop("rrd"), res.pop("usd")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(res, indent=2))
-    print(f"| frames x worms | simulate + sample [s] | .rrd write [s] | .rrd size [MB] | .usdc write [s] | .usdc size [MB] |")
+    print(
+        "| frames x worms | simulate + sample [s] | .rrd write [s] | .rrd size [MB] | .usdc write [s] "
+        "| .usdc size [MB] |"
+    )
     print("|---|---:|---:|---:|---:|---:|")
-    print(f"| {res['frames']} x {res['worms']} | {res['simulate_s']:.1f} | {res['rrd_s']:.1f} | {res['rrd_bytes'] / 1e6:.0f} | "
-          f"{res['usd_s']:.1f} | {res['usd_bytes'] / 1e6:.0f} |")
+    print(
+        f"| {res['frames']} x {res['worms']} | {res['simulate_s']:.1f} | {res['rrd_s']:.1f} | "
+        f"{res['rrd_bytes'] / 1e6:.0f} | "
+        f"{res['usd_s']:.1f} | {res['usd_bytes'] / 1e6:.0f} |"
+    )
 
 
 if __name__ == "__main__":

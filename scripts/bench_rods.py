@@ -34,8 +34,18 @@ def worm_helix_case(i: int, force) -> RodCase:
     """Structural helix ``i`` of the lattice worm (0-5 right-, 6-11 left-handed) as a clamped rod."""
     r, E, rho, gamma = 0.01, 7.0e4, 1070.0, 0.035
     nodes = helix_nodes(0.0375, 0.1, 0.5, ELEMENTS, right_handed=i < 6, phase=2 * np.pi * (i % 6) / 6)
-    return RodCase(name=f"helix{i}", nodes=nodes, radius=r, density=rho, youngs_modulus=E, shear_modulus=E / 3,
-                   dt=DT, damping=gamma, rotational_damping=gamma * r * r / 4, tip_force=np.asarray(force))
+    return RodCase(
+        name=f"helix{i}",
+        nodes=nodes,
+        radius=r,
+        density=rho,
+        youngs_modulus=E,
+        shear_modulus=E / 3,
+        dt=DT,
+        damping=gamma,
+        rotational_damping=gamma * r * r / 4,
+        tip_force=np.asarray(force),
+    )
 
 
 def time_warpworm(worlds: int, rods: int, substeps: int, device: str, dtype: str, rng) -> float:
@@ -83,24 +93,45 @@ def main() -> None:
             py_steps = max(5, int((300 if args.quick else 2000) / max(1, work / 12)))
             tw = time_warpworm(worlds, rods, substeps, args.device, args.dtype, rng)
             tp = time_pyelastica(worlds, rods, py_steps, rng)
-            cases.append(dict(num_worlds=worlds, rods=rods, elements_per_rod=ELEMENTS, warpworm_s_per_substep=tw,
-                              pyelastica_s_per_substep=tp, speedup=tp / tw))
-            print(f"  {worlds:4d} worlds x {rods:2d} rods: warpworm {tw * 1e6:9.1f} us, pyelastica {tp * 1e6:10.1f} us",
-                  flush=True)
-    result = dict(device=str(wp.get_device(args.device)), device_name=wp.get_device(args.device).name,
-                  host=platform.processor() or platform.machine(), dtype=args.dtype, dt=DT,
-                  warp=wp.__version__, quick=args.quick, cases=cases)
+            cases.append(
+                dict(
+                    num_worlds=worlds,
+                    rods=rods,
+                    elements_per_rod=ELEMENTS,
+                    warpworm_s_per_substep=tw,
+                    pyelastica_s_per_substep=tp,
+                    speedup=tp / tw,
+                )
+            )
+            print(
+                f"  {worlds:4d} worlds x {rods:2d} rods: warpworm {tw * 1e6:9.1f} us, pyelastica {tp * 1e6:10.1f} us",
+                flush=True,
+            )
+    result = dict(
+        device=str(wp.get_device(args.device)),
+        device_name=wp.get_device(args.device).name,
+        host=platform.processor() or platform.machine(),
+        dtype=args.dtype,
+        dt=DT,
+        warp=wp.__version__,
+        quick=args.quick,
+        cases=cases,
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
-    print(f"\nrod solver vs pyelastica 1.0, device {result['device']} ({args.dtype}), dt = {DT} s, "
-          f"{ELEMENTS} elements per rod")
+    print(
+        f"\nrod solver vs pyelastica 1.0, device {result['device']} ({args.dtype}), dt = {DT} s, "
+        f"{ELEMENTS} elements per rod"
+    )
     print("| worlds | rods | element-steps/s | warpworm us/substep | pyelastica us/step | speedup |")
     print("|---:|---:|---:|---:|---:|---:|")
     for c in cases:
         eps = c["num_worlds"] * c["rods"] * ELEMENTS / c["warpworm_s_per_substep"]
-        print(f"| {c['num_worlds']} | {c['rods']} | {eps:.3g} | {c['warpworm_s_per_substep'] * 1e6:.1f} | "
-              f"{c['pyelastica_s_per_substep'] * 1e6:.1f} | {c['speedup']:.1f}x |")
+        print(
+            f"| {c['num_worlds']} | {c['rods']} | {eps:.3g} | {c['warpworm_s_per_substep'] * 1e6:.1f} | "
+            f"{c['pyelastica_s_per_substep'] * 1e6:.1f} | {c['speedup']:.1f}x |"
+        )
 
 
 if __name__ == "__main__":

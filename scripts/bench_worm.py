@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -37,8 +38,16 @@ from warpworm.reference import pyelastica_worm
 from warpworm.worm import LatticeWormConfig, build_lattice_worm
 
 
-def time_warpworm(worlds: int, substeps: int, device: str, dtype: str, rng, path: str | None = None,
-                  block_dim: int | None = None, blocks_per_sm: int = 1) -> float:
+def time_warpworm(
+    worlds: int,
+    substeps: int,
+    device: str,
+    dtype: str,
+    rng,
+    path: str | None = None,
+    block_dim: int | None = None,
+    blocks_per_sm: int = 1,
+) -> float:
     """Wall seconds per substep, in calls of 250 substeps (graph replay) after a warm-up call."""
     worm = build_lattice_worm(num_worlds=worlds, device=device, dtype=dtype)
     solver = worm.solver(path=path, block_dim=block_dim, blocks_per_sm=blocks_per_sm)
@@ -127,15 +136,25 @@ def main() -> None:
     p.add_argument("--worlds", default="1,16,256", help="comma-separated world counts")
     p.add_argument("--no-pyelastica", action="store_true", help="skip the baseline (e.g. on a GPU host without it)")
     p.add_argument("--breakdown", default="", help="comma-separated world counts for a per-kernel breakdown")
-    p.add_argument("--paths", default="", help="comma-separated solver paths to time side by side (default: the "
-                   "device's own, plus the passes on CUDA)")
+    p.add_argument(
+        "--paths",
+        default="",
+        help="comma-separated solver paths to time side by side (default: the device's own, plus the passes on CUDA)",
+    )
     p.add_argument("--block-dims", default="", help="comma-separated block sizes to also time the episode kernel at")
-    p.add_argument("--blocks-per-sm", default="",
-                   help="comma-separated resident-block budgets (>= 2) to also time the episode kernel at "
-                        "(RodSolver(blocks_per_sm=...): the CUDA compiler's register budget)")
-    p.add_argument("--pyelastica-s-per-step", type=float, default=None,
-                   help="use this measured PyElastica time per step [s] of one worm (e.g. from the CPU host) "
-                        "instead of timing it here")
+    p.add_argument(
+        "--blocks-per-sm",
+        default="",
+        help="comma-separated resident-block budgets (>= 2) to also time the episode kernel at "
+        "(RodSolver(blocks_per_sm=...): the CUDA compiler's register budget)",
+    )
+    p.add_argument(
+        "--pyelastica-s-per-step",
+        type=float,
+        default=None,
+        help="use this measured PyElastica time per step [s] of one worm (e.g. from the CPU host) "
+        "instead of timing it here",
+    )
     args = p.parse_args()
     wp.config.quiet = True
     rng = np.random.default_rng(0)
@@ -144,12 +163,17 @@ def main() -> None:
     if py_one is None and not args.no_pyelastica:
         py_one = time_pyelastica(1, 100 if args.quick else 1000, dt, rng)
         print(f"  pyelastica, 1 worm: {py_one * 1e3:.3f} ms per step", flush=True)
-    py_16 = None if (args.quick or args.no_pyelastica or args.pyelastica_s_per_step) else time_pyelastica(16, 50, dt, rng)
+    py_16 = (
+        None if (args.quick or args.no_pyelastica or args.pyelastica_s_per_step) else time_pyelastica(16, 50, dt, rng)
+    )
     dev = wp.get_device(args.device)
     default_path = build_lattice_worm(num_worlds=1, device=args.device, dtype=args.dtype).solver().path
     paths = [q for q in args.paths.split(",") if q] or ([default_path] + (["passes"] if dev.is_cuda else []))
-    variants = ([(q, None, 1) for q in paths] + [("episode", int(b), 1) for b in args.block_dims.split(",") if b]
-                + [("episode", None, int(n)) for n in args.blocks_per_sm.split(",") if n])
+    variants = (
+        [(q, None, 1) for q in paths]
+        + [("episode", int(b), 1) for b in args.block_dims.split(",") if b]
+        + [("episode", None, int(n)) for n in args.blocks_per_sm.split(",") if n]
+    )
     cases = []
     for worlds in [int(w) for w in args.worlds.split(",")]:
         substeps = max(50, int((2000 if args.quick else 10000) / max(1.0, worlds / 8)))
@@ -158,14 +182,25 @@ def main() -> None:
             label = path + ("" if block_dim is None else f"@{block_dim}") + ("" if per_sm == 1 else f"@{per_sm}/SM")
             t = time_warpworm(worlds, substeps, args.device, args.dtype, rng, path, block_dim, per_sm)
             timed[label] = dict(s_per_substep=t, worm_substeps_per_s=worlds / t)
-            print(f"  {worlds:5d} worlds, {label:>12}: {t * 1e6:9.2f} us/substep, {worlds / t:.3g} worm-substeps/s",
-                  flush=True)
+            print(
+                f"  {worlds:5d} worlds, {label:>12}: {t * 1e6:9.2f} us/substep, {worlds / t:.3g} worm-substeps/s",
+                flush=True,
+            )
         tw = timed[paths[0]]["s_per_substep"]
         measured = args.pyelastica_s_per_step is None and (worlds == 1 or (worlds == 16 and py_16 is not None))
         tp = None if py_one is None else (py_16 if worlds == 16 and py_16 is not None else worlds * py_one)
-        cases.append(dict(num_worlds=worlds, path=paths[0], warpworm_s_per_substep=tw, pyelastica_s_per_substep=tp,
-                          speedup=None if tp is None else tp / tw, pyelastica_measured=measured if tp else False,
-                          worm_substeps_per_s=worlds / tw, paths=timed))
+        cases.append(
+            dict(
+                num_worlds=worlds,
+                path=paths[0],
+                warpworm_s_per_substep=tw,
+                pyelastica_s_per_substep=tp,
+                speedup=None if tp is None else tp / tw,
+                pyelastica_measured=measured if tp else False,
+                worm_substeps_per_s=worlds / tw,
+                paths=timed,
+            )
+        )
     same = captured_equals_uncaptured(args.device, args.dtype)
     print(f"  captured graph == plain launches (8 worlds, 2 x 300 substeps): {same}", flush=True)
     breakdown = {int(w): kernel_breakdown(int(w), args.device, args.dtype) for w in args.breakdown.split(",") if w}
@@ -180,29 +215,49 @@ def main() -> None:
                 continue
             r["blocks_per_sm_budget"] = per_sm
             resources[str(r["block_dim"]) + ("" if per_sm == 1 else f"x{per_sm}")] = r
-    result = dict(device=str(dev), device_name=dev.name, host=platform.processor() or platform.machine(),
-                  dtype=args.dtype, dt=dt, warp=wp.__version__, date=time.strftime("%Y-%m-%d"), quick=args.quick,
-                  command=" ".join(["python"] + sys.argv), cases=cases, kernel_breakdown_s=breakdown,
-                  episode_kernel=resources, captured_equals_uncaptured=same,
-                  episode_substeps=int(round(LatticeWormConfig.from_toml().episode_duration / dt)))
+    result = dict(
+        device=str(dev),
+        device_name=dev.name,
+        host=platform.processor() or platform.machine(),
+        dtype=args.dtype,
+        dt=dt,
+        warp=wp.__version__,
+        date=time.strftime("%Y-%m-%d"),
+        quick=args.quick,
+        command=" ".join(["python"] + sys.argv),
+        cases=cases,
+        kernel_breakdown_s=breakdown,
+        episode_kernel=resources,
+        captured_equals_uncaptured=same,
+        episode_substeps=int(round(LatticeWormConfig.from_toml().episode_duration / dt)),
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
-    print(f"\nlattice worm (42 muscles, 126 joints) vs pyelastica 1.0, device {result['device']} "
-          f"({dev.name}, {args.dtype}), dt = {dt} s")
+    print(
+        f"\nlattice worm (42 muscles, 126 joints) vs pyelastica 1.0, device {result['device']} "
+        f"({dev.name}, {args.dtype}), dt = {dt} s"
+    )
     labels = list(cases[0]["paths"]) if cases else []
     print("| worlds | " + " | ".join(f"{q} us/substep | {q} worm-substeps/s" for q in labels) + " |")
     print("|---:|" + "---:|---:|" * len(labels))
     for c in cases:
-        print(f"| {c['num_worlds']} | " + " | ".join(
-            f"{c['paths'][q]['s_per_substep'] * 1e6:.2f} | {c['paths'][q]['worm_substeps_per_s']:.3g}" for q in labels)
-            + " |")
+        print(
+            f"| {c['num_worlds']} | "
+            + " | ".join(
+                f"{c['paths'][q]['s_per_substep'] * 1e6:.2f} | {c['paths'][q]['worm_substeps_per_s']:.3g}"
+                for q in labels
+            )
+            + " |"
+        )
     for r in (r for r in resources.values() if "error" not in r):
         budget = "" if r.get("blocks_per_sm_budget", 1) == 1 else f" (budget {r['blocks_per_sm_budget']}/SM)"
-        print(f"episode kernel, block {r['block_dim']}{budget}: {r['registers_per_thread']} registers/thread, "
-              f"{r['local_bytes_per_thread']} B local (spills)/thread, {r['shared_bytes_per_block']} B shared/block, "
-              f"{r['blocks_per_sm']} blocks ({r['warps_per_sm']} warps)/SM; fits a V100: shared "
-              f"{r['fits_v100_shared']}, registers {r['fits_v100_registers']}")
+        print(
+            f"episode kernel, block {r['block_dim']}{budget}: {r['registers_per_thread']} registers/thread, "
+            f"{r['local_bytes_per_thread']} B local (spills)/thread, {r['shared_bytes_per_block']} B shared/block, "
+            f"{r['blocks_per_sm']} blocks ({r['warps_per_sm']} warps)/SM; fits a V100: shared "
+            f"{r['fits_v100_shared']}, registers {r['fits_v100_registers']}"
+        )
     print(f"\n{paths[0]} path vs pyelastica:")
     print("| worlds | worm-substeps/s | warpworm us/substep | pyelastica us/step | speedup | episodes/s |")
     print("|---:|---:|---:|---:|---:|---:|")
@@ -211,8 +266,10 @@ def main() -> None:
         note = " (N x CPU host's 1 worm)" if args.pyelastica_s_per_step else " (N x 1 worm)"
         py = "-" if tp is None else f"{tp * 1e6:.0f}{'' if c['pyelastica_measured'] else note}"
         sp = "-" if c["speedup"] is None else f"{c['speedup']:.1f}x"
-        print(f"| {c['num_worlds']} | {c['worm_substeps_per_s']:.3g} | {c['warpworm_s_per_substep'] * 1e6:.1f} | "
-              f"{py} | {sp} | {c['num_worlds'] / (c['warpworm_s_per_substep'] * result['episode_substeps']):.3g} |")
+        print(
+            f"| {c['num_worlds']} | {c['worm_substeps_per_s']:.3g} | {c['warpworm_s_per_substep'] * 1e6:.1f} | "
+            f"{py} | {sp} | {c['num_worlds'] / (c['warpworm_s_per_substep'] * result['episode_substeps']):.3g} |"
+        )
     for worlds, times in breakdown.items():
         print(f"\nper-kernel wall time, {worlds} worlds (graph replay of 200 launches each):")
         print("| kernel | us per launch |")

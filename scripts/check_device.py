@@ -27,8 +27,15 @@ import warp as wp
 wp.config.quiet = True
 
 from warpworm.reference import (  # noqa: E402
-    CROSS_CHECK_CASES, CROSS_CHECK_CROSSING_STEPS, CROSS_CHECK_ROD_STEPS, cantilever_case, crossing_helices_builder,
-    helix_case, pyelastica_cross_check, warpworm_cross_check)
+    CROSS_CHECK_CASES,
+    CROSS_CHECK_CROSSING_STEPS,
+    CROSS_CHECK_ROD_STEPS,
+    cantilever_case,
+    crossing_helices_builder,
+    helix_case,
+    pyelastica_cross_check,
+    warpworm_cross_check,
+)
 from warpworm.solver import PATHS, RodSolver  # noqa: E402
 from warpworm.worm import build_lattice_worm  # noqa: E402
 
@@ -44,8 +51,9 @@ def make_reference(path: Path) -> None:
     for name, make in (("cantilever", cantilever_case), ("helix", helix_case)):
         ref[f"{name}_rest"] = make().nodes
     for rs in (0, 1):
-        ref[f"crossing{rs}_rest"] = crossing_helices_builder(rotational_spring=bool(rs)).finalize(
-            dtype="float64", device="cpu").host.x_rest
+        ref[f"crossing{rs}_rest"] = (
+            crossing_helices_builder(rotational_spring=bool(rs)).finalize(dtype="float64", device="cpu").host.x_rest
+        )
     acts = np.random.default_rng(0).uniform(0.0, 1.0, (WORM_WORLDS, 42))
     ref["worm_acts"] = acts
     ref["worm_terminus_cpu64"] = _worm_terminus(acts, "float64", "cpu")
@@ -62,8 +70,12 @@ def _worm_terminus(acts: np.ndarray, dtype: str, device: str, path: str | None =
     return w.terminus(s)
 
 
-LABELS = {"cantilever": "cantilever", "helix": "helix", "crossing0": "crossing helices + junction + muscle",
-          "crossing1": "crossing helices + junction + muscle + rotational spring"}
+LABELS = {
+    "cantilever": "cantilever",
+    "helix": "helix",
+    "crossing0": "crossing helices + junction + muscle",
+    "crossing1": "crossing helices + junction + muscle + rotational spring",
+}
 
 
 def run_checks(ref, device: str, path: str | None = None) -> list[tuple[str, str, float, float]]:
@@ -74,13 +86,20 @@ def run_checks(ref, device: str, path: str | None = None) -> list[tuple[str, str
         steps = CROSS_CHECK_ROD_STEPS if name in ("cantilever", "helix") else CROSS_CHECK_CROSSING_STEPS
         for dtype in ("float64", "float32"):
             x, _ = warpworm_cross_check(name, dtype=dtype, device=device, path=path)
-            rows.append((f"{LABELS[name]} vs PyElastica, {steps} steps", dtype, np.abs(x - ref[name]).max() / moved,
-                         ROD_TOL[dtype]))
+            rows.append(
+                (
+                    f"{LABELS[name]} vs PyElastica, {steps} steps",
+                    dtype,
+                    np.abs(x - ref[name]).max() / moved,
+                    ROD_TOL[dtype],
+                )
+            )
     for dtype in ("float64", "float32"):
         tip = _worm_terminus(ref["worm_acts"], dtype, device, path)
         err = np.linalg.norm(tip - ref["worm_terminus_cpu64"], axis=1).max()
-        rows.append((f"worm terminus after T, {len(tip)} random worlds, vs CPU float64 [m]", dtype, err,
-                     WORM_TOL_M[dtype]))
+        rows.append(
+            (f"worm terminus after T, {len(tip)} random worlds, vs CPU float64 [m]", dtype, err, WORM_TOL_M[dtype])
+        )
     return rows
 
 
@@ -88,8 +107,12 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--device", default="cuda:0", help="Warp device to check (default cuda:0)")
     p.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE, help="stored reference (.npz)")
-    p.add_argument("--make-reference", type=Path, metavar="FILE",
-                   help="compute the reference here (CPU device + PyElastica) and write FILE, then stop")
+    p.add_argument(
+        "--make-reference",
+        type=Path,
+        metavar="FILE",
+        help="compute the reference here (CPU device + PyElastica) and write FILE, then stop",
+    )
     p.add_argument("--markdown", type=Path, help="also write the table to this file")
     p.add_argument("--path", choices=PATHS, help="solver path (default: the device's own; see RodSolver)")
     args = p.parse_args()
@@ -97,17 +120,26 @@ def main() -> int:
         make_reference(args.make_reference)
         return 0
     if not args.reference.exists():
-        p.error(f"--reference {args.reference} does not exist (make one with --make-reference on a machine with "
-                "PyElastica)")
+        p.error(
+            f"--reference {args.reference} does not exist (make one with --make-reference on a machine with PyElastica)"
+        )
     ref = np.load(args.reference)
     rows = run_checks(ref, args.device, args.path)
     name = wp.get_device(args.device).name
     worm = build_lattice_worm(num_worlds=1, device=args.device)
-    ran = {dt: RodSolver(build_lattice_worm(num_worlds=1, dtype=dt, device=args.device).model, dt=worm.config.dt,
-                         path=args.path).path for dt in ("float64", "float32")}
-    lines = [f"Device {args.device} ({name}), Warp {wp.__version__}, solver path (worm) float64: {ran['float64']}, "
-             f"float32: {ran['float32']}", "",
-             "| check | dtype | max error (of max displacement, or m) | bound | ok |", "|---|---|---:|---:|---|"]
+    ran = {
+        dt: RodSolver(
+            build_lattice_worm(num_worlds=1, dtype=dt, device=args.device).model, dt=worm.config.dt, path=args.path
+        ).path
+        for dt in ("float64", "float32")
+    }
+    lines = [
+        f"Device {args.device} ({name}), Warp {wp.__version__}, solver path (worm) float64: {ran['float64']}, "
+        f"float32: {ran['float32']}",
+        "",
+        "| check | dtype | max error (of max displacement, or m) | bound | ok |",
+        "|---|---|---:|---:|---|",
+    ]
     lines += [f"| {c} | {d} | {e:.2e} | {b:.0e} | {'yes' if e <= b else 'NO'} |" for c, d, e, b in rows]
     text = "\n".join(lines) + "\n"
     print(text, end="")

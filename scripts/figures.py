@@ -54,8 +54,11 @@ def main() -> None:
     ani.add_argument("--corner", type=int, default=8, help="target corner 1-8 (default 8)")
     ani.add_argument("--stride", type=int, default=35, help="substeps between frames (default 35 = 7 ms)")
     ani.add_argument("--out", type=Path, default=Path("out/worm_reaching.gif"))
-    fat = sub.add_parser("fatigue", help="capacity of three muscles (A = 1, 0.5, 0) over consecutive episodes, "
-                                          "with the worm config's [fatigue] defaults")
+    fat = sub.add_parser(
+        "fatigue",
+        help="capacity of three muscles (A = 1, 0.5, 0) over consecutive episodes, "
+        "with the worm config's [fatigue] defaults",
+    )
     fat.add_argument("--episodes", type=int, default=30)
     fat.add_argument("--out", type=Path, default=Path("out/fatigue.png"))
     args = p.parse_args()
@@ -68,16 +71,20 @@ def main() -> None:
         action[0, 7], action[0, 20] = 1.0, 0.5  # muscle 33 stays at rest
         traj = record_rollout(env, lambda obs: action, episodes=args.episodes, frame_stride=50)
         path = save_fatigue_figure(traj, args.out, muscles=[7, 20, 33], fatigue=env.fatigue)
-        print(f"wrote {path}; capacity after {args.episodes} episodes: "
-              + ", ".join(f"muscle {m} {traj.capacity[-1, 0, m]:.3f}" for m in (7, 20, 33)))
+        print(
+            f"wrote {path}; capacity after {args.episodes} episodes: "
+            + ", ".join(f"muscle {m} {traj.capacity[-1, 0, m]:.3f}" for m in (7, 20, 33))
+        )
     if args.figure == "animation":
         activation = args.activation
         if args.run is None and activation is None:
             activation = str(_searched_activation(args.corner, args.out.with_suffix(".activation.npy")))
         traj = rollout_for(args.run, activation, corner=args.corner, frame_stride=args.stride)
         path = save_reaching_animation(traj, args.out)
-        print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB; terminus to target "
-              f"{traj.distance[-1, 0] * 1e3:.2f} mm at the end)")
+        print(
+            f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB; terminus to target "
+            f"{traj.distance[-1, 0] * 1e3:.2f} mm at the end)"
+        )
     if args.figure == "reaching":
         traj = rollout_for(args.run, args.activation, corner=args.corner, frame_stride=50)
         print(f"wrote {save_reaching_figure(traj, args.out)}")

@@ -35,16 +35,16 @@ def elf_sections(blob: bytes) -> dict[str, bytes]:
     """Section name -> contents of a 64-bit little-endian ELF file (a cubin)."""
     if blob[:4] != b"\x7fELF" or blob[4] != 2:
         raise ValueError("not a 64-bit ELF file")
-    shoff, = struct.unpack_from("<Q", blob, 0x28)
+    (shoff,) = struct.unpack_from("<Q", blob, 0x28)
     shentsize, shnum, shstrndx = struct.unpack_from("<HHH", blob, 0x3A)
     headers = [struct.unpack_from("<IIQQQQIIQQ", blob, shoff + i * shentsize) for i in range(shnum)]
     names_at = headers[shstrndx][4]
 
     def name(offset: int) -> str:
         end = blob.index(b"\0", names_at + offset)
-        return blob[names_at + offset:end].decode()
+        return blob[names_at + offset : end].decode()
 
-    return {name(h[0]): (blob[h[4]:h[4] + h[5]] if h[1] != 8 else b"\0" * h[5]) for h in headers}
+    return {name(h[0]): (blob[h[4] : h[4] + h[5]] if h[1] != 8 else b"\0" * h[5]) for h in headers}
 
 
 def nv_info_values(data: bytes, attribute: int) -> list[int]:
@@ -72,17 +72,27 @@ def episode_kernel_report(dtype: str, arch: int) -> dict:
         sections = elf_sections(Path(cubin).read_bytes())
         meta = json.loads(next(Path(tmp).glob("*.meta")).read_text())
     name = next(s for s in sections if s.startswith(".nv.info.") and "block_episode" in s)
-    kernel = name[len(".nv.info."):]
+    kernel = name[len(".nv.info.") :]
     regs = nv_info_values(sections[".nv.info"], _REGCOUNT) or nv_info_values(sections[name], _REGCOUNT)
     frame = nv_info_values(sections[name], _FRAME_SIZE) or nv_info_values(sections[".nv.info"], _FRAME_SIZE)
     static = len(sections.get(f".nv.shared.{kernel}", b""))
     dynamic = next(v for k, v in meta.items() if k.endswith("_cuda_kernel_forward_smem_bytes"))
-    out = dict(dtype=dtype, arch=f"sm_{arch}", warp=wp.__version__, block_dim=solver.block_dim,
-               registers_per_thread=max(regs), stack_frame_bytes_per_thread=max(frame) if frame else 0,
-               static_shared_bytes=static, dynamic_shared_bytes=dynamic, shared_bytes_per_block=static + dynamic)
+    out = dict(
+        dtype=dtype,
+        arch=f"sm_{arch}",
+        warp=wp.__version__,
+        block_dim=solver.block_dim,
+        registers_per_thread=max(regs),
+        stack_frame_bytes_per_thread=max(frame) if frame else 0,
+        static_shared_bytes=static,
+        dynamic_shared_bytes=dynamic,
+        shared_bytes_per_block=static + dynamic,
+    )
     out["registers_per_block"] = out["registers_per_thread"] * solver.block_dim
-    out["fits_v100"] = (out["shared_bytes_per_block"] <= V100_SHARED_BYTES_PER_BLOCK
-                        and out["registers_per_block"] <= V100_REGISTERS_PER_SM)
+    out["fits_v100"] = (
+        out["shared_bytes_per_block"] <= V100_SHARED_BYTES_PER_BLOCK
+        and out["registers_per_block"] <= V100_REGISTERS_PER_SM
+    )
     return out
 
 
@@ -100,9 +110,11 @@ def main() -> None:
     print("| dtype | registers/thread | stack frame B/thread | shared B/block (static + dynamic) | fits a V100 |")
     print("|---|---:|---:|---:|---|")
     for r in rows:
-        print(f"| {r['dtype']} | {r['registers_per_thread']} | {r['stack_frame_bytes_per_thread']} | "
-              f"{r['shared_bytes_per_block']} ({r['static_shared_bytes']} + {r['dynamic_shared_bytes']}) | "
-              f"{'yes' if r['fits_v100'] else 'no'} |")
+        print(
+            f"| {r['dtype']} | {r['registers_per_thread']} | {r['stack_frame_bytes_per_thread']} | "
+            f"{r['shared_bytes_per_block']} ({r['static_shared_bytes']} + {r['dynamic_shared_bytes']}) | "
+            f"{'yes' if r['fits_v100'] else 'no'} |"
+        )
 
 
 if __name__ == "__main__":

@@ -45,24 +45,38 @@ def main() -> None:
     r = ep["reward"]
     k = min(100, len(r) // 2)
     rand = random_policy(cfg.corner, cfg.adaptive, args.random_episodes, args.device)
-    res = dict(run=str(args.run), corner=cfg.corner, adaptive=cfg.adaptive, seed=cfg.seed, episodes=int(len(r)),
-               first_mean=float(r[:k].mean()), last_mean=float(r[-k:].mean()),
-               first_success=float((ep["success_tier"][:k] == 2).mean()),
-               last_success=float((ep["success_tier"][-k:] == 2).mean()),
-               last_distance_mm=float(1e3 * np.nanmean(ep["distance_m"][-k:])),
-               first_distance_mm=float(1e3 * np.nanmean(ep["distance_m"][:k])),
-               random_mean=float(rand.mean()), random_success=float((rand > 1.0).mean()),
-               random_episodes=int(len(rand)))
+    res = dict(
+        run=str(args.run),
+        corner=cfg.corner,
+        adaptive=cfg.adaptive,
+        seed=cfg.seed,
+        episodes=int(len(r)),
+        first_mean=float(r[:k].mean()),
+        last_mean=float(r[-k:].mean()),
+        first_success=float((ep["success_tier"][:k] == 2).mean()),
+        last_success=float((ep["success_tier"][-k:] == 2).mean()),
+        last_distance_mm=float(1e3 * np.nanmean(ep["distance_m"][-k:])),
+        first_distance_mm=float(1e3 * np.nanmean(ep["distance_m"][:k])),
+        random_mean=float(rand.mean()),
+        random_success=float((rand > 1.0).mean()),
+        random_episodes=int(len(rand)),
+    )
     if args.json:
         args.json.write_text(json.dumps(res, indent=2))
     print(f"corner {cfg.corner}, {'adaptive' if cfg.adaptive else 'non-adaptive'}, seed {cfg.seed}, {len(r)} episodes")
     print("| policy | mean reward | success rate (n < 1 mm) | mean distance [mm] |")
     print("|---|---:|---:|---:|")
-    print(f"| PPO, first {k} episodes | {res['first_mean']:.3f} | {100 * res['first_success']:.0f}% | "
-          f"{res['first_distance_mm']:.3f} |")
-    print(f"| PPO, last {k} episodes | {res['last_mean']:.3f} | {100 * res['last_success']:.0f}% | "
-          f"{res['last_distance_mm']:.3f} |")
-    print(f"| uniform random, {len(rand)} episodes | {res['random_mean']:.3f} | {100 * res['random_success']:.0f}% | - |")
+    print(
+        f"| PPO, first {k} episodes | {res['first_mean']:.3f} | {100 * res['first_success']:.0f}% | "
+        f"{res['first_distance_mm']:.3f} |"
+    )
+    print(
+        f"| PPO, last {k} episodes | {res['last_mean']:.3f} | {100 * res['last_success']:.0f}% | "
+        f"{res['last_distance_mm']:.3f} |"
+    )
+    print(
+        f"| uniform random, {len(rand)} episodes | {res['random_mean']:.3f} | {100 * res['random_success']:.0f}% | - |"
+    )
 
 
 if __name__ == "__main__":

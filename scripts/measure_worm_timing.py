@@ -50,8 +50,12 @@ def stable_at(dt: float, acts: np.ndarray, ceiling: float, device: str) -> dict:
     with np.errstate(invalid="ignore"):
         far = np.linalg.norm(worm.terminus(state) - worm.rest_terminus, axis=1)
     unstable = bad | ~(far < 0.05)
-    return dict(dt=dt, stable=bool(not unstable.any()), unstable_worlds=int(unstable.sum()),
-                estimate=stable_dt_estimate(worm.model))
+    return dict(
+        dt=dt,
+        stable=bool(not unstable.any()),
+        unstable_worlds=int(unstable.sum()),
+        estimate=stable_dt_estimate(worm.model),
+    )
 
 
 def settling(dt: float, acts: np.ndarray, ceiling: float, dtype: str, device: str) -> dict:
@@ -68,13 +72,24 @@ def settling(dt: float, acts: np.ndarray, ceiling: float, dtype: str, device: st
         track[k] = worm.terminus(state)
     times = (np.arange(steps) + 1) * every * dt
     off = np.linalg.norm(track - track[-1], axis=2)  # (steps, worlds)
-    settle = np.array([times[np.nonzero(off[:, w] > SETTLE_TOL)[0].max()] if (off[:, w] > SETTLE_TOL).any() else 0.0
-                       for w in range(len(acts))])
-    lift = (track[-1] - worm.rest_terminus)
+    settle = np.array(
+        [
+            times[np.nonzero(off[:, w] > SETTLE_TOL)[0].max()] if (off[:, w] > SETTLE_TOL).any() else 0.0
+            for w in range(len(acts))
+        ]
+    )
+    lift = track[-1] - worm.rest_terminus
     overshoot = np.max(np.linalg.norm(track - worm.rest_terminus, axis=2), axis=0) - np.linalg.norm(lift, axis=1)
-    return dict(dtype=dtype, ceiling=ceiling, settle_max=float(settle.max()), settle_full=float(settle[0]),
-                settle_median=float(np.median(settle)), lift_full_mm=(1e3 * lift[0]).tolist(),
-                overshoot_full_mm=float(1e3 * overshoot[0]), nonfinite=int(state.nonfinite_worlds().sum()))
+    return dict(
+        dtype=dtype,
+        ceiling=ceiling,
+        settle_max=float(settle.max()),
+        settle_full=float(settle[0]),
+        settle_median=float(np.median(settle)),
+        lift_full_mm=(1e3 * lift[0]).tolist(),
+        overshoot_full_mm=float(1e3 * overshoot[0]),
+        nonfinite=int(state.nonfinite_worlds().sum()),
+    )
 
 
 def main() -> None:
@@ -90,11 +105,22 @@ def main() -> None:
     dt_max = max((s["dt"] for s in stab if s["stable"]), default=min(CANDIDATE_DT))
     first_bad = min((s["dt"] for s in stab if not s["stable"] and s["dt"] > dt_max), default=None)
     dt = max(c for c in DT_CHOICES if c <= 0.5 * dt_max)
-    runs = [settling(dt, acts, lam, dtype, args.device)
-            for dtype in tqdm(("float32", "float64"), desc="settling") for lam in (lam0, 2 * lam0)]
+    runs = [
+        settling(dt, acts, lam, dtype, args.device)
+        for dtype in tqdm(("float32", "float64"), desc="settling")
+        for lam in (lam0, 2 * lam0)
+    ]
     T = math.ceil(max(r["settle_max"] for r in runs) / 0.05 - 1e-9) * 0.05
-    result = dict(device=args.device, stability=stab, dt_max_stable=dt_max, dt_first_unstable=first_bad,
-                  dt=dt, settling=runs, episode_duration=T, tolerance_m=SETTLE_TOL)
+    result = dict(
+        device=args.device,
+        stability=stab,
+        dt_max_stable=dt_max,
+        dt_first_unstable=first_bad,
+        dt=dt,
+        settling=runs,
+        episode_duration=T,
+        tolerance_m=SETTLE_TOL,
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
@@ -103,14 +129,18 @@ def main() -> None:
     print("|---:|:---:|---:|")
     for s in stab:
         print(f"| {s['dt']:.3g} | {'yes' if s['stable'] else 'no'} | {s['unstable_worlds']} |")
-    print(f"largest stable dt {dt_max:.3g} s (first unstable {first_bad}); stable_dt_estimate "
-          f"{stab[0]['estimate']:.3g} s -> default dt = {dt:.3g} s ({dt_max / dt:.2f}x margin)")
+    print(
+        f"largest stable dt {dt_max:.3g} s (first unstable {first_bad}); stable_dt_estimate "
+        f"{stab[0]['estimate']:.3g} s -> default dt = {dt:.3g} s ({dt_max / dt:.2f}x margin)"
+    )
     print(f"\nsettling within {SETTLE_TOL * 1e3:.1f} mm at dt = {dt:.3g} s (16 worlds: A = 1 + 15 random):")
     print("| dtype | lambda [Pa] | settle max [s] | settle A=1 [s] | median [s] | A=1 lift [mm] | overshoot [mm] |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for r in runs:
-        print(f"| {r['dtype']} | {r['ceiling']:.0f} | {r['settle_max']:.3f} | {r['settle_full']:.3f} | "
-              f"{r['settle_median']:.3f} | {r['lift_full_mm'][2]:.2f} | {r['overshoot_full_mm']:.2f} |")
+        print(
+            f"| {r['dtype']} | {r['ceiling']:.0f} | {r['settle_max']:.3f} | {r['settle_full']:.3f} | "
+            f"{r['settle_median']:.3f} | {r['lift_full_mm'][2]:.2f} | {r['overshoot_full_mm']:.2f} |"
+        )
     print(f"-> episode duration T = {T:.2f} s")
 
 

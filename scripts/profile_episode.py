@@ -30,8 +30,12 @@ def main() -> None:
     p.add_argument("--substeps", type=int, default=200, help="substeps of the profiled call")
     p.add_argument("--path", default="episode", choices=["episode", "passes", "passes_unfused", "per_rod"])
     p.add_argument("--block-dim", type=int, default=None, help="threads per block of the episode kernel")
-    p.add_argument("--blocks-per-sm", type=int, default=1,
-                   help="resident blocks per multiprocessor the compiler budgets registers for (episode kernel)")
+    p.add_argument(
+        "--blocks-per-sm",
+        type=int,
+        default=1,
+        help="resident blocks per multiprocessor the compiler budgets registers for (episode kernel)",
+    )
     args = p.parse_args()
     wp.config.quiet = True
     worm = build_lattice_worm(num_worlds=args.worlds, device=args.device, dtype=args.dtype)
@@ -44,8 +48,10 @@ def main() -> None:
     solver.step(state, control, args.substeps)
     wp.synchronize_device(args.device)
     wall = time.perf_counter() - t0
-    print(f"{args.worlds} worlds, {args.dtype}, path {solver.path} (block {solver.block_dim}): "
-          f"{wall / args.substeps * 1e6:.2f} us per substep")
+    print(
+        f"{args.worlds} worlds, {args.dtype}, path {solver.path} (block {solver.block_dim}): "
+        f"{wall / args.substeps * 1e6:.2f} us per substep"
+    )
 
 
 if __name__ == "__main__":

@@ -53,10 +53,20 @@ def main(argv=None) -> int:
     p.add_argument("--periods", type=float, default=11.0, help="periods of T = 2 s to run (plus 0.01; default 11)")
     p.add_argument("--dt", type=float, default=1e-4, help="the example's time_step [s] (default 1e-4)")
     p.add_argument("--perturbation", type=float, default=1e-15, help="initial node move [m] (default 1e-15)")
-    p.add_argument("--perturb-axis", choices=sorted(AXES), nargs="+", default=["x", "z"],
-                   help="axes of the move, one perturbed run each (default x z: sideways, along the body)")
-    p.add_argument("--snapshot-times", type=float, nargs="+", default=[0.5, 4.0],
-                   help="times [s] at which the two runs' node positions are compared (default 0.5 4.0)")
+    p.add_argument(
+        "--perturb-axis",
+        choices=sorted(AXES),
+        nargs="+",
+        default=["x", "z"],
+        help="axes of the move, one perturbed run each (default x z: sideways, along the body)",
+    )
+    p.add_argument(
+        "--snapshot-times",
+        type=float,
+        nargs="+",
+        default=[0.5, 4.0],
+        help="times [s] at which the two runs' node positions are compared (default 0.5 4.0)",
+    )
     p.add_argument("--json", metavar="PATH", help="save the results as JSON")
     args = p.parse_args(argv)
     if args.periods < 3:
@@ -80,8 +90,10 @@ def main(argv=None) -> int:
     length = s.base_length
     steps = s.total_steps
     print(f"{EXAMPLE}: {steps} steps of {s.step_dt!r} s to t = {snake.time:.6f} s")
-    print(f"average forward speed {run.speed.forward:.9g} m/s ({run.speed.forward / length:.6g} L/s), "
-          f"lateral {run.speed.lateral:.6g} m/s, heading {np.array2string(run.speed.heading, precision=6)}")
+    print(
+        f"average forward speed {run.speed.forward:.9g} m/s ({run.speed.forward / length:.6g} L/s), "
+        f"lateral {run.speed.lateral:.6g} m/s, heading {np.array2string(run.speed.heading, precision=6)}"
+    )
     print(f"wall time {run.wall_s:.2f} s ({run.wall_s / steps * 1e6:.1f} us/step; building {build:.2f} s apart)")
 
     rounding = {}
@@ -93,22 +105,34 @@ def main(argv=None) -> int:
         for t in args.snapshot_times:
             d = _node_difference(run.snapshots[t], moved.snapshots[t])
             differences[f"{t:g}"] = {"max_node_difference_m": d, "max_node_difference_L": d / length}
-            print(f"nodes moved by {args.perturbation:g} m along {axis}: at t = {t:g} s the largest node "
-                  f"difference is {d:.3e} m = {d / length:.3e} L")
+            print(
+                f"nodes moved by {args.perturbation:g} m along {axis}: at t = {t:g} s the largest node "
+                f"difference is {d:.3e} m = {d / length:.3e} L"
+            )
         relative = (moved.speed.forward - run.speed.forward) / run.speed.forward
-        print(f"  forward speed {moved.speed.forward:.9g} m/s: relative difference {relative:.3e} "
-              f"({100 * relative:.4f} %); lateral {moved.speed.lateral:.6g} m/s (wall time {moved.wall_s:.2f} s)")
-        rounding[axis] = {"at": differences, "forward_m_per_s": moved.speed.forward,
-                              "lateral_m_per_s": moved.speed.lateral, "forward_relative_difference": relative,
-                              "run_s": moved.wall_s}
+        print(
+            f"  forward speed {moved.speed.forward:.9g} m/s: relative difference {relative:.3e} "
+            f"({100 * relative:.4f} %); lateral {moved.speed.lateral:.6g} m/s (wall time {moved.wall_s:.2f} s)"
+        )
+        rounding[axis] = {
+            "at": differences,
+            "forward_m_per_s": moved.speed.forward,
+            "lateral_m_per_s": moved.speed.lateral,
+            "forward_relative_difference": relative,
+            "run_s": moved.wall_s,
+        }
 
     if args.json:
         speed = run.speed
-        wall_note = ("run_s: the stepping loop of one 11-period run (callbacks included) after a warm-up that "
-                     "compiled or loaded numba's kernels; build_s: building and finalizing the simulator")
-        rounding_note = ("every initial node moved by perturbation_m along the axis (the dynamics do not depend on "
-                         "the snake's place in x or z): the largest node-position difference from the unperturbed "
-                         "run at each time, the perturbed run's speeds")
+        wall_note = (
+            "run_s: the stepping loop of one 11-period run (callbacks included) after a warm-up that "
+            "compiled or loaded numba's kernels; build_s: building and finalizing the simulator"
+        )
+        rounding_note = (
+            "every initial node moved by perturbation_m along the axis (the dynamics do not depend on "
+            "the snake's place in x or z): the largest node-position difference from the unperturbed "
+            "run at each time, the perturbed run's speeds"
+        )
         out = {
             "case": EXAMPLE,
             "command": " ".join(["python scripts/pyelastica_snake.py", *(sys.argv[1:] if argv is None else argv)]),
@@ -120,14 +144,28 @@ def main(argv=None) -> int:
             "steps": steps,
             "final_time_s": float(snake.time),
             "records": int(run.record["time"].shape[0]),
-            "speed": {"forward_m_per_s": speed.forward, "lateral_m_per_s": speed.lateral,
-                      "forward_L_per_s": speed.forward / length, "heading": speed.heading.tolist(),
-                      "period_step": speed.period_step, "number_of_period": speed.number_of_period},
+            "speed": {
+                "forward_m_per_s": speed.forward,
+                "lateral_m_per_s": speed.lateral,
+                "forward_L_per_s": speed.forward / length,
+                "heading": speed.heading.tolist(),
+                "period_step": speed.period_step,
+                "number_of_period": speed.number_of_period,
+            },
             "center_of_mass_final_m": run.record["center_of_mass"][-1].tolist(),
-            "wall": {"run_s": run.wall_s, "us_per_step": run.wall_s / steps * 1e6, "build_s": build,
-                     "warmup_s": warmup, "load_average_1min_before": load, "note": wall_note},
-            "positions_at_0_5_s": {"time_s": 0.5, "step": round(0.5 / s.step_dt),
-                                   "positions_m": run.snapshots[0.5].tolist()},
+            "wall": {
+                "run_s": run.wall_s,
+                "us_per_step": run.wall_s / steps * 1e6,
+                "build_s": build,
+                "warmup_s": warmup,
+                "load_average_1min_before": load,
+                "note": wall_note,
+            },
+            "positions_at_0_5_s": {
+                "time_s": 0.5,
+                "step": round(0.5 / s.step_dt),
+                "positions_m": run.snapshots[0.5].tolist(),
+            },
             "rounding": {"perturbation_m": args.perturbation, "note": rounding_note, **rounding},
         }
         with open(args.json, "w") as f:

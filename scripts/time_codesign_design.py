@@ -30,12 +30,22 @@ def main() -> None:
     for k in (int(x) for x in args.k.split(",")):
         muscles = list(range(42)) if k == 42 else random_designs([k], 1, 42, 0)[0].muscles
         t = time.perf_counter()
-        r = reach_design(base, muscles, list(range(1, 9)), [lam0, 2 * lam0], duration=base.episode_duration,
-                         iterations=args.iterations, device=args.device)
+        r = reach_design(
+            base,
+            muscles,
+            list(range(1, 9)),
+            [lam0, 2 * lam0],
+            duration=base.episode_duration,
+            iterations=args.iterations,
+            device=args.device,
+        )
         wall = time.perf_counter() - t
-        print(f"k = {k:2d}: {wall:.1f} s; best distance [mm], corners 1-8, lambda_0: "
-              f"{', '.join(f'{1e3 * d:.3f}' for d in r['distance'][0])}; 2 lambda_0: "
-              f"{', '.join(f'{1e3 * d:.3f}' for d in r['distance'][1])}", flush=True)
+        print(
+            f"k = {k:2d}: {wall:.1f} s; best distance [mm], corners 1-8, lambda_0: "
+            f"{', '.join(f'{1e3 * d:.3f}' for d in r['distance'][0])}; 2 lambda_0: "
+            f"{', '.join(f'{1e3 * d:.3f}' for d in r['distance'][1])}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -30,12 +30,18 @@ def main() -> None:
     dtypes = ("float64", "float32")
     rows = []
     for name, response, load, seconds, offset, theory in load_cases(rod):
-        errs = [relaxed_response(rod, response, device=args.device, dtype=d, seconds=seconds, **load)[0] - offset
-                for d in dtypes]
+        errs = [
+            relaxed_response(rod, response, device=args.device, dtype=d, seconds=seconds, **load)[0] - offset
+            for d in dtypes
+        ]
         rows.append((f"{name} vs beam theory", " / ".join(f"{e / theory - 1:+.3%}" for e in errs)))
     omegas = [measured_bending_frequency(rod, device=args.device, dtype=d)[0] for d in dtypes]
-    rows.append(("first bending frequency vs Euler-Bernoulli",
-                 " / ".join(f"{w / rod.first_bending_frequency() - 1:+.3%}" for w in omegas)))
+    rows.append(
+        (
+            "first bending frequency vs Euler-Bernoulli",
+            " / ".join(f"{w / rod.first_bending_frequency() - 1:+.3%}" for w in omegas),
+        )
+    )
     for make in (cantilever_case, helix_case):
         case = make()
         x_ref = run_pyelastica(case, STEPS)
@@ -45,8 +51,12 @@ def main() -> None:
             model, solver, state, control = build_warpworm(case, dtype=d, device=args.device)
             solver.step(state, control, STEPS)
             errs.append(np.abs(state.positions()[0].astype(np.float64) - x_ref).max() / disp)
-        rows.append((f"vs PyElastica 1.0, {case.name}, {STEPS} steps (error / max displacement)",
-                     " / ".join(f"{e:.2g}" for e in errs)))
+        rows.append(
+            (
+                f"vs PyElastica 1.0, {case.name}, {STEPS} steps (error / max displacement)",
+                " / ".join(f"{e:.2g}" for e in errs),
+            )
+        )
     print(f"\nrod engine validation, device {args.device}; measured float64 / float32")
     print("| case | measured |")
     print("| --- | --- |")

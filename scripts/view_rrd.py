@@ -88,8 +88,9 @@ def find_chromium(explicit: str | None) -> str:
     for name in CHROMIUM_NAMES:
         if path := shutil.which(name):
             return path
-    raise UsageError("no Chromium found (tried " + ", ".join(CHROMIUM_NAMES) + "): apt-get install chromium, "
-                    "or give --chromium PATH")
+    raise UsageError(
+        "no Chromium found (tried " + ", ".join(CHROMIUM_NAMES) + "): apt-get install chromium, or give --chromium PATH"
+    )
 
 
 def start(cmd: list[str], log) -> subprocess.Popen:
@@ -209,22 +210,43 @@ def screenshot(args, workdir: Path) -> None:
     devtools = None
     try:
         with open(rerun_log, "wb") as log:
-            procs.append(start([rerun, str(rrd), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
-                                "--web-viewer-port", str(web_port), "--hide-welcome-screen"], log))
+            procs.append(
+                start(
+                    [
+                        rerun,
+                        str(rrd),
+                        "--serve-web",
+                        "--bind",
+                        "127.0.0.1",
+                        "--port",
+                        str(grpc_port),
+                        "--web-viewer-port",
+                        str(web_port),
+                        "--hide-welcome-screen",
+                    ],
+                    log,
+                )
+            )
         wait_http(f"http://127.0.0.1:{web_port}/", procs[0], "rerun --serve-web", rerun_log)
         note(args, t0, f"rerun serves the web viewer on port {web_port}, the recording on {grpc_port}")
         data_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
         page_url = f"http://127.0.0.1:{web_port}/?" + urllib.parse.urlencode(dict(url=data_url, renderer="webgl"))
 
-        cmd = [chromium, *CHROMIUM_FLAGS, f"--remote-debugging-port={devtools_port}",
-               f"--user-data-dir={workdir / 'profile'}", f"--window-size={args.width},{args.height}"]
+        cmd = [
+            chromium,
+            *CHROMIUM_FLAGS,
+            f"--remote-debugging-port={devtools_port}",
+            f"--user-data-dir={workdir / 'profile'}",
+            f"--window-size={args.width},{args.height}",
+        ]
         if os.geteuid() == 0:
             cmd.append("--no-sandbox")  # Chromium refuses to run as root with its sandbox
         with open(chromium_log, "wb") as log:
             procs.append(start([*cmd, "about:blank"], log))
         wait_http(f"http://127.0.0.1:{devtools_port}/json/version", procs[1], "chromium", chromium_log)
-        targets = json.loads(wait_http(f"http://127.0.0.1:{devtools_port}/json/list", procs[1], "chromium",
-                                       chromium_log))
+        targets = json.loads(
+            wait_http(f"http://127.0.0.1:{devtools_port}/json/list", procs[1], "chromium", chromium_log)
+        )
         pages = [t for t in targets if t.get("type") == "page" and "webSocketDebuggerUrl" in t]
         if not pages:
             raise ViewError("chromium opened no page to drive")
@@ -232,8 +254,13 @@ def screenshot(args, workdir: Path) -> None:
         note(args, t0, f"chromium is up; opening {page_url}")
         devtools.call("Runtime.enable")
         devtools.call("Page.enable")
-        devtools.call("Emulation.setDeviceMetricsOverride", width=args.width, height=args.height,
-                      deviceScaleFactor=1, mobile=False)
+        devtools.call(
+            "Emulation.setDeviceMetricsOverride",
+            width=args.width,
+            height=args.height,
+            deviceScaleFactor=1,
+            mobile=False,
+        )
         devtools.call("Page.navigate", url=page_url)
         devtools.pump(args.wait)
         note(args, t0, f"waited {args.wait:g} s; capturing")
@@ -255,15 +282,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="view_rrd.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("file", help="the recording (.rrd)")
     ap.add_argument("--png", required=True, help="write the screenshot here (.png)")
-    ap.add_argument("--wait", type=float, default=20.0,
-                    help="seconds between opening the page and the screenshot (default 20)")
+    ap.add_argument(
+        "--wait", type=float, default=20.0, help="seconds between opening the page and the screenshot (default 20)"
+    )
     ap.add_argument("--width", type=int, default=1600, help="page width [CSS px] (default 1600)")
     ap.add_argument("--height", type=int, default=900, help="page height [CSS px] (default 900)")
     ap.add_argument("--port", type=int, default=0, help="the web viewer's HTTP port (default: a free one)")
     ap.add_argument("--chromium", default=None, help="the Chromium executable (default: found on PATH)")
     ap.add_argument("--rerun", default="rerun", help="the rerun CLI (default: rerun on PATH)")
-    ap.add_argument("--keep-logs", default=None, metavar="DIR",
-                    help="copy rerun's and chromium's logs here (default: dropped)")
+    ap.add_argument(
+        "--keep-logs", default=None, metavar="DIR", help="copy rerun's and chromium's logs here (default: dropped)"
+    )
     ap.add_argument("--verbose", action="store_true", help="print the page's console messages")
     args = ap.parse_args(argv)
     if args.wait < 0:

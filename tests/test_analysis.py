@@ -7,8 +7,21 @@ import json
 import pytest
 
 from warpworm.analysis import VERBS
-from warpworm.analysis.compare import (HOLD, condition, holding, holding_table, paired, paired_table, pooled, reach,
-                                       reach_figure, sign_test, table, use_by_ceiling, use_table)
+from warpworm.analysis.compare import (
+    HOLD,
+    condition,
+    holding,
+    holding_table,
+    paired,
+    paired_table,
+    pooled,
+    reach,
+    reach_figure,
+    sign_test,
+    table,
+    use_by_ceiling,
+    use_table,
+)
 from warpworm.cli import build_parser, main
 
 
@@ -47,26 +60,29 @@ def fake_study(tmp_path):
     return study
 
 
-@pytest.mark.parametrize("words, needle", [
-    (["compare", "{missing}", "--out", "{out}"], "neither a study directory"),
-    (["compare", "{study}", "--out", "{file}"], "is a file, not a folder"),
-    (["branch", "{missing}", "--at", "20", "--out", "{out}"], "no such folder"),
-    (["branch", "{study}", "--at", "20", "--reward-distance-unit", "0", "--out", "{out}"], "positive length"),
-    (["branch", "{study}", "--at", "20", "--agents", "1,1", "--out", "{out}"], "give each agent once"),
-    (["branch", "{study}", "--at", "many", "--out", "{out}"], "--at"),  # argparse's own error, one line too
-    (["compare-branches", "{study}", "--out", "{out}"], "at least one branch"),
-    (["compare-branches", "{study}", "{study}", "--block", "0", "--out", "{out}"], "--block must be at least 1"),
-    (["compare-rankings", "{study}", "--corner", "9", "--out", "{out}"], "--corner"),
-    (["compare-rankings", "{study}", "--corner", "8", "--k", "0", "--out", "{out}"], "--k"),
-    (["replay", "{study}", "--agents", "9", "--out", "{out}"], "[9] not in the study"),
-    (["replay", "{study}", "--reference", "0", "--out", "{out}"], "episode number >= 1"),
-    (["replay", "{study}", "--last", "0", "--out", "{out}"], "--last must be at least 1"),
-    (["update-signal", "{study}", "--last", "1", "--out", "{out}"], "--last must be at least 2"),
-    (["update-signal", "{missing}", "--out", "{out}"], "no such folder"),
-    (["where-runs-part", "{study}", "{study}", "--atol", "-1", "--out", "{out}"], "--atol must be at least 0"),
-    (["where-runs-part", "{study}", "{missing}", "--out", "{out}"], "no such folder"),
-    (["where-runs-part", "{study}", "{study}", "--columns", ",", "--out", "{out}"], "--columns"),
-])
+@pytest.mark.parametrize(
+    "words, needle",
+    [
+        (["compare", "{missing}", "--out", "{out}"], "neither a study directory"),
+        (["compare", "{study}", "--out", "{file}"], "is a file, not a folder"),
+        (["branch", "{missing}", "--at", "20", "--out", "{out}"], "no such folder"),
+        (["branch", "{study}", "--at", "20", "--reward-distance-unit", "0", "--out", "{out}"], "positive length"),
+        (["branch", "{study}", "--at", "20", "--agents", "1,1", "--out", "{out}"], "give each agent once"),
+        (["branch", "{study}", "--at", "many", "--out", "{out}"], "--at"),  # argparse's own error, one line too
+        (["compare-branches", "{study}", "--out", "{out}"], "at least one branch"),
+        (["compare-branches", "{study}", "{study}", "--block", "0", "--out", "{out}"], "--block must be at least 1"),
+        (["compare-rankings", "{study}", "--corner", "9", "--out", "{out}"], "--corner"),
+        (["compare-rankings", "{study}", "--corner", "8", "--k", "0", "--out", "{out}"], "--k"),
+        (["replay", "{study}", "--agents", "9", "--out", "{out}"], "[9] not in the study"),
+        (["replay", "{study}", "--reference", "0", "--out", "{out}"], "episode number >= 1"),
+        (["replay", "{study}", "--last", "0", "--out", "{out}"], "--last must be at least 1"),
+        (["update-signal", "{study}", "--last", "1", "--out", "{out}"], "--last must be at least 2"),
+        (["update-signal", "{missing}", "--out", "{out}"], "no such folder"),
+        (["where-runs-part", "{study}", "{study}", "--atol", "-1", "--out", "{out}"], "--atol must be at least 0"),
+        (["where-runs-part", "{study}", "{missing}", "--out", "{out}"], "no such folder"),
+        (["where-runs-part", "{study}", "{study}", "--columns", ",", "--out", "{out}"], "--columns"),
+    ],
+)
 def test_a_bad_argument_is_a_one_line_error_before_anything_is_written(words, needle, fake_study, tmp_path, capfd):
     (tmp_path / "a_file").write_text("not a folder")
     paths = dict(study=fake_study, missing=tmp_path / "missing", out=tmp_path / "out", file=tmp_path / "a_file")
@@ -77,8 +93,15 @@ def test_a_bad_argument_is_a_one_line_error_before_anything_is_written(words, ne
 
 def test_sign_test_is_the_exact_two_sided_binomial_one():
     """The values quoted in docs/muscle-options.md."""
-    assert [round(sign_test(*n), 4) for n in [(10, 0), (0, 8), (2, 0), (9, 1), (7, 1), (2, 1), (0, 0)]] == \
-        [0.002, 0.0078, 0.5, 0.0215, 0.0703, 1.0, 1.0]
+    assert [round(sign_test(*n), 4) for n in [(10, 0), (0, 8), (2, 0), (9, 1), (7, 1), (2, 1), (0, 0)]] == [
+        0.002,
+        0.0078,
+        0.5,
+        0.0215,
+        0.0703,
+        1.0,
+        1.0,
+    ]
     with pytest.raises(ValueError, match=">= 0"):
         sign_test(-1, 2)
 
@@ -86,23 +109,41 @@ def test_sign_test_is_the_exact_two_sided_binomial_one():
 def test_compare_pairs_agents_by_corner_and_seed_across_conditions():
     """``compare.paired``: studies of one condition pool, a study given twice counts once, rows
     without seeds stay out (and are named), one agent given by two studies is refused."""
-    def row(run, condition, **corners):
-        return dict(run=run, condition=condition, corners={
-            c[1:]: dict(seeds=[s for s, _ in agents], first_successes=[f for _, f in agents])
-            for c, agents in corners.items()})
 
-    rows = [row("s1-adapt", "adaptation", c1=[(101, 5)], c2=[(101, None)]),
-            row("s2-adapt", "adaptation", c1=[(102, 7)], c3=[(102, 40)]),
-            row("s1-atrophy", "adaptation + atrophy", c1=[(101, None)], c2=[(101, 3)]),
-            row("s2-atrophy", "adaptation + atrophy", c1=[(102, None)]),
-            row("s1-adapt", "adaptation", c1=[(101, 5)], c2=[(101, None)]),
-            dict(run="old/comparison.json", condition="adaptation + atrophy + fatigue",
-                 corners={"1": dict(agents=1, reached=0)})]
+    def row(run, condition, **corners):
+        return dict(
+            run=run,
+            condition=condition,
+            corners={
+                c[1:]: dict(seeds=[s for s, _ in agents], first_successes=[f for _, f in agents])
+                for c, agents in corners.items()
+            },
+        )
+
+    rows = [
+        row("s1-adapt", "adaptation", c1=[(101, 5)], c2=[(101, None)]),
+        row("s2-adapt", "adaptation", c1=[(102, 7)], c3=[(102, 40)]),
+        row("s1-atrophy", "adaptation + atrophy", c1=[(101, None)], c2=[(101, 3)]),
+        row("s2-atrophy", "adaptation + atrophy", c1=[(102, None)]),
+        row("s1-adapt", "adaptation", c1=[(101, 5)], c2=[(101, None)]),
+        dict(
+            run="old/comparison.json",
+            condition="adaptation + atrophy + fatigue",
+            corners={"1": dict(agents=1, reached=0)},
+        ),
+    ]
     result = paired(rows)
     assert result["unpaired_runs"] == ["old/comparison.json"]
     (q,) = result["pairs"]
-    assert (q["a"], q["b"], q["pairs"], q["reached_a"], q["reached_b"], q["a_only"], q["b_only"]) == \
-        ("adaptation", "adaptation + atrophy", 3, 2, 1, 2, 1)
+    assert (q["a"], q["b"], q["pairs"], q["reached_a"], q["reached_b"], q["a_only"], q["b_only"]) == (
+        "adaptation",
+        "adaptation + atrophy",
+        3,
+        2,
+        1,
+        2,
+        1,
+    )
     assert q["p"] == 1.0 and q["corners"] == [1, 2] and q["seeds"] == [101, 102]
     md = paired_table(result)
     assert "| adaptation; adaptation + atrophy | 3 | 2 | 1 | 2 | 1 | 1 |" in md and "old/comparison.json" in md
@@ -119,19 +160,34 @@ def test_compare_pairs_agents_by_corner_and_seed_across_conditions():
     rows[2]["corners"]["2"]["success_last"] = [0.2]
     rows[3]["corners"]["1"]["success_last"] = [0.0]
     (h,) = paired(rows[:4])["held_pairs"]
-    assert (h["pairs"], h["reached_a"], h["reached_b"], h["a_only"], h["b_only"], h["corners"], h["seeds"]) == \
-        (2, 1, 0, 1, 0, [1, 2], [101])
+    assert (h["pairs"], h["reached_a"], h["reached_b"], h["a_only"], h["b_only"], h["corners"], h["seeds"]) == (
+        2,
+        1,
+        0,
+        1,
+        0,
+        [1, 2],
+        [101],
+    )
     assert "| adaptation; adaptation + atrophy | 2 | 1 | 0 | 1 | 0 | 1 |" in paired_table(paired(rows[:4]))
     assert paired(rows[:4])["kept_pairs"] == []  # no row carries mean activations
 
     # muscles kept in use (mean A >= 0.1), pair by pair, over the agents whose rows carry activations
-    for r, uses in ((rows[0], {"1": [0.1, 0.0, 0.5], "2": [0.0, 0.0, 0.0]}),
-                    (rows[2], {"1": [0.2, 0.3, 0.9], "2": [0.05, 0.0, 1.0]})):
+    for r, uses in (
+        (rows[0], {"1": [0.1, 0.0, 0.5], "2": [0.0, 0.0, 0.0]}),
+        (rows[2], {"1": [0.2, 0.3, 0.9], "2": [0.05, 0.0, 1.0]}),
+    ):
         for c, a in uses.items():
             r["corners"][c]["mean_activation"] = [a]
     (k,) = paired(rows[:4])["kept_pairs"]
-    assert (k["pairs"], k["median_b_minus_a"], k["b_more"], k["b_fewer"], k["p"], k["corners"]) == \
-        (2, 1.0, 2, 0, 0.5, [1, 2])
+    assert (k["pairs"], k["median_b_minus_a"], k["b_more"], k["b_fewer"], k["p"], k["corners"]) == (
+        2,
+        1.0,
+        2,
+        0,
+        0.5,
+        [1, 2],
+    )
     assert "| adaptation; adaptation + atrophy | 1, 2 | 2 | 1 | 2 | 0 | 0.5 |" in paired_table(paired(rows[:4]))
 
 
@@ -140,22 +196,50 @@ def test_compare_pools_a_conditions_studies_corner_by_corner():
     together -- counts summed, agent-weighted means, the first success over the agents that reached,
     per-muscle lists and seeds joined, a study given twice once; nothing when every condition has a
     single study."""
-    def corner(agents, reached, first, lam, cap_f, seeds, firsts):
-        return dict(agents=agents, reached=reached, first_success=first, best_reward=lam, lambda_mean=lam,
-                    below_lambda0=10 * lam, at_cap=lam, kept_in_use=20 * lam, capacity_mean=cap_f,
-                    final_lambda=[[lam] * 3] * agents, mean_activation=[[0.5] * 3] * agents,
-                    seeds=seeds, first_successes=firsts)
 
-    a1 = dict(run="s1", condition="adaptation", episodes=8500,
-              corners={"1": corner(1, 1, 100.0, 1.0, None, [101], [100]),
-                       "2": corner(1, 0, None, 2.0, None, [101], [None])})
-    a2 = dict(run="s2", condition="adaptation", episodes=8500,
-              corners={"1": corner(3, 2, 400.0, 2.0, None, [102, 103, 104], [300, None, 500])})
-    f1 = dict(run="f1", condition="adaptation + fatigue", episodes=8500,
-              corners={"1": corner(1, 0, None, 1.0, 0.9, [101], [None])})
+    def corner(agents, reached, first, lam, cap_f, seeds, firsts):
+        return dict(
+            agents=agents,
+            reached=reached,
+            first_success=first,
+            best_reward=lam,
+            lambda_mean=lam,
+            below_lambda0=10 * lam,
+            at_cap=lam,
+            kept_in_use=20 * lam,
+            capacity_mean=cap_f,
+            final_lambda=[[lam] * 3] * agents,
+            mean_activation=[[0.5] * 3] * agents,
+            seeds=seeds,
+            first_successes=firsts,
+        )
+
+    a1 = dict(
+        run="s1",
+        condition="adaptation",
+        episodes=8500,
+        corners={"1": corner(1, 1, 100.0, 1.0, None, [101], [100]), "2": corner(1, 0, None, 2.0, None, [101], [None])},
+    )
+    a2 = dict(
+        run="s2",
+        condition="adaptation",
+        episodes=8500,
+        corners={"1": corner(3, 2, 400.0, 2.0, None, [102, 103, 104], [300, None, 500])},
+    )
+    f1 = dict(
+        run="f1",
+        condition="adaptation + fatigue",
+        episodes=8500,
+        corners={"1": corner(1, 0, None, 1.0, 0.9, [101], [None])},
+    )
     assert pooled([a1, f1]) == []
     adapt, fatigue = pooled([a1, a2, a1, f1])
-    assert (adapt["condition"], adapt["studies"], adapt["run"], adapt["episodes"]) == ("adaptation", 2, "s1 + s2", [8500])
+    assert (adapt["condition"], adapt["studies"], adapt["run"], adapt["episodes"]) == (
+        "adaptation",
+        2,
+        "s1 + s2",
+        [8500],
+    )
     c1 = adapt["corners"]["1"]
     assert (c1["agents"], c1["reached"]) == (4, 3)
     assert c1["first_success"] == pytest.approx((100 + 2 * 400) / 3)
@@ -177,9 +261,16 @@ def test_compare_counts_muscles_by_use_and_ceiling():
     """``compare.use_by_ceiling``: per condition (a study given twice once), each agent's
     muscles by use (unused < 0.1 <= in part < 0.9 <= in full use) and by final ceiling range, and the
     muscles in full use below lambda_0 per agent."""
-    a = dict(run="s1", condition="adaptation + atrophy", corners={
-        "1": dict(final_lambda=[[0.5, 0.55, 0.8, 1.0, 1.6, 2.0]], mean_activation=[[0.0, 0.95, 1.0, 0.5, 0.05, 0.9]]),
-        "2": dict(final_lambda=[[0.7, 1.2]], mean_activation=[[0.09, 0.1]])})
+    a = dict(
+        run="s1",
+        condition="adaptation + atrophy",
+        corners={
+            "1": dict(
+                final_lambda=[[0.5, 0.55, 0.8, 1.0, 1.6, 2.0]], mean_activation=[[0.0, 0.95, 1.0, 0.5, 0.05, 0.9]]
+            ),
+            "2": dict(final_lambda=[[0.7, 1.2]], mean_activation=[[0.09, 0.1]]),
+        },
+    )
     b = dict(run="s2", condition="adaptation", corners={"1": dict(final_lambda=[[1.5]], mean_activation=[[1.0]])})
     atrophy, adapt = use_by_ceiling([a, b, a])
     assert (atrophy["condition"], atrophy["agents"], atrophy["muscles"]) == ("adaptation + atrophy", 2, 8)
@@ -195,10 +286,24 @@ def test_compare_tells_agents_that_hold_their_corner_from_those_that_lost_it():
     """``compare.holding``: of the agents that reached, those with success in at least HOLD
     of their last 500 episodes hold their corner, the others lost it; a study given twice counts
     once, and rows without late success rates are named and left out."""
-    a = dict(run="s1", condition="adaptation", corners={
-        "7": dict(agents=3, first_successes=[13, 40, None], success_last=[HOLD, HOLD - 0.1, 0.0])})
-    b = dict(run="s2", condition="adaptation", corners={"7": dict(agents=1, first_successes=[5], success_last=[0.95],
-                                                                  success_distance_last_mm=[0.83], saturated_last=[0.97])})
+    a = dict(
+        run="s1",
+        condition="adaptation",
+        corners={"7": dict(agents=3, first_successes=[13, 40, None], success_last=[HOLD, HOLD - 0.1, 0.0])},
+    )
+    b = dict(
+        run="s2",
+        condition="adaptation",
+        corners={
+            "7": dict(
+                agents=1,
+                first_successes=[5],
+                success_last=[0.95],
+                success_distance_last_mm=[0.83],
+                saturated_last=[0.97],
+            )
+        },
+    )
     old = dict(run="s0", condition="adaptation + atrophy", corners={"7": dict(agents=1, first_successes=[9])})
     result = holding([a, b, a, old])
     assert result["without"] == ["s0"] and [r["condition"] for r in result["conditions"]] == ["adaptation"]
@@ -208,8 +313,15 @@ def test_compare_tells_agents_that_hold_their_corner_from_those_that_lost_it():
     md = holding_table(result)
     assert k["success_distance_last_mm"] == ["n/a"] * 3 + [0.83] and k["saturated_last"][3] == 0.97
     assert "| adaptation | 7 | 4 | 3 | 2 | 1 | 50%, 40%, 0%, 95% | n/a, n/a, n/a, 0.83 | n/a, n/a, n/a, 97% |" in md
-    lost = dict(run="s3", condition="adaptation", corners={"7": dict(agents=1, first_successes=[5], success_last=[0.0],
-                                                                     success_distance_last_mm=[None], saturated_last=[1.0])})
+    lost = dict(
+        run="s3",
+        condition="adaptation",
+        corners={
+            "7": dict(
+                agents=1, first_successes=[5], success_last=[0.0], success_distance_last_mm=[None], saturated_last=[1.0]
+            )
+        },
+    )
     assert "| 0% | - | 100% |" in holding_table(holding([lost]))
     assert "rows): s0" in md
     assert holding_table(holding([old])) == ""
@@ -219,12 +331,24 @@ def test_compare_reach_counts_what_its_figure_draws(tmp_path):
     """``compare.reach``: per condition and corner, the studies' agents and those that reached
     pooled (a study given twice once), every first success joined, ``held`` from the late success
     rates or None where the rows carry none; ``reach_figure`` draws them."""
-    far = dict(run="far", condition="adaptation", episodes=8500,
-               corners={"1": dict(agents=2, reached=1, first_successes=[1500, None])})
-    near = dict(run="near", condition="adaptation", episodes=8500,
-                corners={"7": dict(agents=2, reached=2, first_successes=[5, 13], success_last=[HOLD, 0.0])})
-    other = dict(run="far-atrophy", condition="adaptation + atrophy", episodes=8500,
-                 corners={"1": dict(agents=2, reached=0, first_successes=[None, None])})
+    far = dict(
+        run="far",
+        condition="adaptation",
+        episodes=8500,
+        corners={"1": dict(agents=2, reached=1, first_successes=[1500, None])},
+    )
+    near = dict(
+        run="near",
+        condition="adaptation",
+        episodes=8500,
+        corners={"7": dict(agents=2, reached=2, first_successes=[5, 13], success_last=[HOLD, 0.0])},
+    )
+    other = dict(
+        run="far-atrophy",
+        condition="adaptation + atrophy",
+        episodes=8500,
+        corners={"1": dict(agents=2, reached=0, first_successes=[None, None])},
+    )
     adapt, atrophy = reach([far, near, far, other])
     assert list(adapt["corners"]) == ["1", "7"]
     assert adapt["corners"]["1"] == dict(agents=2, reached=1, first_successes=[1500, None], held=None)

@@ -48,8 +48,9 @@ def test_a_used_muscle_still_grows_and_respects_the_cap():
     assert half[0] == pytest.approx(2000.0 * (1 + 4e-8 * 1000.0) * (1 - 1e-4 * 0.5), rel=1e-15)
 
 
-@pytest.mark.parametrize("kwargs", [dict(atrophy_rate=-0.1), dict(atrophy_rate=1.0), dict(atrophy_floor=0.0),
-                                    dict(atrophy_floor=1.5)])
+@pytest.mark.parametrize(
+    "kwargs", [dict(atrophy_rate=-0.1), dict(atrophy_rate=1.0), dict(atrophy_floor=0.0), dict(atrophy_floor=1.5)]
+)
 def test_bad_parameters_are_refused(kwargs):
     with pytest.raises(ValueError, match="atrophy_"):
         Adaptation(atrophy=True, **kwargs)
@@ -74,8 +75,9 @@ def test_the_env_applies_it_after_each_episode():
         _, _, _, _, info = env.step(act)
         fi = info["final_info"]
         np.testing.assert_array_equal(fi["lambda"], before)
-        expected = Adaptation.from_config(cfg, atrophy=True).update(before, fi["strain"], fi["force"],
-                                                                     use=fi["activation"])
+        expected = Adaptation.from_config(cfg, atrophy=True).update(
+            before, fi["strain"], fi["force"], use=fi["activation"]
+        )
         np.testing.assert_array_equal(env.ceilings, expected)
     idle, used = env.ceilings[:, 1::2], env.ceilings[:, ::2]
     assert np.all(idle < 2000.0) and np.all(used > 2000.0)
@@ -99,6 +101,18 @@ def test_train_and_study_record_the_switch_and_use_it(tmp_path):
         ceilings[atrophy] = np.load(run / "ceilings.npy")
     assert ceilings[False].min() >= 2000.0 and ceilings[True].min() < 2000.0
     study = tmp_path / "study"
-    run_study(StudyConfig(corners=[8], adaptive=[True], seeds=1, episodes=4, checkpoint_every=2, workers=1,
-                          episode_duration=0.02, atrophy=True), study, progress=False)
+    run_study(
+        StudyConfig(
+            corners=[8],
+            adaptive=[True],
+            seeds=1,
+            episodes=4,
+            checkpoint_every=2,
+            workers=1,
+            episode_duration=0.02,
+            atrophy=True,
+        ),
+        study,
+        progress=False,
+    )
     assert json.loads((study / "study.json").read_text())["config"]["atrophy"] is True

@@ -20,11 +20,10 @@ import importlib.util
 import json
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-
-import gymnasium as gym
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import LinearSchedule
@@ -38,8 +37,14 @@ OBS = gym.spaces.Box(-np.inf, np.inf, (O,), np.float32)
 ACT = gym.spaces.Box(0.0, 1.0, (A,), np.float32)
 SEEDS = [101, 102, 103]
 STUDY = dict(n_steps=2)  # the study's PPO: n_steps=2, otherwise SB3's defaults
-OPTIONS = dict(n_steps=5, batch_size=2, clip_range_vf=0.1, ent_coef=0.01, learning_rate=LinearSchedule(3e-4, 1e-4, 1.0),
-               clip_range=LinearSchedule(0.3, 0.1, 1.0))  # truncated minibatch of one, value clip, schedules
+OPTIONS = dict(
+    n_steps=5,
+    batch_size=2,
+    clip_range_vf=0.1,
+    ent_coef=0.01,
+    learning_rate=LinearSchedule(3e-4, 1e-4, 1.0),
+    clip_range=LinearSchedule(0.3, 0.1, 1.0),
+)  # truncated minibatch of one, value clip, schedules
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -60,8 +65,12 @@ def _close(batched: torch.Tensor, sb3: torch.Tensor, what: str) -> None:
 def _sb3_state(model) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, float]:
     ps = list(model.policy.parameters())
     st = model.policy.optimizer.state
-    return (torch.cat([p.detach().reshape(-1) for p in ps]), torch.cat([st[p]["exp_avg"].reshape(-1) for p in ps]),
-            torch.cat([st[p]["exp_avg_sq"].reshape(-1) for p in ps]), st[ps[0]]["step"].item())
+    return (
+        torch.cat([p.detach().reshape(-1) for p in ps]),
+        torch.cat([st[p]["exp_avg"].reshape(-1) for p in ps]),
+        torch.cat([st[p]["exp_avg_sq"].reshape(-1) for p in ps]),
+        st[ps[0]]["step"].item(),
+    )
 
 
 def _fill(learner: BatchedPPO, refs: list, rng: np.random.Generator, total: int, *, reward_shift=None) -> None:
@@ -85,15 +94,25 @@ def _fill(learner: BatchedPPO, refs: list, rng: np.random.Generator, total: int,
         buf.reset()
         with torch.no_grad():
             for s in range(S):
-                v, lp, _ = m.policy.evaluate_actions(torch.as_tensor(obs[i, s][None]), torch.as_tensor(acts[i, s][None]))
+                v, lp, _ = m.policy.evaluate_actions(
+                    torch.as_tensor(obs[i, s][None]), torch.as_tensor(acts[i, s][None])
+                )
                 lp = lp + float(noise[i, s])
                 buf.add(obs[i, s][None], acts[i, s][None], rew[i, s][None], starts[i, s][None], v, lp)
-            buf.compute_returns_and_advantage(m.policy.predict_values(torch.as_tensor(last_obs[i][None])), dones[i:i + 1])
+            buf.compute_returns_and_advantage(
+                m.policy.predict_values(torch.as_tensor(last_obs[i][None])), dones[i : i + 1]
+            )
         m.num_timesteps += S
         m._update_current_progress_remaining(m.num_timesteps, total)
     b = learner.buffer
-    for key, src in (("observations", "observations"), ("actions", "actions"), ("rewards", "rewards"),
-                     ("episode_starts", "episode_starts"), ("values", "values"), ("log_probs", "log_probs")):
+    for key, src in (
+        ("observations", "observations"),
+        ("actions", "actions"),
+        ("rewards", "rewards"),
+        ("episode_starts", "episode_starts"),
+        ("values", "values"),
+        ("log_probs", "log_probs"),
+    ):
         b[key][:] = torch.as_tensor(np.stack([getattr(m.rollout_buffer, src)[:, 0] for m in refs]))
     with torch.no_grad():
         last_values = learner.predict_values(torch.as_tensor(last_obs))
@@ -128,7 +147,8 @@ def test_fifty_updates_equal_sb3_train(kwargs, free_running):
     truncated minibatch of one): 50 consecutive updates, each SB3 update starting from the batched
     learner's state before it. Not free-running there because the clipped terms are
     discontinuous: over many updates a rounding-level difference can land an element on the other
-    side of a clip boundary and give one minibatch a different gradient term, as it can between any two float32 computations
+    side of a clip boundary and give one minibatch a different gradient term, as it can between any two float32
+    computations
     that round differently (measured free-running: one jump to 1.2e-4 in one agent's exp_avg at
     update 17, decaying after); each single update is within ~2e-6."""
     total = 50 * kwargs["n_steps"] + 7
@@ -144,8 +164,9 @@ def test_fifty_updates_equal_sb3_train(kwargs, free_running):
             _sync(refs, learner)
         _fill(learner, refs, rng, total)
         for i, m in enumerate(refs):
-            np.testing.assert_allclose(learner.buffer["advantages"][i].numpy(), m.rollout_buffer.advantages[:, 0],
-                                       rtol=1e-5, atol=1e-6)
+            np.testing.assert_allclose(
+                learner.buffer["advantages"][i].numpy(), m.rollout_buffer.advantages[:, 0], rtol=1e-5, atol=1e-6
+            )
         _sb3_train(refs, learner)
         learner.train()
         for i, m in enumerate(refs):
@@ -232,17 +253,23 @@ def test_rollouts_equal_sb3_learn_with_the_same_seeds():
             e.step_async(a[None])
             out.append(e.step_wait())
         infos = [o[3][0] for o in out]
-        learner.observe(np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out]),
-                        np.concatenate([o[2] for o in out]),
-                        timeouts=np.array([i.get("TimeLimit.truncated", False) for i in infos]),
-                        terminal_obs=[i.get("terminal_observation") for i in infos])
+        learner.observe(
+            np.concatenate([o[0] for o in out]),
+            np.concatenate([o[1] for o in out]),
+            np.concatenate([o[2] for o in out]),
+            timeouts=np.array([i.get("TimeLimit.truncated", False) for i in infos]),
+            terminal_obs=[i.get("terminal_observation") for i in infos],
+        )
     for i in range(len(SEEDS)):
         seen_sb3, seen = np.array(sb3_envs[i].seen), np.array(envs[i].seen)
         assert seen.shape == (T, A) and seen_sb3.shape == (T, A)
         assert np.array_equal(seen[:2], seen_sb3[:2])
         _close(torch.as_tensor(seen), torch.as_tensor(seen_sb3), f"agent {i}: actions")
-        _close(learner.flat[i], torch.cat([p.detach().reshape(-1) for p in sb3[i].policy.parameters()]),
-               f"agent {i}: parameters after learn")
+        _close(
+            learner.flat[i],
+            torch.cat([p.detach().reshape(-1) for p in sb3[i].policy.parameters()]),
+            f"agent {i}: parameters after learn",
+        )
     assert learner.num_timesteps == sb3[0].num_timesteps == T
     obs = learner.last_obs.numpy()
     greedy = learner.act(deterministic=True)  # SB3's predict(deterministic=True): the mean, clipped to the Box
@@ -253,6 +280,7 @@ def test_rollouts_equal_sb3_learn_with_the_same_seeds():
 def test_state_dict_round_trip_continues_exactly(tmp_path):
     """Saving at a rollout boundary and loading into a fresh learner gives the same next rollout
     and update, bitwise (random streams included)."""
+
     def run(learner, ticks):
         envs = [_ToyEnv(k) for k in range(len(SEEDS))]
         learner.reset(np.concatenate([e.reset() for e in envs]))
@@ -302,18 +330,48 @@ def test_bench_learners_splits_a_tick_into_its_parts(tmp_path):
     --profile lists the host ops with the most self time (on the CPU no GPU rows)."""
     bench_learners = _script("bench_learners")
     import warpworm.learners.batched_ppo as bp
+
     shuffles, to_host = bp.minibatch_permutations, torch.Tensor.cpu
     out, threads = tmp_path / "bench.json", torch.get_num_threads()
     try:  # the script sets torch's thread count, as the study's learners use it
-        assert bench_learners.main(["--agents", "3", "--obs-dim", str(O), "--learners", "batched", "--parts",
-                                    "--profile", "--top", "500", "--ticks", "4", "--warmup", "2", "--json", str(out)]) == 0
+        assert (
+            bench_learners.main(
+                [
+                    "--agents",
+                    "3",
+                    "--obs-dim",
+                    str(O),
+                    "--learners",
+                    "batched",
+                    "--parts",
+                    "--profile",
+                    "--top",
+                    "500",
+                    "--ticks",
+                    "4",
+                    "--warmup",
+                    "2",
+                    "--json",
+                    str(out),
+                ]
+            )
+            == 0
+        )
     finally:
         torch.set_num_threads(threads)
     assert bp.minibatch_permutations is shuffles and torch.Tensor.cpu is to_host
     row = [r for r in json.loads(out.read_text())["rows"] if r["learner"] == "batched_parts"][0]
     parts = row["parts_ms_per_tick"]
-    assert {"act", "act: noise", "act: actions to host", "replay: rollout", "observe", "observe: train",
-            "train: shuffles", "replay: returns and update"} <= set(parts)
+    assert {
+        "act",
+        "act: noise",
+        "act: actions to host",
+        "replay: rollout",
+        "observe",
+        "observe: train",
+        "train: shuffles",
+        "replay: returns and update",
+    } <= set(parts)
     assert parts["act"] >= parts["act: noise"] + parts["replay: rollout"] + parts["act: actions to host"]
     assert parts["observe"] >= parts["observe: train"] >= parts["train: shuffles"] + parts["replay: returns and update"]
     assert row["ticks"] == 4 and row["cuda_graph"] is False
@@ -332,7 +390,10 @@ def test_bench_learner_draws_times_both_ways(tmp_path):
     out = tmp_path / "draws.json"
     assert bench_learner_draws.main(["--agents", "3", "--repeats", "2", "--json", str(out)]) == 0
     rec = json.loads(out.read_text())
-    assert set(rec["shuffles_per_update_ms"]) == {"sb3", "batched"} and set(rec["noise_per_tick_ms"]) == {"stacked", "in_place"}
+    assert set(rec["shuffles_per_update_ms"]) == {"sb3", "batched"} and set(rec["noise_per_tick_ms"]) == {
+        "stacked",
+        "in_place",
+    }
     assert all(v > 0 for r in (rec["shuffles_per_update_ms"], rec["noise_per_tick_ms"]) for v in r.values())
     with pytest.raises(SystemExit):
         bench_learner_draws.main(["--agents", "0"])
@@ -359,15 +420,17 @@ def test_the_update_and_rollout_step_replayed_as_cuda_graphs_equal_the_eager_one
         return
     runs = []
     for graph in (True, False):
-        learner = BatchedPPO(OBS, ACT, SEEDS, total_timesteps=200, device=device, cuda_graph=graph,
-                             ppo_kwargs=OPTIONS)
+        learner = BatchedPPO(OBS, ACT, SEEDS, total_timesteps=200, device=device, cuda_graph=graph, ppo_kwargs=OPTIONS)
         rng = np.random.default_rng(5)
         learner.reset(rng.normal(size=(len(SEEDS), O)).astype(np.float32))
         updates, actions = 0, []
         while updates < 20:
             actions.append(learner.act())
-            updates += learner.observe(rng.normal(size=(len(SEEDS), O)).astype(np.float32),
-                                       rng.normal(size=len(SEEDS)).astype(np.float32), rng.uniform(size=len(SEEDS)) < 0.3)
+            updates += learner.observe(
+                rng.normal(size=(len(SEEDS), O)).astype(np.float32),
+                rng.normal(size=len(SEEDS)).astype(np.float32),
+                rng.uniform(size=len(SEEDS)) < 0.3,
+            )
             if updates == 10 and learner.pos == 0:
                 learner.load_state_dict(learner.state_dict())
         for _ in range(3):  # the first call captures (and returns the eager result), the others replay
@@ -379,6 +442,8 @@ def test_the_update_and_rollout_step_replayed_as_cuda_graphs_equal_the_eager_one
         assert set(learner._graphs) == (parts if graph else set())
         runs.append((np.stack(actions), [t.cpu() for t in (learner.flat, learner.exp_avg, learner.exp_avg_sq)]))
     (acts_graph, state_graph), (acts_eager, state_eager) = runs
-    assert np.array_equal(acts_graph, acts_eager), f"actions: max |graph - eager| {np.abs(acts_graph - acts_eager).max():.3g}"
+    assert np.array_equal(acts_graph, acts_eager), (
+        f"actions: max |graph - eager| {np.abs(acts_graph - acts_eager).max():.3g}"
+    )
     for name, a, b in zip(("parameters", "exp_avg", "exp_avg_sq"), state_graph, state_eager):
         assert torch.equal(a, b), f"{name}: max |graph - eager| {float((a - b).abs().max()):.3g}"

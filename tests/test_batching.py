@@ -56,8 +56,9 @@ def test_graph_replay_equals_plain_launches(device, dtype):
     """step() records a graph on first use and replays it; results equal uncaptured launches."""
     runs = []
     for use_graph in (True, False):
-        model, solver, state, control = build_warpworm(helix_case(), num_worlds=2, dtype=dtype, device=device,
-                                                       use_graph=use_graph)
+        model, solver, state, control = build_warpworm(
+            helix_case(), num_worlds=2, dtype=dtype, device=device, use_graph=use_graph
+        )
         for _ in range(3):  # the first call records, later calls replay
             solver.step(state, control, 200)
         runs.append(state.positions().copy())

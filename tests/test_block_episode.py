@@ -36,12 +36,19 @@ def _bounds(dtype: str, dt_estimate: float) -> dict:
 
 
 def _state_arrays(state) -> dict:
-    return dict(x=state.positions(), v=state.velocities(), Q=state.directors(), omega=state.angular_velocities(),
-                strain=state.muscle_strains(), nonfinite=state.nonfinite_worlds())
+    return dict(
+        x=state.positions(),
+        v=state.velocities(),
+        Q=state.directors(),
+        omega=state.angular_velocities(),
+        strain=state.muscle_strains(),
+        nonfinite=state.nonfinite_worlds(),
+    )
 
 
-def _worm_episode(path: str, dtype: str, device: str, worlds: int = 64, seed: int = 11, loads: bool = True,
-                  **solver_options):
+def _worm_episode(
+    path: str, dtype: str, device: str, worlds: int = 64, seed: int = 11, loads: bool = True, **solver_options
+):
     """One episode of ``worlds`` worms with random activations, per-world ceilings in [lambda0,
     2 lambda0] and (``loads``) random node forces and element couples; returns (terminus, state
     arrays, solver)."""
@@ -155,7 +162,8 @@ def test_the_task_runs_the_same_on_both_paths(device):
                 obs, rew, term, trunc, info = env.step(act)
             else:
                 obs, rew, term, trunc, info = env.step_recorded(
-                    act, 350, lambda e, t: frames.append(e.state.positions()[:, -1].copy()))
+                    act, 350, lambda e, t: frames.append(e.state.positions()[:, -1].copy())
+                )
             trace += [obs, rew, info["final_info"]["distance"]]
         results.append((trace, frames))
     exact = wp.get_device(device).is_cpu
@@ -191,8 +199,9 @@ def test_a_model_too_large_for_shared_memory_is_refused_with_the_reason():
     runtime's 256 KiB) offers, so an explicit ``path="episode"`` is refused and says why."""
     b = RodAssemblyBuilder()
     z = np.linspace(0.0, 3.0, 3001)
-    b.add_rod(np.stack([np.zeros_like(z), np.zeros_like(z), z], axis=1), radius=0.01, density=1000.0,
-              youngs_modulus=1e5)
+    b.add_rod(
+        np.stack([np.zeros_like(z), np.zeros_like(z), z], axis=1), radius=0.01, density=1000.0, youngs_modulus=1e5
+    )
     model = b.finalize(dtype="float64", device="cpu")
     assert episode_shared_bytes(model) > 256 * 1024
     with pytest.raises(ValueError, match="shared memory"):

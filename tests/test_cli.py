@@ -40,8 +40,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    return subprocess.run([sys.executable, "-m", "warpworm", *args], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "warpworm", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120
+    )
 
 
 def _assert_user_error(res: subprocess.CompletedProcess, command: str, *needles: str) -> None:
@@ -54,18 +55,21 @@ def _assert_user_error(res: subprocess.CompletedProcess, command: str, *needles:
         assert needle in lines[0], lines[0]
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["train", "--episodes", "-5"], "--episodes"),
-    (["train", "--episodes", "0"], "--episodes"),
-    (["train", "--episodes", "many"], "--episodes"),   # argparse's own error, in the same one-line form
-    (["train", "--corner", "9"], "--corner"),
-    (["train", "--corner", "0"], "1-8"),
-    (["train", "--resume"], "--out"),
-    (["study", "--corners", "1,9"], "--corners"),
-    (["study", "--checkpoint-every", "3"], "--checkpoint-every"),
-    (["record", "--activation", "all"], "--rrd"),
-    (["demo", "--worlds", "0"], "--worlds"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["train", "--episodes", "-5"], "--episodes"),
+        (["train", "--episodes", "0"], "--episodes"),
+        (["train", "--episodes", "many"], "--episodes"),  # argparse's own error, in the same one-line form
+        (["train", "--corner", "9"], "--corner"),
+        (["train", "--corner", "0"], "1-8"),
+        (["train", "--resume"], "--out"),
+        (["study", "--corners", "1,9"], "--corners"),
+        (["study", "--checkpoint-every", "3"], "--checkpoint-every"),
+        (["record", "--activation", "all"], "--rrd"),
+        (["demo", "--worlds", "0"], "--worlds"),
+    ],
+)
 def test_bad_values_are_one_line_errors(args, needle):
     _assert_user_error(_cli(*args), args[0], needle)
 
@@ -73,7 +77,7 @@ def test_bad_values_are_one_line_errors(args, needle):
 def test_missing_folders_are_one_line_errors(tmp_path):
     missing = str(tmp_path / "no_such_run")
     _assert_user_error(_cli("eval", missing), "eval", missing, "no such folder")
-    _assert_user_error(_cli("eval", str(tmp_path)), "eval", "run.json")             # a folder, but no run
+    _assert_user_error(_cli("eval", str(tmp_path)), "eval", "run.json")  # a folder, but no run
     _assert_user_error(_cli("record", "--run", missing, "--rrd", str(tmp_path / "a.rrd")), "record", missing)
     _assert_user_error(_cli("figures", str(tmp_path)), "figures", "study.json")
     _assert_user_error(_cli("progress", str(tmp_path)), "progress", "study.json")
@@ -83,8 +87,11 @@ def test_missing_folders_are_one_line_errors(tmp_path):
 
 def test_a_study_resumes_with_its_own_learner(tmp_path):
     (tmp_path / "study.json").write_text(json.dumps(dict(config=dict(learner="batched"))))
-    _assert_user_error(_cli("study", "--resume", "--learner", "sb3", "--out", str(tmp_path)), "study",
-                       "--learner sb3 (the study has --learner batched)")
+    _assert_user_error(
+        _cli("study", "--resume", "--learner", "sb3", "--out", str(tmp_path)),
+        "study",
+        "--learner sb3 (the study has --learner batched)",
+    )
 
 
 def test_unwritable_output_is_a_one_line_error(tmp_path):

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from warpworm.cli import main
-from warpworm.codesign.design import (Design, check_muscles, config_toml, pruned_config, read_design,
-                                      write_design)
+from warpworm.codesign.design import Design, check_muscles, config_toml, pruned_config, read_design, write_design
 from warpworm.codesign.ranking import rank_muscles, read_study_tail, top_k_membership
 from warpworm.codesign.run import parse_ks
 from warpworm.codesign.verify import random_designs, reach_design
@@ -31,13 +30,30 @@ def _synthetic_study(path: Path) -> Path:
     corner 8 (agent 2 reaches in the even episodes from 20 on, driving muscles 3, 9, 15 hard;
     agent 3 never reaches). Parts of 20 episodes."""
     (path / "results").mkdir(parents=True)
-    agents = [dict(agent=0, corner=2, adaptive=True, seed=101), dict(agent=1, corner=2, adaptive=False, seed=101),
-              dict(agent=2, corner=8, adaptive=True, seed=101), dict(agent=3, corner=8, adaptive=False, seed=101)]
+    agents = [
+        dict(agent=0, corner=2, adaptive=True, seed=101),
+        dict(agent=1, corner=2, adaptive=False, seed=101),
+        dict(agent=2, corner=8, adaptive=True, seed=101),
+        dict(agent=3, corner=8, adaptive=False, seed=101),
+    ]
     cfg = dict(corners=[2, 8], adaptive=[True, False], seeds=1, episodes=EPISODES, episode_duration=0.02)
     (path / "study.json").write_text(json.dumps(dict(config=cfg, agents=agents)))
     rng = np.random.default_rng(0)
-    rows = {k: [] for k in ("episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m",
-                            "success_tier", "unstable", *MUSCLE_COLUMNS)}
+    rows = {
+        k: []
+        for k in (
+            "episode",
+            "agent",
+            "corner",
+            "adaptive",
+            "seed",
+            "reward",
+            "distance_m",
+            "success_tier",
+            "unstable",
+            *MUSCLE_COLUMNS,
+        )
+    }
     for e in range(EPISODES):
         for a in agents:
             A = rng.uniform(0.0, 0.1, 42)
@@ -46,9 +62,17 @@ def _synthetic_study(path: Path) -> Path:
             if a["agent"] == 2 and e >= 20:
                 A[USED] = [1.0, 0.8, 0.6]
                 tier = 2 if e % 2 == 0 else 1
-            for k, v in (("episode", e), ("agent", a["agent"]), ("corner", a["corner"]),
-                         ("adaptive", a["adaptive"]), ("seed", a["seed"]), ("reward", 0.0), ("distance_m", 2e-3),
-                         ("success_tier", tier), ("unstable", False)):
+            for k, v in (
+                ("episode", e),
+                ("agent", a["agent"]),
+                ("corner", a["corner"]),
+                ("adaptive", a["adaptive"]),
+                ("seed", a["seed"]),
+                ("reward", 0.0),
+                ("distance_m", 2e-3),
+                ("success_tier", tier),
+                ("unstable", False),
+            ):
                 rows[k].append(v)
             rows["A"].append(A)
             rows["lambda"].append(lam)
@@ -75,8 +99,7 @@ def test_ranking_scores_the_successful_episodes_of_successful_agents(study):
     rows = (data["agent"] == 2) & (data["success_tier"] == 2)
     assert sorted(data["episode"][rows]) == list(range(20, 40, 2))
     np.testing.assert_array_equal(c8.scores, data["force"][rows].mean(axis=0))
-    np.testing.assert_allclose(c8.scores[3], np.mean([2000.0 * (1 + 0.01 * e) for e in range(20, 40, 2)]),
-                               rtol=1e-6)
+    np.testing.assert_allclose(c8.scores[3], np.mean([2000.0 * (1 + 0.01 * e) for e in range(20, 40, 2)]), rtol=1e-6)
     # no successful agent: no ranking, said clearly; the overall ranking is corner 8's share alone
     assert not c2.ranked and c2.scores is None and "none of its 2 agents reached the target" in c2.reason
     with pytest.raises(ValueError, match="corner 2 has no ranking"):
@@ -95,8 +118,13 @@ def test_pruned_design_toml_builds_a_worm_with_exactly_k_muscles(study, tmp_path
     r = rank_muscles(study, last=20)
     for k in (1, 6, 30):
         keep = r.top(k, 8)
-        path = write_design(tmp_path / f"corner8-k{k}.toml", base, Design(f"corner8-k{k}", keep, "ranked", corner=8),
-                            full, scores=r.corners[8].scores)
+        path = write_design(
+            tmp_path / f"corner8-k{k}.toml",
+            base,
+            Design(f"corner8-k{k}", keep, "ranked", corner=8),
+            full,
+            scores=r.corners[8].scores,
+        )
         cfg, parts = read_design(path)
         assert cfg == pruned_config(base, keep)
         worm = build_lattice_worm(LatticeWormConfig.from_toml(path))
@@ -148,10 +176,17 @@ def test_random_subsets_are_seeded_and_distinct_muscles():
     assert [d.muscles for d in random_designs([3, 6], 20, 42, seed=8)] != [d.muscles for d in a]
 
 
-@pytest.mark.parametrize("text, needle", [
-    ("0", "0 muscles is not a design"), ("43", "43 muscles is not a design"), ("6,12,6", "6 given more than once"),
-    ("6.5", "'6.5' is not a whole number"), ("six", "'six' is not a whole number"), ("", "is not a whole number"),
-])
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("0", "0 muscles is not a design"),
+        ("43", "43 muscles is not a design"),
+        ("6,12,6", "6 given more than once"),
+        ("6.5", "'6.5' is not a whole number"),
+        ("six", "'six' is not a whole number"),
+        ("", "is not a whole number"),
+    ],
+)
 def test_bad_k_is_a_clear_error(text, needle):
     with pytest.raises(ValueError, match=needle):
         parse_ks(text)
@@ -165,15 +200,28 @@ def test_bad_muscle_sets_are_refused():
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    return subprocess.run([sys.executable, "-m", "warpworm", "codesign", *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "warpworm", "codesign", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
-@pytest.mark.parametrize("extra, needle", [
-    (["--k", "0"], "--k '0'"), (["--k", "43"], "43 muscles"), (["--k", "6,6"], "more than once"),
-    (["--k", "6,x"], "'x' is not a whole number"), (["--corners", "3"], "no agents for corner 3"),
-    (["--random-subsets", "-1"], "--random-subsets"), (["--last", "0"], "--last"),
-])
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--k", "0"], "--k '0'"),
+        (["--k", "43"], "43 muscles"),
+        (["--k", "6,6"], "more than once"),
+        (["--k", "6,x"], "'x' is not a whole number"),
+        (["--corners", "3"], "no agents for corner 3"),
+        (["--random-subsets", "-1"], "--random-subsets"),
+        (["--last", "0"], "--last"),
+    ],
+)
 def test_cli_bad_input_is_one_line_exit_2(study, extra, needle):
     res = _cli(str(study), *extra)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
@@ -189,14 +237,43 @@ def test_cli_without_per_episode_results(tmp_path):
 
 def test_codesign_end_to_end(study, tmp_path, capsys):
     out = tmp_path / "cd"
-    assert main(["codesign", str(study), "--k", "3,6", "--random-subsets", "2", "--seed", "1", "--last", "20",
-                 "--iterations", "2", "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "codesign",
+                str(study),
+                "--k",
+                "3,6",
+                "--random-subsets",
+                "2",
+                "--seed",
+                "1",
+                "--last",
+                "20",
+                "--iterations",
+                "2",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "corner 2: smallest k within 1 mm at lambda_0: ranked no ranking" in printed
     rec = json.loads((out / "codesign.json").read_text())
     names = [d["name"] for d in rec["designs"]]
-    assert names == ["full-k42", "overall-k3", "corner8-k3", "overall-k6", "corner8-k6", "random-k3-000",
-                     "random-k3-001", "random-k6-000", "random-k6-001"]
+    assert names == [
+        "full-k42",
+        "overall-k3",
+        "corner8-k3",
+        "overall-k6",
+        "corner8-k6",
+        "random-k3-000",
+        "random-k3-001",
+        "random-k6-000",
+        "random-k6-001",
+    ]
     assert rec["settings"]["ceilings"] == [2000.0, 4000.0] and rec["settings"]["episode_duration"] == 0.02
     for d in rec["designs"]:
         for lam in ("2000", "4000"):
@@ -206,11 +283,16 @@ def test_codesign_end_to_end(study, tmp_path, capsys):
     for lam in ("2000", "4000"):
         for c in ("2", "8"):
             e = rec["summary"][lam][c]
-            assert set(e["by_k"]) == {"3", "6"} and set(e["smallest_k"]) == {"ranked", "overall", "random_median",
-                                                                             "random_any"}
+            assert set(e["by_k"]) == {"3", "6"} and set(e["smallest_k"]) == {
+                "ranked",
+                "overall",
+                "random_median",
+                "random_any",
+            }
     for name in ("overall-k3", "corner8-k3", "overall-k6", "corner8-k6"):
         assert build_lattice_worm(LatticeWormConfig.from_toml(out / "designs" / f"{name}.toml")).muscle_count == int(
-            name[-1])
+            name[-1]
+        )
         assert (out / "designs" / f"{name}.png").stat().st_size > 0
     for png in ("reach_vs_k.png", "ranking.png"):
         assert (out / png).stat().st_size > 0
@@ -248,9 +330,32 @@ def test_codesign_trains_ppo_on_the_pruned_worms(study, tmp_path):
     from warpworm.study import read_results
 
     out = tmp_path / "cd"
-    assert main(["codesign", str(study), "--k", "3", "--corners", "8", "--random-subsets", "0", "--last", "20",
-                 "--iterations", "1", "--train-episodes", "4", "--learner", "batched", "--out", str(out),
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "codesign",
+                str(study),
+                "--k",
+                "3",
+                "--corners",
+                "8",
+                "--random-subsets",
+                "0",
+                "--last",
+                "20",
+                "--iterations",
+                "1",
+                "--train-episodes",
+                "4",
+                "--learner",
+                "batched",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     rec = json.loads((out / "codesign.json").read_text())
     assert list(rec["training"]) == ["full-k42", "overall-k3"] and rec["settings"]["train_learner"] == "batched"
     for name, k in (("full-k42", 42), ("overall-k3", 3)):
@@ -304,8 +409,9 @@ def test_compare_rankings_counts_shared_muscles_of_single_agents(study, monkeypa
     assert rec["pairs"] == [] and rec["ties"] == []  # one study under two paths counts once
     copy = _study_copy(study, "copy")
     rec = compare([study, copy], corner=8, ks=[3, 6], last=20)
-    assert rec["pairs"] == [dict(kind="repeat", studies=[str(study), str(copy)], seeds=[101, 101],
-                                 adaptive=[True, True], shared=[3, 6])]
+    assert rec["pairs"] == [
+        dict(kind="repeat", studies=[str(study), str(copy)], seeds=[101, 101], adaptive=[True, True], shared=[3, 6])
+    ]
     assert rec["chance"] == pytest.approx([9 / 42, 36 / 42])
     assert "(one condition) | 3 | 6 |" in markdown(rec)
     assert "| two random subsets of 42 (mean) | 0.2 | 0.9 |" in markdown(rec) and "equal scores" not in markdown(rec)
@@ -315,8 +421,12 @@ def test_compare_rankings_counts_shared_muscles_of_single_agents(study, monkeypa
     atrophy2 = _study_copy(study, "atrophy2", seed=102, atrophy=True)
     rec = compare([study, seed2, atrophy, atrophy2], corner=8, ks=[3], last=20)
     kinds = [(p["kind"], p["studies"]) for p in rec["pairs"]]
-    assert kinds == [("same condition", [str(study), str(seed2)]), ("same condition", [str(atrophy), str(atrophy2)]),
-                     ("same seed", [str(study), str(atrophy)]), ("same seed", [str(seed2), str(atrophy2)])]
+    assert kinds == [
+        ("same condition", [str(study), str(seed2)]),
+        ("same condition", [str(atrophy), str(atrophy2)]),
+        ("same seed", [str(study), str(atrophy)]),
+        ("same seed", [str(seed2), str(atrophy2)]),
+    ]
     assert "| one condition: " in markdown(rec) and f"| seed 101: {study} and {atrophy} |" in markdown(rec)
     # a key an older study.json lacks takes the study default: still one condition with the copy
     info = json.loads((copy / "study.json").read_text())
@@ -341,8 +451,11 @@ def test_compare_rankings_counts_shared_muscles_of_single_agents(study, monkeypa
     with pytest.raises(ValueError, match="more than the worms' 42 muscles"):
         compare([study], corner=8, ks=[43], last=20)
     full = rankings.agent_scores
-    monkeypatch.setattr(rankings, "agent_scores",
-                        lambda s, c, n: {k: v[:6] for k, v in full(s, c, n).items()} if s == pruned else full(s, c, n))
+    monkeypatch.setattr(
+        rankings,
+        "agent_scores",
+        lambda s, c, n: {k: v[:6] for k, v in full(s, c, n).items()} if s == pruned else full(s, c, n),
+    )
     with pytest.raises(ValueError, match=r"different numbers of muscles \(6, 42\)"):
         rankings.compare([study, pruned], corner=8, ks=[3], last=20)
 
@@ -358,8 +471,9 @@ def test_compare_rankings_command_writes_its_tables(study, tmp_path, capfd):
     assert "(one condition) | 1 | 3 |" in md and md in capfd.readouterr().out
     rec = json.loads((tmp_path / "r" / "rankings.json").read_text())
     assert rec["ks"] == [1, 3] and rec["pairs"][0]["kind"] == "repeat"
-    assert "--corner must be a corner 1-8" in cli_refuses(capfd, "compare-rankings", study, "--corner", "9", "--out",
-                                                          tmp_path / "x")
+    assert "--corner must be a corner 1-8" in cli_refuses(
+        capfd, "compare-rankings", study, "--corner", "9", "--out", tmp_path / "x"
+    )
     assert "no study.json" in cli_refuses(capfd, "compare-rankings", tmp_path, "--corner", "8", "--out", tmp_path / "x")
 
 

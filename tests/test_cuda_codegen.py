@@ -46,9 +46,19 @@ def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
     ptx = [p for p in paths if p.suffix == ".ptx"]
     assert ptx, f"no PTX written for {name} (sm_{arch}): {paths}"
     text = ptx[0].read_bytes()
-    for kernel in (b"rod_substep", b"dynamic_step", b"substep_loads", b"element_loads", b"voronoi_loads",
-                   b"pair_forces", b"element_pair_couples", b"kinematic_half_step", b"flag_nonfinite",
-                   b"reset_worlds", b"pack_readback"):
+    for kernel in (
+        b"rod_substep",
+        b"dynamic_step",
+        b"substep_loads",
+        b"element_loads",
+        b"voronoi_loads",
+        b"pair_forces",
+        b"element_pair_couples",
+        b"kinematic_half_step",
+        b"flag_nonfinite",
+        b"reset_worlds",
+        b"pack_readback",
+    ):
         assert b".entry " in text and kernel in text, f"{kernel.decode()} missing from {ptx[0].name}"
 
 

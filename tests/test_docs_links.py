@@ -33,7 +33,8 @@ SETEXT = re.compile(r"^\s{0,3}(=+|-+)\s*$")
 CODE_SPAN = re.compile(r"(`+)(.+?)\1")
 # "](target)" or "](target "title")": the target may hold one level of balanced parentheses
 INLINE = re.compile(
-    r"\]\(\s*(<[^>\n]*>|[^()\s]*(?:\([^()\s]*\)[^()\s]*)*)(?:\s+(?:\"[^\"]*\"|'[^']*'|\([^)]*\)))?\s*\)")
+    r"\]\(\s*(<[^>\n]*>|[^()\s]*(?:\([^()\s]*\)[^()\s]*)*)(?:\s+(?:\"[^\"]*\"|'[^']*'|\([^)]*\)))?\s*\)"
+)
 REFERENCE = re.compile(r"^\s{0,3}\[[^\]]+\]:\s*(<[^>]*>|\S+)")
 HTML_ID = re.compile(r"<[a-zA-Z][^>]*\s(?:id|name)\s*=\s*[\"']([^\"']+)[\"']")
 EXTERNAL = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*:")  # http:, https:, mailto:, ...
@@ -136,16 +137,19 @@ def test_pages_found():
     assert ROOT / "README.md" in PAGES and ROOT / "docs" / "study.md" in PAGES
 
 
-@pytest.mark.parametrize("heading, expected", [
-    ("The full grid on the CPU", "the-full-grid-on-the-cpu"),
-    ("V100 / CUDA 12 drivers", "v100--cuda-12-drivers"),
-    ("From the study to a design: `warpworm codesign`", "from-the-study-to-a-design-warpworm-codesign"),
-    ("Against the paper's findings", "against-the-papers-findings"),
-    ("PPO on the pruned worms (`--train-episodes N`)", "ppo-on-the-pruned-worms---train-episodes-n"),
-    ("Timing defaults: dt = 2e-4 s, T = 0.35 s", "timing-defaults-dt--2e-4-s-t--035-s"),
-    ("lambda_0 and **the cap**", "lambda_0-and-the-cap"),
-    ("See [the worm](worm.md)", "see-the-worm"),
-])
+@pytest.mark.parametrize(
+    "heading, expected",
+    [
+        ("The full grid on the CPU", "the-full-grid-on-the-cpu"),
+        ("V100 / CUDA 12 drivers", "v100--cuda-12-drivers"),
+        ("From the study to a design: `warpworm codesign`", "from-the-study-to-a-design-warpworm-codesign"),
+        ("Against the paper's findings", "against-the-papers-findings"),
+        ("PPO on the pruned worms (`--train-episodes N`)", "ppo-on-the-pruned-worms---train-episodes-n"),
+        ("Timing defaults: dt = 2e-4 s, T = 0.35 s", "timing-defaults-dt--2e-4-s-t--035-s"),
+        ("lambda_0 and **the cap**", "lambda_0-and-the-cap"),
+        ("See [the worm](worm.md)", "see-the-worm"),
+    ],
+)
 def test_slug(heading, expected):
     assert slug(heading) == expected
 

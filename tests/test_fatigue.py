@@ -84,7 +84,9 @@ def test_the_host_law_recovers_at_rest_and_stays_in_range():
     assert fat.after_rest(0.5) == pytest.approx(1.0 - 0.5 * np.exp(-1.0 / 3.333), rel=1e-15)
     assert fat.capacity_after(1.0, 1.0, 7.0) == pytest.approx(np.exp(-0.7), rel=1e-15)
     assert fat.capacity_after(0.3, 0.0, 1e6) == pytest.approx(1.0, abs=1e-15)
-    f = fat.capacity_after(np.linspace(0.05, 1.0, 20), np.linspace(0.0, 1.0, 20)[:, None], np.linspace(0, 100, 7)[:, None, None])
+    f = fat.capacity_after(
+        np.linspace(0.05, 1.0, 20), np.linspace(0.0, 1.0, 20)[:, None], np.linspace(0, 100, 7)[:, None, None]
+    )
     assert np.all((f > 0.0) & (f <= 1.0))
     # the ODE itself: a centred difference of the closed form
     f0, a, t, h = 0.7, 0.4, 2.0, 1e-5
@@ -93,8 +95,16 @@ def test_the_host_law_recovers_at_rest_and_stays_in_range():
     assert slope == pytest.approx(-a * ft / 10.0 + (1 - a) * (1 - ft) / 3.333, rel=1e-8)
 
 
-@pytest.mark.parametrize("kwargs", [dict(fatigue_time=0.0), dict(fatigue_time=float("inf")), dict(recovery_time=-1.0),
-                                    dict(rest_interval=-0.5), dict(rest_interval=float("nan"))])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(fatigue_time=0.0),
+        dict(fatigue_time=float("inf")),
+        dict(recovery_time=-1.0),
+        dict(rest_interval=-0.5),
+        dict(rest_interval=float("nan")),
+    ],
+)
 def test_bad_parameters_are_refused(kwargs):
     with pytest.raises(ValueError, match="fatigue: "):
         MuscleFatigue(**kwargs)
@@ -186,8 +196,22 @@ def test_recordings_show_the_capacity_only_with_fatigue_on(tmp_path):
     np.testing.assert_allclose(np.array(cap.Get(7)), on.capacity[7, 0], rtol=1e-6)
     stage_off = Usd.Stage.Open(str(write_usd(off, tmp_path / "off.usdc")))
     assert not UsdGeom.PrimvarsAPI(stage_off.GetPrimAtPath("/World/worm_0/muscles")).HasPrimvar("capacity")
-    assert main(["record", "--activation", "all", "--fatigue", "--usd", str(tmp_path / "cli.usdc"), "--stride", "175",
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "record",
+                "--activation",
+                "all",
+                "--fatigue",
+                "--usd",
+                str(tmp_path / "cli.usdc"),
+                "--stride",
+                "175",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
 
 
 def test_train_and_study_record_the_switch_resume_with_it_and_evaluate(tmp_path):
@@ -209,13 +233,24 @@ def test_train_and_study_record_the_switch_resume_with_it_and_evaluate(tmp_path)
     assert json.loads((run / "run.json").read_text())["fatigue"] is True
     final = np.load(run / "final_state.npz")
     assert final["capacity"].shape == (1, 42) and final["capacity"].min() < 1.0
-    train(RunConfig(**{**json.loads((run / "run.json").read_text()), "episodes": 12}), run, resume=True,
-          progress=False)
+    train(RunConfig(**{**json.loads((run / "run.json").read_text()), "episodes": 12}), run, resume=True, progress=False)
     assert np.load(run / "final_state.npz")["capacity"].min() <= final["capacity"].min() + 0.05
     assert evaluate(run, episodes=2)["episodes"] == 2
     study = tmp_path / "study"
-    run_study(StudyConfig(corners=[8], adaptive=[True], seeds=1, episodes=4, checkpoint_every=2, workers=1,
-                          episode_duration=0.02, fatigue=True), study, progress=False)
+    run_study(
+        StudyConfig(
+            corners=[8],
+            adaptive=[True],
+            seeds=1,
+            episodes=4,
+            checkpoint_every=2,
+            workers=1,
+            episode_duration=0.02,
+            fatigue=True,
+        ),
+        study,
+        progress=False,
+    )
     assert json.loads((study / "study.json").read_text())["config"]["fatigue"] is True
     assert np.load(study / "hub" / "final_state.npz")["capacity"].min() < 1.0
     from warpworm.study import read_results
@@ -232,8 +267,13 @@ def read_results_without_fatigue(tmp_path):
     from warpworm.study import StudyConfig, read_results, run_study
 
     plain = tmp_path / "plain"
-    run_study(StudyConfig(corners=[8], adaptive=[True], seeds=1, episodes=2, checkpoint_every=2, workers=1,
-                          episode_duration=0.02), plain, progress=False)
+    run_study(
+        StudyConfig(
+            corners=[8], adaptive=[True], seeds=1, episodes=2, checkpoint_every=2, workers=1, episode_duration=0.02
+        ),
+        plain,
+        progress=False,
+    )
     return read_results(plain).column_names
 
 
@@ -250,4 +290,4 @@ def test_restored_capacities_are_not_rested_twice():
     restored, _ = again.reset()
     np.testing.assert_array_equal(restored, obs)
     rested, _ = again.reset()  # a second reset is a rest between two (empty) episodes
-    assert np.all(rested[0, -env.muscle_count:] > restored[0, -env.muscle_count:])
+    assert np.all(rested[0, -env.muscle_count :] > restored[0, -env.muscle_count :])

@@ -19,9 +19,22 @@ def test_the_record_names_the_gpu_only_for_a_cuda_device(device):
 
 
 def test_one_line_puts_the_gpu_first_and_leaves_out_missing_packages():
-    host = dict(machine="x86_64 Linux", cpu="AMD EPYC 7B13", cpu_cores=16, python="3.12.3",
-                packages={"warp-lang": "1.20.1", "torch": "2.9.0", "numpy": "2.3.0", "stable-baselines3": None,
-                          "gymnasium": "1.4.0"}, gpu="NVIDIA H100 80GB HBM3")
-    assert host_words(host) == ("NVIDIA H100 80GB HBM3; AMD EPYC 7B13, 16 CPU cores (x86_64 Linux); Python 3.12.3; "
-                                "warp-lang 1.20.1, torch 2.9.0, numpy 2.3.0, gymnasium 1.4.0")
+    host = dict(
+        machine="x86_64 Linux",
+        cpu="AMD EPYC 7B13",
+        cpu_cores=16,
+        python="3.12.3",
+        packages={
+            "warp-lang": "1.20.1",
+            "torch": "2.9.0",
+            "numpy": "2.3.0",
+            "stable-baselines3": None,
+            "gymnasium": "1.4.0",
+        },
+        gpu="NVIDIA H100 80GB HBM3",
+    )
+    assert host_words(host) == (
+        "NVIDIA H100 80GB HBM3; AMD EPYC 7B13, 16 CPU cores (x86_64 Linux); Python 3.12.3; "
+        "warp-lang 1.20.1, torch 2.9.0, numpy 2.3.0, gymnasium 1.4.0"
+    )
     assert host_words({**host, "cpu": ""}).startswith("NVIDIA H100 80GB HBM3; unknown CPU, 16 CPU cores")

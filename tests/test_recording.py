@@ -89,8 +89,12 @@ def test_usd_round_trip(traj, tmp_path):
     attr = curves.GetPointsAttr()
     assert len(attr.GetTimeSamples()) == traj.frame_count
     assert list(curves.GetCurveVertexCountsAttr().Get()) == [41] * 12
-    nodes = np.concatenate([np.arange(traj.worm.model.rods[r].nodes.start, traj.worm.model.rods[r].nodes.stop)
-                            for r in traj.worm.helix_rods])
+    nodes = np.concatenate(
+        [
+            np.arange(traj.worm.model.rods[r].nodes.start, traj.worm.model.rods[r].nodes.stop)
+            for r in traj.worm.helix_rods
+        ]
+    )
     for f in (0, 7, traj.frame_count - 1):
         np.testing.assert_allclose(np.array(attr.Get(f)), traj.positions[f, 1][nodes], atol=1e-7)
     muscles = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/worm_0/muscles"))
@@ -102,8 +106,23 @@ def test_usd_round_trip(traj, tmp_path):
 def test_record_cli_writes_both(tmp_path, capsys):
     from warpworm.cli import main
 
-    assert main(["record", "--activation", "level:3", "--rrd", str(tmp_path / "a.rrd"), "--usd",
-                 str(tmp_path / "a.usdc"), "--stride", "175", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "record",
+                "--activation",
+                "level:3",
+                "--rrd",
+                str(tmp_path / "a.rrd"),
+                "--usd",
+                str(tmp_path / "a.usdc"),
+                "--stride",
+                "175",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "a.rrd").stat().st_size > 0 and (tmp_path / "a.usdc").stat().st_size > 0
     assert "frames" in capsys.readouterr().out
 
@@ -224,8 +243,10 @@ def test_rrd_layout_radii_and_camera(traj, tmp_path):
         shown = traj.targets[:, k] + off[k]  # where the viewer draws the target: beside its own worm
         assert np.all(np.abs(shown[:, :2] - off[k, :2]) < 0.01)
     assert np.linalg.norm(off[0] - off[1]) == pytest.approx(1.5 * worm.config.diameter)
-    radii = {n: np.concatenate(_column(ents[f"/world/worm0/{n}"], f"{a}:radii"))
-             for n, a in (("structure", "LineStrips3D"), ("muscles", "LineStrips3D"), ("junctions", "Points3D"))}
+    radii = {
+        n: np.concatenate(_column(ents[f"/world/worm0/{n}"], f"{a}:radii"))
+        for n, a in (("structure", "LineStrips3D"), ("muscles", "LineStrips3D"), ("junctions", "Points3D"))
+    }
     np.testing.assert_allclose(radii["structure"], 0.3 * worm.config.structure_radius, rtol=1e-6)
     np.testing.assert_allclose(radii["muscles"], 0.8 * worm.config.muscle_radius, rtol=1e-6)
     assert radii["junctions"].min() > radii["muscles"].max() > radii["structure"].max()
@@ -249,10 +270,16 @@ def test_rrd_layout_radii_and_camera(traj, tmp_path):
     ents = read_rrd_entities(write_rrd(traj, tmp_path / "overlay.rrd", layout="overlay", radius_scale=1))
     for w in traj.worms:
         np.testing.assert_array_equal(_column(ents[f"/world/worm{w}"], "Transform3D:translation")[0][0], 0)
-    np.testing.assert_allclose(np.concatenate(_column(ents["/world/worm1/structure"], "LineStrips3D:radii")),
-                               worm.config.structure_radius, rtol=1e-6)
-    np.testing.assert_allclose(np.concatenate(_column(ents["/world/worm1/muscles"], "LineStrips3D:radii")),
-                               worm.config.muscle_radius, rtol=1e-6)
+    np.testing.assert_allclose(
+        np.concatenate(_column(ents["/world/worm1/structure"], "LineStrips3D:radii")),
+        worm.config.structure_radius,
+        rtol=1e-6,
+    )
+    np.testing.assert_allclose(
+        np.concatenate(_column(ents["/world/worm1/muscles"], "LineStrips3D:radii")),
+        worm.config.muscle_radius,
+        rtol=1e-6,
+    )
 
 
 def test_usd_layout_offsets_and_true_radii(traj, tmp_path):
@@ -267,8 +294,9 @@ def test_usd_layout_offsets_and_true_radii(traj, tmp_path):
     stage = Usd.Stage.Open(str(path))
     meta = stage.GetMetadata("customLayerData")["warpworm"]
     assert meta["layout"] == "grid" and json.loads(meta["radius_scale"]) == [0.25, 0.9]
-    nodes = np.concatenate([np.arange(worm.model.rods[r].nodes.start, worm.model.rods[r].nodes.stop)
-                            for r in worm.helix_rods])
+    nodes = np.concatenate(
+        [np.arange(worm.model.rods[r].nodes.start, worm.model.rods[r].nodes.stop) for r in worm.helix_rods]
+    )
     for k, w in enumerate(traj.worms):
         np.testing.assert_allclose(json.loads(meta["offsets_m"])[str(w)], off[k])
         prim = stage.GetPrimAtPath(f"/World/worm_{w}")
@@ -285,8 +313,10 @@ def test_usd_layout_offsets_and_true_radii(traj, tmp_path):
         target = UsdGeom.Sphere(stage.GetPrimAtPath(f"/World/worm_{w}/target_1"))
         at = np.array(target.ComputeLocalToWorldTransform(Usd.TimeCode.Default()))[3, :3]
         np.testing.assert_allclose(at, traj.targets[1, k] + off[k], atol=1e-7)
-    for name, scale, true in (("structure", 0.25, worm.config.structure_radius),
-                              ("muscles", 0.9, worm.config.muscle_radius)):
+    for name, scale, true in (
+        ("structure", 0.25, worm.config.structure_radius),
+        ("muscles", 0.9, worm.config.muscle_radius),
+    ):
         curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(f"/World/worm_1/{name}"))
         np.testing.assert_allclose(np.array(curves.GetWidthsAttr().Get()), 2 * scale * true, rtol=1e-6)
         radius = UsdGeom.PrimvarsAPI(curves).GetPrimvar("radius")
@@ -307,21 +337,46 @@ def test_record_cli_display_options(tmp_path, capsys):
     assert ok.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "(default grid)" in text and "1.5 x the lattice diameter" in text and "(default 0.3,0.8" in text
-    for args, needle in ((["--layout", "overlay", "--spacing", "0.2"], "--spacing"), (["--spacing", "-1"], "--spacing"),
-                         (["--radius-scale", "0"], "--radius-scale"), (["--radius-scale", "thin"], "--radius-scale"),
-                         (["--layout", "stack"], "--layout")):
+    for args, needle in (
+        (["--layout", "overlay", "--spacing", "0.2"], "--spacing"),
+        (["--spacing", "-1"], "--spacing"),
+        (["--radius-scale", "0"], "--radius-scale"),
+        (["--radius-scale", "thin"], "--radius-scale"),
+        (["--layout", "stack"], "--layout"),
+    ):
         with pytest.raises(SystemExit) as err:
             main(["record", "--activation", "all", "--rrd", str(tmp_path / "x.rrd"), *args])
         assert err.value.code == 2
         line = capsys.readouterr().err.strip()
         assert line.startswith("warpworm record: error:") and needle in line and "\n" not in line, line
-    assert main(["record", "--activation", "side", "--worms", "2", "--usd", str(tmp_path / "s.usdc"), "--stride", "175",
-                 "--spacing", "0.25", "--radius-scale", "0.5", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "record",
+                "--activation",
+                "side",
+                "--worms",
+                "2",
+                "--usd",
+                str(tmp_path / "s.usdc"),
+                "--stride",
+                "175",
+                "--spacing",
+                "0.25",
+                "--radius-scale",
+                "0.5",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     from pxr import Usd, UsdGeom
 
     stage = Usd.Stage.Open(str(tmp_path / "s.usdc"))
-    xs = [np.array(UsdGeom.Xformable(stage.GetPrimAtPath(f"/World/worm_{w}")).GetOrderedXformOps()[0].Get())
-          for w in (0, 1)]
+    xs = [
+        np.array(UsdGeom.Xformable(stage.GetPrimAtPath(f"/World/worm_{w}")).GetOrderedXformOps()[0].Get())
+        for w in (0, 1)
+    ]
     assert np.linalg.norm(xs[1] - xs[0]) == pytest.approx(0.25)
     widths = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/worm_0/muscles")).GetWidthsAttr().Get()
     assert widths[0] == pytest.approx(0.5 * 2 * 0.005)

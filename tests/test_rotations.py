@@ -23,8 +23,14 @@ def make_apply(scalar):
     vec3, mat33, rotate, inv_rotate = la.vec3, la.mat33, la.rotate, la.inv_rotate
 
     @wp.kernel(module=la.module + "_test")
-    def apply(one: scalar, om: wp.array(dtype=vec3), Qa: wp.array(dtype=mat33), Qb: wp.array(dtype=mat33),
-              rotated: wp.array(dtype=mat33), logs: wp.array(dtype=vec3)):
+    def apply(
+        one: scalar,
+        om: wp.array(dtype=vec3),
+        Qa: wp.array(dtype=mat33),
+        Qb: wp.array(dtype=mat33),
+        rotated: wp.array(dtype=mat33),
+        logs: wp.array(dtype=vec3),
+    ):
         i = wp.tid()
         rotated[i] = rotate(Qa[i], om[i], one)
         logs[i] = inv_rotate(Qa[i], Qb[i])
@@ -48,10 +54,13 @@ def test_rotate_and_inv_rotate(kernels, device, dtype, angle):
     # PyElastica convention: rotate(Q, w, 1) = exp(-[w]x) Q, and inv_rotate(Qa, Qb) = -log(Qb Qa^T)
     Qb = rodrigues(-om) @ Qa
     npt = np.float64 if dtype == "float64" else np.float32
-    arrays = [wp.array(om[None].astype(npt), dtype=la.vec3, device=device),
-              wp.array(Qa[None].astype(npt), dtype=la.mat33, device=device),
-              wp.array(Qb[None].astype(npt), dtype=la.mat33, device=device),
-              wp.zeros(1, dtype=la.mat33, device=device), wp.zeros(1, dtype=la.vec3, device=device)]
+    arrays = [
+        wp.array(om[None].astype(npt), dtype=la.vec3, device=device),
+        wp.array(Qa[None].astype(npt), dtype=la.mat33, device=device),
+        wp.array(Qb[None].astype(npt), dtype=la.mat33, device=device),
+        wp.zeros(1, dtype=la.mat33, device=device),
+        wp.zeros(1, dtype=la.vec3, device=device),
+    ]
     wp.launch(apply, dim=1, inputs=[la.scalar(1.0), *arrays], device=device)
     tol = 1e-12 if dtype == "float64" else 2e-6
     np.testing.assert_allclose(arrays[3].numpy()[0], Qb, atol=tol)

@@ -31,8 +31,11 @@ STUDY = dict(corners=[2, 7], seeds=1, checkpoint_every=10, workers=2, **SHORT)
 
 def _snapshot(folder: Path) -> dict[str, str]:
     """Every file under ``folder`` (lock file included), by its SHA-1."""
-    return {str(p.relative_to(folder)): hashlib.sha1(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha1(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def _cut(path: Path, size: int = 1000) -> None:
@@ -47,8 +50,9 @@ def _study_pairs(folder: Path) -> list[tuple[int, int]]:
 
 
 def _cli(*args: str, timeout: int = 300) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "warpworm", *args], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "warpworm", *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def _error_line(stderr: str) -> str:
@@ -59,6 +63,7 @@ def _error_line(stderr: str) -> str:
 
 # --- the classification ---------------------------------------------------------------------------
 
+
 def test_every_setting_is_classified_once():
     check_classified(RunConfig)
     check_classified(StudyConfig)
@@ -67,6 +72,7 @@ def test_every_setting_is_classified_once():
 
 
 # --- one writer -----------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
@@ -91,8 +97,9 @@ def test_a_second_writer_exits_2_naming_the_holder(small_run, tmp_path, capsys):
         assert f"PID {os.getpid()} on host" in line and "started" in line
         with pytest.raises(FolderLocked):
             train(load_run_config(run, episodes=60), run, resume=True, progress=False)
-        assert {k: v for k, v in _snapshot(run).items() if k != LOCK_NAME} == \
-               {k: v for k, v in before.items() if k != LOCK_NAME}
+        assert {k: v for k, v in _snapshot(run).items() if k != LOCK_NAME} == {
+            k: v for k, v in before.items() if k != LOCK_NAME
+        }
     assert (run / LOCK_NAME).read_text() == ""  # let go: emptied, and the next writer gets it
     assert main(["train", "--resume", "--episodes", "44", "--out", str(run), "--no-progress"]) == 0
     assert read_episodes(run)["episode"].tolist() == list(range(44))
@@ -126,9 +133,26 @@ def test_two_study_resumes_at_once_one_runs_one_exits_2(tmp_path):
 
 def test_a_killed_writer_leaves_no_lock_behind(tmp_path):
     out = tmp_path / "R"
-    proc = subprocess.Popen([sys.executable, "-m", "warpworm", "train", "--episodes", "400", "--checkpoint-every", "10",
-                             "--episode-duration", "0.02", "--out", str(out), "--no-progress"], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "warpworm",
+            "train",
+            "--episodes",
+            "400",
+            "--checkpoint-every",
+            "10",
+            "--episode-duration",
+            "0.02",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 180
     while time.time() < deadline and not (out / "checkpoints" / "ckpt_0000020.npz").exists():
         time.sleep(0.05)
@@ -172,9 +196,19 @@ def test_readers_run_beside_a_writer(tmp_path, capsys):
 
 # --- a resume continues the same experiment -------------------------------------------------------
 
-TRAIN_CHANGES = [["--corner", "3"], ["--no-adaptive"], ["--seed", "7"], ["--num-envs", "2"], ["--dtype", "float64"],
-                 ["--control-steps", "2"], ["--episode-duration", "0.03"], ["--normalize"], ["--atrophy"],
-                 ["--fatigue"], ["--learner", "batched"]]
+TRAIN_CHANGES = [
+    ["--corner", "3"],
+    ["--no-adaptive"],
+    ["--seed", "7"],
+    ["--num-envs", "2"],
+    ["--dtype", "float64"],
+    ["--control-steps", "2"],
+    ["--episode-duration", "0.03"],
+    ["--normalize"],
+    ["--atrophy"],
+    ["--fatigue"],
+    ["--learner", "batched"],
+]
 
 
 @pytest.mark.parametrize("change", TRAIN_CHANGES, ids=lambda c: c[0])
@@ -198,8 +232,25 @@ def test_train_resume_takes_the_same_settings_and_the_changeable_ones(small_run,
     assert (cfg.episodes, cfg.checkpoint_every, cfg.corner) == (44, 4, 8)
     with pytest.raises(ResumeMismatch, match="--corner 3"):
         train(dataclasses.replace(cfg, corner=3), run, resume=True, progress=False)  # the library checks too
-    assert main(["train", "--resume", "--episodes", "44", "--checkpoint-every", "4", "--corner", "8", "--adaptive",
-                 "--out", str(run), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--resume",
+                "--episodes",
+                "44",
+                "--checkpoint-every",
+                "4",
+                "--corner",
+                "8",
+                "--adaptive",
+                "--out",
+                str(run),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     stored = json.loads((run / "run.json").read_text())
     assert stored["episodes"] == 44 and stored["checkpoint_every"] == 4
     last = json.loads((run / "history.jsonl").read_text().splitlines()[-1])
@@ -207,9 +258,19 @@ def test_train_resume_takes_the_same_settings_and_the_changeable_ones(small_run,
     assert last["device"] == "cpu" and last["host"]
 
 
-STUDY_CHANGES = [["--corners", "2,8"], ["--adaptive", "fixed"], ["--seeds", "2"], ["--first-seed", "7"],
-                 ["--dtype", "float64"], ["--episode-duration", "0.03"], ["--atrophy"], ["--fatigue"],
-                 ["--reward-distance-unit", "0.001"], ["--learner", "batched"], ["--worm-config", "assets/lattice_worm.toml"]]
+STUDY_CHANGES = [
+    ["--corners", "2,8"],
+    ["--adaptive", "fixed"],
+    ["--seeds", "2"],
+    ["--first-seed", "7"],
+    ["--dtype", "float64"],
+    ["--episode-duration", "0.03"],
+    ["--atrophy"],
+    ["--fatigue"],
+    ["--reward-distance-unit", "0.001"],
+    ["--learner", "batched"],
+    ["--worm-config", "assets/lattice_worm.toml"],
+]
 
 
 @pytest.fixture(scope="module")
@@ -218,8 +279,9 @@ def stored_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study") / "S"
     out.mkdir()
     cfg = StudyConfig(**STUDY, episodes=20)
-    (out / "study.json").write_text(json.dumps(dict(config=dataclasses.asdict(cfg), learner="sb3",
-                                                    agents=cfg.agents())))
+    (out / "study.json").write_text(
+        json.dumps(dict(config=dataclasses.asdict(cfg), learner="sb3", agents=cfg.agents()))
+    )
     return out
 
 
@@ -247,13 +309,13 @@ def test_study_settings_without_a_flag_are_checked_by_the_library(stored_study):
 
 # --- checkpoints that survive a bad file ----------------------------------------------------------
 
+
 @pytest.mark.parametrize("learner, bad", [("sb3", ".zip"), ("batched", ".pt"), ("sb3", ".npz")])
 def test_train_falls_back_past_an_unreadable_checkpoint(tmp_path, capsys, learner, bad):
     """The newest checkpoint cut to 1 kB: the resume passes it over in one line, goes on from the
     one before, and gives what a clean resume from that checkpoint gives -- every episode once."""
     base = tmp_path / "base"
-    train(RunConfig(corner=6, seed=2, episodes=36, checkpoint_every=10, learner=learner, **SHORT), base,
-          progress=False)
+    train(RunConfig(corner=6, seed=2, episodes=36, checkpoint_every=10, learner=learner, **SHORT), base, progress=False)
     cut, clean = tmp_path / "cut", tmp_path / "clean"
     shutil.copytree(base, cut)
     shutil.copytree(base, clean)
@@ -275,8 +337,14 @@ def test_train_falls_back_past_an_unreadable_checkpoint(tmp_path, capsys, learne
     assert list(history["passed_over"]) == ["30"]
 
 
-@pytest.mark.parametrize("learner, bad", [("batched", "hub/state_0000020.npz"), ("sb3", "agents/agent002_ep0000020.zip"),
-                                          ("batched", "agents/batched_ep0000020.pt")])
+@pytest.mark.parametrize(
+    "learner, bad",
+    [
+        ("batched", "hub/state_0000020.npz"),
+        ("sb3", "agents/agent002_ep0000020.zip"),
+        ("batched", "agents/batched_ep0000020.pt"),
+    ],
+)
 def test_study_falls_back_past_an_unreadable_checkpoint(tmp_path, capsys, learner, bad):
     base = tmp_path / "base"
     run_study(StudyConfig(**STUDY, episodes=26, learner=learner), base, progress=False)
@@ -329,6 +397,7 @@ def test_study_without_a_readable_checkpoint_changes_nothing(tmp_path, capsys):
 
 # --- a write that fails ---------------------------------------------------------------------------
 
+
 def _fail_writing(monkeypatch, name_part: str) -> None:
     """The disk fills up while a file whose name holds ``name_part`` is being written."""
     from warpworm.rundir import files
@@ -348,13 +417,28 @@ def test_a_failed_checkpoint_write_leaves_the_previous_one(tmp_path, monkeypatch
     run = tmp_path / "R"
     _fail_writing(monkeypatch, "ckpt_0000020")
     with pytest.raises(SystemExit) as stop:
-        main(["train", "--episodes", "30", "--checkpoint-every", "10", "--episode-duration", "0.02",
-              "--learner", learner, "--out", str(run), "--no-progress"])
+        main(
+            [
+                "train",
+                "--episodes",
+                "30",
+                "--checkpoint-every",
+                "10",
+                "--episode-duration",
+                "0.02",
+                "--learner",
+                learner,
+                "--out",
+                str(run),
+                "--no-progress",
+            ]
+        )
     assert stop.value.code == 2
     line = _error_line(capsys.readouterr().err)
     assert "No space left on device" in line and "newest checkpoint, at 10 episodes, is intact" in line
     assert sorted(p.name for p in (run / "checkpoints").iterdir() if p.is_file()) == sorted(
-        ["ckpt_0000010.npz", "ckpt_0000010.zip"] + (["ckpt_0000010.pt"] if learner == "batched" else []))
+        ["ckpt_0000010.npz", "ckpt_0000010.zip"] + (["ckpt_0000010.pt"] if learner == "batched" else [])
+    )
     monkeypatch.undo()
     assert main(["train", "--resume", "--out", str(run), "--no-progress"]) == 0
     assert read_episodes(run)["episode"].tolist() == list(range(30))
@@ -365,8 +449,26 @@ def test_a_failed_study_write_leaves_the_previous_checkpoint(tmp_path, monkeypat
     out = tmp_path / "S"
     _fail_writing(monkeypatch, "state_0000020")
     with pytest.raises(SystemExit) as stop:
-        main(["study", "--corners", "2,7", "--seeds", "1", "--episodes", "30", "--checkpoint-every", "10",
-              "--episode-duration", "0.02", "--learner", "batched", "--out", str(out), "--no-progress"])
+        main(
+            [
+                "study",
+                "--corners",
+                "2,7",
+                "--seeds",
+                "1",
+                "--episodes",
+                "30",
+                "--checkpoint-every",
+                "10",
+                "--episode-duration",
+                "0.02",
+                "--learner",
+                "batched",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
     assert stop.value.code == 2
     line = _error_line(capsys.readouterr().err)
     assert "No space left on device" in line and "newest checkpoint, at 10 episodes, is intact" in line
@@ -379,16 +481,23 @@ def test_a_failed_study_write_leaves_the_previous_checkpoint(tmp_path, monkeypat
 
 # --- the trust boundary ---------------------------------------------------------------------------
 
-SB3_PICKLES = ("model.zip", "vecnormalize.pkl", "ckpt_*.zip", "ckpt_*.vecnormalize.pkl", "agent*_final.zip",
-               "agent*_ep*.zip")
+SB3_PICKLES = (
+    "model.zip",
+    "vecnormalize.pkl",
+    "ckpt_*.zip",
+    "ckpt_*.vecnormalize.pkl",
+    "agent*_final.zip",
+    "agent*_ep*.zip",
+)
 """SB3's own formats: pickles, loaded only from runs one trusts (docs/design.md)."""
 
 
 def _load_without_pickle(path: Path) -> str:
     """Load ``path`` whole by what it is; returns its kind. Fails on a kind no rule covers."""
+    import tomllib
+
     import pyarrow.parquet as pq
     import torch
-    import tomllib
 
     name = path.name
     if any(path.match(p) for p in SB3_PICKLES):

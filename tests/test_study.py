@@ -9,17 +9,30 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import assert_first_rollout_matches
 from test_analysis import cli_ok, cli_refuses
+
 from warpworm.analysis.branch import branch as branch_study
 from warpworm.study import StudyConfig, read_results, resume_study, run_study, study_timing
 from warpworm.study.figures import load, make_all, results_table
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = dict(corners=[2, 7], seeds=1, episodes=30, checkpoint_every=10, episode_duration=0.02, workers=2)
-SCHEMA = ["episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m", "success_tier", "unstable",
-          "A", "lambda", "force", "strain"]
+SCHEMA = [
+    "episode",
+    "agent",
+    "corner",
+    "adaptive",
+    "seed",
+    "reward",
+    "distance_m",
+    "success_tier",
+    "unstable",
+    "A",
+    "lambda",
+    "force",
+    "strain",
+]
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +85,13 @@ def test_figures_render(tiny_study):
     for stem in ("training_curves", "max_reward", "adaptation_history", "activation_heatmap"):
         assert f"{stem}.png" in names and f"{stem}.pdf" in names
     md = (out / "figures" / "results.md").read_text()
-    assert "| 2 |" in md and "## Per agent" in md and "| 3 | 7 | non-adaptive | 101 |" in md and "## Time" in md and "Measured wall time of the whole study" in md
+    assert (
+        "| 2 |" in md
+        and "## Per agent" in md
+        and "| 3 | 7 | non-adaptive | 101 |" in md
+        and "## Time" in md
+        and "Measured wall time of the whole study" in md
+    )
     assert "Partial" not in md and "Extrapolated" not in md
     import warp as wp  # the machine the study ran on, from summary.json's host record
 
@@ -85,8 +104,13 @@ def test_lockstep_agent_equals_the_same_agent_trained_alone(tmp_path):
     from warpworm.training import RunConfig, read_episodes, train
 
     run_study(StudyConfig(**{**TINY, "dtype": "float64"}), tmp_path / "study", progress=False)
-    train(RunConfig(corner=7, adaptive=True, seed=101, episodes=30, dtype="float64", episode_duration=0.02,
-                    checkpoint_every=10), tmp_path / "alone", progress=False)
+    train(
+        RunConfig(
+            corner=7, adaptive=True, seed=101, episodes=30, dtype="float64", episode_duration=0.02, checkpoint_every=10
+        ),
+        tmp_path / "alone",
+        progress=False,
+    )
     batch, alone = read_results(tmp_path / "study"), read_episodes(tmp_path / "alone")
     rows = np.nonzero(batch.column("agent").to_numpy() == 2)[0]
     for col in ("reward", "distance_m"):  # float64 in both files (the CSV keeps 17 significant digits)
@@ -111,17 +135,36 @@ def _kill_after_a_checkpoint(cmd: list[str], out, poll: float) -> None:
 
 def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "warpworm", "study", "--corners", "2,7", "--seeds", "1", "--episodes", "40",
-           "--checkpoint-every", "10", "--episode-duration", "0.02", "--workers", "2", "--out", str(out),
-           "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "warpworm",
+        "study",
+        "--corners",
+        "2,7",
+        "--seeds",
+        "1",
+        "--episodes",
+        "40",
+        "--checkpoint-every",
+        "10",
+        "--episode-duration",
+        "0.02",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     _kill_after_a_checkpoint(cmd, out, poll=0.05)
     time.sleep(1.0)  # the orphaned workers notice the closed pipe and exit
     partial = study_timing(out)
     assert 10 <= partial["episodes_done"] < 40 and "measured_wall_s" not in partial
     md = results_table(load(out))
     assert "**Partial study**" in md and "of 40 episodes per agent" in md
-    resumed = subprocess.run(cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True,
-                             timeout=300)
+    resumed = subprocess.run(
+        cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     t = read_results(out)
     pairs = sorted(zip(t.column("agent").to_pylist(), t.column("episode").to_pylist()))
@@ -135,7 +178,8 @@ def test_killed_study_resumes_to_exactly_the_full_set(tmp_path):
 def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
     """The same tiny study with ``learner="batched"``: the same schema and files; the first rollout
     (episodes 0 and 1, before any update) the SB3 workers' to float32 rounding (same seeds, same
-    random streams; bitwise where the CPU's BLAS allows: tests/conftest.py), every later action within float32 rounding of theirs (the batched value head sums in
+    random streams; bitwise where the CPU's BLAS allows: tests/conftest.py), every later action within float32
+    rounding of theirs (the batched value head sums in
     another order: tests/test_batched_ppo.py)."""
     out_sb3, _ = tiny_study
     out = tmp_path / "batched"
@@ -149,8 +193,12 @@ def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
         assert t.column(col).to_pylist() == ref.column(col).to_pylist()
     a_ref = np.asarray(ref.column("A").to_pylist(), dtype=np.float32).reshape(4, 30, 42)
     a = np.asarray(t.column("A").to_pylist(), dtype=np.float32).reshape(4, 30, 42)
-    assert_first_rollout_matches(a[:, :2], a_ref[:, :2], np.asarray(t.column("reward").to_pylist()).reshape(4, 30)[:, :2],
-                                 np.asarray(ref.column("reward").to_pylist()).reshape(4, 30)[:, :2])
+    assert_first_rollout_matches(
+        a[:, :2],
+        a_ref[:, :2],
+        np.asarray(t.column("reward").to_pylist()).reshape(4, 30)[:, :2],
+        np.asarray(ref.column("reward").to_pylist()).reshape(4, 30)[:, :2],
+    )
     np.testing.assert_allclose(a, a_ref, rtol=0, atol=1e-5)
     assert sorted(p.name for p in (out / "hub").glob("complete_*")) == ["complete_0000010", "complete_0000020"]
     for a_id in range(4):
@@ -169,7 +217,9 @@ def test_batched_learner_study_equals_the_sb3_study(tiny_study, tmp_path):
     batched = agent_policy(out, data, 2, 20, obs_dim, 42)
     sb3 = agent_policy(out_sb3, load(out_sb3), 2, 20, obs_dim, 42)
     with torch.no_grad():
-        np.testing.assert_allclose(batched.predict_values(obs).numpy(), sb3.predict_values(obs).numpy(), rtol=0, atol=1e-4)
+        np.testing.assert_allclose(
+            batched.predict_values(obs).numpy(), sb3.predict_values(obs).numpy(), rtol=0, atol=1e-4
+        )
     # the batched learner restores its random streams from the checkpoint: a control branch repeats the study
     branch = tmp_path / "branch"
     branch_study(out, 20, branch, {})
@@ -184,14 +234,33 @@ def test_killed_batched_study_resumes_to_exactly_the_full_set(tmp_path):
     episode) exactly once, and the results equal an uninterrupted batched study's bitwise (the
     checkpoint holds the random streams)."""
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "warpworm", "study", "--corners", "2,7", "--seeds", "1", "--episodes", "40",
-           "--checkpoint-every", "10", "--episode-duration", "0.02", "--learner", "batched", "--out", str(out),
-           "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "warpworm",
+        "study",
+        "--corners",
+        "2,7",
+        "--seeds",
+        "1",
+        "--episodes",
+        "40",
+        "--checkpoint-every",
+        "10",
+        "--episode-duration",
+        "0.02",
+        "--learner",
+        "batched",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     _kill_after_a_checkpoint(cmd, out, poll=0.02)
     partial = study_timing(out)
     assert 10 <= partial["episodes_done"] < 40
-    resumed = subprocess.run(cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True,
-                             timeout=300)
+    resumed = subprocess.run(
+        cmd[:-1] + ["--resume", "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert "study: episode 40/40 (4 agents)" in resumed.stdout and "batched learner on cpu" in resumed.stdout
     t = read_results(out)
@@ -215,8 +284,17 @@ def _progress(out, lines, parts):
 
 
 def _line(episode, start, wall, target=100):
-    return dict(episode=episode, episodes=target, agents=4, segment_start=start, setup_s=3.0, wall_s=wall,
-                simulate_s=wall / 2, agents_s=wall / 4, io_s=0.0)
+    return dict(
+        episode=episode,
+        episodes=target,
+        agents=4,
+        segment_start=start,
+        setup_s=3.0,
+        wall_s=wall,
+        simulate_s=wall / 2,
+        agents_s=wall / 4,
+        io_s=0.0,
+    )
 
 
 def test_study_timing_edge_cases(tmp_path):
@@ -243,9 +321,13 @@ def test_study_timing_edge_cases(tmp_path):
 def test_partial_note_takes_the_slowest_agent_and_the_backend():
     reward = np.full((4, 40), np.nan)
     reward[:2, :20] = 0.0  # shard 0 stopped at 20
-    reward[2:, :] = 0.0    # shard 1 finished
-    data = dict(agents=[dict(agent=i, corner=2, adaptive=True, seed=101) for i in range(4)],
-                config=dict(episodes=40), backend="ray", reward=reward)
+    reward[2:, :] = 0.0  # shard 1 finished
+    data = dict(
+        agents=[dict(agent=i, corner=2, adaptive=True, seed=101) for i in range(4)],
+        config=dict(episodes=40),
+        backend="ray",
+        reward=reward,
+    )
     from warpworm.study.figures import _partial_note
 
     note = " ".join(_partial_note(data))
@@ -273,8 +355,14 @@ def test_results_table_says_how_many_agents_a_first_success_mean_is_over():
     tier = np.zeros((6, E))
     tier[0, 2:] = 2
     tier[1, 4:] = 2
-    data = dict(agents=agents, config=dict(episodes=E), backend="local", reward=np.where(tier == 2, 2.0, 0.0),
-                unstable=np.zeros((6, E)), success_tier=tier)
+    data = dict(
+        agents=agents,
+        config=dict(episodes=E),
+        backend="local",
+        reward=np.where(tier == 2, 2.0, 0.0),
+        unstable=np.zeros((6, E)),
+        success_tier=tier,
+    )
     row = next(line for line in results_table(data).splitlines() if line.startswith("| 1 |"))
     assert "| 4 +- 1 (2 of 3) | never (0 of 3) |" in row
 
@@ -317,8 +405,11 @@ def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, t
     run_study(StudyConfig(**TINY, atrophy=True), atrophy, progress=False)
     a, b = load(out), load(atrophy)
     same = parting(a, a)
-    assert len(same["pairs"]) == 4 and all(p["first_parting"] is None and p["episodes_differing"] == 0
-                                           for p in same["pairs"]) and same["unpaired"] == []
+    assert (
+        len(same["pairs"]) == 4
+        and all(p["first_parting"] is None and p["episodes_differing"] == 0 for p in same["pairs"])
+        and same["unpaired"] == []
+    )
     result = parting(a, b)
     for p in result["pairs"]:
         assert p["episodes"] == 30
@@ -327,7 +418,11 @@ def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, t
             continue
         i = next(k for k, ag in enumerate(a["agents"]) if (ag["corner"], ag["adaptive"]) == (p["corner"], True))
         first = np.nonzero((a["lambda"][i] != b["lambda"][i]).any(axis=1))[0][0] + 1
-        assert p["first_parting"] == first and "lambda" in p["columns_at_parting"] and p["episodes_differing"] >= 30 - first
+        assert (
+            p["first_parting"] == first
+            and "lambda" in p["columns_at_parting"]
+            and p["episodes_differing"] >= 30 - first
+        )
         assert (a["A"][i, 0] == b["A"][i, 0]).all() and a["reward"][i, 0] == b["reward"][i, 0]
     with pytest.raises(ValueError, match="capacity"):
         parting(a, b, columns=("reward", "capacity"))
@@ -335,10 +430,12 @@ def test_where_runs_part_finds_the_first_episode_an_option_changes(tiny_study, t
     md = (tmp_path / "cmp" / "part.md").read_text()
     assert md.count("| never |") == 2 and json.loads((tmp_path / "cmp" / "part.json").read_text())["atol"] == 0.0
     assert capfd.readouterr().out.endswith(md + "\n")  # printed as written
-    assert "--atol must be at least 0" in cli_refuses(capfd, "where-runs-part", out, atrophy, "--out", tmp_path / "x",
-                                                      "--atol", "-1")
-    assert "not in both studies" in cli_refuses(capfd, "where-runs-part", out, atrophy, "--out", tmp_path / "x",
-                                                "--columns", "reward,capacity")
+    assert "--atol must be at least 0" in cli_refuses(
+        capfd, "where-runs-part", out, atrophy, "--out", tmp_path / "x", "--atol", "-1"
+    )
+    assert "not in both studies" in cli_refuses(
+        capfd, "where-runs-part", out, atrophy, "--out", tmp_path / "x", "--columns", "reward,capacity"
+    )
 
 
 def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
@@ -347,9 +444,33 @@ def test_first_seed_extends_a_study_with_new_seeds(tmp_path, capsys):
     from warpworm.cli import main
 
     out = tmp_path / "more"
-    assert main(["study", "--corners", "8", "--adaptive", "adaptive", "--seeds", "2", "--first-seed", "103",
-                 "--episodes", "2", "--checkpoint-every", "2", "--episode-duration", "0.02", "--workers", "1",
-                 "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "--corners",
+                "8",
+                "--adaptive",
+                "adaptive",
+                "--seeds",
+                "2",
+                "--first-seed",
+                "103",
+                "--episodes",
+                "2",
+                "--checkpoint-every",
+                "2",
+                "--episode-duration",
+                "0.02",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert [a["seed"] for a in json.loads((out / "study.json").read_text())["agents"]] == [103, 104]
     assert sorted(set(read_results(out).column("seed").to_pylist())) == [103, 104]
     with pytest.raises(SystemExit) as stop:
@@ -401,10 +522,14 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
     assert "| bit for bit |" in md and (tmp_path / "r" / "replay.png").stat().st_size > 0
     rec = json.loads((tmp_path / "r" / "replay.json").read_text())
     assert rec["agents"][0]["agent"] == 1 and rec["command"].startswith(f"warpworm replay {out} --reference 5")
-    for bad, words in ((["--last", "0"], "--last must be at least 1"), (["--agents", "9"], "[9] not in the study"),
-                       (["--reference", "0"], "episode number >= 1"), (["--reference", "31"], "has episodes 1-30"),
-                       (["--agents", "1,1"], "give each agent once"),
-                       ([], "none of the chosen agents has a reference episode")):
+    for bad, words in (
+        (["--last", "0"], "--last must be at least 1"),
+        (["--agents", "9"], "[9] not in the study"),
+        (["--reference", "0"], "episode number >= 1"),
+        (["--reference", "31"], "has episodes 1-30"),
+        (["--agents", "1,1"], "give each agent once"),
+        ([], "none of the chosen agents has a reference episode"),
+    ):
         assert words in cli_refuses(capfd, "replay", out, *bad, "--out", tmp_path / "x"), bad
     assert not (tmp_path / "x").exists()
     tired, info = _refuses_a_fatigue_study("replay", out, tmp_path, capfd, "fatigue on cannot be replayed")
@@ -412,7 +537,8 @@ def test_replay_at_ceilings_gives_back_the_recorded_episodes_and_swaps_them(tiny
     info["config"].update(fatigue=False, worm_config="/elsewhere/worm.toml")  # run with a worm config, copy lost
     (tired / "study.json").write_text(json.dumps(info))
     assert "its copy (worm.toml in the study folder) is missing" in cli_refuses(
-        capfd, "replay", tired, "--reference", "5", "--out", tmp_path / "x")
+        capfd, "replay", tired, "--reference", "5", "--out", tmp_path / "x"
+    )
 
 
 def test_recorded_observations_are_the_ones_the_agents_acted_on(tiny_study):
@@ -424,8 +550,12 @@ def test_recorded_observations_are_the_ones_the_agents_acted_on(tiny_study):
     out, _ = tiny_study
     data = load(out)
     agents = data["agents"]
-    env = WormReachVectorEnv(len(agents), targets=[a["corner"] for a in agents],
-                             adaptive=[a["adaptive"] for a in agents], episode_duration=TINY["episode_duration"])
+    env = WormReachVectorEnv(
+        len(agents),
+        targets=[a["corner"] for a in agents],
+        adaptive=[a["adaptive"] for a in agents],
+        episode_duration=TINY["episode_duration"],
+    )
     obs, _ = env.reset(seed=0)
     layout = env.observation_layout
     rebuilt = [recorded_observations(data, i, range(30), obs[i], layout, env.lambda0) for i in range(len(agents))]
@@ -466,12 +596,18 @@ def test_update_signal_reads_each_rollouts_reward_and_value_contrast(tiny_study,
     rows = json.loads((tmp_path / "s" / "signal.json").read_text())["agents"]
     assert [r["agent"] for r in rows] == [0, 1, 2, 3] and all(r["checkpoints"] == [10, 20] for r in rows)
     for r in rows:
-        assert r["episodes"] == [11, 30] and r["pairs"] <= 9 and 0.0 <= r["clipped_draws"] <= 1.0  # not the untrained last
+        assert (
+            r["episodes"] == [11, 30] and r["pairs"] <= 9 and 0.0 <= r["clipped_draws"] <= 1.0
+        )  # not the untrained last
         assert r["policy_std"] > 0 and np.isfinite(r["median_value"])
     assert "| 11-30 |" in (tmp_path / "s" / "signal.md").read_text()
     assert (tmp_path / "s" / "signal.png").stat().st_size > 0
-    for bad, words in ((["--last", "1"], "--last must be at least 2"), (["--last", "25"], "no checkpoint"),
-                       (["--last", "30"], "start at the first episode"), (["--agents", "9"], "[9] not in the study")):
+    for bad, words in (
+        (["--last", "1"], "--last must be at least 2"),
+        (["--last", "25"], "no checkpoint"),
+        (["--last", "30"], "start at the first episode"),
+        (["--agents", "9"], "[9] not in the study"),
+    ):
         assert words in cli_refuses(capfd, "update-signal", out, *bad, "--out", tmp_path / "x"), bad
     _refuses_a_fatigue_study("update-signal", out, tmp_path, capfd, "fatigue on cannot be read")
 
@@ -503,7 +639,9 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
         resume_study(b, progress=False)
         runs[name] = load(b)
     src = load(out)
-    assert json.loads((tmp_path / "sloped" / "branch.json").read_text())["changes"] == {"reward_distance_unit": [1.0, 0.001]}
+    assert json.loads((tmp_path / "sloped" / "branch.json").read_text())["changes"] == {
+        "reward_distance_unit": [1.0, 0.001]
+    }
     for name, d in runs.items():
         assert d["A"].shape == src["A"].shape
         for k in ("A", "lambda", "reward", "distance_m"):
@@ -512,10 +650,12 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
         np.testing.assert_array_equal(d["reward"][:, 20:], reach_reward(d["distance_m"][:, 20:], distance_unit=unit))
     np.testing.assert_array_equal(runs["sloped"]["A"][:, 20:22], runs["control"]["A"][:, 20:22])  # the same draws
     assert not np.array_equal(runs["sloped"]["reward"][:, 20:22], runs["control"]["reward"][:, 20:22])
-    for bad, words in ((["--at", "15"], "no complete checkpoint at episode 15"),
-                       (["--at", "20", "--episodes", "20"], "more than the branch point"),
-                       (["--at", "20", "--reward-distance-unit", "0"], "must be a positive length"),
-                       (["--at", "20", "--out", str(tmp_path / "control")], "exists; branch into a new folder")):
+    for bad, words in (
+        (["--at", "15"], "no complete checkpoint at episode 15"),
+        (["--at", "20", "--episodes", "20"], "more than the branch point"),
+        (["--at", "20", "--reward-distance-unit", "0"], "must be a positive length"),
+        (["--at", "20", "--out", str(tmp_path / "control")], "exists; branch into a new folder"),
+    ):
         if "--out" not in bad:
             bad = [*bad, "--out", str(tmp_path / "x")]
         assert words in cli_refuses(capfd, "branch", out, *bad), bad
@@ -536,17 +676,36 @@ def test_a_branched_study_runs_on_from_its_checkpoint_with_the_changed_reward(ti
             assert ag["success"][0] == np.mean(d["success_tier"][k, 20:24] == 2)
             assert ag["median_mm"][2] == pytest.approx(1e3 * np.median(d["distance_m"][k, 28:30]), rel=1e-12)
     assert (tmp_path / "cmp" / "branches.png").stat().st_size > 0
-    assert got["command"] == f"warpworm compare-branches {tmp_path / 'control'} {tmp_path / 'sloped'} --block 4 --out " \
-                             f"{tmp_path / 'cmp'}"
-    longer = {**got, "runs": [got["runs"][0], {**got["runs"][1], "agents": [  # a branch run on past its control's end
-        {**ag, "first_episodes": [*ag["first_episodes"], 33], "success": [*ag["success"], 1.0],
-         "median_mm": [*ag["median_mm"], 0.5]} for ag in got["runs"][1]["agents"]]}]}
+    assert (
+        got["command"] == f"warpworm compare-branches {tmp_path / 'control'} {tmp_path / 'sloped'} --block 4 --out "
+        f"{tmp_path / 'cmp'}"
+    )
+    longer = {
+        **got,
+        "runs": [
+            got["runs"][0],
+            {
+                **got["runs"][1],
+                "agents": [  # a branch run on past its control's end
+                    {
+                        **ag,
+                        "first_episodes": [*ag["first_episodes"], 33],
+                        "success": [*ag["success"], 1.0],
+                        "median_mm": [*ag["median_mm"], 0.5],
+                    }
+                    for ag in got["runs"][1]["agents"]
+                ],
+            },
+        ],
+    }
     rows = markdown(longer, dict(command="c", date="d")).splitlines()
     assert rows[4].endswith("| 21- | 25- | 29- | 33- |")
     assert rows[6].startswith("| 0 |") and rows[6].endswith("| - |") and rows[7].endswith("| 100 % / 0.50 |")
-    for bad, words in (([str(tmp_path / "sloped"), str(tmp_path / "control")], "must be the control"),
-                       ([str(out), str(tmp_path / "sloped")], "not a branch"),
-                       ([str(tmp_path / "control")], "at least one branch")):
+    for bad, words in (
+        ([str(tmp_path / "sloped"), str(tmp_path / "control")], "must be the control"),
+        ([str(out), str(tmp_path / "sloped")], "not a branch"),
+        ([str(tmp_path / "control")], "at least one branch"),
+    ):
         assert words in cli_refuses(capfd, "compare-branches", *bad, "--out", tmp_path / "x"), bad
 
 
@@ -587,8 +746,11 @@ def test_a_branch_of_some_agents_runs_their_episodes_as_a_branch_of_all(tiny_stu
     got = json.loads((tmp_path / "cmp" / "branches.json").read_text())
     assert [[ag["agent"] for ag in r["agents"]] for r in got["runs"]] == [[1, 3], [1, 3]]
     assert got["runs"][1]["agents"][1]["success"][0] == np.mean(b["success_tier"][1, 20:25] == 2)
-    for bad, words in ((["--agents", "1,9"], "[9] not in the study"), (["--agents", "1,1"], "give each agent once"),
-                       (["--agents", "one"], "comma-separated agent numbers")):
+    for bad, words in (
+        (["--agents", "1,9"], "[9] not in the study"),
+        (["--agents", "1,1"], "give each agent once"),
+        (["--agents", "one"], "comma-separated agent numbers"),
+    ):
         assert words in cli_refuses(capfd, *branch, "--out", tmp_path / "x", *bad), bad
 
 
@@ -608,8 +770,14 @@ def test_a_branch_of_some_agents_of_a_batched_study_goes_on_with_their_state_and
         branch_study(out, 20, tmp_path / name, {"reward_distance_unit": 0.001}, agents)
     some = tmp_path / "some"
     assert sorted(p.name for p in (some / "agents").iterdir()) == ["batched_ep0000020.pt"]
-    load_pt = lambda path: torch.load(path, map_location="cpu", weights_only=True)
-    full_sd, some_sd = load_pt(out / "agents" / "batched_ep0000020.pt"), load_pt(some / "agents" / "batched_ep0000020.pt")
+
+    def load_pt(path):
+        return torch.load(path, map_location="cpu", weights_only=True)
+
+    full_sd, some_sd = (
+        load_pt(out / "agents" / "batched_ep0000020.pt"),
+        load_pt(some / "agents" / "batched_ep0000020.pt"),
+    )
     assert some_sd["seeds"] == [full_sd["seeds"][1], full_sd["seeds"][3]] and some_sd["names"] == full_sd["names"]
     for k in ("flat", "exp_avg", "exp_avg_sq", "last_obs", "last_episode_starts", "torch_rng", "np_rng_keys"):
         assert torch.equal(some_sd[k], full_sd[k][[1, 3]]), k
@@ -626,7 +794,10 @@ def test_a_branch_of_some_agents_of_a_batched_study_goes_on_with_their_state_and
     for k in ("A", "lambda", "force", "reward", "distance_m", "success_tier"):
         np.testing.assert_array_equal(b[k][:, :20], a[k][[1, 3], :20])  # the copied episodes
     # after the branch point: the same streams drawn in the same order ...
-    end_all, end_some = load_pt(tmp_path / "all" / "agents" / "batched_final.pt"), load_pt(some / "agents" / "batched_final.pt")
+    end_all, end_some = (
+        load_pt(tmp_path / "all" / "agents" / "batched_final.pt"),
+        load_pt(some / "agents" / "batched_final.pt"),
+    )
     for k in ("torch_rng", "np_rng_keys"):
         assert torch.equal(end_some[k], end_all[k][[1, 3]]), k
     assert end_some["np_rng_pos"] == [end_all["np_rng_pos"][1], end_all["np_rng_pos"][3]]
@@ -643,8 +814,9 @@ def test_a_branch_of_some_agents_of_a_batched_study_goes_on_with_their_state_and
 def test_a_resumed_fatigue_study_keeps_each_muscles_capacity(tmp_path):
     """Resuming (here: a control branch of a batched study, which repeats it exactly) restores each
     muscle's capacity from the checkpoint with the ceilings, so the episodes after it are the study's own."""
-    cfg = StudyConfig(**{**TINY, "corners": [8], "adaptive": [True], "learner": "batched", "fatigue": True,
-                         "atrophy": True})
+    cfg = StudyConfig(
+        **{**TINY, "corners": [8], "adaptive": [True], "learner": "batched", "fatigue": True, "atrophy": True}
+    )
     out = tmp_path / "tired"
     run_study(cfg, out, progress=False)
     assert "capacity" in np.load(out / "hub" / "state_0000020.npz").files

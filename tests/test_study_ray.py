@@ -5,7 +5,6 @@ import os
 import signal
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,8 +22,9 @@ def _ray_is_installed():
     import ray  # noqa: F401
 
 
-TINY = dict(corners=[3, 6], seeds=1, episodes=20, checkpoint_every=10, episode_duration=0.02, workers=1,
-            dtype="float64")
+TINY = dict(
+    corners=[3, 6], seeds=1, episodes=20, checkpoint_every=10, episode_duration=0.02, workers=1, dtype="float64"
+)
 
 
 def _by_agent(table):

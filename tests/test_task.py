@@ -5,8 +5,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from warpworm.task import (ENV_ID, Adaptation, ObservationLayout, WormReachEnv, WormReachVectorEnv, reach_reward,
-                           success_tier)
+from warpworm.task import (
+    ENV_ID,
+    Adaptation,
+    ObservationLayout,
+    WormReachEnv,
+    WormReachVectorEnv,
+    reach_reward,
+    success_tier,
+)
 
 SHORT = dict(episode_duration=0.02)  # 100 substeps: fast, the physics is the same
 
@@ -20,14 +27,18 @@ def test_spaces_and_dtypes():
     assert env.observation_space.contains(obs)
     assert env.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     np.testing.assert_allclose(obs[0, -3:], env.worm.targets[0], rtol=1e-6)
-    np.testing.assert_allclose(obs[:, 6 * 42 + 42: 6 * 42 + 84], 1.0)  # lambda / lambda_0
+    np.testing.assert_allclose(obs[:, 6 * 42 + 42 : 6 * 42 + 84], 1.0)  # lambda / lambda_0
 
 
 def test_observation_layout_names_each_slice():
     """The layout's slices, written out for the 42-muscle worm (42 junctions), tile the observation."""
     plain, tired = ObservationLayout(42, 42), ObservationLayout(42, 42, fatigue=True)
     assert (plain.positions, plain.velocities) == (slice(0, 126), slice(126, 252))
-    assert (plain.previous_activation, plain.ceilings, plain.target) == (slice(252, 294), slice(294, 336), slice(336, 339))
+    assert (plain.previous_activation, plain.ceilings, plain.target) == (
+        slice(252, 294),
+        slice(294, 336),
+        slice(336, 339),
+    )
     assert plain.capacity is None and plain.size == 339
     assert tired.capacity == slice(339, 381) and tired.size == 381
     with pytest.raises(ValueError, match="junction"):
@@ -63,14 +74,14 @@ def test_same_step_autoreset_and_final_info(device):
     act = np.full((2, 42), 0.5)
     obs1, rew, term, trunc, info = env.step(act)
     assert not term.any() and not trunc.any() and np.all(rew == 0) and "final_obs" not in info
-    assert np.abs(obs1[:, 3 * 42: 6 * 42]).max() > 0  # mid-episode: junction velocities observed
+    assert np.abs(obs1[:, 3 * 42 : 6 * 42]).max() > 0  # mid-episode: junction velocities observed
     obs2, rew, term, trunc, info = env.step(act)
     assert term.all() and not trunc.any()
     assert info["_final_obs"].all() and info["final_info"]["_distance"].all()
     final = np.stack(info["final_obs"])
-    assert np.abs(final[:, 3 * 42: 6 * 42]).max() > 0      # the last observation, mid-motion
+    assert np.abs(final[:, 3 * 42 : 6 * 42]).max() > 0  # the last observation, mid-motion
     np.testing.assert_array_equal(obs2[:, : 6 * 42], obs0[:, : 6 * 42])  # the returned one is the reset one
-    np.testing.assert_allclose(obs2[:, 6 * 42: 7 * 42], 0.5)  # previous action carried over
+    np.testing.assert_allclose(obs2[:, 6 * 42 : 7 * 42], 0.5)  # previous action carried over
     d = info["final_info"]["distance"]
     np.testing.assert_allclose(rew, reach_reward(d))
     assert info["final_info"]["force"].shape == (2, 42) and info["final_info"]["strain"].shape == (2, 42)
@@ -123,7 +134,7 @@ def test_ceilings_adapt_persist_and_restore():
     env.set_state(saved)
     np.testing.assert_array_equal(env.ceilings, lam)
     obs, _ = env.reset(options={"keep_muscles": True})
-    np.testing.assert_allclose(obs[:, 6 * 42 + 42: 6 * 42 + 84], lam / 2000.0, rtol=1e-6)
+    np.testing.assert_allclose(obs[:, 6 * 42 + 42 : 6 * 42 + 84], lam / 2000.0, rtol=1e-6)
     with pytest.raises(ValueError, match="ceilings"):
         env.set_state(dict(ceilings=np.ones((3, 42))))
 

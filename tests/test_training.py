@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_first_rollout_matches
 from stable_baselines3 import PPO
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from conftest import assert_first_rollout_matches
 from warpworm.task import WormReachVectorEnv
 from warpworm.task.sb3 import SB3WormVecEnv
 from warpworm.training import _MINI_BATCH_WARNING, RunConfig, evaluate, read_episodes, train
@@ -71,8 +71,23 @@ def test_train_writes_a_complete_run_and_eval_reads_it(tmp_path):
 
 def test_killed_run_resumes_without_gap_or_repeat(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "warpworm", "train", "--corner", "6", "--episodes", "80", "--checkpoint-every", "10",
-           "--out", str(out), "--no-progress", "--episode-duration", "0.02"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "warpworm",
+        "train",
+        "--corner",
+        "6",
+        "--episodes",
+        "80",
+        "--checkpoint-every",
+        "10",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--episode-duration",
+        "0.02",
+    ]
     env = dict(os.environ)
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     csv = out / "episodes.csv"
@@ -116,7 +131,8 @@ def test_a_checkpoint_cut_off_mid_write_is_not_taken_for_complete(tmp_path, monk
 def test_the_batched_learner_trains_the_same_agent_and_resumes_exactly(tmp_path, capsys):
     """`warpworm train --learner batched`: the run directory of the SB3 learner (eval reads it); the
     first rollout (episodes 0 and 1, before any update) SB3's to float32 rounding (bitwise where the
-    CPU's BLAS allows: tests/conftest.py), every later action within 1e-5 of it; stopped and resumed from a checkpoint, the
+    CPU's BLAS allows: tests/conftest.py), every later action within 1e-5 of it; stopped and resumed from a
+    checkpoint, the
     run equals the uninterrupted one bitwise (the random streams are in the checkpoint)."""
     import json
 
@@ -133,8 +149,12 @@ def test_the_batched_learner_trains_the_same_agent_and_resumes_exactly(tmp_path,
     np.testing.assert_allclose(got["A"], ref["A"], rtol=0, atol=1e-5)
     run = tmp_path / "batched"
     assert json.loads((run / "run.json").read_text())["learner"] == "batched"
-    assert {p.name for p in (run / "checkpoints").iterdir()} >= {"ckpt_0000004.pt", "ckpt_0000004.zip",
-                                                                 "ckpt_0000004.npz", "ckpt_0000012.pt"}
+    assert {p.name for p in (run / "checkpoints").iterdir()} >= {
+        "ckpt_0000004.pt",
+        "ckpt_0000004.zip",
+        "ckpt_0000004.npz",
+        "ckpt_0000012.pt",
+    }
     assert list((run / "tb").iterdir())  # TensorBoard events
     assert evaluate(run, episodes=2)["episodes"] == 2
     # stopped after 10 episodes (newest checkpoint 8), resumed to 14: the same run as without the stop

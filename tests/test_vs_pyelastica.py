@@ -56,7 +56,8 @@ def test_damping_constant_protocol_equals_pyelastica_deprecated_damper():
     """PyElastica's deprecated ``AnalyticalLinearDamper(damping_constant=c)`` (the continuum snake's
     damper: every node's velocity decays as exp(-c dt), each element's rotation as exp(-c dt m_e
     J^-1)) is the per-node ``damping`` and per-element ``rotational_damping`` of
-    :func:`warpworm.damping_constant_protocol`: a cantilever with a tip force under a the continuum snake's damper (c = 2e-3 1/s, which damps rotation far more than translation)
+    :func:`warpworm.damping_constant_protocol`: a cantilever with a tip force under the continuum
+    snake's damper (c = 2e-3 1/s, which damps rotation far more than translation)
     moves as PyElastica's, in float64, to rounding."""
     import elastica as ea
 
@@ -71,8 +72,16 @@ def test_damping_constant_protocol_equals_pyelastica_deprecated_damper():
         b.add_rod(nodes, radius=radius, density=density, youngs_modulus=E, damping=gamma_t[:-1])
     with pytest.raises(ValueError, match="every node"):
         b.add_rod(nodes, radius=radius, density=density, youngs_modulus=E, damping=-gamma_t)
-    rod = b.add_rod(nodes, radius=radius, density=density, youngs_modulus=E, shear_modulus=E / 1.5,
-                    normal=[1.0, 0.0, 0.0], damping=gamma_t, rotational_damping=gamma_r)
+    rod = b.add_rod(
+        nodes,
+        radius=radius,
+        density=density,
+        youngs_modulus=E,
+        shear_modulus=E / 1.5,
+        normal=[1.0, 0.0, 0.0],
+        damping=gamma_t,
+        rotational_damping=gamma_r,
+    )
     b.clamp_end(rod)
     b.add_node_force(rod, -1, [0.0, 2e-3, 0.0])
     model = b.finalize(dtype="float64")
@@ -83,8 +92,17 @@ def test_damping_constant_protocol_equals_pyelastica_deprecated_damper():
         pass
 
     sim = Sim()
-    ref = ea.CosseratRod.straight_rod(n, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), length,
-                                      radius, density, youngs_modulus=E, shear_modulus=E / 1.5)
+    ref = ea.CosseratRod.straight_rod(
+        n,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        length,
+        radius,
+        density,
+        youngs_modulus=E,
+        shear_modulus=E / 1.5,
+    )
     sim.append(ref)
     sim.constrain(ref).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
     sim.add_forcing_to(ref).using(ea.EndpointForces, np.zeros(3), np.array([0.0, 2e-3, 0.0]), ramp_up_time=1e-12)

@@ -27,7 +27,10 @@ def test_structure_counts_and_indices():
     assert cfg.level_nodes == [0, 7, 14, 20, 27, 34, 40]
     for m in worm.muscles:  # muscle 6 m + i spans junctions (m, i) and (m, i + 1)
         assert m.index == 6 * m.level + m.position_index
-        assert (m.junction_a, m.junction_b) == (6 * m.level + m.position_index, 6 * m.level + (m.position_index + 1) % 6)
+        assert (m.junction_a, m.junction_b) == (
+            6 * m.level + m.position_index,
+            6 * m.level + (m.position_index + 1) % 6,
+        )
     x0 = worm.model.host.x_rest
     gaps = [np.linalg.norm(x0[j.right_node] - x0[j.left_node]) for j in worm.junctions]
     assert max(gaps) < 1e-15  # helix nodes lie exactly on the crossings
@@ -46,8 +49,14 @@ def test_worm_at_rest_stays_at_rest(device):
 def test_free_worm_conserves_linear_momentum():
     """No clamps, no damping: muscle tension and joints are internal forces."""
     rng = np.random.default_rng(3)
-    worm, state = _run(rng.uniform(0, 1, 42), duration=0.1, clamp_base=False, structure_damping=0.0,
-                       muscle_damping=0.0, connection_damping=0.0)
+    worm, state = _run(
+        rng.uniform(0, 1, 42),
+        duration=0.1,
+        clamp_base=False,
+        structure_damping=0.0,
+        muscle_damping=0.0,
+        connection_damping=0.0,
+    )
     mass = worm.model.host.node_mass
     v = state.velocities()[0]
     momentum = (mass[:, None] * v).sum(axis=0)
@@ -79,12 +88,16 @@ def test_full_activation_lengthens_and_one_side_bends():
     and push it away from that side. Measured (float64, 0.3 s, lambda_0): all 42 muscles +5.06 mm in z,
     max strain 8.1%; the 17 muscles of the +x half -2.24 mm in x, +2.12 mm in z."""
     worm = build_lattice_worm()
-    mid_x = np.array([0.5 * (worm.junctions[m.junction_a].rest_position[0] + worm.junctions[m.junction_b].rest_position[0])
-                      for m in worm.muscles])
+    mid_x = np.array(
+        [
+            0.5 * (worm.junctions[m.junction_a].rest_position[0] + worm.junctions[m.junction_b].rest_position[0])
+            for m in worm.muscles
+        ]
+    )
     one_side = (mid_x > 1e-6).astype(float)
     worm, state = _run(np.stack([np.ones(42), one_side]))
     d = worm.terminus(state) - worm.rest_terminus
-    assert 1e-3 < d[0, 2] < 2e-2          # a few mm of extension
+    assert 1e-3 < d[0, 2] < 2e-2  # a few mm of extension
     assert np.abs(d[0, :2]).max() < 1e-9  # and straight
     assert d[1, 2] > 1e-4 and d[1, 0] < -1e-4 and abs(d[1, 0]) < 1e-2
     assert np.abs(state.muscle_strains()).max() < 0.1  # strains stay below 10%
@@ -92,8 +105,13 @@ def test_full_activation_lengthens_and_one_side_bends():
 
 def test_level_zero_muscles_do_nothing():
     worm, state = _run(np.r_[np.ones(6), np.zeros(36)])
-    assert np.abs(state.positions()[0, : worm.model.rods[12].node_start] - worm.model.host.x_rest[
-        : worm.model.rods[12].node_start]).max() < 1e-12
+    assert (
+        np.abs(
+            state.positions()[0, : worm.model.rods[12].node_start]
+            - worm.model.host.x_rest[: worm.model.rods[12].node_start]
+        ).max()
+        < 1e-12
+    )
 
 
 def test_batched_worms_equal_single_runs_and_blow_up_stays_local(device, dtype):
@@ -101,7 +119,13 @@ def test_batched_worms_equal_single_runs_and_blow_up_stays_local(device, dtype):
     acts = rng.uniform(0, 1, (3, 42))
     ceilings = np.full((3, 42), 2000.0)
     ceilings[1] = 1e30 if dtype == "float32" else 1e200  # world 1 is driven to blow up
-    worm, state = _run(acts, dtype=dtype, device=device, duration=0.05, ceilings=ceilings, )
+    worm, state = _run(
+        acts,
+        dtype=dtype,
+        device=device,
+        duration=0.05,
+        ceilings=ceilings,
+    )
     assert state.nonfinite_worlds().tolist() == [False, True, False]
     x = state.positions()
     for w in (0, 2):
@@ -109,12 +133,15 @@ def test_batched_worms_equal_single_runs_and_blow_up_stays_local(device, dtype):
         np.testing.assert_array_equal(x[w], single.positions()[0])
 
 
-@pytest.mark.parametrize("bad, match", [
-    (np.full((1, 42), 1.5), "activations must lie in"),
-    (np.full((1, 42), -0.1), "activations must lie in"),
-    (np.ones((1, 41)), "expected shape"),
-    (np.full((1, 42), np.nan), "finite"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.full((1, 42), 1.5), "activations must lie in"),
+        (np.full((1, 42), -0.1), "activations must lie in"),
+        (np.ones((1, 41)), "expected shape"),
+        (np.full((1, 42), np.nan), "finite"),
+    ],
+)
 def test_bad_activations_raise(bad, match):
     control = build_lattice_worm().model.control()
     with pytest.raises(ValueError, match=match):
@@ -127,19 +154,22 @@ def test_negative_ceiling_raises():
         control.set_force_ceilings(np.full((1, 42), -1.0))
 
 
-@pytest.mark.parametrize("field, value, match", [
-    ("muscle_pairs", [[0, 42]], "muscle_pairs"),
-    ("muscle_pairs", [[3, 3]], "muscle_pairs"),
-    ("height", -0.1, "height"),
-    ("structure_youngs_modulus", 0.0, "structure_youngs_modulus"),
-    ("muscle_poisson_ratio", 0.7, "muscle_poisson_ratio"),
-    ("turns", 0.3, "turns"),
-    ("structure_elements", 4, "structure_elements"),
-    ("connection_stiffness", float("nan"), "connection_stiffness"),
-    ("force_ceiling", -5.0, "force_ceiling"),
-    ("dt", 0.0, "dt"),
-    ("no_such_field", 1.0, "unknown"),
-])
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("muscle_pairs", [[0, 42]], "muscle_pairs"),
+        ("muscle_pairs", [[3, 3]], "muscle_pairs"),
+        ("height", -0.1, "height"),
+        ("structure_youngs_modulus", 0.0, "structure_youngs_modulus"),
+        ("muscle_poisson_ratio", 0.7, "muscle_poisson_ratio"),
+        ("turns", 0.3, "turns"),
+        ("structure_elements", 4, "structure_elements"),
+        ("connection_stiffness", float("nan"), "connection_stiffness"),
+        ("force_ceiling", -5.0, "force_ceiling"),
+        ("dt", 0.0, "dt"),
+        ("no_such_field", 1.0, "unknown"),
+    ],
+)
 def test_bad_config_raises_naming_the_field(field, value, match):
     with pytest.raises(ValueError, match=match):
         build_lattice_worm(**{field: value})
@@ -154,8 +184,9 @@ def test_config_records_units_and_sources():
 
 
 def test_custom_layout_and_smaller_worm():
-    worm = build_lattice_worm(helices_per_hand=4, turns=0.5, structure_elements=16,
-                              muscle_pairs=[[4, 5], [8, 10], [12, 13]])
+    worm = build_lattice_worm(
+        helices_per_hand=4, turns=0.5, structure_elements=16, muscle_pairs=[[4, 5], [8, 10], [12, 13]]
+    )
     assert worm.config.levels == 5 and len(worm.junctions) == 20 and worm.muscle_count == 3
     assert worm.muscles[1].level == 2
     worm2, state = _run(np.ones(3), helices_per_hand=4, structure_elements=16, muscle_pairs=[[4, 5], [8, 10], [12, 13]])
@@ -167,8 +198,12 @@ def test_every_muscle_lifts_and_pushes_away_from_its_side():
     away from the muscle's side (measured >= 98 um); level-0 muscles do nothing."""
     worm, state = _run(np.eye(42), duration=0.35)
     d = worm.terminus(state) - worm.rest_terminus
-    mid = np.array([0.5 * (worm.junctions[m.junction_a].rest_position + worm.junctions[m.junction_b].rest_position)
-                    for m in worm.muscles])
+    mid = np.array(
+        [
+            0.5 * (worm.junctions[m.junction_a].rest_position + worm.junctions[m.junction_b].rest_position)
+            for m in worm.muscles
+        ]
+    )
     side = mid[:, :2] / np.linalg.norm(mid[:, :2], axis=1, keepdims=True)
     assert np.abs(d[:6]).max() < 1e-12
     assert d[6:, 2].min() > 2e-5
@@ -225,7 +260,14 @@ def test_per_rod_and_per_element_substeps_agree_bitwise(device, dtype):
         state, control = worm.model.state(), worm.model.control()
         control.set_activations(acts)
         worm.solver(path=path).step(state, control, 200)
-        out.append((state.positions(), state.velocities(), state.directors(), state.angular_velocities(),
-                    state.muscle_strains()))
+        out.append(
+            (
+                state.positions(),
+                state.velocities(),
+                state.directors(),
+                state.angular_velocities(),
+                state.muscle_strains(),
+            )
+        )
     for a, b in zip(*out):
         np.testing.assert_array_equal(a, b)

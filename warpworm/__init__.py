@@ -50,13 +50,13 @@ def _attach_source_kernels() -> None:
 
 _attach_source_kernels()
 
+from . import task  # noqa: E402, F401  (registers warpworm/LatticeWormReach-v0 with Gymnasium)
 from .builder import RodAssemblyBuilder, damping_constant_protocol  # noqa: E402
 from .fatigue import MuscleFatigue  # noqa: E402
 from .geometry import helix_nodes, straight_rod_nodes  # noqa: E402
 from .model import Control, Model, State  # noqa: E402
 from .solver import RodSolver  # noqa: E402
 from .worm import LatticeWorm, LatticeWormConfig, build_lattice_worm  # noqa: E402
-from . import task  # noqa: E402  (registers warpworm/LatticeWormReach-v0 with Gymnasium)
 
 __all__ = [
     "Control",

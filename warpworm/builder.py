@@ -225,8 +225,9 @@ class RodAssemblyBuilder:
         else:
             gamma_t = np.asarray(damping, dtype=np.float64)
             if gamma_t.shape != (n_el + 1,):
-                raise ValueError(f"damping must be a number or have shape ({n_el + 1},) (one per node), "
-                                 f"got {gamma_t.shape}")
+                raise ValueError(
+                    f"damping must be a number or have shape ({n_el + 1},) (one per node), got {gamma_t.shape}"
+                )
             if not np.all(np.isfinite(gamma_t) & (gamma_t >= 0.0)):
                 raise ValueError("damping must be >= 0 and finite at every node")
             default_gamma_r = 0.5 * (gamma_t[:-1] + gamma_t[1:]) * r**2 / 4.0
@@ -243,8 +244,15 @@ class RodAssemblyBuilder:
         index = len(self._rods)
         self._rods.append(
             _RodSpec(
-                name=name or f"rod{index}", nodes=x, directors=Q, radius=r, density=rho,
-                youngs_modulus=E, shear_modulus=G, damping=gamma_t, rotational_damping=gamma_r,
+                name=name or f"rod{index}",
+                nodes=x,
+                directors=Q,
+                radius=r,
+                density=rho,
+                youngs_modulus=E,
+                shear_modulus=G,
+                damping=gamma_t,
+                rotational_damping=gamma_r,
             )
         )
         return index
@@ -304,8 +312,17 @@ class RodAssemblyBuilder:
         """Number of muscles added so far."""
         return len(self._muscles)
 
-    def add_joint(self, rod_a: int, node_a: int, rod_b: int, node_b: int, *, stiffness: float,
-                  damping: float = 0.0, rest_offset=None) -> int:
+    def add_joint(
+        self,
+        rod_a: int,
+        node_a: int,
+        rod_b: int,
+        node_b: int,
+        *,
+        stiffness: float,
+        damping: float = 0.0,
+        rest_offset=None,
+    ) -> int:
         """Join two nodes (same or different rods) by a penalty spring-damper; returns its index.
 
         The force on node a is ``k (d - d_hat) + nu (v_b - v_a)`` with ``d = x_b - x_a`` (lab
@@ -328,8 +345,9 @@ class RodAssemblyBuilder:
         self._joints.append(JointSpec(int(rod_a), ia, int(rod_b), ib, k, nu, np.asarray(offset, np.float64)))
         return len(self._joints) - 1
 
-    def add_rotational_spring(self, rod_a: int, element_a: int, rod_b: int, element_b: int, *,
-                              stiffness: float, damping: float = 0.0) -> int:
+    def add_rotational_spring(
+        self, rod_a: int, element_a: int, rod_b: int, element_b: int, *, stiffness: float, damping: float = 0.0
+    ) -> int:
         """Couple the frames of two elements by a rotational spring-damper; returns its index.
 
         PyElastica's ``FixedJoint`` torque with ``kt = stiffness`` [N m/rad] and ``nut =
@@ -387,23 +405,43 @@ class RodAssemblyBuilder:
             rods.append(RodInfo(spec.name, node0, el0, vor0, spec.elements))
             node0, el0, vor0 = node0 + spec.elements + 1, el0 + spec.elements, vor0 + spec.elements - 1
         conn, muscles = pack_connections(
-            self._joints, self._springs, self._muscles, [r.node_start for r in rods],
-            [r.element_start for r in rods], [r.elements for r in rods], node0, el0,
+            self._joints,
+            self._springs,
+            self._muscles,
+            [r.node_start for r in rods],
+            [r.element_start for r in rods],
+            [r.elements for r in rods],
+            node0,
+            el0,
         )
         for name, values in conn.items():
             setattr(host, name, values)
         _upload_connections(arrays, conn, scalar, device)
         # where each rod starts in the packed arrays (for the per-rod substep kernel)
-        layout = dict(rod_elem_start=[r.element_start for r in rods], rod_elem_count=[r.elements for r in rods],
-                      rod_node_start=[r.node_start for r in rods], rod_vor_start=[r.voronoi_start for r in rods])
+        layout = dict(
+            rod_elem_start=[r.element_start for r in rods],
+            rod_elem_count=[r.elements for r in rods],
+            rod_node_start=[r.node_start for r in rods],
+            rod_vor_start=[r.voronoi_start for r in rods],
+        )
         for a in model_arrays(source="layout"):
             setattr(host, a.name, np.asarray(layout[a.name], dtype=np.int32))
             setattr(arrays, a.name, _device_array(getattr(host, a.name), a, scalar, device))
         model = Model(
-            num_worlds=int(num_worlds), device=device, dtype=scalar, rods=rods,
-            node_count=node0, element_count=el0, voronoi_count=vor0, host=host, arrays=arrays,
-            default_node_forces=host.node_force, default_element_couples=host.elem_couple,
-            muscles=muscles, pair_count=len(conn["pair_node_a"]), spring_count=len(self._springs),
+            num_worlds=int(num_worlds),
+            device=device,
+            dtype=scalar,
+            rods=rods,
+            node_count=node0,
+            element_count=el0,
+            voronoi_count=vor0,
+            host=host,
+            arrays=arrays,
+            default_node_forces=host.node_force,
+            default_element_couples=host.elem_couple,
+            muscles=muscles,
+            pair_count=len(conn["pair_node_a"]),
+            spring_count=len(self._springs),
             default_force_ceilings=np.asarray([m.force_ceiling for m in self._muscles], dtype=np.float64),
         )
         _set_rest_strains(model)
@@ -469,7 +507,9 @@ def _entry_shape(kind: str) -> tuple[int, ...]:
     return {"int32": (), "scalar": (), "vec3": (3,), "mat33": (3, 3)}[kind]
 
 
-def _device_array(values: np.ndarray, entry: ModelArray, scalar, device: str, *, at_least_one: bool = False) -> wp.array:
+def _device_array(
+    values: np.ndarray, entry: ModelArray, scalar, device: str, *, at_least_one: bool = False
+) -> wp.array:
     """``values`` of the declared ``entry`` as a Warp array in the model precision ``scalar``
     (``at_least_one``: an empty array becomes one zero entry, as the kernel inputs of a model
     without connections need)."""
@@ -482,8 +522,9 @@ def _device_array(values: np.ndarray, entry: ModelArray, scalar, device: str, *,
 
 def _upload(host: SimpleNamespace, scalar, device: str) -> SimpleNamespace:
     """Device copies of the packed rod arrays in the model precision (rest strains added later)."""
-    out = {a.name: _device_array(getattr(host, a.name), a, scalar, device)
-           for a in model_arrays(source="rods") if a.device}
+    out = {
+        a.name: _device_array(getattr(host, a.name), a, scalar, device) for a in model_arrays(source="rods") if a.device
+    }
     (inv,) = model_arrays(source="derived")
     out[inv.name] = _device_array(1.0 / host.inertia_diag, inv, scalar, device)
     return SimpleNamespace(**out)

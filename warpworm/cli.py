@@ -25,8 +25,15 @@ from .analysis import module as analysis_module
 from .rundir.errors import RunFolderError
 from .rundir.resume import changeable_flags
 
-USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError,
-               PermissionError, RunFolderError)
+USER_ERRORS = (
+    ValueError,
+    FileNotFoundError,
+    FileExistsError,
+    NotADirectoryError,
+    IsADirectoryError,
+    PermissionError,
+    RunFolderError,
+)
 """Exceptions that mean the command was asked for something it cannot do (reported in one line)."""
 
 _NO_CUDA_DRIVER = "Could not find or load the NVIDIA CUDA driver"
@@ -42,10 +49,15 @@ class _Parser(argparse.ArgumentParser):
 def _add_global_flags(parser: argparse.ArgumentParser, default) -> None:
     """``--debug`` / ``--verbose``, accepted before the command and after it (``default``:
     ``False`` on the top-level parser, ``SUPPRESS`` on the commands so they do not reset it)."""
-    parser.add_argument("--debug", action="store_true", default=default,
-                        help="show the Python traceback of an error instead of a one-line message")
-    parser.add_argument("--verbose", action="store_true", default=default,
-                        help="show Warp's start-up and module-load messages")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        default=default,
+        help="show the Python traceback of an error instead of a one-line message",
+    )
+    parser.add_argument(
+        "--verbose", action="store_true", default=default, help="show Warp's start-up and module-load messages"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,63 +69,98 @@ def build_parser() -> argparse.ArgumentParser:
     common = _Parser(add_help=False)
     _add_global_flags(common, argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    demo = sub.add_parser("demo", parents=[common],
-                          help="relax a batch of clamped cantilevers and compare with beam theory")
+    demo = sub.add_parser(
+        "demo", parents=[common], help="relax a batch of clamped cantilevers and compare with beam theory"
+    )
     demo.add_argument("--worlds", type=int, default=4, help="number of worlds (default 4)")
     demo.add_argument("--device", default="cpu", help='Warp device, e.g. "cpu" or "cuda:0" (default cpu)')
     demo.add_argument("--dtype", default="float64", choices=["float32", "float64"], help="precision (default float64)")
     demo.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    worm = sub.add_parser("worm", parents=[common],
-                          help="hold activation patterns on the 42-muscle lattice worm for one episode")
-    worm.add_argument("--patterns", default=",".join(_default_patterns()),
-                      help="comma-separated: all, none, side, level:M, muscle:K, random, or a number in [0, 1]")
+    worm = sub.add_parser(
+        "worm", parents=[common], help="hold activation patterns on the 42-muscle lattice worm for one episode"
+    )
+    worm.add_argument(
+        "--patterns",
+        default=",".join(_default_patterns()),
+        help="comma-separated: all, none, side, level:M, muscle:K, random, or a number in [0, 1]",
+    )
     worm.add_argument("--ceiling", type=float, default=None, help="force ceiling lambda [Pa] (default lambda_0 = 2000)")
-    worm.add_argument("--device", default="cpu", help='Warp device (default cpu)')
+    worm.add_argument("--device", default="cpu", help="Warp device (default cpu)")
     worm.add_argument("--dtype", default="float32", choices=["float32", "float64"], help="precision (default float32)")
     worm.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     tr = sub.add_parser("train", parents=[common], help="train the paper's PPO agent on the reaching task")
     # defaults are None where the flag sets a RunConfig field: a --resume compares only what is given
     tr.add_argument("--corner", type=int, default=None, help="target corner 1-8 (default 8)")
-    tr.add_argument("--adaptive", action=argparse.BooleanOptionalAction, default=None,
-                    help="muscle adaptation on/off (default on)")
+    tr.add_argument(
+        "--adaptive", action=argparse.BooleanOptionalAction, default=None, help="muscle adaptation on/off (default on)"
+    )
     tr.add_argument("--seed", type=int, default=None, help="PPO and env seed (default 0)")
     tr.add_argument("--episodes", type=int, default=None, help="episodes in all (default 8,500, the paper's)")
     tr.add_argument("--num-envs", type=int, default=None, help="worms stepped together for this agent (default 1)")
-    tr.add_argument("--device", default=None, help='simulation device, "cpu" or "cuda:0" (default cpu; on a '
-                                                   "--resume: the run's)")
+    tr.add_argument(
+        "--device", default=None, help='simulation device, "cpu" or "cuda:0" (default cpu; on a --resume: the run\'s)'
+    )
     tr.add_argument("--dtype", default=None, choices=["float32", "float64"], help="precision (default float32)")
     tr.add_argument("--control-steps", type=int, default=None, help="actions per episode (default 1, the paper's)")
-    tr.add_argument("--episode-duration", type=float, default=None,
-                    help="T [s] an episode's activation is held (default: the worm config's, 0.35 s)")
-    tr.add_argument("--normalize", action=argparse.BooleanOptionalAction, default=None,
-                    help="wrap the env in SB3's VecNormalize (default off)")
-    tr.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
-                    help="atrophy from disuse between episodes (beyond the paper; rate and floor from the worm config; "
-                         "default off)")
-    tr.add_argument("--fatigue", action=argparse.BooleanOptionalAction, default=None,
-                    help="muscle fatigue within and rest between episodes (beyond the paper; tau_f, tau_r and the rest "
-                         "interval from the worm config's [fatigue]); adds each muscle's capacity to the observation "
-                         "(default off)")
+    tr.add_argument(
+        "--episode-duration",
+        type=float,
+        default=None,
+        help="T [s] an episode's activation is held (default: the worm config's, 0.35 s)",
+    )
+    tr.add_argument(
+        "--normalize",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="wrap the env in SB3's VecNormalize (default off)",
+    )
+    tr.add_argument(
+        "--atrophy",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="atrophy from disuse between episodes (beyond the paper; rate and floor from the worm config; "
+        "default off)",
+    )
+    tr.add_argument(
+        "--fatigue",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="muscle fatigue within and rest between episodes (beyond the paper; tau_f, tau_r and the rest "
+        "interval from the worm config's [fatigue]); adds each muscle's capacity to the observation "
+        "(default off)",
+    )
     tr.add_argument("--checkpoint-every", type=int, default=None, help="episodes between checkpoints (default 500)")
-    tr.add_argument("--learner", default=None, choices=["sb3", "batched"],
-                    help="sb3: SB3's PPO.learn (the reference; default); batched: the study's batched PPO with one "
-                         "agent, SB3's update for update, its update and rollout step CUDA graphs on the run's "
-                         "GPU with --device cuda:N (one env, no --normalize)")
-    tr.add_argument("--record-every", type=int, default=None,
-                    help="record an evaluation rollout every N episodes into RUN/recordings (default 0: off)")
+    tr.add_argument(
+        "--learner",
+        default=None,
+        choices=["sb3", "batched"],
+        help="sb3: SB3's PPO.learn (the reference; default); batched: the study's batched PPO with one "
+        "agent, SB3's update for update, its update and rollout step CUDA graphs on the run's "
+        "GPU with --device cuda:N (one env, no --normalize)",
+    )
+    tr.add_argument(
+        "--record-every",
+        type=int,
+        default=None,
+        help="record an evaluation rollout every N episodes into RUN/recordings (default 0: off)",
+    )
     tr.add_argument("--record-format", default=None, help="rrd, usd or rrd,usd (default rrd)")
     tr.add_argument("--out", default=None, help="run directory (default runs/corner<C>-<adaptive|fixed>-seed<S>)")
-    tr.add_argument("--resume", action="store_true",
-                    help="continue the run in --out from its newest readable checkpoint, as the same experiment: "
-                         f"only {changeable_flags('RunConfig', _TRAIN_FIELDS.values())} may differ from the run's own "
-                         "settings; any other setting flag given must equal the run's")
+    tr.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its newest readable checkpoint, as the same experiment: "
+        f"only {changeable_flags('RunConfig', _TRAIN_FIELDS.values())} may differ from the run's own "
+        "settings; any other setting flag given must equal the run's",
+    )
     tr.add_argument("--no-progress", action="store_true")
     ev = sub.add_parser("eval", parents=[common], help="evaluate a trained run")
     ev.add_argument("run", help="run directory")
     ev.add_argument("--episodes", type=int, default=20)
     ev.add_argument("--device", default=None, help="simulation device (default: the run's)")
-    rec = sub.add_parser("record", parents=[common],
-                         help="record rollouts to Rerun (.rrd) and/or USD (.usdc), headless")
+    rec = sub.add_parser(
+        "record", parents=[common], help="record rollouts to Rerun (.rrd) and/or USD (.usdc), headless"
+    )
     src = rec.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", help="a trained run directory (its policy and final ceilings)")
     src.add_argument("--activation", help="a pattern (all, side, level:M, muscle:K, random, 0.5) or a .npy/.csv file")
@@ -124,98 +171,175 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--worms", type=int, default=1, help="worms for --activation (default 1)")
     rec.add_argument("--include", default=None, help="comma-separated worm indices to record (default all)")
     rec.add_argument("--corner", type=int, default=8, help="target corner for --activation (default 8)")
-    rec.add_argument("--fatigue", action="store_true",
-                     help="--activation: with muscle fatigue (the capacity f is plotted and written as a USD "
-                          "primvar); a --run records with its own setting")
-    rec.add_argument("--layout", default="grid", choices=["grid", "overlay"],
-                     help="how several worms are drawn: grid = side by side (display offsets only; the data stay "
-                          "physical), overlay = all where they are simulated, on top of each other (default grid)")
-    rec.add_argument("--spacing", type=float, default=None, metavar="METRES",
-                     help="--layout grid: distance between neighbouring worms [m] (default 1.5 x the lattice "
-                          "diameter: 0.1125 m for the bundled worm)")
-    rec.add_argument("--radius-scale", default="0.3,0.8", metavar="S[,M]",
-                     help="drawn / true radius, one factor for helices and muscles or S,M for each, so the "
-                          "lattice's gaps and its muscles show; 1 = the true radii, which the USD keeps as "
-                          "primvars:radius either way (default 0.3,0.8: helices 3 mm, muscles 4 mm)")
+    rec.add_argument(
+        "--fatigue",
+        action="store_true",
+        help="--activation: with muscle fatigue (the capacity f is plotted and written as a USD "
+        "primvar); a --run records with its own setting",
+    )
+    rec.add_argument(
+        "--layout",
+        default="grid",
+        choices=["grid", "overlay"],
+        help="how several worms are drawn: grid = side by side (display offsets only; the data stay "
+        "physical), overlay = all where they are simulated, on top of each other (default grid)",
+    )
+    rec.add_argument(
+        "--spacing",
+        type=float,
+        default=None,
+        metavar="METRES",
+        help="--layout grid: distance between neighbouring worms [m] (default 1.5 x the lattice "
+        "diameter: 0.1125 m for the bundled worm)",
+    )
+    rec.add_argument(
+        "--radius-scale",
+        default="0.3,0.8",
+        metavar="S[,M]",
+        help="drawn / true radius, one factor for helices and muscles or S,M for each, so the "
+        "lattice's gaps and its muscles show; 1 = the true radii, which the USD keeps as "
+        "primvars:radius either way (default 0.3,0.8: helices 3 mm, muscles 4 mm)",
+    )
     rec.add_argument("--device", default=None)
     rec.add_argument("--no-progress", action="store_true")
-    st = sub.add_parser("study", parents=[common],
-                        help="the paper's study: corners x {adaptive, non-adaptive} x seeds PPO agents, "
-                             "all worms in one batched simulation")
+    st = sub.add_parser(
+        "study",
+        parents=[common],
+        help="the paper's study: corners x {adaptive, non-adaptive} x seeds PPO agents, "
+        "all worms in one batched simulation",
+    )
     # defaults are None where the flag sets a StudyConfig field: a --resume compares only what is given
     st.add_argument("--corners", default=None, help="comma-separated corners (default all 8: 1,2,3,4,5,6,7,8)")
-    st.add_argument("--adaptive", default=None, choices=["both", "adaptive", "fixed"], help="muscle modes (default both)")
-    st.add_argument("--seeds", type=int, default=None,
-                    help="seeds per corner and mode (default 5: --first-seed .. --first-seed + 4)")
-    st.add_argument("--first-seed", type=int, default=None,
-                    help="the first PPO seed (default 101, the paper's; e.g. 103 with --seeds 2 adds seeds "
-                         "103 and 104 to a study of seeds 101 and 102)")
+    st.add_argument(
+        "--adaptive", default=None, choices=["both", "adaptive", "fixed"], help="muscle modes (default both)"
+    )
+    st.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help="seeds per corner and mode (default 5: --first-seed .. --first-seed + 4)",
+    )
+    st.add_argument(
+        "--first-seed",
+        type=int,
+        default=None,
+        help="the first PPO seed (default 101, the paper's; e.g. 103 with --seeds 2 adds seeds "
+        "103 and 104 to a study of seeds 101 and 102)",
+    )
     st.add_argument("--episodes", type=int, default=None, help="episodes per agent (default 8,500)")
     st.add_argument("--device", default=None, help="simulation device (default cpu; on a --resume: the study's)")
     st.add_argument("--dtype", default=None, choices=["float32", "float64"], help="precision (default float32)")
-    st.add_argument("--learner", default=None, choices=["sb3", "batched"],
-                    help="sb3: each agent SB3's own PPO in --workers processes (the reference; default); batched: "
-                         "all agents' PPO in this process as batched tensor ops (SB3's update for update; on the "
-                         "study's CUDA device with --device cuda:N)")
-    st.add_argument("--workers", type=int, default=None,
-                    help="agent processes of the sb3 learner (default 0: one per core)")
-    st.add_argument("--checkpoint-every", type=int, default=None,
-                    help="episodes between checkpoints (even; default 500)")
+    st.add_argument(
+        "--learner",
+        default=None,
+        choices=["sb3", "batched"],
+        help="sb3: each agent SB3's own PPO in --workers processes (the reference; default); batched: "
+        "all agents' PPO in this process as batched tensor ops (SB3's update for update; on the "
+        "study's CUDA device with --device cuda:N)",
+    )
+    st.add_argument(
+        "--workers", type=int, default=None, help="agent processes of the sb3 learner (default 0: one per core)"
+    )
+    st.add_argument(
+        "--checkpoint-every", type=int, default=None, help="episodes between checkpoints (even; default 500)"
+    )
     st.add_argument("--episode-duration", type=float, default=None, help="T [s] (default 0.35)")
-    st.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
-                    help="atrophy from disuse between episodes for every worm (beyond the paper; default off)")
-    st.add_argument("--fatigue", action=argparse.BooleanOptionalAction, default=None,
-                    help="muscle fatigue within and rest between episodes for every worm (beyond the paper; "
-                         "default off)")
-    st.add_argument("--worm-config", default=None, metavar="TOML",
-                    help="a worm config for every worm, e.g. a design of warpworm codesign (default: the bundled worm)")
-    st.add_argument("--reward-distance-unit", type=float, default=None, metavar="U",
-                    help="u [m] of the reward's distance term -(n/u)^2 (default 1: the paper's -n^2 in metres; "
-                         "0.001 gives it a slope inside each reward tier, beyond the paper)")
+    st.add_argument(
+        "--atrophy",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="atrophy from disuse between episodes for every worm (beyond the paper; default off)",
+    )
+    st.add_argument(
+        "--fatigue",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="muscle fatigue within and rest between episodes for every worm (beyond the paper; default off)",
+    )
+    st.add_argument(
+        "--worm-config",
+        default=None,
+        metavar="TOML",
+        help="a worm config for every worm, e.g. a design of warpworm codesign (default: the bundled worm)",
+    )
+    st.add_argument(
+        "--reward-distance-unit",
+        type=float,
+        default=None,
+        metavar="U",
+        help="u [m] of the reward's distance term -(n/u)^2 (default 1: the paper's -n^2 in metres; "
+        "0.001 gives it a slope inside each reward tier, beyond the paper)",
+    )
     st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
-    st.add_argument("--resume", action="store_true",
-                    help="continue the study in --out from its newest readable checkpoint, as the same experiment: "
-                         f"only {changeable_flags('StudyConfig', _STUDY_FIELDS.values())} may differ from the "
-                         "study's own settings; any other setting flag given must equal the study's")
-    st.add_argument("--backend", default="local", choices=["local", "ray"],
-                    help="local: one batched simulation here; ray: shard the agents over Ray workers (warpworm[ray])")
+    st.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the study in --out from its newest readable checkpoint, as the same experiment: "
+        f"only {changeable_flags('StudyConfig', _STUDY_FIELDS.values())} may differ from the "
+        "study's own settings; any other setting flag given must equal the study's",
+    )
+    st.add_argument(
+        "--backend",
+        default="local",
+        choices=["local", "ray"],
+        help="local: one batched simulation here; ray: shard the agents over Ray workers (warpworm[ray])",
+    )
     st.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
     st.add_argument("--shards", type=int, default=None, help="Ray shards (default: one per GPU, else 2)")
     st.add_argument("--no-progress", action="store_true")
-    fg = sub.add_parser("figures", parents=[common],
-                        help="regenerate a study's figures (PNG + PDF) and results.md")
+    fg = sub.add_parser("figures", parents=[common], help="regenerate a study's figures (PNG + PDF) and results.md")
     fg.add_argument("run", help="study directory")
     fg.add_argument("--agent", type=int, default=None, help="agent for the adaptation history")
-    fg.add_argument("--device", default="cpu",
-                    help="Warp device that builds the worm geometry of the heatmap (default cpu; "
-                         "cuda:0 where no CPU compiler is installed)")
-    cd = sub.add_parser("codesign", parents=[common],
-                        help="rank the muscles from a study's successful agents, build worms with only the top k, "
-                             "and measure their reach (direct search) against random k-subsets")
+    fg.add_argument(
+        "--device",
+        default="cpu",
+        help="Warp device that builds the worm geometry of the heatmap (default cpu; "
+        "cuda:0 where no CPU compiler is installed)",
+    )
+    cd = sub.add_parser(
+        "codesign",
+        parents=[common],
+        help="rank the muscles from a study's successful agents, build worms with only the top k, "
+        "and measure their reach (direct search) against random k-subsets",
+    )
     cd.add_argument("run", metavar="STUDY_DIR", help="study directory (with its per-episode results/*.parquet)")
     cd.add_argument("--k", default="6,12,20,30", help="comma-separated numbers of muscles to keep (default 6,12,20,30)")
     cd.add_argument("--corners", default=None, help="comma-separated corners (default: the study's)")
-    cd.add_argument("--random-subsets", type=int, default=20,
-                    help="random k-subsets per k, the baseline (default 20)")
+    cd.add_argument("--random-subsets", type=int, default=20, help="random k-subsets per k, the baseline (default 20)")
     cd.add_argument("--seed", type=int, default=0, help="seed of the random subsets (default 0)")
-    cd.add_argument("--last", type=int, default=500,
-                    help="episodes at the end of each agent's run that the score looks at (default 500)")
+    cd.add_argument(
+        "--last",
+        type=int,
+        default=500,
+        help="episodes at the end of each agent's run that the score looks at (default 500)",
+    )
     cd.add_argument("--iterations", type=int, default=12, help="direct-search iterations per design (default 12)")
     cd.add_argument("--episode-duration", type=float, default=None, help="T [s] (default: the study's, else 0.35)")
     cd.add_argument("--device", default="cpu", help='Warp device, "cpu" or "cuda:0" (default cpu)')
     cd.add_argument("--dtype", default="float32", choices=["float32", "float64"])
-    cd.add_argument("--train-episodes", type=int, default=0,
-                    help="also train PPO agents (a study per design) on the full worm and each overall top-k "
-                         "design for this many episodes (default 0: skip)")
+    cd.add_argument(
+        "--train-episodes",
+        type=int,
+        default=0,
+        help="also train PPO agents (a study per design) on the full worm and each overall top-k "
+        "design for this many episodes (default 0: skip)",
+    )
     cd.add_argument("--train-seeds", type=int, default=1, help="PPO seeds per corner and mode (default 1)")
-    cd.add_argument("--learner", choices=["sb3", "batched"], default="sb3",
-                    help="the PPO studies' learner, as for warpworm study (default sb3)")
+    cd.add_argument(
+        "--learner",
+        choices=["sb3", "batched"],
+        default="sb3",
+        help="the PPO studies' learner, as for warpworm study (default sb3)",
+    )
     cd.add_argument("--workers", type=int, default=0, help="agent processes of the sb3 learner (default: one per core)")
     cd.add_argument("--out", default=None, help="output folder (default STUDY_DIR/codesign)")
     cd.add_argument("--no-progress", action="store_true")
-    pg = sub.add_parser("progress", parents=[common],
-                        help="how far a study (running or stopped) is: episodes on disk, measured "
-                             "rate, time left (from RUN_DIR/hub/progress.jsonl; quick, no figures)")
+    pg = sub.add_parser(
+        "progress",
+        parents=[common],
+        help="how far a study (running or stopped) is: episodes on disk, measured "
+        "rate, time left (from RUN_DIR/hub/progress.jsonl; quick, no figures)",
+    )
     pg.add_argument("run", help="study directory")
     _add_analyses(sub, common)
     return parser
@@ -225,8 +349,9 @@ def _add_analyses(sub, common: argparse.ArgumentParser) -> None:
     """A command per module of :mod:`warpworm.analysis`, with the module's help line and arguments."""
     for verb in ANALYSES:
         analysis = analysis_module(verb)
-        analysis.add_arguments(sub.add_parser(verb, parents=[common], help=analysis.HELP,
-                                              description=analysis.__doc__.split("\n")[0]))
+        analysis.add_arguments(
+            sub.add_parser(verb, parents=[common], help=analysis.HELP, description=analysis.__doc__.split("\n")[0])
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -279,18 +404,29 @@ def _run(args: argparse.Namespace) -> int:
             from .study.distributed import run_study_ray
 
             res = run_study_ray(cfg, args.out, shards=args.shards, address=args.ray_address, resume=args.resume)
-            print(f"study {args.out}: {counted(res['agents'])} in {counted(res['shards'], 'Ray shard')}, {res['wall_s']:.0f} s "
-                  f"(slowest shard)")
+            print(
+                f"study {args.out}: {counted(res['agents'])} in {counted(res['shards'], 'Ray shard')}, "
+                f"{res['wall_s']:.0f} s "
+                f"(slowest shard)"
+            )
             print(f"results: {args.out}/shards/*/results/*.parquet; figures: warpworm figures {args.out}")
             return 0
         summary = run_study(cfg, args.out, resume=args.resume, progress=not args.no_progress)
-        learners = (f"batched learner on {summary['learner_device']}"
-                    + (", its update and rollout step replayed as CUDA graphs" if summary.get("learner_cuda_graph") else "")
-                    + "".join(f"; eager after all: {k} ({why})" for k, why in summary.get("learner_eager_fallbacks", {}).items())
-                    if summary["learner"] == "batched" else counted(summary["workers"], "agent process", "agent processes"))
-        print(f"study {args.out}: {counted(summary['agents'])} x {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
-              f"(simulation {summary['simulate_s']:.0f} s, learners {summary['agents_s']:.0f} s, "
-              f"I/O {summary['io_s']:.0f} s; {learners})")
+        learners = (
+            f"batched learner on {summary['learner_device']}"
+            + (", its update and rollout step replayed as CUDA graphs" if summary.get("learner_cuda_graph") else "")
+            + "".join(
+                f"; eager after all: {k} ({why})" for k, why in summary.get("learner_eager_fallbacks", {}).items()
+            )
+            if summary["learner"] == "batched"
+            else counted(summary["workers"], "agent process", "agent processes")
+        )
+        print(
+            f"study {args.out}: {counted(summary['agents'])} x {summary['episodes']} episodes in "
+            f"{summary['wall_s']:.0f} s "
+            f"(simulation {summary['simulate_s']:.0f} s, learners {summary['agents_s']:.0f} s, "
+            f"I/O {summary['io_s']:.0f} s; {learners})"
+        )
         print(f"results: {args.out}/results/*.parquet; figures: warpworm figures {args.out}")
         return 0
     if args.command == "codesign":
@@ -298,10 +434,23 @@ def _run(args: argparse.Namespace) -> int:
     if args.command == "record":
         from .recording.record import record
 
-        res = record(args.run, args.activation, rrd=args.rrd, usd=args.usd, corner=args.corner, worms=args.worms,
-                     episodes=args.episodes, frame_stride=args.stride, include=_index_list(args.include),
-                     device=args.device, progress=not args.no_progress, layout=args.layout, spacing=args.spacing,
-                     radius_scale=args.radius_scale, fatigue=args.fatigue)
+        res = record(
+            args.run,
+            args.activation,
+            rrd=args.rrd,
+            usd=args.usd,
+            corner=args.corner,
+            worms=args.worms,
+            episodes=args.episodes,
+            frame_stride=args.stride,
+            include=_index_list(args.include),
+            device=args.device,
+            progress=not args.no_progress,
+            layout=args.layout,
+            spacing=args.spacing,
+            radius_scale=args.radius_scale,
+            fatigue=args.fatigue,
+        )
         print(f"recorded {res['frames']} frames x {res['worms']} worms in {res['simulate_s']:.1f} s")
         for kind in ("rrd", "usd"):
             if kind in res:
@@ -312,8 +461,10 @@ def _run(args: argparse.Namespace) -> int:
 
         if args.command == "eval":
             res = training.evaluate(args.run, args.episodes, device=args.device)
-            print(f"{args.run}: {res['episodes']} episodes, reward {res['mean_reward']:.4f} +- {res['std_reward']:.4f}, "
-                  f"distance {res['mean_distance_mm']:.3f} mm, success {100 * res['success_rate']:.0f}%")
+            print(
+                f"{args.run}: {res['episodes']} episodes, reward {res['mean_reward']:.4f} +- {res['std_reward']:.4f}, "
+                f"distance {res['mean_distance_mm']:.3f} mm, success {100 * res['success_rate']:.0f}%"
+            )
             return 0
         given = _train_settings(args)
         cfg = training.load_run_config(args.out, **given) if args.resume else training.RunConfig(**given)
@@ -321,21 +472,32 @@ def _run(args: argparse.Namespace) -> int:
         if args.out is None:
             _check_new_run_dir(out, "run", "run.json")
         summary = training.train(cfg, out, resume=args.resume, progress=not args.no_progress)
-        print(f"run {out}: {summary['episodes']} episodes in {summary['wall_s']:.0f} s; mean reward first 100 "
-              f"{summary['first100_mean_reward']:.3f}, last 100 {summary['last100_mean_reward']:.3f}; best distance "
-              f"{summary['best_distance_mm']:.3f} mm")
+        print(
+            f"run {out}: {summary['episodes']} episodes in {summary['wall_s']:.0f} s; mean reward first 100 "
+            f"{summary['first100_mean_reward']:.3f}, last 100 {summary['last100_mean_reward']:.3f}; best distance "
+            f"{summary['best_distance_mm']:.3f} mm"
+        )
         if summary["learner"] == "batched":
-            print(f"time: simulation {summary['simulate_s']:.1f} s, learner {summary['learner_s']:.1f} s "
-                  f"({summary['learner_device']}, CUDA graphs {'on' if summary['learner_cuda_graph'] else 'off'}), "
-                  f"records {summary['io_s']:.1f} s")
-        print(f"outputs: {out}/episodes.csv (per episode), {out}/model.zip, {out}/ceilings.npy, {out}/tb "
-              f"(tensorboard --logdir {out}/tb), {out}/checkpoints/")
+            print(
+                f"time: simulation {summary['simulate_s']:.1f} s, learner {summary['learner_s']:.1f} s "
+                f"({summary['learner_device']}, CUDA graphs {'on' if summary['learner_cuda_graph'] else 'off'}), "
+                f"records {summary['io_s']:.1f} s"
+            )
+        print(
+            f"outputs: {out}/episodes.csv (per episode), {out}/model.zip, {out}/ceilings.npy, {out}/tb "
+            f"(tensorboard --logdir {out}/tb), {out}/checkpoints/"
+        )
         return 0
     if args.command == "worm":
         from .demo import run_worm_demo
 
-        rows = run_worm_demo(patterns=args.patterns.split(","), ceiling=args.ceiling, device=args.device,
-                             dtype=args.dtype, progress=not args.no_progress)
+        rows = run_worm_demo(
+            patterns=args.patterns.split(","),
+            ceiling=args.ceiling,
+            device=args.device,
+            dtype=args.dtype,
+            progress=not args.no_progress,
+        )
         return 0 if not any(r["nonfinite"] for r in rows) else 1
     if args.command == "demo":
         from .demo import run_demo
@@ -345,11 +507,24 @@ def _run(args: argparse.Namespace) -> int:
     return 2
 
 
-_TRAIN_FIELDS = dict(corner="corner", adaptive="adaptive", seed="seed", episodes="episodes", num_envs="num_envs",
-                     device="device", dtype="dtype", control_steps="control_steps",
-                     episode_duration="episode_duration", normalize="normalize", atrophy="atrophy",
-                     fatigue="fatigue", checkpoint_every="checkpoint_every", learner="learner",
-                     record_every="record_every", record_format="record_formats")
+_TRAIN_FIELDS = dict(
+    corner="corner",
+    adaptive="adaptive",
+    seed="seed",
+    episodes="episodes",
+    num_envs="num_envs",
+    device="device",
+    dtype="dtype",
+    control_steps="control_steps",
+    episode_duration="episode_duration",
+    normalize="normalize",
+    atrophy="atrophy",
+    fatigue="fatigue",
+    checkpoint_every="checkpoint_every",
+    learner="learner",
+    record_every="record_every",
+    record_format="record_formats",
+)
 """``warpworm train``'s flags (argparse dest) that set a :class:`~warpworm.training.RunConfig` field."""
 
 
@@ -358,10 +533,23 @@ def _train_settings(args: argparse.Namespace) -> dict:
     return {field: getattr(args, dest) for dest, field in _TRAIN_FIELDS.items() if getattr(args, dest) is not None}
 
 
-_STUDY_FIELDS = dict(corners="corners", adaptive="adaptive", seeds="seeds", first_seed="base_seed", episodes="episodes",
-                     device="device", dtype="dtype", workers="workers", checkpoint_every="checkpoint_every",
-                     episode_duration="episode_duration", atrophy="atrophy", fatigue="fatigue",
-                     worm_config="worm_config", reward_distance_unit="reward_distance_unit", learner="learner")
+_STUDY_FIELDS = dict(
+    corners="corners",
+    adaptive="adaptive",
+    seeds="seeds",
+    first_seed="base_seed",
+    episodes="episodes",
+    device="device",
+    dtype="dtype",
+    workers="workers",
+    checkpoint_every="checkpoint_every",
+    episode_duration="episode_duration",
+    atrophy="atrophy",
+    fatigue="fatigue",
+    worm_config="worm_config",
+    reward_distance_unit="reward_distance_unit",
+    learner="learner",
+)
 """``warpworm study``'s flags (argparse dest) that set a :class:`~warpworm.study.StudyConfig` field."""
 
 _MODES = {"both": [True, False], "adaptive": [True], "fixed": [False]}
@@ -383,21 +571,39 @@ def _codesign(args: argparse.Namespace) -> int:
     from .codesign.run import parse_ks, run_codesign
 
     out = Path(args.out) if args.out is not None else Path(args.run) / "codesign"
-    rec = run_codesign(args.run, out, ks=parse_ks(args.k), corners=None if args.corners is None else
-                       _corner_list(args.corners), random_subsets=args.random_subsets, seed=args.seed, last=args.last,
-                       iterations=args.iterations, episode_duration=args.episode_duration, dtype=args.dtype,
-                       device=args.device, progress=not args.no_progress,
-                       command="python -m warpworm " + shlex.join(args.argv), train_episodes=args.train_episodes,
-                       train_seeds=args.train_seeds, train_workers=args.workers, train_learner=args.learner)
+    rec = run_codesign(
+        args.run,
+        out,
+        ks=parse_ks(args.k),
+        corners=None if args.corners is None else _corner_list(args.corners),
+        random_subsets=args.random_subsets,
+        seed=args.seed,
+        last=args.last,
+        iterations=args.iterations,
+        episode_duration=args.episode_duration,
+        dtype=args.dtype,
+        device=args.device,
+        progress=not args.no_progress,
+        command="python -m warpworm " + shlex.join(args.argv),
+        train_episodes=args.train_episodes,
+        train_seeds=args.train_seeds,
+        train_workers=args.workers,
+        train_learner=args.learner,
+    )
     lam0 = f"{rec['settings']['ceilings'][0]:g}"
     for c in rec["settings"]["corners"]:
         sk = rec["summary"][lam0][str(c)]["smallest_k"]
         ranked = sk["ranked"] if rec["ranking"]["corners"][str(c)]["order"] else "no ranking"
-        rnd = (f"random (half the subsets) {sk['random_median'] or 'none'}" if rec["settings"]["random_subsets"]
-               else "no random baseline")
+        rnd = (
+            f"random (half the subsets) {sk['random_median'] or 'none'}"
+            if rec["settings"]["random_subsets"]
+            else "no random baseline"
+        )
         print(f"corner {c}: smallest k within 1 mm at lambda_0: ranked {ranked or 'none'}, {rnd}")
-    print(f"outputs: {out}/results.md, {out}/reach_vs_k.png, {out}/ranking.png, {out}/codesign.json, "
-          f"{out}/designs/*.toml and *.png")
+    print(
+        f"outputs: {out}/results.md, {out}/reach_vs_k.png, {out}/ranking.png, {out}/codesign.json, "
+        f"{out}/designs/*.toml and *.png"
+    )
     return 0
 
 
@@ -414,6 +620,7 @@ def _progress(args: argparse.Namespace) -> int:
 
 
 # --- Warp: quiet start-up, devices ------------------------------------------------------------
+
 
 def _start_warp(verbose: bool) -> None:
     """Set Warp's verbosity (before any module loads) and initialise it.
@@ -456,11 +663,16 @@ def _devices_asked(args: argparse.Namespace) -> list[tuple[str, str, str]]:
     if args.command == "study" and args.backend == "ray" and args.ray_address:
         return []  # the cluster's machines, not this one, simulate
     if args.command in ("train", "study") and args.resume and getattr(args, "device", None) is None:
-        stored = (_run_config(args.out) if args.command == "train" else _study_info(args.out).get("config", {}))
+        stored = _run_config(args.out) if args.command == "train" else _study_info(args.out).get("config", {})
         device = stored.get("device", "cpu")  # --resume goes on where the run was, unless --device moves it
-        return [(device, f"the {'run' if args.command == 'train' else 'study'}'s device {device} (its "
-                         f"{'run' if args.command == 'train' else 'study'}.json)",
-                 "continue it on a machine that has it, or move it with --device")]
+        return [
+            (
+                device,
+                f"the {'run' if args.command == 'train' else 'study'}'s device {device} (its "
+                f"{'run' if args.command == 'train' else 'study'}.json)",
+                "continue it on a machine that has it, or move it with --device",
+            )
+        ]
     if getattr(args, "device", None) is not None:
         return [(args.device, f"--device {args.device}", "use --device cpu")]
     if args.command in ("eval", "record") and args.run is not None:
@@ -489,6 +701,7 @@ def _check_device(device: str, source: str, fix: str) -> None:
 
 
 # --- checks of each command's arguments, before anything runs -----------------------------------
+
 
 def _at_least(value, low, flag: str) -> None:
     if value is not None and value < low:
@@ -558,8 +771,9 @@ def _check_writable_dir(path: str | Path, flag: str) -> None:
     while not parent.exists():
         parent = parent.parent
     if not parent.is_dir():
-        raise NotADirectoryError(f"{flag} {path}: cannot be created, {parent} is a file, not a folder; "
-                                 f"choose another {flag}")
+        raise NotADirectoryError(
+            f"{flag} {path}: cannot be created, {parent} is a file, not a folder; choose another {flag}"
+        )
     if not os.access(parent, os.W_OK | os.X_OK):
         raise PermissionError(f"{flag} {path}: cannot be created, {parent} is not writable; choose another {flag}")
 
@@ -598,8 +812,13 @@ def _check_train(args) -> None:
         from .rundir.resume import check_resume
         from .training import RunConfig, stored_run_config
 
-        check_resume(RunConfig, stored_run_config(args.out), _train_settings(args), Path(args.out),
-                     offered=_TRAIN_FIELDS.values())
+        check_resume(
+            RunConfig,
+            stored_run_config(args.out),
+            _train_settings(args),
+            Path(args.out),
+            offered=_TRAIN_FIELDS.values(),
+        )
         _check_writable_dir(args.out, "--out")
         return
     if args.out is not None:
@@ -610,8 +829,10 @@ def _check_eval(args) -> None:
     _at_least(args.episodes, 1, "--episodes")
     _run_config(args.run)
     if not (Path(args.run) / "model.zip").exists():
-        raise FileNotFoundError(f"{args.run}: the run has no model.zip yet (not finished); let warpworm train "
-                                f"finish, or continue it with warpworm train --resume --out {args.run}")
+        raise FileNotFoundError(
+            f"{args.run}: the run has no model.zip yet (not finished); let warpworm train "
+            f"finish, or continue it with warpworm train --resume --out {args.run}"
+        )
 
 
 def _check_record(args) -> None:
@@ -658,18 +879,26 @@ def _check_study(args) -> None:
 
     n_steps = StudyConfig.n_steps
     if args.checkpoint_every is not None and (args.checkpoint_every < 1 or args.checkpoint_every % n_steps):
-        raise ValueError(f"--checkpoint-every must be a positive multiple of {n_steps} (checkpoints fall on PPO "
-                         f"updates, every {n_steps} episodes), got {args.checkpoint_every}")
+        raise ValueError(
+            f"--checkpoint-every must be a positive multiple of {n_steps} (checkpoints fall on PPO "
+            f"updates, every {n_steps} episodes), got {args.checkpoint_every}"
+        )
     if args.resume:
         _check_folder(args.out, "study")
         if not (Path(args.out) / "study.json").exists():
-            raise FileNotFoundError(f"--resume: {args.out} holds no study (no study.json); "
-                                    "give the --out of an earlier warpworm study")
+            raise FileNotFoundError(
+                f"--resume: {args.out} holds no study (no study.json); give the --out of an earlier warpworm study"
+            )
         from .rundir.resume import check_resume
         from .study.runner import StudyConfig, stored_study_config
 
-        check_resume(StudyConfig, stored_study_config(args.out), _study_settings(args), Path(args.out),
-                     offered=_STUDY_FIELDS.values())
+        check_resume(
+            StudyConfig,
+            stored_study_config(args.out),
+            _study_settings(args),
+            Path(args.out),
+            offered=_STUDY_FIELDS.values(),
+        )
         _check_writable_dir(args.out, "--out")
     else:
         _check_new_run_dir(args.out, "study", "study.json")
@@ -678,8 +907,9 @@ def _check_study(args) -> None:
 def _study_info(run: str) -> dict:
     p = _check_folder(run, "study")
     if not (p / "study.json").exists():
-        raise FileNotFoundError(f"{run}: not a warpworm study (no study.json); give a folder written by "
-                                "warpworm study --out")
+        raise FileNotFoundError(
+            f"{run}: not a warpworm study (no study.json); give a folder written by warpworm study --out"
+        )
     return json.loads((p / "study.json").read_text())
 
 
@@ -688,8 +918,10 @@ def _check_figures(args) -> None:
 
     info = _study_info(args.run)
     if not result_parts(args.run):
-        raise FileNotFoundError(f"{args.run}: the study has written no results yet; try again after its first "
-                                "checkpoint (warpworm progress shows how far it is)")
+        raise FileNotFoundError(
+            f"{args.run}: the study has written no results yet; try again after its first "
+            "checkpoint (warpworm progress shows how far it is)"
+        )
     agents = len(info.get("agents", []))
     if args.agent is not None and not 0 <= args.agent < agents:
         raise ValueError(f"--agent {args.agent}: the study's agents are 0..{agents - 1}")
@@ -701,15 +933,19 @@ def _check_codesign(args) -> None:
 
     info = _study_info(args.run)
     if not result_parts(args.run):
-        raise FileNotFoundError(f"{args.run}: the study holds no per-episode results (results/part-*.parquet); "
-                                "codesign ranks the muscles from them")
+        raise FileNotFoundError(
+            f"{args.run}: the study holds no per-episode results (results/part-*.parquet); "
+            "codesign ranks the muscles from them"
+        )
     parse_ks(args.k)
     if args.corners is not None:
         have = sorted({int(a["corner"]) for a in info.get("agents", [])})
         for c in _corner_list(args.corners):
             if c not in have:
-                raise ValueError(f"--corners {args.corners}: the study has no agents for corner {c} "
-                                 f"(its corners: {','.join(map(str, have))})")
+                raise ValueError(
+                    f"--corners {args.corners}: the study has no agents for corner {c} "
+                    f"(its corners: {','.join(map(str, have))})"
+                )
     _at_least(args.random_subsets, 0, "--random-subsets")
     _at_least(args.seed, 0, "--seed")
     _at_least(args.last, 1, "--last")
@@ -729,10 +965,14 @@ def _progress_logs(run: str) -> list[Path]:
     logs = sorted(p.glob("hub/progress.jsonl")) + sorted(p.glob("shards/*/hub/progress.jsonl"))
     if not logs:
         if not (p / "study.json").exists():
-            raise FileNotFoundError(f"{run}: no hub/progress.jsonl and no study.json -- not a warpworm study; "
-                                    "give a folder written by warpworm study --out")
-        raise FileNotFoundError(f"{run}: no hub/progress.jsonl yet (the study has written no result part); "
-                                "try again after its first checkpoint")
+            raise FileNotFoundError(
+                f"{run}: no hub/progress.jsonl and no study.json -- not a warpworm study; "
+                "give a folder written by warpworm study --out"
+            )
+        raise FileNotFoundError(
+            f"{run}: no hub/progress.jsonl yet (the study has written no result part); "
+            "try again after its first checkpoint"
+        )
     return logs
 
 
@@ -748,10 +988,13 @@ def _check_study_agents(study: Path, agents: str | None) -> None:
 
 
 def _check_compare(args) -> None:
-    neither = [str(r) for r in args.runs if not (r.suffix == ".json" and r.is_file()) and not (r / "study.json").exists()]
+    neither = [
+        str(r) for r in args.runs if not (r.suffix == ".json" and r.is_file()) and not (r / "study.json").exists()
+    ]
     if neither:
-        raise FileNotFoundError("neither a study directory (study.json missing) nor a comparison.json: "
-                                + ", ".join(neither))
+        raise FileNotFoundError(
+            "neither a study directory (study.json missing) nor a comparison.json: " + ", ".join(neither)
+        )
     _check_writable_dir(args.out, "--out")
 
 
@@ -804,11 +1047,24 @@ def _check_where_runs_part(args) -> None:
     _check_writable_dir(args.out, "--out")
 
 
-_CHECKS = {"demo": _check_demo, "worm": _check_worm, "train": _check_train, "eval": _check_eval,
-           "record": _check_record, "study": _check_study, "figures": _check_figures, "progress": _check_progress,
-           "codesign": _check_codesign, "compare": _check_compare, "branch": _check_branch,
-           "compare-branches": _check_compare_branches, "compare-rankings": _check_compare_rankings,
-           "replay": _check_replay, "update-signal": _check_update_signal, "where-runs-part": _check_where_runs_part}
+_CHECKS = {
+    "demo": _check_demo,
+    "worm": _check_worm,
+    "train": _check_train,
+    "eval": _check_eval,
+    "record": _check_record,
+    "study": _check_study,
+    "figures": _check_figures,
+    "progress": _check_progress,
+    "codesign": _check_codesign,
+    "compare": _check_compare,
+    "branch": _check_branch,
+    "compare-branches": _check_compare_branches,
+    "compare-rankings": _check_compare_rankings,
+    "replay": _check_replay,
+    "update-signal": _check_update_signal,
+    "where-runs-part": _check_where_runs_part,
+}
 
 
 def _default_patterns():

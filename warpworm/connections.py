@@ -87,8 +87,14 @@ def _csr(count: int, owners: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndar
 
 
 def pack_connections(
-    joints: list[JointSpec], springs: list[RotationalSpringSpec], muscles: list[MuscleSpec],
-    node_start: list[int], elem_start: list[int], elements: list[int], node_count: int, element_count: int,
+    joints: list[JointSpec],
+    springs: list[RotationalSpringSpec],
+    muscles: list[MuscleSpec],
+    node_start: list[int],
+    elem_start: list[int],
+    elements: list[int],
+    node_count: int,
+    element_count: int,
 ) -> tuple[dict[str, np.ndarray], list[MuscleInfo]]:
     """Flat host arrays (float64 / int32) of all connections, and the muscles' placement."""
     a, b, k, nu, off, mus = [], [], [], [], [], []

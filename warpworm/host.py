@@ -9,8 +9,13 @@ import importlib
 import os
 import platform
 
-PACKAGES = {"warp-lang": "warp", "torch": "torch", "numpy": "numpy", "stable-baselines3": "stable_baselines3",
-            "gymnasium": "gymnasium"}
+PACKAGES = {
+    "warp-lang": "warp",
+    "torch": "torch",
+    "numpy": "numpy",
+    "stable-baselines3": "stable_baselines3",
+    "gymnasium": "gymnasium",
+}
 """Package name -> module whose imported version is recorded (the one that ran, even where an
 environment holds two installs of a package)."""
 
@@ -38,8 +43,13 @@ def describe_host(device: str = "cpu") -> dict:
             versions[name] = None
             continue
         versions[name] = mod.config.version if module == "warp" else getattr(mod, "__version__", None)
-    out = dict(machine=f"{platform.machine()} {platform.system()}", cpu=cpu_model(), cpu_cores=os.cpu_count() or 1,
-               python=platform.python_version(), packages=versions)
+    out = dict(
+        machine=f"{platform.machine()} {platform.system()}",
+        cpu=cpu_model(),
+        cpu_cores=os.cpu_count() or 1,
+        python=platform.python_version(),
+        packages=versions,
+    )
     if str(device).startswith("cuda"):
         import warp as wp
 

@@ -14,8 +14,13 @@ import warp as wp
 from .solver import RodSolver
 
 #: CUfunction_attribute values (cuda.h)
-_ATTRIBUTES = {"max_threads_per_block": 0, "static_shared_bytes": 1, "local_bytes_per_thread": 3,
-               "registers_per_thread": 4, "binary_version": 6}
+_ATTRIBUTES = {
+    "max_threads_per_block": 0,
+    "static_shared_bytes": 1,
+    "local_bytes_per_thread": 3,
+    "registers_per_thread": 4,
+    "binary_version": 6,
+}
 #: 32-bit registers per multiprocessor and shared memory per block of an NVIDIA V100 (sm_70), the
 #: oldest GPU the design card names (NVIDIA Volta tuning guide)
 V100_REGISTERS_PER_SM = 65536
@@ -46,8 +51,9 @@ def episode_kernel_resources(solver: RodSolver) -> dict:
     if not device.is_cuda:
         raise ValueError("kernel resources are read from the CUDA driver: the solver must be on a CUDA device")
     hooks = _cu_function(solver._episode, device, solver.block_dim)
-    func = ctypes.c_void_p(hooks.forward if isinstance(hooks.forward, int) else ctypes.cast(hooks.forward,
-                                                                                              ctypes.c_void_p).value)
+    func = ctypes.c_void_p(
+        hooks.forward if isinstance(hooks.forward, int) else ctypes.cast(hooks.forward, ctypes.c_void_p).value
+    )
     cuda = _libcuda()
     out = {}
     for name, attr in _ATTRIBUTES.items():
@@ -57,15 +63,23 @@ def episode_kernel_resources(solver: RodSolver) -> dict:
         out[name] = value.value
     dynamic = int(hooks.forward_smem_bytes)
     blocks = ctypes.c_int(0)
-    if cuda.cuOccupancyMaxActiveBlocksPerMultiprocessor(ctypes.byref(blocks), func, ctypes.c_int(solver.block_dim),
-                                                        ctypes.c_size_t(dynamic)) != 0:
+    if (
+        cuda.cuOccupancyMaxActiveBlocksPerMultiprocessor(
+            ctypes.byref(blocks), func, ctypes.c_int(solver.block_dim), ctypes.c_size_t(dynamic)
+        )
+        != 0
+    ):
         raise RuntimeError("cuOccupancyMaxActiveBlocksPerMultiprocessor failed")
     shared = dynamic + out["static_shared_bytes"]
     regs_per_block = out["registers_per_thread"] * solver.block_dim
     out.update(
-        block_dim=solver.block_dim, dynamic_shared_bytes=dynamic, shared_bytes_per_block=shared,
-        blocks_per_sm=blocks.value, warps_per_sm=blocks.value * solver.block_dim // 32,
-        registers_per_block=regs_per_block, dtype=str(wp.dtype_to_numpy(solver.model.dtype).__name__),
+        block_dim=solver.block_dim,
+        dynamic_shared_bytes=dynamic,
+        shared_bytes_per_block=shared,
+        blocks_per_sm=blocks.value,
+        warps_per_sm=blocks.value * solver.block_dim // 32,
+        registers_per_block=regs_per_block,
+        dtype=str(wp.dtype_to_numpy(solver.model.dtype).__name__),
         fits_v100_shared=shared <= V100_SHARED_BYTES_PER_BLOCK,
         fits_v100_registers=regs_per_block <= V100_REGISTERS_PER_SM,
     )

@@ -280,8 +280,7 @@ class Model:
             Q=self._tile(self.host.Q_rest, t.mat33),
             omega=wp.zeros((self.num_worlds, self.element_count), dtype=t.vec3, device=self.device),
             nonfinite=wp.zeros(self.num_worlds, dtype=wp.int32, device=self.device),
-            muscle_strain_max=wp.zeros((self.num_worlds, self.muscle_count), dtype=t.scalar,
-                                       device=self.device),
+            muscle_strain_max=wp.zeros((self.num_worlds, self.muscle_count), dtype=t.scalar, device=self.device),
             muscle_capacity=wp.ones((self.num_worlds, self.muscle_count), dtype=t.scalar, device=self.device),
         )
 
@@ -302,9 +301,22 @@ class Model:
         k = all_kernels(self.dtype).episode
         a = self.arrays
         width = max(self.node_count, self.element_count, self.muscle_count)
-        wp.launch(k.reset_worlds, dim=(self.num_worlds, width), device=self.device, inputs=[
-            mask, a.x_rest, a.Q_rest, state.x, state.v, state.Q, state.omega, state.muscle_strain_max,
-            state.nonfinite])
+        wp.launch(
+            k.reset_worlds,
+            dim=(self.num_worlds, width),
+            device=self.device,
+            inputs=[
+                mask,
+                a.x_rest,
+                a.Q_rest,
+                state.x,
+                state.v,
+                state.Q,
+                state.omega,
+                state.muscle_strain_max,
+                state.nonfinite,
+            ],
+        )
 
     def strains(self, state: State) -> tuple[np.ndarray, np.ndarray]:
         """Shear/stretch strains ``sigma (W, elements, 3)`` and curvatures ``kappa (W, voronoi, 3)``
@@ -322,9 +334,17 @@ def compute_strains(model: Model, x: wp.array, Q: wp.array) -> tuple[np.ndarray,
     sigma = wp.zeros((worlds, model.element_count), dtype=t.vec3, device=model.device)
     length = wp.zeros((worlds, model.element_count), dtype=t.scalar, device=model.device)
     kappa = wp.zeros((worlds, max(model.voronoi_count, 1)), dtype=t.vec3, device=model.device)
-    wp.launch(k.element_strains, dim=(worlds, model.element_count),
-              inputs=[a.elem_node0, a.rest_len, x, Q, sigma, length], device=model.device)
+    wp.launch(
+        k.element_strains,
+        dim=(worlds, model.element_count),
+        inputs=[a.elem_node0, a.rest_len, x, Q, sigma, length],
+        device=model.device,
+    )
     if model.voronoi_count:
-        wp.launch(k.voronoi_strains, dim=(worlds, model.voronoi_count),
-                  inputs=[a.vor_elem, a.rest_vor_len, Q, kappa], device=model.device)
+        wp.launch(
+            k.voronoi_strains,
+            dim=(worlds, model.voronoi_count),
+            inputs=[a.vor_elem, a.rest_vor_len, Q, kappa],
+            device=model.device,
+        )
     return sigma.numpy(), kappa.numpy()[:, : model.voronoi_count], length.numpy()

@@ -30,8 +30,9 @@ def save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
     return Path(path)
 
 
-def draw_lattice(worm, positions: np.ndarray | None = None, ax=None, *, targets: bool = True, element_dots: bool = True,
-                 pruned=()):
+def draw_lattice(
+    worm, positions: np.ndarray | None = None, ax=None, *, targets: bool = True, element_dots: bool = True, pruned=()
+):
     """Draw one worm in 3D: structural rods purple, muscles red, junctions black, targets green
     and numbered (the paper's Fig. 2). ``positions``: node positions ``(nodes, 3)`` [m]
     (default: the rest shape). ``pruned``: muscle indices drawn grey and thin (a design without
@@ -79,8 +80,9 @@ def save_lattice_figure(worm, path: str | Path, *, with_target_inset: bool = Tru
     fig = plt.figure(figsize=(11, 7.5) if with_target_inset else (6.5, 7.5))
     ax = fig.add_subplot(1, 2 if with_target_inset else 1, 1, projection="3d")
     draw_lattice(worm, ax=ax)
-    ax.set_title(f"lattice worm: {len(worm.helix_rods)} helices, {len(worm.junctions)} junctions, "
-                 f"{worm.muscle_count} muscles")
+    ax.set_title(
+        f"lattice worm: {len(worm.helix_rods)} helices, {len(worm.junctions)} junctions, {worm.muscle_count} muscles"
+    )
     if with_target_inset:
         ax2 = fig.add_subplot(1, 2, 2, projection="3d")
         t = (worm.targets - worm.rest_terminus) * 1e3
@@ -129,12 +131,25 @@ def draw_unwrapped_lattice(worm, ax, *, pruned=(), labels: bool = True):
         u, z = unwrap(x0[worm.model.rods[m.rod].nodes])
         off = m.index in pruned
         for shift in (-period, 0.0, period):
-            ax.plot(u + shift, z, color=PRUNED_COLOUR if off else MUSCLE_COLOUR, lw=1.0 if off else 3.0,
-                    ls="--" if off else "-", alpha=0.8 if off else 1.0)
+            ax.plot(
+                u + shift,
+                z,
+                color=PRUNED_COLOUR if off else MUSCLE_COLOUR,
+                lw=1.0 if off else 3.0,
+                ls="--" if off else "-",
+                alpha=0.8 if off else 1.0,
+            )
         if labels:
             uc = float(np.mean(u)) % period
-            ax.text(uc, float(np.mean(z)) + 2.0, str(m.index), fontsize=6, ha="center",
-                    color="#707070" if off else "black", weight="normal" if off else "bold")
+            ax.text(
+                uc,
+                float(np.mean(z)) + 2.0,
+                str(m.index),
+                fontsize=6,
+                ha="center",
+                color="#707070" if off else "black",
+                weight="normal" if off else "bold",
+            )
     ax.set_xlim(0, period)
     ax.set_xlabel("around the worm [mm]")
     ax.set_ylabel("height [mm]")
@@ -201,8 +216,10 @@ def save_reaching_figure(traj, path: str | Path, *, worm_index: int = 0, episode
             ax.set_ylabel(f"{hy} [mm]")
             ax.set_title(f"{title}, {label}" + (f" = {traj.time[f] - traj.time[f0]:.2f} s" if row else ""))
     d = traj.distance[f1, worm_index] * 1e3
-    fig.suptitle(f"{traj.metadata.get('run', '')}: episode {e}, terminus-target distance {d:.2f} mm "
-                 f"(muscle line width and shade: activation)")
+    fig.suptitle(
+        f"{traj.metadata.get('run', '')}: episode {e}, terminus-target distance {d:.2f} mm "
+        f"(muscle line width and shade: activation)"
+    )
     axes[0, 0].legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -211,8 +228,16 @@ def save_reaching_figure(traj, path: str | Path, *, worm_index: int = 0, episode
     return path
 
 
-def save_reaching_animation(traj, path: str | Path, *, worm_index: int = 0, episode: int = -1, fps: int = 12,
-                            hold_frames: int = 12, dpi: int = 72) -> Path:
+def save_reaching_animation(
+    traj,
+    path: str | Path,
+    *,
+    worm_index: int = 0,
+    episode: int = -1,
+    fps: int = 12,
+    hold_frames: int = 12,
+    dpi: int = 72,
+) -> Path:
     """An animated GIF (Pillow) of one worm during one episode: left, the whole worm in 3D with
     the muscles shaded by their activation; right, the terminus path seen from the front (x-z,
     mm from its rest position) closing on the target and its 1 mm success radius. The last frame
@@ -242,7 +267,9 @@ def save_reaching_animation(traj, path: str | Path, *, worm_index: int = 0, epis
     for m in worm.muscles:
         a = float(act[m.index])
         p = x0[worm.model.rods[m.rod].nodes]
-        lines.append(ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=MUSCLE_COLOUR, lw=0.8 + 2.2 * a, alpha=0.25 + 0.75 * a)[0])
+        lines.append(
+            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=MUSCLE_COLOUR, lw=0.8 + 2.2 * a, alpha=0.25 + 0.75 * a)[0]
+        )
     rods = [worm.model.rods[r].nodes for r in worm.helix_rods] + [worm.model.rods[m.rod].nodes for m in worm.muscles]
     ax3.set_box_aspect((1, 1, 1.3))
     ax3.set_xlabel("x [mm]", labelpad=-8)
@@ -253,7 +280,7 @@ def save_reaching_animation(traj, path: str | Path, *, worm_index: int = 0, epis
     circle = plt.Circle((target[0], target[2]), 1.0, color=TARGET_COLOUR, alpha=0.15)
     ax2.add_patch(circle)
     ax2.scatter([target[0]], [target[2]], color=TARGET_COLOUR, s=40, zorder=3, label="target (1 mm radius)")
-    trail, = ax2.plot([], [], color="black", lw=1.2, label="terminus")
+    (trail,) = ax2.plot([], [], color="black", lw=1.2, label="terminus")
     head = ax2.scatter([0.0], [0.0], color="white", edgecolor="black", s=25, zorder=4)
     span = np.vstack([path_mm, target[None], np.zeros((1, 3))])
     lo, hi = span.min(axis=0) - 1.5, span.max(axis=0) + 1.5
@@ -303,7 +330,7 @@ def save_fatigue_figure(traj, path: str | Path, *, muscles, worm_index: int = 0,
     starts = np.nonzero(np.r_[True, np.diff(traj.episode) != 0])[0]
     for k, m in enumerate(muscles):
         a = float(act[min(1, len(act) - 1), m])
-        line, = ax.plot(t, cap[:, m], lw=1.5, label=f"muscle {m}: A = {a:.2f}")
+        (line,) = ax.plot(t, cap[:, m], lw=1.5, label=f"muscle {m}: A = {a:.2f}")
         if fatigue is not None:
             model, f = [], 1.0
             for i, s in enumerate(starts):

@@ -47,9 +47,18 @@ class ReachResult:
     history: list[float]
 
 
-def reach_targets(targets: np.ndarray, ceilings: list[float], *, worm: LatticeWorm | None = None,
-                  duration: float | None = None, iterations: int = 12, mu: float = 1e-10,
-                  dtype: str = "float32", device: str = "cpu", progress: bool = True) -> list[list[ReachResult]]:
+def reach_targets(
+    targets: np.ndarray,
+    ceilings: list[float],
+    *,
+    worm: LatticeWorm | None = None,
+    duration: float | None = None,
+    iterations: int = 12,
+    mu: float = 1e-10,
+    dtype: str = "float32",
+    device: str = "cpu",
+    progress: bool = True,
+) -> list[list[ReachResult]]:
     """For every force ceiling (Pa, all muscles) and target ``(T, 3)`` [m], search the activations
     that bring the terminus closest after ``duration`` (default: the worm's episode duration).
 
@@ -63,8 +72,9 @@ def reach_targets(targets: np.ndarray, ceilings: list[float], *, worm: LatticeWo
     # Jacobians from single-muscle activations: every ceiling level's probes in one batch
     probes = np.vstack([np.zeros(M), np.eye(M)])
     C = len(ceilings)
-    out = episode_termini(kw, np.tile(probes, (C, 1)), np.repeat(np.asarray(ceilings, float), M + 1)[:, None]
-                          * np.ones((1, M)), duration).reshape(C, M + 1, 3)
+    out = episode_termini(
+        kw, np.tile(probes, (C, 1)), np.repeat(np.asarray(ceilings, float), M + 1)[:, None] * np.ones((1, M)), duration
+    ).reshape(C, M + 1, 3)
     problems = []  # (ceiling index, target index, J, A, best)
     base_by_c = []
     for ci in range(C):

@@ -63,12 +63,21 @@ class RodCase:
         return directors_from_tangents(self.nodes)
 
 
-def cantilever_case(*, elements: int = 40, dt: float = 2.0e-5, tip_force=(0.0, 2.0e-3, 0.0), damping: float = 2.0e-3) -> RodCase:
+def cantilever_case(
+    *, elements: int = 40, dt: float = 2.0e-5, tip_force=(0.0, 2.0e-3, 0.0), damping: float = 2.0e-3
+) -> RodCase:
     """A straight, clamped rod along +z with a lateral tip force (large deflection)."""
     return RodCase(
-        name="straight cantilever", nodes=straight_rod_nodes(0.2, elements), radius=5.0e-3, density=1000.0,
-        youngs_modulus=1.0e6, shear_modulus=1.0e6 / 3.0, dt=dt, damping=damping,
-        rotational_damping=damping * (5.0e-3) ** 2 / 4.0, tip_force=np.asarray(tip_force, float),
+        name="straight cantilever",
+        nodes=straight_rod_nodes(0.2, elements),
+        radius=5.0e-3,
+        density=1000.0,
+        youngs_modulus=1.0e6,
+        shear_modulus=1.0e6 / 3.0,
+        dt=dt,
+        damping=damping,
+        rotational_damping=damping * (5.0e-3) ** 2 / 4.0,
+        tip_force=np.asarray(tip_force, float),
         tip_couple=np.array([0.0, 0.0, 2.0e-5]),
     )
 
@@ -76,9 +85,16 @@ def cantilever_case(*, elements: int = 40, dt: float = 2.0e-5, tip_force=(0.0, 2
 def helix_case(*, elements: int = 40, dt: float = 1.0e-5, damping: float = 1.0e-3) -> RodCase:
     """A one-turn helix (radius 20 mm, rise 100 mm), clamped at its base, loaded at its end."""
     return RodCase(
-        name="helical rod", nodes=helix_nodes(0.02, 0.1, 1.0, elements), radius=3.0e-3, density=1000.0,
-        youngs_modulus=1.0e6, shear_modulus=1.0e6 / 3.0, dt=dt, damping=damping,
-        rotational_damping=damping * (3.0e-3) ** 2 / 4.0, tip_force=np.array([1.0e-3, 0.0, -1.0e-3]),
+        name="helical rod",
+        nodes=helix_nodes(0.02, 0.1, 1.0, elements),
+        radius=3.0e-3,
+        density=1000.0,
+        youngs_modulus=1.0e6,
+        shear_modulus=1.0e6 / 3.0,
+        dt=dt,
+        damping=damping,
+        rotational_damping=damping * (3.0e-3) ** 2 / 4.0,
+        tip_force=np.array([1.0e-3, 0.0, -1.0e-3]),
         tip_couple=np.array([1.0e-5, 0.0, 1.0e-5]),
     )
 
@@ -86,8 +102,13 @@ def helix_case(*, elements: int = 40, dt: float = 1.0e-5, damping: float = 1.0e-
 def add_case_rod(builder: RodAssemblyBuilder, case: RodCase) -> int:
     """Add ``case``'s rod, clamp and loads to ``builder``; returns the rod index."""
     rod = builder.add_rod(
-        case.nodes, radius=case.radius, density=case.density, youngs_modulus=case.youngs_modulus,
-        shear_modulus=case.shear_modulus, damping=case.damping, rotational_damping=case.rotational_damping,
+        case.nodes,
+        radius=case.radius,
+        density=case.density,
+        youngs_modulus=case.youngs_modulus,
+        shear_modulus=case.shear_modulus,
+        damping=case.damping,
+        rotational_damping=case.rotational_damping,
         name=case.name,
     )
     if case.clamp_base:
@@ -97,8 +118,16 @@ def add_case_rod(builder: RodAssemblyBuilder, case: RodCase) -> int:
     return rod
 
 
-def build_warpworm(case: RodCase, *, num_worlds: int = 1, dtype="float64", device="cpu", rods: int = 1, use_graph=None,
-                   path: str | None = None):
+def build_warpworm(
+    case: RodCase,
+    *,
+    num_worlds: int = 1,
+    dtype="float64",
+    device="cpu",
+    rods: int = 1,
+    use_graph=None,
+    path: str | None = None,
+):
     """(model, solver, state, control) for ``rods`` copies of ``case`` in each world (``path``: the
     solver's, default the device's)."""
     b = RodAssemblyBuilder()
@@ -138,7 +167,8 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
 
     Rods, clamps, constant loads, gravity, damping, joints, rotational springs and muscles all map
     onto PyElastica objects: rods as ``CosseratRod.straight_rod`` with our positions and directors
-    (rest strains copied), base clamps as ``OneEndFixedBC`` (others as ``FixedConstraint``), joints as ``FreeJoint`` (or a FreeJoint with our rest offset when it is
+    (rest strains copied), base clamps as ``OneEndFixedBC`` (others as ``FixedConstraint``), joints as
+    ``FreeJoint`` (or a FreeJoint with our rest offset when it is
     not zero), rotational springs as ``FixedJoint(k=0, nu=0, kt, nut, rest_rotation_matrix)``, and
     each muscle as a forcing that adds the active tension ``A lambda pi r^2`` along each of its
     elements (see :mod:`warpworm.kernels.joints`). ``activation`` / ``force_ceiling`` are per
@@ -196,9 +226,17 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
             raise ValueError("pyelastica_from_builder: rods need a uniform radius and rotational damping")
         Q = spec.directors
         rod = ea.CosseratRod.straight_rod(
-            n, spec.nodes[0], Q[0, 2], Q[0, 0], float(np.linalg.norm(spec.nodes[-1] - spec.nodes[0])),
-            float(spec.radius[0]), spec.density, youngs_modulus=spec.youngs_modulus,
-            shear_modulus=spec.shear_modulus, position=spec.nodes.T.copy(), directors=Q.transpose(1, 2, 0).copy(),
+            n,
+            spec.nodes[0],
+            Q[0, 2],
+            Q[0, 0],
+            float(np.linalg.norm(spec.nodes[-1] - spec.nodes[0])),
+            float(spec.radius[0]),
+            spec.density,
+            youngs_modulus=spec.youngs_modulus,
+            shear_modulus=spec.shear_modulus,
+            position=spec.nodes.T.copy(),
+            directors=Q.transpose(1, 2, 0).copy(),
         )
         rod.rest_sigma[:] = rod.sigma
         rod.rest_kappa[:] = rod.kappa
@@ -207,8 +245,11 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
         if spec.clamped_nodes == {0} and spec.clamped_elements == {0}:  # clamp_end(rod, 0): PyElastica's idiom
             sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
         elif spec.clamped_nodes or spec.clamped_elements:
-            sim.constrain(rod).using(ea.FixedConstraint, constrained_position_idx=tuple(sorted(spec.clamped_nodes)),
-                                     constrained_director_idx=tuple(sorted(spec.clamped_elements)))
+            sim.constrain(rod).using(
+                ea.FixedConstraint,
+                constrained_position_idx=tuple(sorted(spec.clamped_nodes)),
+                constrained_director_idx=tuple(sorted(spec.clamped_elements)),
+            )
         forces = np.zeros((3, n + 1))
         for i, f in spec.node_forces.items():
             forces[:, i] += f
@@ -219,8 +260,12 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
         if np.any(forces) or np.any(torques):
             sim.add_forcing_to(rod).using(_ConstantLoads, forces=forces, torques=torques)
         if np.any(spec.damping > 0) or np.any(spec.rotational_damping > 0):
-            sim.dampen(rod).using(ea.AnalyticalLinearDamper, translational_damping_constant=_uniform_or_array(spec.damping),
-                                  rotational_damping_constant=_uniform_or_array(spec.rotational_damping), time_step=dt)
+            sim.dampen(rod).using(
+                ea.AnalyticalLinearDamper,
+                translational_damping_constant=_uniform_or_array(spec.damping),
+                rotational_damping_constant=_uniform_or_array(spec.rotational_damping),
+                time_step=dt,
+            )
     for jt in builder._joints:
         connect = sim.connect(rods[jt.rod_a], rods[jt.rod_b], jt.node_a, jt.node_b)
         if np.any(jt.rest_offset != 0.0):
@@ -229,7 +274,8 @@ def pyelastica_from_builder(builder: RodAssemblyBuilder, dt: float, activation=N
             connect.using(ea.FreeJoint, k=jt.stiffness, nu=jt.damping)
     for sp in builder._springs:
         sim.connect(rods[sp.rod_a], rods[sp.rod_b], sp.element_a, sp.element_b).using(
-            ea.FixedJoint, k=0.0, nu=0.0, kt=sp.stiffness, nut=sp.damping, rest_rotation_matrix=sp.rest_rotation)
+            ea.FixedJoint, k=0.0, nu=0.0, kt=sp.stiffness, nut=sp.damping, rest_rotation_matrix=sp.rest_rotation
+        )
     for m, spec in enumerate(muscles):
         sim.add_forcing_to(rods[spec.rod]).using(_MuscleTension, force=act[m] * lam[m] * spec.area)
     sim.finalize()
@@ -257,8 +303,14 @@ def pyelastica_worm(activation, dt: float, config=None, force_ceiling=None):
     top = [j for j in parts["junctions"] if j["level"] == config.levels - 1]
 
     def terminus() -> np.ndarray:
-        pts = [0.5 * (rods[j["right_rod"]].position_collection[:, j["node"]]
-                      + rods[j["left_rod"]].position_collection[:, j["node"]]) for j in top]
+        pts = [
+            0.5
+            * (
+                rods[j["right_rod"]].position_collection[:, j["node"]]
+                + rods[j["left_rod"]].position_collection[:, j["node"]]
+            )
+            for j in top
+        ]
         return np.mean(pts, axis=0)
 
     return sim, rods, stepper, terminus
@@ -276,9 +328,13 @@ def crossing_helices_builder(*, rotational_spring: bool = False) -> RodAssemblyB
     right, left = full._rods[parts["right"][0]], full._rods[parts["left"][1]]
     n1, n2 = cfg.level_nodes[1], cfg.level_nodes[2]
     b = RodAssemblyBuilder()
-    structure = dict(radius=cfg.structure_radius, density=cfg.structure_density,
-                     youngs_modulus=cfg.structure_youngs_modulus, poisson_ratio=cfg.structure_poisson_ratio,
-                     damping=cfg.structure_damping)
+    structure = dict(
+        radius=cfg.structure_radius,
+        density=cfg.structure_density,
+        youngs_modulus=cfg.structure_youngs_modulus,
+        poisson_ratio=cfg.structure_poisson_ratio,
+        damping=cfg.structure_damping,
+    )
     r = b.add_rod(right.nodes, directors=right.directors, name="right0", **structure)
     l_ = b.add_rod(left.nodes, directors=left.directors, name="left1", **structure)
     for rod in (r, l_):
@@ -287,9 +343,16 @@ def crossing_helices_builder(*, rotational_spring: bool = False) -> RodAssemblyB
     b.add_joint(r, n1, l_, n1, stiffness=k, damping=nu)
     xa, xb = right.nodes[n1], left.nodes[n2]
     s = np.linspace(0.0, 1.0, cfg.muscle_elements + 1)[:, None]
-    m = b.add_rod(xa * (1 - s) + xb * s, radius=cfg.muscle_radius, density=cfg.muscle_density,
-                  youngs_modulus=cfg.muscle_youngs_modulus, poisson_ratio=cfg.muscle_poisson_ratio,
-                  damping=cfg.muscle_damping, normal=np.cross(xb - xa, [0.0, 0.0, 1.0]), name="muscle")
+    m = b.add_rod(
+        xa * (1 - s) + xb * s,
+        radius=cfg.muscle_radius,
+        density=cfg.muscle_density,
+        youngs_modulus=cfg.muscle_youngs_modulus,
+        poisson_ratio=cfg.muscle_poisson_ratio,
+        damping=cfg.muscle_damping,
+        normal=np.cross(xb - xa, [0.0, 0.0, 1.0]),
+        name="muscle",
+    )
     b.add_muscle(m, force_ceiling=cfg.force_ceiling)
     b.add_joint(m, 0, r, n1, stiffness=k, damping=nu)
     b.add_joint(m, -1, l_, n2, stiffness=k, damping=nu)
@@ -311,15 +374,17 @@ def _check_name(name: str) -> None:
         raise ValueError(f"unknown cross-check case {name!r}; expected one of {CROSS_CHECK_CASES}")
 
 
-def warpworm_cross_check(name: str, *, dtype: str = "float64", device: str = "cpu",
-                         path: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+def warpworm_cross_check(
+    name: str, *, dtype: str = "float64", device: str = "cpu", path: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """warpworm's side of cross-check case ``name`` (as :func:`pyelastica_cross_check`): the node
     positions ``(nodes, 3)`` [m, float64] at the end of the case, and the rest positions
     (``path``: the solver's, default the device's -- the episode kernel on CUDA)."""
     _check_name(name)
     if name in ("cantilever", "helix"):
-        model, solver, state, control = build_warpworm((cantilever_case if name == "cantilever" else helix_case)(),
-                                                       dtype=dtype, device=device, path=path)
+        model, solver, state, control = build_warpworm(
+            (cantilever_case if name == "cantilever" else helix_case)(), dtype=dtype, device=device, path=path
+        )
         steps = CROSS_CHECK_ROD_STEPS
     else:
         model = crossing_helices_builder(rotational_spring=name == "crossing1").finalize(dtype=dtype, device=device)

@@ -167,10 +167,18 @@ class SnakeSettings:
     def as_dict(self) -> dict:
         """JSON-ready: the fields plus the derived numbers."""
         out = asdict(self)
-        out.update(base_radius=self.base_radius, shear_modulus=self.shear_modulus, mu=self.mu,
-                   kinetic_mu_array=self.kinetic_mu_array.tolist(), static_mu_array=self.static_mu_array.tolist(),
-                   wave_number=self.wave_number, final_time=self.final_time, total_steps=self.total_steps,
-                   step_dt=self.step_dt, step_skip=self.step_skip)
+        out.update(
+            base_radius=self.base_radius,
+            shear_modulus=self.shear_modulus,
+            mu=self.mu,
+            kinetic_mu_array=self.kinetic_mu_array.tolist(),
+            static_mu_array=self.static_mu_array.tolist(),
+            wave_number=self.wave_number,
+            final_time=self.final_time,
+            total_steps=self.total_steps,
+            step_dt=self.step_dt,
+            step_skip=self.step_skip,
+        )
         return out
 
 
@@ -221,8 +229,10 @@ def average_speed(times, center_of_mass, velocity_center_of_mass, period: float)
     avg_velocity = np.asarray(velocity_center_of_mass, dtype=np.float64)
     center_of_mass = np.asarray(center_of_mass, dtype=np.float64)
     if avg_velocity.shape != center_of_mass.shape or center_of_mass.shape != (time_per_period.shape[0], 3):
-        raise ValueError(f"average_speed: times {time_per_period.shape}, center_of_mass {center_of_mass.shape} and "
-                         f"velocity_center_of_mass {avg_velocity.shape} must be (K,), (K, 3), (K, 3)")
+        raise ValueError(
+            f"average_speed: times {time_per_period.shape}, center_of_mass {center_of_mass.shape} and "
+            f"velocity_center_of_mass {avg_velocity.shape} must be (K,), (K, 3), (K, 3)"
+        )
     period_step = int(1.0 / (time_per_period[-1] - time_per_period[-2]))
     number_of_period = int(time_per_period[-1])
     if number_of_period - 2 <= 0:
@@ -230,8 +240,8 @@ def average_speed(times, center_of_mass, velocity_center_of_mass, period: float)
     center_of_mass_averaged_over_one_period = np.zeros((number_of_period - 2, 3))
     for i in range(1, number_of_period - 1):
         center_of_mass_averaged_over_one_period[i - 1] = np.mean(
-            center_of_mass[(i + 1) * period_step: (i + 2) * period_step]
-            - center_of_mass[(i + 0) * period_step: (i + 1) * period_step],
+            center_of_mass[(i + 1) * period_step : (i + 2) * period_step]
+            - center_of_mass[(i + 0) * period_step : (i + 1) * period_step],
             axis=0,
         )
     direction_of_rod = np.mean(center_of_mass_averaged_over_one_period, axis=0)
@@ -239,16 +249,29 @@ def average_speed(times, center_of_mass, velocity_center_of_mass, period: float)
     velocity_mag_in_direction_of_rod = np.einsum("ji,i->j", avg_velocity, direction_of_rod)
     velocity_in_direction_of_rod = np.einsum("j,i->ji", velocity_mag_in_direction_of_rod, direction_of_rod)
     velocity_in_rod_roll_dir = avg_velocity - velocity_in_direction_of_rod
-    average_velocity_over_simulation = np.mean(velocity_in_direction_of_rod[period_step * 2:], axis=0)
-    return SnakeSpeed(forward=float(average_velocity_over_simulation[2]),
-                      lateral=float(average_velocity_over_simulation[0]), heading=direction_of_rod,
-                      velocity_along_heading=velocity_in_direction_of_rod,
-                      velocity_across_heading=velocity_in_rod_roll_dir, period_step=period_step,
-                      number_of_period=number_of_period)
+    average_velocity_over_simulation = np.mean(velocity_in_direction_of_rod[period_step * 2 :], axis=0)
+    return SnakeSpeed(
+        forward=float(average_velocity_over_simulation[2]),
+        lateral=float(average_velocity_over_simulation[0]),
+        heading=direction_of_rod,
+        velocity_along_heading=velocity_in_direction_of_rod,
+        velocity_across_heading=velocity_in_rod_roll_dir,
+        period_step=period_step,
+        number_of_period=number_of_period,
+    )
 
 
-RECORD_KEYS = ("time", "step", "position", "velocity", "avg_velocity", "center_of_mass", "curvature", "tangents",
-               "friction")
+RECORD_KEYS = (
+    "time",
+    "step",
+    "position",
+    "velocity",
+    "avg_velocity",
+    "center_of_mass",
+    "curvature",
+    "tangents",
+    "friction",
+)
 """What the example's callback records, in its names: time [s], step, node positions (3, n+1) [m]
 and velocities [m/s], centre-of-mass velocity [m/s] and position [m], curvature kappa (3, n-1)
 [1/m], tangents (3, n), and the axial slip function (3, n) (1 where static friction would act)."""
@@ -289,8 +312,7 @@ class PyElasticaSnake:
         s = settings
         self.settings = s
 
-        class SnakeSimulator(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks,
-                             ea.Contact):
+        class SnakeSimulator(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks, ea.Contact):
             pass
 
         class ContinuumSnakeCallBack(ea.CallBackBaseClass):
@@ -317,34 +339,55 @@ class PyElasticaSnake:
             @staticmethod
             def get_slip_velocity(system) -> np.ndarray:
                 axial_direction = system.tangents
-                element_velocity = _node_to_element_velocity(mass=system.mass,
-                                                             node_velocity_collection=system.velocity_collection)
+                element_velocity = _node_to_element_velocity(
+                    mass=system.mass, node_velocity_collection=system.velocity_collection
+                )
                 velocity_mag_along_axial_direction = _batch_dot(element_velocity, axial_direction)
-                velocity_along_axial_direction = _batch_product_k_ik_to_ik(velocity_mag_along_axial_direction,
-                                                                           axial_direction)
+                velocity_along_axial_direction = _batch_product_k_ik_to_ik(
+                    velocity_mag_along_axial_direction, axial_direction
+                )
                 return _find_slipping_elements(velocity_along_axial_direction, s.slip_velocity_tol)
 
         sim = SnakeSimulator()
         direction = np.array([0.0, 0.0, 1.0])
         normal = np.array([0.0, 1.0, 0.0])
-        rod = ea.CosseratRod.straight_rod(s.n_elem, np.array(s.start, dtype=np.float64), direction, normal,
-                                          s.base_length, s.base_radius, s.density, youngs_modulus=s.youngs_modulus,
-                                          shear_modulus=s.shear_modulus)
+        rod = ea.CosseratRod.straight_rod(
+            s.n_elem,
+            np.array(s.start, dtype=np.float64),
+            direction,
+            normal,
+            s.base_length,
+            s.base_radius,
+            s.density,
+            youngs_modulus=s.youngs_modulus,
+            shear_modulus=s.shear_modulus,
+        )
         sim.append(rod)
         sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, s.gravitational_acc, 0.0]))
-        self.muscle_kwargs = {"base_length": s.base_length, "b_coeff": np.array(s.b_coeff, dtype=np.float64),
-                              "period": s.period, "wave_number": s.wave_number, "phase_shift": s.phase_shift,
-                              "rest_lengths": rod.rest_lengths, "ramp_up_time": s.period, "direction": normal,
-                              "with_spline": True}
+        self.muscle_kwargs = {
+            "base_length": s.base_length,
+            "b_coeff": np.array(s.b_coeff, dtype=np.float64),
+            "period": s.period,
+            "wave_number": s.wave_number,
+            "phase_shift": s.phase_shift,
+            "rest_lengths": rod.rest_lengths,
+            "ramp_up_time": s.period,
+            "direction": normal,
+            "with_spline": True,
+        }
         """The ``MuscleTorques`` keywords."""
         sim.add_forcing_to(rod).using(ea.MuscleTorques, **self.muscle_kwargs)
         plane = ea.Plane(plane_origin=np.array([0.0, -s.base_radius, 0.0]), plane_normal=normal)
         sim.append(plane)
-        self.contact_kwargs = {"k": s.k, "nu": s.nu, "slip_velocity_tol": s.slip_velocity_tol,
-                               "static_mu_array": s.static_mu_array, "kinetic_mu_array": s.kinetic_mu_array}
+        self.contact_kwargs = {
+            "k": s.k,
+            "nu": s.nu,
+            "slip_velocity_tol": s.slip_velocity_tol,
+            "static_mu_array": s.static_mu_array,
+            "kinetic_mu_array": s.kinetic_mu_array,
+        }
         """The ``RodPlaneContactWithAnisotropicFriction`` keywords."""
-        sim.detect_contact_between(rod, plane).using(ea.RodPlaneContactWithAnisotropicFriction,
-                                                     **self.contact_kwargs)
+        sim.detect_contact_between(rod, plane).using(ea.RodPlaneContactWithAnisotropicFriction, **self.contact_kwargs)
         self.damper_kwargs = {"damping_constant": s.damping_constant, "time_step": s.dt}
         """The ``AnalyticalLinearDamper`` keywords (the deprecated protocol)."""
         sim.dampen(rod).using(ea.AnalyticalLinearDamper, **self.damper_kwargs)
@@ -402,9 +445,16 @@ class PyElasticaSnake:
         return SnakeRun(settings=self.settings, record=record, speed=speed, snapshots=snapshots, wall_s=wall)
 
 
-def pyelastica_continuum_snake(b_coeff=OPTIMIZED_B_COEFF, wavelength: float = OPTIMIZED_WAVELENGTH, *,
-                               dt: float = 1e-4, periods: float = 11.0, damping_constant: float = 2e-3,
-                               start=(0.0, 0.0, 0.0), **settings) -> PyElasticaSnake:
+def pyelastica_continuum_snake(
+    b_coeff=OPTIMIZED_B_COEFF,
+    wavelength: float = OPTIMIZED_WAVELENGTH,
+    *,
+    dt: float = 1e-4,
+    periods: float = 11.0,
+    damping_constant: float = 2e-3,
+    start=(0.0, 0.0, 0.0),
+    **settings,
+) -> PyElasticaSnake:
     """PyElastica 1.0's continuum snake as the example sets it up, finalized at t = 0.
 
     ``b_coeff`` [N m] and ``wavelength`` [L]: the muscle wave (default the optimised ones);
@@ -413,9 +463,15 @@ def pyelastica_continuum_snake(b_coeff=OPTIMIZED_B_COEFF, wavelength: float = OP
     ``start`` [m]: the first node (the rod runs along +z from it); any other
     :class:`SnakeSettings` field by keyword. ``.run()`` integrates the example's 11.01 periods.
     """
-    s = SnakeSettings(b_coeff=tuple(float(b) for b in np.asarray(b_coeff).ravel()), wavelength=float(wavelength),
-                      dt=float(dt), periods=float(periods), damping_constant=float(damping_constant),
-                      start=tuple(float(x) for x in start), **settings)
+    s = SnakeSettings(
+        b_coeff=tuple(float(b) for b in np.asarray(b_coeff).ravel()),
+        wavelength=float(wavelength),
+        dt=float(dt),
+        periods=float(periods),
+        damping_constant=float(damping_constant),
+        start=tuple(float(x) for x in start),
+        **settings,
+    )
     return PyElasticaSnake(s)
 
 

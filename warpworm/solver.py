@@ -39,9 +39,9 @@ import warnings
 import numpy as np
 import warp as wp
 
+from .fatigue import MuscleFatigue
 from .kernels import all_kernels
 from .kernels.block_episode import block_episode_kernel, block_episode_shared_bytes
-from .fatigue import MuscleFatigue
 from .kernels.model_arrays import STRUCTS, model_arrays, model_structs
 from .model import Control, Model, State
 
@@ -69,9 +69,16 @@ def episode_shared_bytes(model: Model, *, fatigue: bool = False) -> int:
     """Shared memory [bytes] one block of the episode kernel needs for ``model`` (state and
     intermediates of one world, with the muscles' capacities where ``fatigue``; see
     :func:`warpworm.kernels.block_episode.block_episode_shared_bytes`)."""
-    return block_episode_shared_bytes(np.dtype(model.np_dtype).itemsize, model.node_count, model.element_count,
-                                      model.voronoi_count, model.pair_count, model.spring_count, model.muscle_count,
-                                      fatigue and model.muscle_count > 0)
+    return block_episode_shared_bytes(
+        np.dtype(model.np_dtype).itemsize,
+        model.node_count,
+        model.element_count,
+        model.voronoi_count,
+        model.pair_count,
+        model.spring_count,
+        model.muscle_count,
+        fatigue and model.muscle_count > 0,
+    )
 
 
 def choose_path(model: Model, requested: str | None = None, *, fatigue: bool = False) -> tuple[str, str]:
@@ -108,18 +115,27 @@ def choose_path(model: Model, requested: str | None = None, *, fatigue: bool = F
 _CPU_SHARED_BYTES = 256 * 1024
 
 
-def pack_model_arrays(model: Model, node_damp_factor: wp.array, elem_damp_rate: wp.array, *, dt: float = 0.0,
-                      fatigue: MuscleFatigue | None = None) -> tuple:
+def pack_model_arrays(
+    model: Model,
+    node_damp_factor: wp.array,
+    elem_damp_rate: wp.array,
+    *,
+    dt: float = 0.0,
+    fatigue: MuscleFatigue | None = None,
+) -> tuple:
     """The model's constant arrays as the kernels' three struct arguments (:mod:`warpworm.kernels.model_arrays`):
     rods (with the damping factors of the solver's dt), node pairs and muscles (with the fatigue
     law's constants, ``fatigue_on = 0`` where ``fatigue`` is None), rotational springs."""
     structs = model_structs(model.dtype)
     scalar = model.types.scalar
-    made_here = dict(node_damp_factor=node_damp_factor, elem_damp_rate=elem_damp_rate,
-                     fatigue_on=wp.int32(0 if fatigue is None else 1),
-                     inv_fatigue_time=scalar(0.0 if fatigue is None else 1.0 / fatigue.fatigue_time),
-                     inv_recovery_time=scalar(0.0 if fatigue is None else 1.0 / fatigue.recovery_time),
-                     fatigue_dt=scalar(dt))
+    made_here = dict(
+        node_damp_factor=node_damp_factor,
+        elem_damp_rate=elem_damp_rate,
+        fatigue_on=wp.int32(0 if fatigue is None else 1),
+        inv_fatigue_time=scalar(0.0 if fatigue is None else 1.0 / fatigue.fatigue_time),
+        inv_recovery_time=scalar(0.0 if fatigue is None else 1.0 / fatigue.recovery_time),
+        fatigue_dt=scalar(dt),
+    )
     out = []
     for key, name in STRUCTS.items():
         struct = getattr(structs, name)()
@@ -189,9 +205,18 @@ class RodSolver:
             the same law); None (default): no fatigue, the capacity is neither read nor changed.
     """
 
-    def __init__(self, model: Model, *, dt: float, use_graph: bool | None = None, check_stability: bool = True,
-                 path: str | None = None, block_dim: int | None = None, fatigue: MuscleFatigue | None = None,
-                 blocks_per_sm: int = 1):
+    def __init__(
+        self,
+        model: Model,
+        *,
+        dt: float,
+        use_graph: bool | None = None,
+        check_stability: bool = True,
+        path: str | None = None,
+        block_dim: int | None = None,
+        fatigue: MuscleFatigue | None = None,
+        blocks_per_sm: int = 1,
+    ):
         if fatigue is not None and not isinstance(fatigue, MuscleFatigue):
             raise TypeError(f"fatigue must be a warpworm.MuscleFatigue or None, got {type(fatigue).__name__}")
         self.fatigue = fatigue if model.muscle_count else None
@@ -208,7 +233,9 @@ class RodSolver:
         if check_stability and self.dt > STABILITY_MARGIN_FRACTION * self.dt_estimate:
             warnings.warn(
                 f"dt = {self.dt:.3g} s leaves less than a 2x margin to the stability limit "
-                f"~{self.dt_estimate:.3g} s of this model", UserWarning, stacklevel=2,
+                f"~{self.dt_estimate:.3g} s of this model",
+                UserWarning,
+                stacklevel=2,
             )
         self.use_graph = True if use_graph is None else bool(use_graph)
         self.path, self.path_reason = choose_path(model, path, fatigue=self.fatigue is not None)
@@ -222,8 +249,17 @@ class RodSolver:
         self._episode = None
         if self.path == "episode":
             self._episode = block_episode_kernel(
-                model.dtype, model.node_count, model.element_count, model.voronoi_count, model.pair_count,
-                model.spring_count, model.muscle_count, self.block_dim, self.fatigue is not None, self.blocks_per_sm)
+                model.dtype,
+                model.node_count,
+                model.element_count,
+                model.voronoi_count,
+                model.pair_count,
+                model.spring_count,
+                model.muscle_count,
+                self.block_dim,
+                self.fatigue is not None,
+                self.blocks_per_sm,
+            )
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
@@ -247,12 +283,14 @@ class RodSolver:
         self.spring_couple_b = wp.zeros((Wc, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
         h = model.host
         np_t = model.np_dtype
-        self.node_damp_factor = wp.array(np.exp(-h.node_damping * self.dt / h.node_mass).astype(np_t),
-                                         dtype=t.scalar, device=dev)
+        self.node_damp_factor = wp.array(
+            np.exp(-h.node_damping * self.dt / h.node_mass).astype(np_t), dtype=t.scalar, device=dev
+        )
         damp_rate = -h.elem_rot_damping[:, None] * self.dt / h.inertia_diag
         self.elem_damp_rate = wp.array(damp_rate.astype(np_t), dtype=t.vec3, device=dev)
-        self._rods, self._pairs, self._springs = pack_model_arrays(model, self.node_damp_factor, self.elem_damp_rate,
-                                                                   dt=self.dt, fatigue=self.fatigue)
+        self._rods, self._pairs, self._springs = pack_model_arrays(
+            model, self.node_damp_factor, self.elem_damp_rate, dt=self.dt, fatigue=self.fatigue
+        )
         self._graphs: dict = {}
 
     # ---------------------------------------------------------------- stepping
@@ -261,20 +299,27 @@ class RodSolver:
         if state.x.shape != (m.num_worlds, m.node_count) or state.Q.shape != (m.num_worlds, m.element_count):
             raise ValueError("state: shapes do not match this solver's model (use model.state())")
         if control.node_forces.shape != (m.num_worlds, m.node_count) or control.element_couples.shape != (
-            m.num_worlds, m.element_count
+            m.num_worlds,
+            m.element_count,
         ):
             raise ValueError("control: shapes do not match this solver's model (use model.control())")
-        if control.activation.shape != (m.num_worlds, m.muscle_count) or state.muscle_strain_max.shape != (
-            m.num_worlds, m.muscle_count
-        ) or state.muscle_capacity.shape != (m.num_worlds, m.muscle_count):
+        if (
+            control.activation.shape != (m.num_worlds, m.muscle_count)
+            or state.muscle_strain_max.shape != (m.num_worlds, m.muscle_count)
+            or state.muscle_capacity.shape != (m.num_worlds, m.muscle_count)
+        ):
             raise ValueError("state/control: muscle arrays do not match this solver's model")
         if state.x.device != wp.get_device(m.device) or control.node_forces.device != wp.get_device(m.device):
             raise ValueError(f"state/control must live on the model's device {m.device}")
 
     def _kinematic_half_step(self, state: State) -> None:
         m = self.model
-        wp.launch(self._int.kinematic_half_step, dim=(m.num_worlds, m.element_count), device=m.device, inputs=[
-            m.types.scalar(0.5 * self.dt), self._rods, state.x, state.v, state.Q, state.omega])
+        wp.launch(
+            self._int.kinematic_half_step,
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[m.types.scalar(0.5 * self.dt), self._rods, state.x, state.v, state.Q, state.omega],
+        )
 
     def _loads_and_kick(self, state: State, control: Control, drift: float) -> None:
         """Internal loads at the midpoint, then kick + damping + a drift of ``drift`` seconds."""
@@ -286,8 +331,12 @@ class RodSolver:
             self._launch_dynamic(state, control, drift)
         if self.fatigue is not None:
             m = self.model
-            wp.launch(self._fatigue.advance_capacity, dim=(m.num_worlds, m.muscle_count), device=m.device,
-                      inputs=[self._pairs, control.activation, state.muscle_capacity])
+            wp.launch(
+                self._fatigue.advance_capacity,
+                dim=(m.num_worlds, m.muscle_count),
+                device=m.device,
+                inputs=[self._pairs, control.activation, state.muscle_capacity],
+            )
 
     def _launch_connections(self, state: State, control: Control) -> None:
         """Node-pair forces and rotational-spring couples at the midpoint (per-rod path)."""
@@ -298,26 +347,59 @@ class RodSolver:
         """Joint and muscle forces of every node pair (none launched for a model without pairs)."""
         m = self.model
         if m.pair_count:
-            wp.launch(self._loads.pair_forces, dim=(m.num_worlds, m.pair_count), device=m.device, inputs=[
-                self._pairs, state.x, state.v, control.activation, control.force_ceiling, self.pair_force,
-                state.muscle_strain_max, state.muscle_capacity])
+            wp.launch(
+                self._loads.pair_forces,
+                dim=(m.num_worlds, m.pair_count),
+                device=m.device,
+                inputs=[
+                    self._pairs,
+                    state.x,
+                    state.v,
+                    control.activation,
+                    control.force_ceiling,
+                    self.pair_force,
+                    state.muscle_strain_max,
+                    state.muscle_capacity,
+                ],
+            )
 
     def _launch_spring_couples(self, state: State) -> None:
         """Rotational-spring couples of every element pair (none launched for a model without springs)."""
         m = self.model
         if m.spring_count:
-            wp.launch(self._joints.element_pair_couples, dim=(m.num_worlds, m.spring_count), device=m.device, inputs=[
-                self._springs, state.Q, state.omega, self.spring_couple_a, self.spring_couple_b])
+            wp.launch(
+                self._joints.element_pair_couples,
+                dim=(m.num_worlds, m.spring_count),
+                device=m.device,
+                inputs=[self._springs, state.Q, state.omega, self.spring_couple_a, self.spring_couple_b],
+            )
 
     def _launch_rod_substep(self, state: State, control: Control, drift: float) -> None:
         """Loads, kick, clamp, damp and drift by ``drift`` seconds, one thread per rod."""
         m = self.model
         scalar = m.types.scalar
         kernel = self._int.rod_substeps[(m.pair_count > 0, m.spring_count > 0)]
-        wp.launch(kernel, dim=(m.num_worlds, len(m.rods)), device=m.device, inputs=[
-            scalar(self.dt), scalar(drift), self._rods, self._pairs, self._springs, control.node_forces,
-            control.element_couples, self.pair_force, self.spring_couple_a, self.spring_couple_b,
-            state.x, state.v, state.Q, state.omega])
+        wp.launch(
+            kernel,
+            dim=(m.num_worlds, len(m.rods)),
+            device=m.device,
+            inputs=[
+                scalar(self.dt),
+                scalar(drift),
+                self._rods,
+                self._pairs,
+                self._springs,
+                control.node_forces,
+                control.element_couples,
+                self.pair_force,
+                self.spring_couple_a,
+                self.spring_couple_b,
+                state.x,
+                state.v,
+                state.Q,
+                state.omega,
+            ],
+        )
 
     def _launch_loads(self, state: State, control: Control) -> None:
         """The load pass (fused, or its three passes with ``path="passes_unfused"``), plus the
@@ -325,18 +407,56 @@ class RodSolver:
         m = self.model
         W, E, dev = m.num_worlds, m.element_count, m.device
         if self.path == "passes":
-            wp.launch(self._loads.substep_loads, dim=(W, max(E, m.pair_count)), device=dev, inputs=[
-                wp.int32(E), wp.int32(m.pair_count), self._rods, self._pairs, state.x, state.v, state.Q, state.omega,
-                control.activation, control.force_ceiling, self.elem_stress, self.elem_couple, self.elem_dilatation,
-                self.vor_bend, self.vor_twist, self.pair_force, state.muscle_strain_max, state.muscle_capacity])
+            wp.launch(
+                self._loads.substep_loads,
+                dim=(W, max(E, m.pair_count)),
+                device=dev,
+                inputs=[
+                    wp.int32(E),
+                    wp.int32(m.pair_count),
+                    self._rods,
+                    self._pairs,
+                    state.x,
+                    state.v,
+                    state.Q,
+                    state.omega,
+                    control.activation,
+                    control.force_ceiling,
+                    self.elem_stress,
+                    self.elem_couple,
+                    self.elem_dilatation,
+                    self.vor_bend,
+                    self.vor_twist,
+                    self.pair_force,
+                    state.muscle_strain_max,
+                    state.muscle_capacity,
+                ],
+            )
         else:
             L = self._loads
-            wp.launch(L.element_loads, dim=(W, E), device=dev, inputs=[
-                self._rods, state.x, state.v, state.Q, state.omega,
-                self.elem_stress, self.elem_couple, self.elem_dilatation, self.elem_length])
+            wp.launch(
+                L.element_loads,
+                dim=(W, E),
+                device=dev,
+                inputs=[
+                    self._rods,
+                    state.x,
+                    state.v,
+                    state.Q,
+                    state.omega,
+                    self.elem_stress,
+                    self.elem_couple,
+                    self.elem_dilatation,
+                    self.elem_length,
+                ],
+            )
             if m.voronoi_count:
-                wp.launch(L.voronoi_loads, dim=(W, m.voronoi_count), device=dev, inputs=[
-                    self._rods, state.Q, self.elem_length, self.vor_bend, self.vor_twist])
+                wp.launch(
+                    L.voronoi_loads,
+                    dim=(W, m.voronoi_count),
+                    device=dev,
+                    inputs=[self._rods, state.Q, self.elem_length, self.vor_bend, self.vor_twist],
+                )
             self._launch_pair_forces(state, control)
         self._launch_spring_couples(state)
 
@@ -345,25 +465,71 @@ class RodSolver:
         m = self.model
         scalar = m.types.scalar
         kernel = self._int.dynamic_steps[(m.pair_count > 0, m.spring_count > 0)]
-        wp.launch(kernel, dim=(m.num_worlds, m.element_count), device=m.device, inputs=[
-            scalar(self.dt), scalar(drift), self._rods, self._pairs, self._springs, control.node_forces,
-            control.element_couples, self.pair_force, self.spring_couple_a, self.spring_couple_b,
-            self.elem_stress, self.elem_couple, self.elem_dilatation, self.vor_bend, self.vor_twist,
-            state.x, state.v, state.Q, state.omega])
+        wp.launch(
+            kernel,
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[
+                scalar(self.dt),
+                scalar(drift),
+                self._rods,
+                self._pairs,
+                self._springs,
+                control.node_forces,
+                control.element_couples,
+                self.pair_force,
+                self.spring_couple_a,
+                self.spring_couple_b,
+                self.elem_stress,
+                self.elem_couple,
+                self.elem_dilatation,
+                self.vor_bend,
+                self.vor_twist,
+                state.x,
+                state.v,
+                state.Q,
+                state.omega,
+            ],
+        )
 
     def _flag_nonfinite(self, state: State) -> None:
         m, a = self.model, self.model.arrays
-        wp.launch(self._obs.flag_nonfinite, dim=(m.num_worlds, m.element_count), device=m.device, inputs=[
-            a.elem_node0, a.elem_vor_next, state.x, state.v, state.Q, state.omega, state.nonfinite])
+        wp.launch(
+            self._obs.flag_nonfinite,
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[a.elem_node0, a.elem_vor_next, state.x, state.v, state.Q, state.omega, state.nonfinite],
+        )
 
     def _launch_episode(self, state: State, control: Control, num_substeps: int) -> None:
         """The whole call in one launch of the episode kernel (one block per world)."""
         m = self.model
         scalar = m.types.scalar
-        wp.launch_tiled(self._episode, dim=(m.num_worlds,), block_dim=self.block_dim, device=m.device, inputs=[
-            wp.int32(num_substeps), scalar(self.dt), scalar(0.5 * self.dt), self._rods, self._pairs, self._springs,
-            control.node_forces, control.element_couples, control.activation, control.force_ceiling,
-            state.x, state.v, state.Q, state.omega, state.muscle_strain_max, state.muscle_capacity, state.nonfinite])
+        wp.launch_tiled(
+            self._episode,
+            dim=(m.num_worlds,),
+            block_dim=self.block_dim,
+            device=m.device,
+            inputs=[
+                wp.int32(num_substeps),
+                scalar(self.dt),
+                scalar(0.5 * self.dt),
+                self._rods,
+                self._pairs,
+                self._springs,
+                control.node_forces,
+                control.element_couples,
+                control.activation,
+                control.force_ceiling,
+                state.x,
+                state.v,
+                state.Q,
+                state.omega,
+                state.muscle_strain_max,
+                state.muscle_capacity,
+                state.nonfinite,
+            ],
+        )
 
     def _run(self, state: State, control: Control, num_substeps: int) -> None:
         if self.path == "episode":
@@ -423,8 +589,9 @@ class RodSolver:
             raise RuntimeError("time_per_substep: a world went non-finite; the timing is meaningless")
         return wall / done
 
-    def advance(self, state: State, control: Control, duration: float, *, substeps_per_call: int = 1000,
-                progress: bool = False) -> int:
+    def advance(
+        self, state: State, control: Control, duration: float, *, substeps_per_call: int = 1000, progress: bool = False
+    ) -> int:
         """Advance by ``duration`` seconds (rounded to whole substeps); returns the substeps run."""
         total = int(round(duration / self.dt))
         if total < 0:

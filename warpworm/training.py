@@ -58,9 +58,20 @@ import numpy as np
 
 from .host import describe_host
 from .rundir import NoReadableCheckpoint, WriteFailed, writer_lock
-from .rundir.files import (Unreadable, newest_readable, read_bytes, read_npz, read_sb3_zip, read_torch,
-                           rewrite_csv_atomic, save_npy_atomic, save_sb3_atomic, savez_atomic, set_aside,
-                           write_text_atomic)
+from .rundir.files import (
+    Unreadable,
+    newest_readable,
+    read_bytes,
+    read_npz,
+    read_sb3_zip,
+    read_torch,
+    rewrite_csv_atomic,
+    save_npy_atomic,
+    save_sb3_atomic,
+    savez_atomic,
+    set_aside,
+    write_text_atomic,
+)
 from .rundir.resume import append_history, check_resume, experiment_differences
 from .task import WormReachVectorEnv
 from .task.sb3 import SB3WormVecEnv
@@ -113,8 +124,10 @@ class RunConfig:
         if self.learner not in LEARNERS:
             raise ValueError(f"learner must be one of {', '.join(LEARNERS)}, got {self.learner!r}")
         if self.learner == "batched" and (self.num_envs != 1 or self.normalize):
-            raise ValueError("the batched learner trains one agent on one env without VecNormalize "
-                             f"(got num_envs={self.num_envs}, normalize={self.normalize}); use the sb3 learner")
+            raise ValueError(
+                "the batched learner trains one agent on one env without VecNormalize "
+                f"(got num_envs={self.num_envs}, normalize={self.normalize}); use the sb3 learner"
+            )
         return self
 
 
@@ -149,9 +162,18 @@ def _csv_header(muscles: int) -> list[str]:
 def _make_env(cfg: RunConfig):
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive, device=cfg.device,
-                             dtype=cfg.dtype, control_steps=cfg.control_steps,
-                             episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue)
+    env = WormReachVectorEnv(
+        cfg.num_envs,
+        targets=cfg.corner,
+        adaptive=cfg.adaptive,
+        device=cfg.device,
+        dtype=cfg.dtype,
+        control_steps=cfg.control_steps,
+        episode_duration=cfg.episode_duration,
+        seed=cfg.seed,
+        atrophy=cfg.atrophy,
+        fatigue=cfg.fatigue,
+    )
     venv = VecMonitor(SB3WormVecEnv(env))
     if cfg.normalize:
         venv = VecNormalize(venv)
@@ -215,13 +237,17 @@ def _resume_point(run_dir: Path, cfg: RunConfig) -> tuple[_Checkpoint | None, di
     if ckpt is None and bad:
         raise NoReadableCheckpoint(
             f"{run_dir}: no checkpoint can be read ({'; '.join(str(e) for _, e in bad)}); nothing was changed. "
-            "Restore a good copy of a checkpoint's files, or start a new run in another --out")
+            "Restore a good copy of a checkpoint's files, or start a new run in another --out"
+        )
     if bad:
         for m, _ in bad:
             set_aside(_checkpoint_files(run_dir, m), run_dir / "checkpoints" / "unreadable")
-        print(f"warpworm train: {run_dir}: {'; '.join(f'checkpoint {m} cannot be read ({e})' for m, e in bad)}; "
-              f"resuming from checkpoint {n}; the unreadable files are kept in {run_dir}/checkpoints/unreadable/",
-              file=sys.stderr, flush=True)
+        print(
+            f"warpworm train: {run_dir}: {'; '.join(f'checkpoint {m} cannot be read ({e})' for m, e in bad)}; "
+            f"resuming from checkpoint {n}; the unreadable files are kept in {run_dir}/checkpoints/unreadable/",
+            file=sys.stderr,
+            flush=True,
+        )
     return ckpt, {str(m): str(e) for m, e in bad}
 
 
@@ -253,8 +279,14 @@ class _EpisodeLog:
     def add(self, env_index: int, info: dict, logger) -> None:
         """One finished episode (``info``: SB3's per-env info of its last step, see
         :func:`~warpworm.task.sb3.sb3_infos`)."""
-        row = [self.episodes, int(env_index), f"{info['reward']:.17g}", f"{info['distance']:.17g}",
-               int(info["success_tier"]), int(info["unstable"])]
+        row = [
+            self.episodes,
+            int(env_index),
+            f"{info['reward']:.17g}",
+            f"{info['distance']:.17g}",
+            int(info["success_tier"]),
+            int(info["unstable"]),
+        ]
         for key in ("lambda", "activation", "strain", "force"):
             row += [f"{v:.17g}" for v in np.asarray(info[key])]
         self.writer.writerow(row)
@@ -302,13 +334,25 @@ class _Recorder:
 
         cfg = self.cfg
         if self.env is None:
-            self.env = WormReachVectorEnv(1, targets=cfg.corner, adaptive=False, device=cfg.device,
-                                          dtype=cfg.dtype, control_steps=cfg.control_steps,
-                                          episode_duration=cfg.episode_duration, fatigue=cfg.fatigue)
+            self.env = WormReachVectorEnv(
+                1,
+                targets=cfg.corner,
+                adaptive=False,
+                device=cfg.device,
+                dtype=cfg.dtype,
+                control_steps=cfg.control_steps,
+                episode_duration=cfg.episode_duration,
+                fatigue=cfg.fatigue,
+            )
         now = train_env.get_state()
         self.env.set_state({k: now[k][:1] for k in ("ceilings", "prev_action", "capacity") if k in now})
-        traj = record_rollout(self.env, policy, episodes=1, frame_stride=10,
-                              metadata=dict(run=str(self.run_dir), seed=cfg.seed, corner=cfg.corner, episode=episodes))
+        traj = record_rollout(
+            self.env,
+            policy,
+            episodes=1,
+            frame_stride=10,
+            metadata=dict(run=str(self.run_dir), seed=cfg.seed, corner=cfg.corner, episode=episodes),
+        )
         (self.run_dir / "recordings").mkdir(exist_ok=True)
         stem = self.run_dir / "recordings" / f"episode_{episodes:07d}"
         if "rrd" in cfg.record_formats:
@@ -359,11 +403,17 @@ def _train_locked(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool) -
     start = 0 if ckpt is None else ckpt.episodes
     (run_dir / "checkpoints").mkdir(exist_ok=True)
     write_text_atomic(run_dir / "run.json", json.dumps(dataclasses.asdict(cfg), indent=2))
-    append_history(run_dir, "resume" if resume else "start", start, device=cfg.device, changed=changed,
-                   fell_back=fell_back)
+    append_history(
+        run_dir, "resume" if resume else "start", start, device=cfg.device, changed=changed, fell_back=fell_back
+    )
     if ckpt is not None:
-        env.set_state({k: ckpt.env_state[k] for k in ("ceilings", "prev_action", "episodes_done", "capacity")
-                       if k in ckpt.env_state})
+        env.set_state(
+            {
+                k: ckpt.env_state[k]
+                for k in ("ceilings", "prev_action", "episodes_done", "capacity")
+                if k in ckpt.env_state
+            }
+        )
     log = _EpisodeLog(cfg, run_dir, start, env.muscle_count, progress)
     learn = _learn_batched if cfg.learner == "batched" else _learn_sb3
     try:
@@ -375,21 +425,28 @@ def _train_locked(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool) -
         save_npy_atomic(run_dir / "ceilings.npy", env.ceilings)
         savez_atomic(run_dir / "final_state.npz", env.get_state())
         summary = summarize(run_dir)
-        summary.update(wall_s=time.perf_counter() - t0, learner=cfg.learner, **extra,
-                       host=describe_host(str(env.device)))
+        summary.update(
+            wall_s=time.perf_counter() - t0, learner=cfg.learner, **extra, host=describe_host(str(env.device))
+        )
         write_text_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
     except OSError as err:
-        newest = (f"its newest checkpoint, at {log.last_ckpt} episodes, is intact" if log.last_ckpt
-                  else "it has no checkpoint yet")
-        raise WriteFailed(f"could not write to {run_dir} ({err.strerror or err}); {newest}: free space or fix "
-                          f"the permission, then continue with warpworm train --resume --out {run_dir}") from err
+        newest = (
+            f"its newest checkpoint, at {log.last_ckpt} episodes, is intact"
+            if log.last_ckpt
+            else "it has no checkpoint yet"
+        )
+        raise WriteFailed(
+            f"could not write to {run_dir} ({err.strerror or err}); {newest}: free space or fix "
+            f"the permission, then continue with warpworm train --resume --out {run_dir}"
+        ) from err
     finally:
         log.close()
     return summary
 
 
-def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint | None, log: _EpisodeLog,
-               recorder: _Recorder):
+def _learn_sb3(
+    cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint | None, log: _EpisodeLog, recorder: _Recorder
+):
     """SB3's ``PPO.learn`` on the run's env; returns (the model, {})."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -400,16 +457,24 @@ def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint | Non
         if cfg.normalize:
             inner, venv = venv.venv, ckpt.vecnormalize
             venv.set_venv(inner)
-        model = PPO.load(io.BytesIO(ckpt.model_zip), env=venv, device=cfg.policy_device,
-                         tensorboard_log=str(run_dir / "tb"))
+        model = PPO.load(
+            io.BytesIO(ckpt.model_zip), env=venv, device=cfg.policy_device, tensorboard_log=str(run_dir / "tb")
+        )
         set_random_seed(cfg.seed + log.episodes)
     else:
         with warnings.catch_warnings():
             # SB3 warns that batch_size 64 is no factor of n_steps * n_envs (2 with the paper's n_steps=2
             # and one env): that is the paper's setting (SB3's defaults); each epoch is one mini-batch
             warnings.filterwarnings("ignore", message=_MINI_BATCH_WARNING, category=UserWarning)
-            model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, seed=cfg.seed, device=cfg.policy_device,
-                        tensorboard_log=str(run_dir / "tb"), verbose=0)
+            model = PPO(
+                "MlpPolicy",
+                venv,
+                n_steps=cfg.n_steps,
+                seed=cfg.seed,
+                device=cfg.policy_device,
+                tensorboard_log=str(run_dir / "tb"),
+                verbose=0,
+            )
 
     def save_model(stem: Path) -> None:
         save_sb3_atomic(model, stem.with_suffix(".zip"))
@@ -438,13 +503,19 @@ def _learn_sb3(cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint | Non
     remaining = cfg.episodes - log.episodes
     total = model.num_timesteps + (remaining + cfg.n_steps * cfg.num_envs) * cfg.control_steps
     if remaining > 0:
-        model.learn(total_timesteps=total, callback=_Callback(), reset_num_timesteps=ckpt is None,
-                    tb_log_name="ppo", progress_bar=False)
+        model.learn(
+            total_timesteps=total,
+            callback=_Callback(),
+            reset_num_timesteps=ckpt is None,
+            tb_log_name="ppo",
+            progress_bar=False,
+        )
     return model, {}
 
 
-def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint | None, log: _EpisodeLog,
-                   recorder: _Recorder):
+def _learn_batched(
+    cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint | None, log: _EpisodeLog, recorder: _Recorder
+):
     """The run's agent as a one-agent :class:`~warpworm.learners.BatchedPPO`, on the simulation's
     device when that is CUDA: SB3's ``learn`` loop step for step (the same transitions, stop,
     checkpoint and recording points). Returns (the agent as SB3's ``PPO``, the time split)."""
@@ -457,8 +528,14 @@ def _learn_batched(cfg: RunConfig, run_dir: Path, env, venv, ckpt: _Checkpoint |
     device = BatchedPPO.device_for(env.device)
     # SB3's learn(total_timesteps) from a fresh start sets the schedules' progress
     total = (cfg.episodes + cfg.n_steps) * cfg.control_steps
-    learner = BatchedPPO(env.single_observation_space, env.single_action_space, [cfg.seed], device=device,
-                         total_timesteps=total, ppo_kwargs=dict(n_steps=cfg.n_steps))
+    learner = BatchedPPO(
+        env.single_observation_space,
+        env.single_action_space,
+        [cfg.seed],
+        device=device,
+        total_timesteps=total,
+        ppo_kwargs=dict(n_steps=cfg.n_steps),
+    )
     if ckpt is not None:
         learner.load_state_dict(ckpt.learner_state)
         learner.total_timesteps = total
@@ -519,11 +596,14 @@ def summarize(run_dir: str | Path) -> dict:
     r, d = ep["reward"], ep["distance_m"]
     k = min(100, len(r))
     finite = np.isfinite(d)
-    return dict(episodes=int(len(r)), first100_mean_reward=float(r[:k].mean()) if k else None,
-                last100_mean_reward=float(r[-k:].mean()) if k else None,
-                last100_success_rate=float((ep["success_tier"][-k:] == 2).mean()) if k else None,
-                best_distance_mm=float(1e3 * d[finite].min()) if finite.any() else None,
-                unstable_fraction=float(ep["unstable"].mean()) if k else None)
+    return dict(
+        episodes=int(len(r)),
+        first100_mean_reward=float(r[:k].mean()) if k else None,
+        last100_mean_reward=float(r[-k:].mean()) if k else None,
+        last100_success_rate=float((ep["success_tier"][-k:] == 2).mean()) if k else None,
+        best_distance_mm=float(1e3 * d[finite].min()) if finite.any() else None,
+        unstable_fraction=float(ep["unstable"].mean()) if k else None,
+    )
 
 
 def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: bool | None = None):
@@ -536,9 +616,18 @@ def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: boo
     if not (run_dir / "model.zip").exists():
         raise FileNotFoundError(f"{run_dir}: no trained model (model.zip missing)")
     cfg = load_run_config(run_dir)
-    env = WormReachVectorEnv(cfg.num_envs, targets=cfg.corner, adaptive=cfg.adaptive if adaptive is None else adaptive,
-                             device=device or cfg.device, dtype=cfg.dtype, control_steps=cfg.control_steps,
-                             episode_duration=cfg.episode_duration, seed=cfg.seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue)
+    env = WormReachVectorEnv(
+        cfg.num_envs,
+        targets=cfg.corner,
+        adaptive=cfg.adaptive if adaptive is None else adaptive,
+        device=device or cfg.device,
+        dtype=cfg.dtype,
+        control_steps=cfg.control_steps,
+        episode_duration=cfg.episode_duration,
+        seed=cfg.seed,
+        atrophy=cfg.atrophy,
+        fatigue=cfg.fatigue,
+    )
     final = np.load(run_dir / "final_state.npz", allow_pickle=False)
     env.set_state({k: final[k] for k in ("ceilings", "prev_action", "capacity") if k in final.files})
     model = PPO.load(str(run_dir / "model.zip"), device="cpu")
@@ -581,12 +670,27 @@ def evaluate(run_dir: str | Path, episodes: int = 20, *, device: str | None = No
             distances.append(info.get("distance", np.nan))
             tiers.append(info.get("success_tier", 0))
 
-    rewards, _ = evaluate_policy(model, venv, n_eval_episodes=episodes, deterministic=deterministic,
-                                 return_episode_rewards=True, callback=grab)
+    rewards, _ = evaluate_policy(
+        model, venv, n_eval_episodes=episodes, deterministic=deterministic, return_episode_rewards=True, callback=grab
+    )
     d = np.asarray(distances, dtype=float)
-    return dict(episodes=len(rewards), mean_reward=float(np.mean(rewards)), std_reward=float(np.std(rewards)),
-                mean_distance_mm=float(1e3 * np.nanmean(d)), success_rate=float(np.mean(np.asarray(tiers) == 2)),
-                ceilings_mean=float(lam.mean()))
+    return dict(
+        episodes=len(rewards),
+        mean_reward=float(np.mean(rewards)),
+        std_reward=float(np.std(rewards)),
+        mean_distance_mm=float(1e3 * np.nanmean(d)),
+        success_rate=float(np.mean(np.asarray(tiers) == 2)),
+        ceilings_mean=float(lam.mean()),
+    )
 
 
-__all__ = ["RunConfig", "default_run_dir", "evaluate", "load_policy", "load_run_config", "read_episodes", "summarize", "train"]
+__all__ = [
+    "RunConfig",
+    "default_run_dir",
+    "evaluate",
+    "load_policy",
+    "load_run_config",
+    "read_episodes",
+    "summarize",
+    "train",
+]

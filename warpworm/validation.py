@@ -90,12 +90,26 @@ class Cantilever:
         GI3 = self.shear_modulus * 2 * self.second_moment
         return torque * (self.elements - 1) * self.element_length / GI3
 
-    def build(self, *, num_worlds: int = 1, device: str = "cpu", dtype: str = "float64", damping: float = 0.0,
-              force=(0.0, 0.0, 0.0), couple=(0.0, 0.0, 0.0)):
+    def build(
+        self,
+        *,
+        num_worlds: int = 1,
+        device: str = "cpu",
+        dtype: str = "float64",
+        damping: float = 0.0,
+        force=(0.0, 0.0, 0.0),
+        couple=(0.0, 0.0, 0.0),
+    ):
         """(model, solver, state, control) with a constant tip force [N] and tip couple [N m]."""
         b = RodAssemblyBuilder()
-        rod = b.add_rod(straight_rod_nodes(self.length, self.elements), radius=self.radius, density=self.density,
-                        youngs_modulus=self.youngs_modulus, shear_modulus=self.shear_modulus, damping=damping)
+        rod = b.add_rod(
+            straight_rod_nodes(self.length, self.elements),
+            radius=self.radius,
+            density=self.density,
+            youngs_modulus=self.youngs_modulus,
+            shear_modulus=self.shear_modulus,
+            damping=damping,
+        )
         b.clamp_end(rod)
         b.add_node_force(rod, -1, force)
         b.add_element_couple(rod, -1, couple)
@@ -120,16 +134,25 @@ def end_twist(state) -> float:
     return math.atan2(np.cross(d1_first, d1_last)[2], float(d1_first @ d1_last))
 
 
-def relaxed_response(rod: Cantilever, response, *, device="cpu", dtype="float64", force=(0.0, 0.0, 0.0),
-                     couple=(0.0, 0.0, 0.0), seconds: float = 4.0) -> tuple[float, float, float]:
+def relaxed_response(
+    rod: Cantilever,
+    response,
+    *,
+    device="cpu",
+    dtype="float64",
+    force=(0.0, 0.0, 0.0),
+    couple=(0.0, 0.0, 0.0),
+    seconds: float = 4.0,
+) -> tuple[float, float, float]:
     """Relax the critically damped cantilever under a constant tip load.
 
     Returns ``(mean, first_half, second_half)`` of ``response(state)`` over 40 samples in a
     final 0.4 s window: in float32 the stiff axial modes keep a rounding jitter of some ulps of
     position (~1e-7 m) that the mean removes; the two half-window means show equilibrium.
     """
-    model, solver, state, control = rod.build(device=device, dtype=dtype, damping=rod.critical_damping(),
-                                              force=force, couple=couple)
+    model, solver, state, control = rod.build(
+        device=device, dtype=dtype, damping=rod.critical_damping(), force=force, couple=couple
+    )
     solver.advance(state, control, seconds, substeps_per_call=5000)
     samples = []
     for _ in range(40):

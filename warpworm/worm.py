@@ -140,8 +140,15 @@ class LatticeWormConfig:
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"{path}: unknown config fields {sorted(unknown)}")
-        optional = {"muscle_pairs", "clamp_base", "atrophy_rate", "atrophy_floor", "fatigue_time", "recovery_time",
-                    "rest_interval"}
+        optional = {
+            "muscle_pairs",
+            "clamp_base",
+            "atrophy_rate",
+            "atrophy_floor",
+            "fatigue_time",
+            "recovery_time",
+            "rest_interval",
+        }
         missing = known - set(values) - optional
         if missing:
             raise ValueError(f"{path}: missing config fields {sorted(missing)}")
@@ -179,17 +186,39 @@ class LatticeWormConfig:
     def validated(self) -> "LatticeWormConfig":
         """Raise ValueError naming the first non-physical field; return self."""
         positive = (
-            "turns", "height", "diameter", "structure_radius", "structure_youngs_modulus", "structure_density",
-            "muscle_radius", "muscle_youngs_modulus", "muscle_density", "connection_stiffness", "dt",
-            "episode_duration", "force_ceiling_cap", "fatigue_time", "recovery_time",
+            "turns",
+            "height",
+            "diameter",
+            "structure_radius",
+            "structure_youngs_modulus",
+            "structure_density",
+            "muscle_radius",
+            "muscle_youngs_modulus",
+            "muscle_density",
+            "connection_stiffness",
+            "dt",
+            "episode_duration",
+            "force_ceiling_cap",
+            "fatigue_time",
+            "recovery_time",
         )
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
-        non_negative = ("structure_damping", "muscle_damping", "force_ceiling", "connection_damping",
-                        "strain_coefficient", "force_coefficient", "target_half_width_x", "target_half_width_y",
-                        "target_z_near", "target_z_far", "rest_interval")
+        non_negative = (
+            "structure_damping",
+            "muscle_damping",
+            "force_ceiling",
+            "connection_damping",
+            "strain_coefficient",
+            "force_coefficient",
+            "target_half_width_x",
+            "target_half_width_y",
+            "target_z_near",
+            "target_z_far",
+            "rest_interval",
+        )
         for name in non_negative:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -235,8 +264,11 @@ def _normalise(values: dict) -> dict:
     if out.get("muscle_pairs") is not None:
         out["muscle_pairs"] = tuple(tuple(p) for p in out["muscle_pairs"])
     for name, v in list(out.items()):
-        if isinstance(v, int) and not isinstance(v, bool) and name not in (
-                "helices_per_hand", "structure_elements", "muscle_elements"):
+        if (
+            isinstance(v, int)
+            and not isinstance(v, bool)
+            and name not in ("helices_per_hand", "structure_elements", "muscle_elements")
+        ):
             out[name] = float(v)
     return out
 
@@ -303,8 +335,10 @@ class LatticeWorm:
     @functools.cached_property
     def junction_nodes(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-world node indices of each junction's right- and left-helix node, two ``(J,)`` arrays."""
-        return (np.array([j.right_node for j in self.junctions], dtype=np.int32),
-                np.array([j.left_node for j in self.junctions], dtype=np.int32))
+        return (
+            np.array([j.right_node for j in self.junctions], dtype=np.int32),
+            np.array([j.left_node for j in self.junctions], dtype=np.int32),
+        )
 
     def junction_positions(self, state: State) -> np.ndarray:
         """Junction positions, ``(W, junctions, 3)`` [m]."""
@@ -329,8 +363,12 @@ def named_activation(worm: LatticeWorm, name: str, rng=None) -> np.ndarray:
     if name == "none":
         return np.zeros(M)
     if name == "side":
-        mid = np.array([worm.junctions[m.junction_a].rest_position[0] + worm.junctions[m.junction_b].rest_position[0]
-                        for m in worm.muscles])
+        mid = np.array(
+            [
+                worm.junctions[m.junction_a].rest_position[0] + worm.junctions[m.junction_b].rest_position[0]
+                for m in worm.muscles
+            ]
+        )
         return (mid > 1e-9).astype(float)
     if name == "random":
         return (rng or np.random.default_rng()).uniform(0.0, 1.0, M)
@@ -347,8 +385,9 @@ def named_activation(worm: LatticeWorm, name: str, rng=None) -> np.ndarray:
     try:
         value = float(name)
     except ValueError:
-        raise ValueError(f"unknown activation pattern {name!r} (all, none, side, level:M, muscle:K, random, "
-                         "or a number in [0, 1])") from None
+        raise ValueError(
+            f"unknown activation pattern {name!r} (all, none, side, level:M, muscle:K, random, or a number in [0, 1])"
+        ) from None
     if not 0.0 <= value <= 1.0:
         raise ValueError(f"activation {name!r} must lie in [0, 1]")
     return np.full(M, value)
@@ -376,14 +415,22 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
     R, h = 0.5 * c.diameter, c.height
     level_node = c.level_nodes
     # node heights: uniform within each segment between levels, exactly on the crossings
-    z = np.concatenate([
-        np.linspace(m * h / (L - 1), (m + 1) * h / (L - 1), level_node[m + 1] - level_node[m] + 1)[:-1]
-        for m in range(L - 1)
-    ] + [np.array([h])])
+    z = np.concatenate(
+        [
+            np.linspace(m * h / (L - 1), (m + 1) * h / (L - 1), level_node[m + 1] - level_node[m] + 1)[:-1]
+            for m in range(L - 1)
+        ]
+        + [np.array([h])]
+    )
     b = RodAssemblyBuilder()
     b.set_gravity(c.gravity)
-    structure = dict(radius=c.structure_radius, density=c.structure_density, youngs_modulus=c.structure_youngs_modulus,
-                     poisson_ratio=c.structure_poisson_ratio, damping=c.structure_damping)
+    structure = dict(
+        radius=c.structure_radius,
+        density=c.structure_density,
+        youngs_modulus=c.structure_youngs_modulus,
+        poisson_ratio=c.structure_poisson_ratio,
+        damping=c.structure_damping,
+    )
     right, left, nodes = [], [], {}
     for hand, rods in ((True, right), (False, left)):
         for i in range(H):
@@ -400,8 +447,9 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
             jr, jl = right[i], left[(i + m) % H]
             b.add_joint(jr, n, jl, n, stiffness=c.connection_stiffness, damping=c.connection_damping)
             pos = 0.5 * (nodes[jr][n] + nodes[jl][n])
-            junctions.append(dict(index=m * H + i, level=m, position_index=i, right_rod=jr, left_rod=jl, node=n,
-                                  rest_position=pos))
+            junctions.append(
+                dict(index=m * H + i, level=m, position_index=i, right_rod=jr, left_rod=jl, node=n, rest_position=pos)
+            )
     pairs = c.muscle_pairs if c.muscle_pairs is not None else c.ring_pairs()
     muscles = []
     for k, (ja, jb) in enumerate(pairs):
@@ -411,15 +459,23 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
             raise ValueError(f"muscle_pairs[{k}] = {(ja, jb)}: the junctions are too close for a muscle")
         s = np.linspace(0.0, 1.0, c.muscle_elements + 1)[:, None]
         x = xa[None, :] * (1.0 - s) + xb[None, :] * s
-        rod = b.add_rod(x, directors=_radial_directors(x), radius=c.muscle_radius, density=c.muscle_density,
-                        youngs_modulus=c.muscle_youngs_modulus, poisson_ratio=c.muscle_poisson_ratio,
-                        damping=c.muscle_damping, name=f"muscle{k}")
+        rod = b.add_rod(
+            x,
+            directors=_radial_directors(x),
+            radius=c.muscle_radius,
+            density=c.muscle_density,
+            youngs_modulus=c.muscle_youngs_modulus,
+            poisson_ratio=c.muscle_poisson_ratio,
+            damping=c.muscle_damping,
+            name=f"muscle{k}",
+        )
         b.add_muscle(rod, force_ceiling=c.force_ceiling)
         b.add_joint(rod, 0, A["right_rod"], A["node"], stiffness=c.connection_stiffness, damping=c.connection_damping)
         b.add_joint(rod, -1, B["right_rod"], B["node"], stiffness=c.connection_stiffness, damping=c.connection_damping)
         same_level = A["level"] if A["level"] == B["level"] else -1
-        muscles.append(dict(index=k, level=same_level, position_index=A["position_index"], junction_a=ja,
-                            junction_b=jb, rod=rod))
+        muscles.append(
+            dict(index=k, level=same_level, position_index=A["position_index"], junction_a=ja, junction_b=jb, rod=rod)
+        )
     return b, dict(right=right, left=left, junctions=junctions, muscles=muscles)
 
 
@@ -429,26 +485,41 @@ def _helix(R, h, turns, N, right_handed, phase, z):
     return helix_nodes(R, h, turns, N, right_handed=right_handed, phase=phase, z=z)
 
 
-def build_lattice_worm(config: LatticeWormConfig | None = None, *, num_worlds: int = 1, device: str = "cpu",
-                       dtype="float32", **overrides) -> LatticeWorm:
+def build_lattice_worm(
+    config: LatticeWormConfig | None = None, *, num_worlds: int = 1, device: str = "cpu", dtype="float32", **overrides
+) -> LatticeWorm:
     """Build the lattice worm (``config`` or the bundled default, with ``overrides`` applied)
     replicated over ``num_worlds`` worlds on ``device`` in ``dtype``."""
-    config = (config or LatticeWormConfig.from_toml())
+    config = config or LatticeWormConfig.from_toml()
     if overrides:
         config = config.replace(**overrides)
     b, parts = lattice_worm_builder(config)
     model = b.finalize(num_worlds=num_worlds, device=device, dtype=dtype)
     rods = model.rods
     junctions = [
-        Junction(j["index"], j["level"], j["position_index"], rods[j["right_rod"]].node_start + j["node"],
-                 rods[j["left_rod"]].node_start + j["node"], j["rest_position"])
+        Junction(
+            j["index"],
+            j["level"],
+            j["position_index"],
+            rods[j["right_rod"]].node_start + j["node"],
+            rods[j["left_rod"]].node_start + j["node"],
+            j["rest_position"],
+        )
         for j in parts["junctions"]
     ]
     muscles = [Muscle(**m) for m in parts["muscles"]]
     top = [j.index for j in junctions if j.level == config.levels - 1]
     rest_terminus = np.mean([junctions[j].rest_position for j in top], axis=0)
-    return LatticeWorm(config, model, junctions, muscles, parts["right"] + parts["left"], top, rest_terminus,
-                       target_corners(config, rest_terminus))
+    return LatticeWorm(
+        config,
+        model,
+        junctions,
+        muscles,
+        parts["right"] + parts["left"],
+        top,
+        rest_terminus,
+        target_corners(config, rest_terminus),
+    )
 
 
 def target_corners(config: LatticeWormConfig, rest_terminus: np.ndarray) -> np.ndarray:
@@ -462,5 +533,14 @@ def target_corners(config: LatticeWormConfig, rest_terminus: np.ndarray) -> np.n
     return np.asarray(rest_terminus)[None, :] + np.asarray(corners)
 
 
-__all__ = ["Junction", "LatticeWorm", "LatticeWormConfig", "Muscle", "asset_path", "build_lattice_worm",
-           "lattice_worm_builder", "named_activation", "target_corners"]
+__all__ = [
+    "Junction",
+    "LatticeWorm",
+    "LatticeWormConfig",
+    "Muscle",
+    "asset_path",
+    "build_lattice_worm",
+    "lattice_worm_builder",
+    "named_activation",
+    "target_corners",
+]

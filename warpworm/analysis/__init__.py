@@ -24,8 +24,15 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-VERBS = {"compare": "compare", "branch": "branch", "compare-branches": "branches", "compare-rankings": "rankings",
-         "replay": "replay", "update-signal": "update_signal", "where-runs-part": "parting"}
+VERBS = {
+    "compare": "compare",
+    "branch": "branch",
+    "compare-branches": "branches",
+    "compare-rankings": "rankings",
+    "replay": "replay",
+    "update-signal": "update_signal",
+    "where-runs-part": "parting",
+}
 """``warpworm`` command -> the module of :mod:`warpworm.analysis` that it runs."""
 
 

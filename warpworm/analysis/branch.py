@@ -64,7 +64,9 @@ def _copy_part(src: Path, dst: Path, numbers: set[int] | None) -> None:
     import pyarrow.parquet as pq
 
     t = pq.read_table(src)
-    pq.write_table(t.filter(pc.is_in(t.column("agent"), value_set=pa.array(sorted(numbers), t.column("agent").type))), dst)
+    pq.write_table(
+        t.filter(pc.is_in(t.column("agent"), value_set=pa.array(sorted(numbers), t.column("agent").type))), dst
+    )
 
 
 def _copy_state(src: Path, dst: Path, rows: list[int], n_agents: int) -> None:
@@ -105,11 +107,15 @@ def _check_source(source: Path, at: int, out: Path, policies: list[Path]) -> lis
     result parts with their first and last episodes (``part-<a>-<b>``)."""
     complete = sorted(int(p.name.split("_")[1]) for p in (source / "hub").glob("complete_*"))
     if at not in complete:
-        raise ValueError(f"{source}: no complete checkpoint at episode {at:,} "
-                         f"(its checkpoints: {', '.join(f'{n:,}' for n in complete) or 'none'})")
+        raise ValueError(
+            f"{source}: no complete checkpoint at episode {at:,} "
+            f"(its checkpoints: {', '.join(f'{n:,}' for n in complete) or 'none'})"
+        )
     if out.exists():
         raise ValueError(f"{out} exists; branch into a new folder")
-    spans = [(p, *(int(x) for x in p.stem.split("-")[1:3])) for p in sorted((source / "results").glob("part-*.parquet"))]
+    spans = [
+        (p, *(int(x) for x in p.stem.split("-")[1:3])) for p in sorted((source / "results").glob("part-*.parquet"))
+    ]
     straddling = [p.name for p, a, b in spans if a < at < b]
     if straddling:
         raise ValueError(f"{source}: the result part {straddling[0]} straddles episode {at:,}")
@@ -138,8 +144,12 @@ def branch(source: Path, at: int, out: Path, changes: dict, agents: str | None =
     if new_cfg["episodes"] <= at:
         raise ValueError(f"--episodes must be more than the branch point {at:,}, got {new_cfg['episodes']:,}")
     defaults = dataclasses.asdict(StudyConfig())  # a study written before an option existed ran with its default
-    record = dict(source=str(source), at=at, changes={k: [cfg.get(k, defaults[k]), v] for k, v in changes.items()},
-                  agents=[int(a["agent"]) for a in chosen])
+    record = dict(
+        source=str(source),
+        at=at,
+        changes={k: [cfg.get(k, defaults[k]), v] for k, v in changes.items()},
+        agents=[int(a["agent"]) for a in chosen],
+    )
     with writer_lock(out, "warpworm branch"):
         _copy_checkpoint(source, out, at, spans, rows, info, policies, agents is not None)
         write_text_atomic(out / "study.json", json.dumps({**info, "config": new_cfg, "agents": chosen}, indent=2))
@@ -147,8 +157,9 @@ def branch(source: Path, at: int, out: Path, changes: dict, agents: str | None =
     return record
 
 
-def _copy_checkpoint(source: Path, out: Path, at: int, spans: list, rows: list[int], info: dict,
-                     policies: list[Path], some: bool) -> None:
+def _copy_checkpoint(
+    source: Path, out: Path, at: int, spans: list, rows: list[int], info: dict, policies: list[Path], some: bool
+) -> None:
     """Into ``out``: the result parts before ``at``, the hub's checkpoint ``at``, the policies saved
     there and the worm config copy, each of the agents at ``rows`` (all of them unless ``some``)."""
     chosen = [info["agents"][r] for r in rows]
@@ -170,8 +181,10 @@ def _copy_checkpoint(source: Path, out: Path, at: int, spans: list, rows: list[i
         shutil.copy2(source / "worm.toml", out / "worm.toml")
 
 
-HELP = ("branch a study at one of its checkpoints, with an option changed, into a new study folder to "
-        "continue with warpworm study --resume")
+HELP = (
+    "branch a study at one of its checkpoints, with an option changed, into a new study folder to "
+    "continue with warpworm study --resume"
+)
 """The command's line in ``warpworm --help``."""
 
 
@@ -180,15 +193,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("study", type=Path, help="the study to branch (with study.json, hub/, agents/ and results/)")
     parser.add_argument("--at", type=int, required=True, help="the checkpoint episode to branch at")
     parser.add_argument("--out", type=Path, required=True, help="the new study folder (must not exist)")
-    parser.add_argument("--reward-distance-unit", type=float, default=None, metavar="U",
-                        help="u [m] of the reward's distance term -(n/u)^2 from the branch point on (the paper's: 1)")
-    parser.add_argument("--episodes", type=int, default=None,
-                        help="the study's new last episode (default: the source's)")
-    parser.add_argument("--atrophy", action=argparse.BooleanOptionalAction, default=None,
-                        help="switch atrophy on or off from the branch point on")
-    parser.add_argument("--agents", default=None, metavar="N,N",
-                        help="branch only these agents (comma-separated numbers from the study's study.json; "
-                             "default all)")
+    parser.add_argument(
+        "--reward-distance-unit",
+        type=float,
+        default=None,
+        metavar="U",
+        help="u [m] of the reward's distance term -(n/u)^2 from the branch point on (the paper's: 1)",
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="the study's new last episode (default: the source's)"
+    )
+    parser.add_argument(
+        "--atrophy",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="switch atrophy on or off from the branch point on",
+    )
+    parser.add_argument(
+        "--agents",
+        default=None,
+        metavar="N,N",
+        help="branch only these agents (comma-separated numbers from the study's study.json; default all)",
+    )
 
 
 def given_changes(args: argparse.Namespace) -> dict:
@@ -202,6 +228,8 @@ def run(args: argparse.Namespace) -> int:
     record = branch(args.study, args.at, args.out, given_changes(args), args.agents)
     words = ", ".join(f"{k}: {a} -> {b}" for k, (a, b) in record["changes"].items()) or "nothing changed (a control)"
     some = "" if args.agents is None else f"; agents {', '.join(map(str, record['agents']))}"
-    print(f"{args.out}: {args.study} at episode {args.at:,}{some}; {words}\n"
-          f"continue it with: warpworm study --resume --out {args.out}")
+    print(
+        f"{args.out}: {args.study} at episode {args.at:,}{some}; {words}\n"
+        f"continue it with: warpworm study --resume --out {args.out}"
+    )
     return 0

@@ -2,7 +2,8 @@
 
     warpworm compare-branches runs/adapt-control-8000 runs/adapt-sloped-8000 --out docs/branch-8000
 
-Each run is a branch made by ``warpworm branch`` (:mod:`warpworm.analysis.branch`) from the same study at the same episode N
+Each run is a branch made by ``warpworm branch`` (:mod:`warpworm.analysis.branch`) from the same study at the
+same episode N
 (its ``branch.json`` says so); the first is the control (nothing changed). Per agent and per block
 of ``--block`` episodes from N on: the success rate (n < d = 1 mm) and the median distance to the
 target [mm], for the control and each branch, over the agents all runs hold (a branch made with
@@ -33,10 +34,14 @@ def blocks(data: dict, i: int, start: int, block: int) -> dict:
     edges = list(range(start, end, block))
     tier, dist = data["success_tier"][i], 1e3 * data["distance_m"][i]
     with np.errstate(invalid="ignore"):
-        return dict(first_episodes=[e + 1 for e in edges],
-                    success=[float(np.mean(tier[e:e + block] == 2)) for e in edges],
-                    median_mm=[float(np.nanmedian(dist[e:e + block])) if np.isfinite(dist[e:e + block]).any()
-                               else None for e in edges])
+        return dict(
+            first_episodes=[e + 1 for e in edges],
+            success=[float(np.mean(tier[e : e + block] == 2)) for e in edges],
+            median_mm=[
+                float(np.nanmedian(dist[e : e + block])) if np.isfinite(dist[e : e + block]).any() else None
+                for e in edges
+            ],
+        )
 
 
 def compare(runs: list[Path], block: int) -> dict:
@@ -50,11 +55,15 @@ def compare(runs: list[Path], block: int) -> dict:
             raise ValueError(f"{r}: not a branch (no branch.json; make one with warpworm branch)")
         records.append(json.loads(path.read_text()))
     if len({(str(Path(rec["source"]).resolve()), rec["at"]) for rec in records}) != 1:
-        raise ValueError("the runs are branches of different studies or points: " +
-                         ", ".join(f"{rec['source']} at {rec['at']:,}" for rec in records))
+        raise ValueError(
+            "the runs are branches of different studies or points: "
+            + ", ".join(f"{rec['source']} at {rec['at']:,}" for rec in records)
+        )
     if records[0]["changes"] and set(records[0]["changes"]) != {"episodes"}:
-        raise ValueError(f"{runs[0]}: the first run must be the control (nothing changed but --episodes), "
-                         f"it changed {', '.join(records[0]['changes'])}")
+        raise ValueError(
+            f"{runs[0]}: the first run must be the control (nothing changed but --episodes), "
+            f"it changed {', '.join(records[0]['changes'])}"
+        )
     at = int(records[0]["at"])
     datas = [load(r) for r in runs]
     row_maps = [agent_rows(d["agents"]) for d in datas]
@@ -68,7 +77,9 @@ def compare(runs: list[Path], block: int) -> dict:
         agents = []
         for n in shared:
             a = d["agents"][row_of[n]]
-            agents.append(dict(agent=n, corner=int(a["corner"]), seed=int(a["seed"]), **blocks(d, row_of[n], at, block)))
+            agents.append(
+                dict(agent=n, corner=int(a["corner"]), seed=int(a["seed"]), **blocks(d, row_of[n], at, block))
+            )
         out.append(dict(run=str(r), label=label, changes=changes, agents=agents))
     return dict(source=records[0]["source"], at=at, block=block, runs=out)
 
@@ -78,18 +89,27 @@ def _cell(success: float, median) -> str:
 
 
 def markdown(result: dict, meta: dict) -> str:
-    lines = [f"# Branches of {result['source']} at episode {result['at']:,}", "",
-             f"`{meta['command']}` ({meta['date']}). Per agent and block of {result['block']} episodes: success "
-             "(n < 1 mm) / median distance to the target [mm].", ""]
+    lines = [
+        f"# Branches of {result['source']} at episode {result['at']:,}",
+        "",
+        f"`{meta['command']}` ({meta['date']}). Per agent and block of {result['block']} episodes: success "
+        "(n < 1 mm) / median distance to the target [mm].",
+        "",
+    ]
     first = sorted({e for run in result["runs"] for ag in run["agents"] for e in ag["first_episodes"]})
-    lines += ["| agent | corner | seed | run | " + " | ".join(f"{e:,}-" for e in first) + " |",
-              "|---:|---:|---:|---|" + "---|" * len(first)]
+    lines += [
+        "| agent | corner | seed | run | " + " | ".join(f"{e:,}-" for e in first) + " |",
+        "|---:|---:|---:|---|" + "---|" * len(first),
+    ]
     for k, ag in enumerate(result["runs"][0]["agents"]):
         for run in result["runs"]:
             b = run["agents"][k]
             cells = {e: _cell(s, m) for e, s, m in zip(b["first_episodes"], b["success"], b["median_mm"])}
-            lines.append(f"| {ag['agent']} | {ag['corner']} | {ag['seed']} | {run['label']} | " +
-                         " | ".join(cells.get(e, "-") for e in first) + " |")
+            lines.append(
+                f"| {ag['agent']} | {ag['corner']} | {ag['seed']} | {run['label']} | "
+                + " | ".join(cells.get(e, "-") for e in first)
+                + " |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -101,8 +121,7 @@ def figure(result: dict, path: Path) -> Path:
     for k, ax in enumerate(axes[0]):
         for run in result["runs"]:
             b = run["agents"][k]
-            ax.plot(b["first_episodes"], or_nan(b["median_mm"]), "o-", ms=3,
-                    label=run["label"])
+            ax.plot(b["first_episodes"], or_nan(b["median_mm"]), "o-", ms=3, label=run["label"])
         ax.axhline(1e3 * SUCCESS_RADIUS, color="k", lw=0.8, ls="--")
         ax.set_title(f"agent {agents[k]['agent']}, corner {agents[k]['corner']}", fontsize=9)
         ax.set_xlabel("episode (block start)")
@@ -118,9 +137,12 @@ HELP = "branches of one study against their control, block by block after the br
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``warpworm compare-branches``' arguments."""
-    parser.add_argument("runs", type=Path, nargs="+", metavar="BRANCH",
-                        help="the control branch, then the branches to compare with it")
-    parser.add_argument("--out", type=Path, required=True, help="folder for branches.md, branches.json and branches.png")
+    parser.add_argument(
+        "runs", type=Path, nargs="+", metavar="BRANCH", help="the control branch, then the branches to compare with it"
+    )
+    parser.add_argument(
+        "--out", type=Path, required=True, help="folder for branches.md, branches.json and branches.png"
+    )
     parser.add_argument("--block", type=int, default=100, help="episodes per block (default 100)")
 
 

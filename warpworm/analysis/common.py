@@ -33,8 +33,12 @@ def write_report(out: Path, files: dict, *, indent: int) -> None:
 
 def agent_fields(agent: dict) -> dict:
     """An agent of ``study.json`` as a report names it: its number, corner, seed and adaptive mode."""
-    return dict(agent=int(agent["agent"]), corner=int(agent["corner"]), seed=int(agent["seed"]),
-                adaptive=bool(agent["adaptive"]))
+    return dict(
+        agent=int(agent["agent"]),
+        corner=int(agent["corner"]),
+        seed=int(agent["seed"]),
+        adaptive=bool(agent["adaptive"]),
+    )
 
 
 def add_study_arguments(parser: argparse.ArgumentParser, holds: str, writes: str) -> None:
@@ -57,6 +61,12 @@ def task_env(config: dict, corners: list[int], worm_toml: Path | None, device: s
     from ..task import WormReachVectorEnv
     from ..worm import LatticeWormConfig
 
-    return WormReachVectorEnv(len(corners), targets=corners, adaptive=False, device=device,
-                              dtype=config.get("dtype", "float32"), episode_duration=config.get("episode_duration"),
-                              config=LatticeWormConfig.from_toml(worm_toml) if worm_toml is not None else None)
+    return WormReachVectorEnv(
+        len(corners),
+        targets=corners,
+        adaptive=False,
+        device=device,
+        dtype=config.get("dtype", "float32"),
+        episode_duration=config.get("episode_duration"),
+        config=LatticeWormConfig.from_toml(worm_toml) if worm_toml is not None else None,
+    )

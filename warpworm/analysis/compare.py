@@ -90,8 +90,12 @@ def summarise(run: Path, last: int = 500) -> dict:
     for c in sorted({a["corner"] for a in data["agents"] if a["adaptive"]}):
         ids = [r for r, a in enumerate(data["agents"]) if a["corner"] == c and a["adaptive"]]  # rows of load()
         ends = [_agent_end(data, i, worm.force_ceiling, last) for i in ids]
-        out["corners"][c] = _corner_summary(ends, [np.nanmax(roll[i]) for i in ids],
-                                            [int(data["agents"][i]["seed"]) for i in ids], worm.force_ceiling_cap)
+        out["corners"][c] = _corner_summary(
+            ends,
+            [np.nanmax(roll[i]) for i in ids],
+            [int(data["agents"][i]["seed"]) for i in ids],
+            worm.force_ceiling_cap,
+        )
     return out
 
 
@@ -106,11 +110,15 @@ def _agent_end(data: dict, i: int, lam0: float, last: int) -> dict:
     window = slice(max(0, n - last), n)  # the agent's last `last` episodes
     a = data["A"][i, window]
     won = data["success_tier"][i, window] == 2
-    return dict(first=hit[0] + 1 if len(hit) else np.nan, lam_end=data["lambda"][i, n - 1] / lam0,
-                used=np.nanmean(a, axis=0), late=float(np.mean(won)),
-                near=float(1e3 * np.median(data["distance_m"][i, window][won])) if won.any() else None,
-                bang=float(np.mean((a == 0.0) | (a == 1.0))),
-                capacity=data["capacity"][i, n - 1] if "capacity" in data else None)
+    return dict(
+        first=hit[0] + 1 if len(hit) else np.nan,
+        lam_end=data["lambda"][i, n - 1] / lam0,
+        used=np.nanmean(a, axis=0),
+        late=float(np.mean(won)),
+        near=float(1e3 * np.median(data["distance_m"][i, window][won])) if won.any() else None,
+        bang=float(np.mean((a == 0.0) | (a == 1.0))),
+        capacity=data["capacity"][i, n - 1] if "capacity" in data else None,
+    )
 
 
 def _corner_summary(ends: list[dict], best: list[float], seeds: list[int], cap: float) -> dict:
@@ -120,16 +128,23 @@ def _corner_summary(ends: list[dict], best: list[float], seeds: list[int], cap: 
     f = np.array([e["first"] for e in ends], float)
     cap_end = [e["capacity"] for e in ends if e["capacity"] is not None]
     return dict(
-        agents=len(ends), best_reward=float(np.mean(best)),
-        reached=int(np.isfinite(f).sum()), first_success=float(np.nanmean(f)) if np.isfinite(f).any() else None,
-        lambda_mean=float(lam_end.mean()), below_lambda0=float(np.mean(np.sum(lam_end < 1.0 - 1e-9, axis=1))),
+        agents=len(ends),
+        best_reward=float(np.mean(best)),
+        reached=int(np.isfinite(f).sum()),
+        first_success=float(np.nanmean(f)) if np.isfinite(f).any() else None,
+        lambda_mean=float(lam_end.mean()),
+        below_lambda0=float(np.mean(np.sum(lam_end < 1.0 - 1e-9, axis=1))),
         at_cap=float(np.mean(np.sum(lam_end >= cap - 1e-6, axis=1))),
         kept_in_use=float(np.mean(np.sum(used >= USED, axis=1))),
         capacity_mean=float(np.mean(cap_end)) if cap_end else None,
-        final_lambda=lam_end.tolist(), mean_activation=used.tolist(),
-        seeds=seeds, first_successes=[None if np.isnan(x) else int(x) for x in f],
-        success_last=[e["late"] for e in ends], success_distance_last_mm=[e["near"] for e in ends],
-        saturated_last=[e["bang"] for e in ends])
+        final_lambda=lam_end.tolist(),
+        mean_activation=used.tolist(),
+        seeds=seeds,
+        first_successes=[None if np.isnan(x) else int(x) for x in f],
+        success_last=[e["late"] for e in ends],
+        success_distance_last_mm=[e["near"] for e in ends],
+        saturated_last=[e["bang"] for e in ends],
+    )
 
 
 def sign_test(a_only: int, b_only: int) -> float:
@@ -138,7 +153,7 @@ def sign_test(a_only: int, b_only: int) -> float:
     if a_only < 0 or b_only < 0:
         raise ValueError(f"pair counts must be >= 0, got {a_only} and {b_only}")
     n, k = a_only + b_only, min(a_only, b_only)
-    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n) if n else 1.0
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n) if n else 1.0
 
 
 def _pair_counts(by_condition: dict[str, dict[tuple[int, int], bool]]) -> list[dict]:
@@ -152,17 +167,28 @@ def _pair_counts(by_condition: dict[str, dict[tuple[int, int], bool]]) -> list[d
         ya, yb = by_condition[a], by_condition[b]
         a_only = sum(ya[k] and not yb[k] for k in keys)
         b_only = sum(yb[k] and not ya[k] for k in keys)
-        pairs.append(dict(a=a, b=b, pairs=len(keys), reached_a=sum(ya[k] for k in keys),
-                          reached_b=sum(yb[k] for k in keys), a_only=a_only, b_only=b_only,
-                          p=sign_test(a_only, b_only), corners=sorted({c for c, _ in keys}),
-                          seeds=sorted({s for _, s in keys})))
+        pairs.append(
+            dict(
+                a=a,
+                b=b,
+                pairs=len(keys),
+                reached_a=sum(ya[k] for k in keys),
+                reached_b=sum(yb[k] for k in keys),
+                a_only=a_only,
+                b_only=b_only,
+                p=sign_test(a_only, b_only),
+                corners=sorted({c for c, _ in keys}),
+                seeds=sorted({s for _, s in keys}),
+            )
+        )
     return pairs
 
 
 def paired(rows: list[dict]) -> dict:
     """Agents paired by (corner, seed) across conditions; studies of one condition are pooled, and a
     study given twice (the same ``run``) counts once. Returns ``{"pairs": [...], "held_pairs": [...],
-    "kept_pairs": [...], "unpaired_runs": [...]}``: per two conditions the pairs found, how many reached in each, the pairs
+    "kept_pairs": [...], "unpaired_runs": [...]}``: per two conditions the pairs found, how many reached in each,
+    the pairs
     where only one did, and :func:`sign_test` over those; ``held_pairs`` the same for holding the
     target at the end (reached, and success in at least :data:`HOLD` of the last 500 episodes; its
     ``reached_a``/``reached_b`` count the agents that hold), over the agents whose rows carry late
@@ -188,15 +214,18 @@ def paired(rows: list[dict]) -> dict:
             for i, (seed, first, rate) in enumerate(zip(s["seeds"], s["first_successes"], late)):
                 key = (int(c), seed)
                 if key in agents:
-                    raise ValueError(f"corner {c}, seed {seed} appears twice under {r['condition']!r} "
-                                     f"(again in {r['run']}): give each agent's study once")
+                    raise ValueError(
+                        f"corner {c}, seed {seed} appears twice under {r['condition']!r} "
+                        f"(again in {r['run']}): give each agent's study once"
+                    )
                 agents[key] = first is not None
                 if rate is not None:
                     holds[key] = first is not None and rate >= HOLD
                 if "mean_activation" in s:
                     uses[key] = int(np.sum(np.asarray(s["mean_activation"][i]) >= USED))
-    return dict(pairs=_pair_counts(reached), held_pairs=_pair_counts(held), kept_pairs=_kept_pairs(kept),
-                unpaired_runs=unpaired)
+    return dict(
+        pairs=_pair_counts(reached), held_pairs=_pair_counts(held), kept_pairs=_kept_pairs(kept), unpaired_runs=unpaired
+    )
 
 
 def _kept_pairs(kept: dict[str, dict[tuple[int, int], int]]) -> list[dict]:
@@ -208,9 +237,18 @@ def _kept_pairs(kept: dict[str, dict[tuple[int, int], int]]) -> list[dict]:
         if keys:
             diff = [kept[b][k] - kept[a][k] for k in keys]
             more, fewer = sum(d > 0 for d in diff), sum(d < 0 for d in diff)
-            pairs.append(dict(a=a, b=b, pairs=len(keys), median_b_minus_a=float(np.median(diff)),
-                              b_more=more, b_fewer=fewer, p=sign_test(more, fewer),
-                              corners=sorted({c for c, _ in keys})))
+            pairs.append(
+                dict(
+                    a=a,
+                    b=b,
+                    pairs=len(keys),
+                    median_b_minus_a=float(np.median(diff)),
+                    b_more=more,
+                    b_fewer=fewer,
+                    p=sign_test(more, fewer),
+                    corners=sorted({c for c, _ in keys}),
+                )
+            )
     return pairs
 
 
@@ -245,12 +283,14 @@ def pooled(rows: list[dict]) -> list[dict]:
         corners = {}
         for c in sorted({c for r in rs for c in r["corners"]}, key=int):
             ss = [r["corners"][c] for r in rs if c in r["corners"]]
-            s = dict(agents=sum(x["agents"] for x in ss), reached=sum(x["reached"] for x in ss),
-                     first_success=mean([(x["first_success"], x["reached"]) for x in ss if x["reached"]]),
-                     capacity_mean=mean([(x["capacity_mean"], x["agents"]) for x in ss
-                                         if x["capacity_mean"] is not None]),
-                     final_lambda=[v for x in ss for v in x["final_lambda"]],
-                     mean_activation=[v for x in ss for v in x["mean_activation"]])
+            s = dict(
+                agents=sum(x["agents"] for x in ss),
+                reached=sum(x["reached"] for x in ss),
+                first_success=mean([(x["first_success"], x["reached"]) for x in ss if x["reached"]]),
+                capacity_mean=mean([(x["capacity_mean"], x["agents"]) for x in ss if x["capacity_mean"] is not None]),
+                final_lambda=[v for x in ss for v in x["final_lambda"]],
+                mean_activation=[v for x in ss for v in x["mean_activation"]],
+            )
             for key in ("best_reward", "lambda_mean", "below_lambda0", "at_cap", "kept_in_use"):
                 s[key] = mean([(x[key], x["agents"]) for x in ss])
             if all("seeds" in x for x in ss):
@@ -261,8 +301,15 @@ def pooled(rows: list[dict]) -> list[dict]:
                 for key in LATE:
                     s[key] = [v for x in ss for v in x.get(key, [NOT_RECORDED] * x["agents"])]
             corners[c] = s
-        out.append(dict(run=" + ".join(r["run"] for r in rs), condition=cond, studies=len(rs),
-                        episodes=sorted({r["episodes"] for r in rs if "episodes" in r}), corners=corners))
+        out.append(
+            dict(
+                run=" + ".join(r["run"] for r in rs),
+                condition=cond,
+                studies=len(rs),
+                episodes=sorted({r["episodes"] for r in rs if "episodes" in r}),
+                corners=corners,
+            )
+        )
     return out
 
 
@@ -279,10 +326,19 @@ def use_by_ceiling(rows: list[dict]) -> list[dict]:
         lam = np.concatenate([np.asarray(x[0], float) for x in agents])
         use = np.concatenate([np.asarray(x[1], float) for x in agents])
         cls = dict(unused=use < USED, part=(use >= USED) & (use < FULL), full=use >= FULL)
-        counts = {k: [int(np.sum(m & (lam >= lo) & (lam < hi))) for lo, hi in zip(edges[:-1], edges[1:])]
-                  for k, m in cls.items()}
-        out.append(dict(condition=cond, agents=len(agents), muscles=int(lam.size), counts=counts,
-                        full_below_lambda0_per_agent=float(np.sum(cls["full"] & (lam < 1.0 - 1e-9)) / len(agents))))
+        counts = {
+            k: [int(np.sum(m & (lam >= lo) & (lam < hi))) for lo, hi in zip(edges[:-1], edges[1:])]
+            for k, m in cls.items()
+        }
+        out.append(
+            dict(
+                condition=cond,
+                agents=len(agents),
+                muscles=int(lam.size),
+                counts=counts,
+                full_below_lambda0_per_agent=float(np.sum(cls["full"] & (lam < 1.0 - 1e-9)) / len(agents)),
+            )
+        )
     return out
 
 
@@ -301,8 +357,9 @@ def holding(rows: list[dict]) -> dict:
                 without.append(r["run"])
                 continue
             for c, x in r["corners"].items():
-                k = corners.setdefault(c, dict(agents=0, reached=0, held=0, lost=0, success_last=[],
-                                               **{key: [] for key in LATE}))
+                k = corners.setdefault(
+                    c, dict(agents=0, reached=0, held=0, lost=0, success_last=[], **{key: [] for key in LATE})
+                )
                 reached = [v is not None for v in x["first_successes"]]
                 k["agents"] += x["agents"]
                 k["reached"] += sum(reached)
@@ -321,23 +378,32 @@ def holding_table(result: dict) -> str:
     """``comparison.md``'s "Holding at the end" section ('' when no row has late success rates)."""
     if not result["conditions"]:
         return ""
-    lines = ["", "## Holding at the end", "",
-             f"Of the agents that reached the target, those that still succeed in at least {HOLD:.0%} of their "
-             "last 500 episodes (held) and those that do not (lost); the success rate over those episodes, "
-             "agent by agent; the median distance to the target of those successes [mm]; and the share of the "
-             "activations of those episodes at exactly 0 or 1 (a bang-bang policy). '-': no late success; "
-             "'n/a': a row written before these were recorded.", "",
-             "| condition | corner | agents | reached | held | lost | success, last 500 episodes | "
-             "successes' distance [mm] | activations at 0 or 1 |",
-             "|---|---:|---:|---:|---:|---:|---|---|---|"]
+    lines = [
+        "",
+        "## Holding at the end",
+        "",
+        f"Of the agents that reached the target, those that still succeed in at least {HOLD:.0%} of their "
+        "last 500 episodes (held) and those that do not (lost); the success rate over those episodes, "
+        "agent by agent; the median distance to the target of those successes [mm]; and the share of the "
+        "activations of those episodes at exactly 0 or 1 (a bang-bang policy). '-': no late success; "
+        "'n/a': a row written before these were recorded.",
+        "",
+        "| condition | corner | agents | reached | held | lost | success, last 500 episodes | "
+        "successes' distance [mm] | activations at 0 or 1 |",
+        "|---|---:|---:|---:|---:|---:|---|---|---|",
+    ]
     for r in result["conditions"]:
         for c, k in r["corners"].items():
             rates = ", ".join(f"{v:.0%}" for v in k["success_last"])
-            near = ", ".join(NOT_RECORDED if v == NOT_RECORDED else "-" if v is None else f"{v:.2f}"
-                             for v in k["success_distance_last_mm"])
+            near = ", ".join(
+                NOT_RECORDED if v == NOT_RECORDED else "-" if v is None else f"{v:.2f}"
+                for v in k["success_distance_last_mm"]
+            )
             bang = ", ".join(NOT_RECORDED if v == NOT_RECORDED else f"{v:.0%}" for v in k["saturated_last"])
-            lines.append(f"| {r['condition']} | {c} | {k['agents']} | {k['reached']} | {k['held']} | {k['lost']} | {rates} "
-                         f"| {near} | {bang} |")
+            lines.append(
+                f"| {r['condition']} | {c} | {k['agents']} | {k['reached']} | {k['held']} | {k['lost']} | {rates} "
+                f"| {near} | {bang} |"
+            )
     return _section(lines, "Not counted (no late success rates in these rows)", result["without"])
 
 
@@ -351,61 +417,98 @@ def _section(lines: list[str], left_out: str, runs: list[str]) -> str:
 
 def use_table(result: list[dict]) -> str:
     """``comparison.md``'s "Use and ceiling" section."""
-    names = ([f"below {CEILING_BINS[0]:g}"] + [f"{a:g} to {b:g}" for a, b in zip(CEILING_BINS, CEILING_BINS[1:])]
-             + [f"{CEILING_BINS[-1]:g} to the cap"])
-    lines = ["", "## Use and ceiling", "",
-             f"Every adaptive agent's muscles at its last episode, by use over the last 500 episodes (unused: "
-             f"mean A < {USED}; in full use: mean A >= {FULL}) and by ceiling (lambda / lambda_0).", "",
-             "| condition | agents | use | " + " | ".join(names) + " | in full use below lambda_0, per agent |",
-             "|---|---:|---|" + "---:|" * len(names) + "---:|"]
+    names = (
+        [f"below {CEILING_BINS[0]:g}"]
+        + [f"{a:g} to {b:g}" for a, b in zip(CEILING_BINS, CEILING_BINS[1:])]
+        + [f"{CEILING_BINS[-1]:g} to the cap"]
+    )
+    lines = [
+        "",
+        "## Use and ceiling",
+        "",
+        f"Every adaptive agent's muscles at its last episode, by use over the last 500 episodes (unused: "
+        f"mean A < {USED}; in full use: mean A >= {FULL}) and by ceiling (lambda / lambda_0).",
+        "",
+        "| condition | agents | use | " + " | ".join(names) + " | in full use below lambda_0, per agent |",
+        "|---|---:|---|" + "---:|" * len(names) + "---:|",
+    ]
     for r in result:
         for k, label in (("unused", "unused"), ("part", "in part"), ("full", "in full use")):
             last = f"{r['full_below_lambda0_per_agent']:.1f}" if k == "full" else ""
-            lines.append(f"| {r['condition']} | {r['agents']} | {label} | "
-                         + " | ".join(str(v) for v in r["counts"][k]) + f" | {last} |")
+            lines.append(
+                f"| {r['condition']} | {r['agents']} | {label} | "
+                + " | ".join(str(v) for v in r["counts"][k])
+                + f" | {last} |"
+            )
     return "\n".join(lines) + "\n"
 
 
 def _count_rows(pairs: list[dict], yes: str) -> list[str]:
     """The header and rows of a table of :func:`_pair_counts` results; ``yes`` names what is counted."""
-    rows = [f"| conditions (a; b) | pairs | {yes}, a | {yes}, b | only a | only b | sign test p |",
-            "|---|---:|---:|---:|---:|---:|---:|"]
-    return rows + [f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
-                   f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |" for q in pairs]
+    rows = [
+        f"| conditions (a; b) | pairs | {yes}, a | {yes}, b | only a | only b | sign test p |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    return rows + [
+        f"| {q['a']}; {q['b']} | {q['pairs']} | {q['reached_a']} | {q['reached_b']} | "
+        f"{q['a_only']} | {q['b_only']} | {q['p']:.3g} |"
+        for q in pairs
+    ]
 
 
 def paired_table(result: dict) -> str:
     """``comparison.md``'s "Paired agents" section ('' when nothing pairs)."""
     if not result["pairs"]:
         return ""
-    lines = ["", "## Paired agents", "",
-             "Agents of the same corner and seed in two conditions; the sign test (two-sided, exact) is over "
-             "the pairs where only one of the two reached the target.", "", *_count_rows(result["pairs"], "reached")]
+    lines = [
+        "",
+        "## Paired agents",
+        "",
+        "Agents of the same corner and seed in two conditions; the sign test (two-sided, exact) is over "
+        "the pairs where only one of the two reached the target.",
+        "",
+        *_count_rows(result["pairs"], "reached"),
+    ]
     if result.get("held_pairs"):
-        lines += ["", f"Holding the target at the end (reached, and success in at least {HOLD:.0%} of the last "
-                  "500 episodes), over the paired agents whose rows carry late success rates; the sign test is over "
-                  "the pairs where only one of the two holds.", "", *_count_rows(result["held_pairs"], "hold")]
+        lines += [
+            "",
+            f"Holding the target at the end (reached, and success in at least {HOLD:.0%} of the last "
+            "500 episodes), over the paired agents whose rows carry late success rates; the sign test is over "
+            "the pairs where only one of the two holds.",
+            "",
+            *_count_rows(result["held_pairs"], "hold"),
+        ]
     if result.get("kept_pairs"):
-        lines += ["", f"Muscles kept in use (mean A >= {USED} over the last 500 episodes), pair by pair: the median of "
-                  "b's count minus a's, and the pairs where b keeps more or fewer; the sign test is over those.", "",
-                  "| conditions (a; b) | corners | pairs | median, b - a | b more | b fewer | sign test p |",
-                  "|---|---|---:|---:|---:|---:|---:|"]
+        lines += [
+            "",
+            f"Muscles kept in use (mean A >= {USED} over the last 500 episodes), pair by pair: the median of "
+            "b's count minus a's, and the pairs where b keeps more or fewer; the sign test is over those.",
+            "",
+            "| conditions (a; b) | corners | pairs | median, b - a | b more | b fewer | sign test p |",
+            "|---|---|---:|---:|---:|---:|---:|",
+        ]
         for q in result["kept_pairs"]:
-            lines.append(f"| {q['a']}; {q['b']} | {', '.join(map(str, q['corners']))} | {q['pairs']} | "
-                         f"{q['median_b_minus_a']:g} | {q['b_more']} | {q['b_fewer']} | {q['p']:.3g} |")
+            lines.append(
+                f"| {q['a']}; {q['b']} | {', '.join(map(str, q['corners']))} | {q['pairs']} | "
+                f"{q['median_b_minus_a']:g} | {q['b_more']} | {q['b_fewer']} | {q['p']:.3g} |"
+            )
     return _section(lines, "Not paired (no seeds in these rows)", result["unpaired_runs"])
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| condition | corner | best rolling reward | reached (first success, episode) | lambda / lambda_0 "
-             "at the end (mean) | muscles below lambda_0 | at the cap | kept in use (mean A >= 0.1) | capacity f |",
-             "|---|---:|---:|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| condition | corner | best rolling reward | reached (first success, episode) | lambda / lambda_0 "
+        "at the end (mean) | muscles below lambda_0 | at the cap | kept in use (mean A >= 0.1) | capacity f |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
         for c, s in r["corners"].items():
             first = f"{s['reached']} of {s['agents']}" + (f" ({s['first_success']:.0f})" if s["first_success"] else "")
             capf = "-" if s["capacity_mean"] is None else f"{s['capacity_mean']:.3f}"
-            lines.append(f"| {r['condition']} | {c} | {s['best_reward']:.3f} | {first} | {s['lambda_mean']:.2f} | "
-                         f"{s['below_lambda0']:.1f} | {s['at_cap']:.1f} | {s['kept_in_use']:.1f} | {capf} |")
+            lines.append(
+                f"| {r['condition']} | {c} | {s['best_reward']:.3f} | {first} | {s['lambda_mean']:.2f} | "
+                f"{s['below_lambda0']:.1f} | {s['at_cap']:.1f} | {s['kept_in_use']:.1f} | {capf} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -469,22 +572,43 @@ def reach_figure(result: list[dict], path: Path, episodes: int | None = None) ->
             if k is None or not k["agents"]:
                 continue
             x = c - 0.4 + width * (j + 0.5)
-            top.bar(x, k["reached"] / k["agents"], width * 0.92, color=colour, alpha=0.35,
-                    hatch=None if k["held"] is not None else "///", edgecolor="white")
+            top.bar(
+                x,
+                k["reached"] / k["agents"],
+                width * 0.92,
+                color=colour,
+                alpha=0.35,
+                hatch=None if k["held"] is not None else "///",
+                edgecolor="white",
+            )
             if k["held"] is not None:
                 top.bar(x, k["held"] / k["agents"], width * 0.92, color=colour)
-            top.text(x, k["reached"] / k["agents"] + 0.02, f"{k['reached']}/{k['agents']}", ha="center",
-                     va="bottom", fontsize=6)
+            top.text(
+                x,
+                k["reached"] / k["agents"] + 0.02,
+                f"{k['reached']}/{k['agents']}",
+                ha="center",
+                va="bottom",
+                fontsize=6,
+            )
             f = np.array([never if v is None else v for v in k["first_successes"]], float)
             if f.size:
-                bottom.scatter(x + rng.uniform(-0.3, 0.3, f.size) * width, f, s=12, color=colour,
-                               marker="o", alpha=0.8)
+                bottom.scatter(x + rng.uniform(-0.3, 0.3, f.size) * width, f, s=12, color=colour, marker="o", alpha=0.8)
     top.set_ylim(0, 1.18)
     top.set_ylabel("share of agents")
-    top.set_title("reached the target (light) and still held it over the last 500 episodes (dark; hatched: "
-                  "late success not recorded)", fontsize=9)
-    top.legend(handles=[Patch(color=f"C{j}", label=r["condition"]) for j, r in enumerate(result)],
-               fontsize=7, loc="upper center", ncol=n, bbox_to_anchor=(0.5, -0.02), frameon=False)
+    top.set_title(
+        "reached the target (light) and still held it over the last 500 episodes (dark; hatched: "
+        "late success not recorded)",
+        fontsize=9,
+    )
+    top.legend(
+        handles=[Patch(color=f"C{j}", label=r["condition"]) for j, r in enumerate(result)],
+        fontsize=7,
+        loc="upper center",
+        ncol=n,
+        bbox_to_anchor=(0.5, -0.02),
+        frameon=False,
+    )
     bottom.set_yscale("log")
     bottom.axhline(never, color="0.6", lw=0.8, ls=":")
     bottom.text(corners[0] - 0.45, never, "never", va="bottom", fontsize=7, color="0.4")
@@ -495,15 +619,19 @@ def reach_figure(result: list[dict], path: Path, episodes: int | None = None) ->
     return save_figure(fig, path, dpi=130)
 
 
-HELP = ("compare studies of different muscle options corner by corner, agents paired by corner and seed "
-        "across them")
+HELP = "compare studies of different muscle options corner by corner, agents paired by corner and seed across them"
 """The command's line in ``warpworm --help``."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``warpworm compare``'s arguments."""
-    parser.add_argument("runs", nargs="+", type=Path, metavar="STUDY",
-                        help="study directories, or the comparison.json of an earlier comparison (its rows as they are)")
+    parser.add_argument(
+        "runs",
+        nargs="+",
+        type=Path,
+        metavar="STUDY",
+        help="study directories, or the comparison.json of an earlier comparison (its rows as they are)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="folder for comparison.md and its JSON files")
     parser.add_argument("--figure", action="store_true", help="also draw comparison.png and reach.png")
 
@@ -513,8 +641,10 @@ def markdown(rows: list[dict], pool: list[dict], use: list[dict], hold: dict, pa
     studies), then the "Use and ceiling", "Holding at the end" and "Paired agents" sections."""
     md = table(rows)
     if pool:
-        md += ("\n## Pooled by condition\n\nEach condition's studies together, corner by corner (means over the "
-               "agents; the first success over those that reached).\n\n" + table(pool))
+        md += (
+            "\n## Pooled by condition\n\nEach condition's studies together, corner by corner (means over the "
+            "agents; the first success over those that reached).\n\n" + table(pool)
+        )
     return md + use_table(use) + holding_table(hold) + paired_table(pairs)
 
 
@@ -523,10 +653,18 @@ def run(args: argparse.Namespace) -> int:
     rows = [row for r in args.runs for row in (json.loads(r.read_text()) if r.suffix == ".json" else [summarise(r)])]
     pairs, pool, use, hold = paired(rows), pooled(rows), use_by_ceiling(rows), holding(rows)
     md = markdown(rows, pool, use, hold, pairs)
-    write_report(args.out, {"comparison.md": md, "comparison.json": rows,
-                            "paired.json": pairs if pairs["pairs"] else None, "use_by_ceiling.json": use,
-                            "holding.json": hold if hold["conditions"] else None, "pooled.json": pool or None},
-                 indent=1)
+    write_report(
+        args.out,
+        {
+            "comparison.md": md,
+            "comparison.json": rows,
+            "paired.json": pairs if pairs["pairs"] else None,
+            "use_by_ceiling.json": use,
+            "holding.json": hold if hold["conditions"] else None,
+            "pooled.json": pool or None,
+        },
+        indent=1,
+    )
     print(md)
     if args.figure:
         print(f"wrote {figure(pool or rows, args.out / 'comparison.png')}")

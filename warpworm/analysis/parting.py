@@ -56,10 +56,17 @@ def parting(a: dict, b: dict, columns=COLUMNS, atol: float = 0.0) -> dict:
         any_diff = np.any(np.stack([diff[c] for c in columns]), axis=0)
         hit = np.nonzero(any_diff)[0]
         first = int(hit[0]) if len(hit) else None
-        pairs.append(dict(corner=k[0], seed=k[1], adaptive=k[2], episodes=n,
-                          first_parting=None if first is None else first + 1,
-                          columns_at_parting=[] if first is None else [c for c in columns if diff[c][first]],
-                          episodes_differing=int(any_diff.sum())))
+        pairs.append(
+            dict(
+                corner=k[0],
+                seed=k[1],
+                adaptive=k[2],
+                episodes=n,
+                first_parting=None if first is None else first + 1,
+                columns_at_parting=[] if first is None else [c for c in columns if diff[c][first]],
+                episodes_differing=int(any_diff.sum()),
+            )
+        )
     keys_a = {key(ag) for ag in a["agents"]}
     unpaired = sorted([[*k, "first"] for k in keys_a - set(index_b)] + [[*k, "second"] for k in set(index_b) - keys_a])
     return dict(pairs=pairs, unpaired=unpaired)
@@ -67,15 +74,24 @@ def parting(a: dict, b: dict, columns=COLUMNS, atol: float = 0.0) -> dict:
 
 def table(result: dict, names: tuple[str, str]) -> str:
     """``part.md``: one row per pair, then a line per agent without a partner."""
-    lines = [f"# Where the runs of {names[0]} and {names[1]} part", "",
-             "| corner | seed | adaptive | episodes compared | first episode that differs | columns that differ there | episodes that differ |",
-             "|---:|---:|---|---:|---:|---|---:|"]
+    lines = [
+        f"# Where the runs of {names[0]} and {names[1]} part",
+        "",
+        "| corner | seed | adaptive | episodes compared | first episode that differs | columns that differ there "
+        "| episodes that differ |",
+        "|---:|---:|---|---:|---:|---|---:|",
+    ]
     for p in result["pairs"]:
         first = "never" if p["first_parting"] is None else f"{p['first_parting']:,}"
-        lines.append(f"| {p['corner']} | {p['seed']} | {'yes' if p['adaptive'] else 'no'} | {p['episodes']:,} | {first} | "
-                     f"{', '.join(p['columns_at_parting'])} | {p['episodes_differing']:,} |")
+        lines.append(
+            f"| {p['corner']} | {p['seed']} | {'yes' if p['adaptive'] else 'no'} | {p['episodes']:,} | {first} | "
+            f"{', '.join(p['columns_at_parting'])} | {p['episodes_differing']:,} |"
+        )
     for corner, seed, adaptive, where in result["unpaired"]:
-        lines.append(f"\nUnpaired: corner {corner}, seed {seed}, {'adaptive' if adaptive else 'fixed'}, only in the {where} study.")
+        lines.append(
+            f"\nUnpaired: corner {corner}, seed {seed}, {'adaptive' if adaptive else 'fixed'}, "
+            f"only in the {where} study."
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -87,11 +103,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``warpworm where-runs-part``'s arguments."""
     parser.add_argument("first", type=Path, metavar="STUDY_A", help="a study directory (with study.json and results/)")
     parser.add_argument("second", type=Path, metavar="STUDY_B", help="another study directory")
-    parser.add_argument("--columns", default=",".join(COLUMNS),
-                        help=f"result columns to compare, comma-separated (default: {','.join(COLUMNS)})")
-    parser.add_argument("--atol", type=float, default=0.0,
-                        help="absolute difference above which a value counts as different, in the column's "
-                             "unit (default 0: bit for bit)")
+    parser.add_argument(
+        "--columns",
+        default=",".join(COLUMNS),
+        help=f"result columns to compare, comma-separated (default: {','.join(COLUMNS)})",
+    )
+    parser.add_argument(
+        "--atol",
+        type=float,
+        default=0.0,
+        help="absolute difference above which a value counts as different, in the column's "
+        "unit (default 0: bit for bit)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="folder for part.md and part.json")
 
 
@@ -105,7 +128,15 @@ def run(args: argparse.Namespace) -> int:
     names = parse_columns(args.columns)
     result = parting(load(args.first), load(args.second), names, args.atol)
     md = table(result, (str(args.first), str(args.second)))
-    write_report(args.out, {"part.md": md, "part.json": dict(first=str(args.first), second=str(args.second),
-                                                             columns=list(names), atol=args.atol, **result)}, indent=1)
+    write_report(
+        args.out,
+        {
+            "part.md": md,
+            "part.json": dict(
+                first=str(args.first), second=str(args.second), columns=list(names), atol=args.atol, **result
+            ),
+        },
+        indent=1,
+    )
     print(md)
     return 0

@@ -45,7 +45,6 @@ from ..codesign.run import parse_ks
 from ..study.runner import StudyConfig
 from .common import write_report
 
-
 CONDITION_KEYS = ("atrophy", "fatigue", "dtype", "episodes", "episode_duration", "n_steps")
 """The study.json config keys that make two studies one condition (with the study's worm and the
 agent's adaptive mode); a key an older study.json lacks takes :class:`StudyConfig`'s default."""
@@ -77,8 +76,10 @@ def condition(study: Path) -> dict:
     defaults = {f.name: f.default for f in dataclasses.fields(StudyConfig)}
     config = json.loads((study / "study.json").read_text()).get("config", {})
     worm = study / "worm.toml"
-    return {**{k: config.get(k, defaults[k]) for k in CONDITION_KEYS},
-            "worm": worm.read_text() if worm.exists() else None}
+    return {
+        **{k: config.get(k, defaults[k]) for k in CONDITION_KEYS},
+        "worm": worm.read_text() if worm.exists() else None,
+    }
 
 
 def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
@@ -89,8 +90,10 @@ def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
     agents = [(s, seed, adaptive) for s in scores for seed, adaptive in sorted(scores[s])]
     sizes = sorted({len(x) for per in scores.values() for x in per.values()})
     if len(sizes) > 1:
-        raise ValueError(f"the studies' worms have different numbers of muscles ({', '.join(map(str, sizes))}): "
-                         "the rankings of different worms cannot be compared")
+        raise ValueError(
+            f"the studies' worms have different numbers of muscles ({', '.join(map(str, sizes))}): "
+            "the rankings of different worms cannot be compared"
+        )
     muscles = sizes[0] if sizes else 0
     if muscles and max(ks) > muscles:
         raise ValueError(f"k = {max(ks)} is more than the worms' {muscles} muscles")
@@ -105,8 +108,15 @@ def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
             kind = "same seed"
         else:
             continue
-        pairs.append(dict(kind=kind, studies=[s, t], seeds=[a, b], adaptive=[ma, mb],
-                          shared=expected_shared(scores[s][(a, ma)], scores[t][(b, mb)], ks)))
+        pairs.append(
+            dict(
+                kind=kind,
+                studies=[s, t],
+                seeds=[a, b],
+                adaptive=[ma, mb],
+                shared=expected_shared(scores[s][(a, ma)], scores[t][(b, mb)], ks),
+            )
+        )
     ties = []
     for s, seed, adaptive in agents:
         for k in ks:
@@ -115,11 +125,17 @@ def compare(studies: list[Path], corner: int, ks: list[int], last: int) -> dict:
                 ties.append(dict(study=s, seed=seed, adaptive=adaptive, k=k, tied=tie[0], in_top_k=tie[1]))
     rank = {"within": 0, "same condition": 1, "same seed": 2, "repeat": 3}
     pairs.sort(key=lambda p: rank[p["kind"]])
-    return dict(corner=corner, ks=ks, last=last, muscles=muscles,
-                chance=[k * k / muscles for k in ks] if muscles else None,
-                condition_keys=list(CONDITION_KEYS),
-                agents={s: [dict(seed=seed, adaptive=m) for seed, m in sorted(o)] for s, o in scores.items()},
-                pairs=pairs, ties=ties)
+    return dict(
+        corner=corner,
+        ks=ks,
+        last=last,
+        muscles=muscles,
+        chance=[k * k / muscles for k in ks] if muscles else None,
+        condition_keys=list(CONDITION_KEYS),
+        agents={s: [dict(seed=seed, adaptive=m) for seed, m in sorted(o)] for s, o in scores.items()},
+        pairs=pairs,
+        ties=ties,
+    )
 
 
 def _agent(study: str, seed: int, adaptive: bool, with_study: bool) -> str:
@@ -130,9 +146,13 @@ def _agent(study: str, seed: int, adaptive: bool, with_study: bool) -> str:
 def markdown(rec: dict) -> str:
     ks = rec["ks"]
     head = " | ".join(f"top {k}" for k in ks)
-    lines = [f"Corner {rec['corner']}: muscles shared by the top-k lists of two agents, each ranked on its own "
-             f"(its last {rec['last']} episodes).", "",
-             f"| pair | {head} |", "|---|" + "---:|" * len(ks)]
+    lines = [
+        f"Corner {rec['corner']}: muscles shared by the top-k lists of two agents, each ranked on its own "
+        f"(its last {rec['last']} episodes).",
+        "",
+        f"| pair | {head} |",
+        "|---|" + "---:|" * len(ks),
+    ]
     for p in rec["pairs"]:
         (s, t), (a, b), (ma, mb) = p["studies"], p["seeds"], p["adaptive"]
         if p["kind"] == "within":
@@ -140,19 +160,29 @@ def markdown(rec: dict) -> str:
         elif p["kind"] == "same condition":
             name = f"one condition: {_agent(s, a, ma, True)} and {_agent(t, b, mb, True)}"
         elif ma != mb:
-            name = f"{s}, seed {a}: the adaptive and the fixed agent" if s == t else \
-                f"seed {a}, {s}: the {'adaptive' if ma else 'fixed'} and the {'adaptive' if mb else 'fixed'} agent"
+            name = (
+                f"{s}, seed {a}: the adaptive and the fixed agent"
+                if s == t
+                else f"seed {a}, {s}: the {'adaptive' if ma else 'fixed'} and the {'adaptive' if mb else 'fixed'} agent"
+            )
         else:
             name = f"{_agent(s, a, ma, False)}: {s} and {t}" + (" (one condition)" if p["kind"] == "repeat" else "")
         lines.append(f"| {name} | " + " | ".join(_count(v) for v in p["shared"]) + " |")
     if rec["chance"]:
-        lines.append(f"| two random subsets of {rec['muscles']} (mean) | "
-                     + " | ".join(f"{v:.1f}" for v in rec["chance"]) + " |")
+        lines.append(
+            f"| two random subsets of {rec['muscles']} (mean) | " + " | ".join(f"{v:.1f}" for v in rec["chance"]) + " |"
+        )
     if rec["ties"]:
-        named = "; ".join(f"{_agent(t['study'], t['seed'], t['adaptive'], True)}, top {t['k']}: "
-                          f"{t['in_top_k']} of {t['tied']} tied muscles" for t in rec["ties"])
-        lines += ["", "Where an agent's k-th place falls inside a group of muscles with equal scores, its top k "
-                  f"is a random choice among them and the count is the mean over such choices: {named}."]
+        named = "; ".join(
+            f"{_agent(t['study'], t['seed'], t['adaptive'], True)}, top {t['k']}: "
+            f"{t['in_top_k']} of {t['tied']} tied muscles"
+            for t in rec["ties"]
+        )
+        lines += [
+            "",
+            "Where an agent's k-th place falls inside a group of muscles with equal scores, its top k "
+            f"is a random choice among them and the count is the mean over such choices: {named}.",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -166,12 +196,17 @@ HELP = "how many muscles the top-k rankings of single agents share, within and a
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``warpworm compare-rankings``' arguments."""
-    parser.add_argument("studies", nargs="+", type=Path, metavar="STUDY",
-                        help="study directories (with their results/*.parquet)")
+    parser.add_argument(
+        "studies", nargs="+", type=Path, metavar="STUDY", help="study directories (with their results/*.parquet)"
+    )
     parser.add_argument("--corner", type=int, required=True, help="the corner whose agents are ranked (1-8)")
     parser.add_argument("--k", default="6,12,20", help="comma-separated list lengths (default 6,12,20)")
-    parser.add_argument("--last", type=int, default=DEFAULT_LAST,
-                        help=f"episodes at the end of each agent's run that the score looks at (default {DEFAULT_LAST})")
+    parser.add_argument(
+        "--last",
+        type=int,
+        default=DEFAULT_LAST,
+        help=f"episodes at the end of each agent's run that the score looks at (default {DEFAULT_LAST})",
+    )
     parser.add_argument("--out", type=Path, required=True, help="folder for rankings.md and rankings.json")
 
 

@@ -71,8 +71,9 @@ def parse_reference(text: str) -> str:
     try:
         n = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be last-success, first-success or an episode number >= 1, "
-                                         f"got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"must be last-success, first-success or an episode number >= 1, got {text!r}"
+        ) from None
     if n < 1:
         raise argparse.ArgumentTypeError(f"must be an episode number >= 1, got {n}")
     return str(n)
@@ -101,13 +102,20 @@ def replay_cases(data: dict, agents: list[int], reference: str, last: int) -> tu
             rows += [(a_f, l_f), (a_r, l_f), (a_f, l_r), (np.minimum(scaled, 1.0), l_f)]
         driven = a_r >= DRIVEN
         change = data["lambda"][i, finals[-1]][driven] / l_r[driven] if driven.any() else np.array([np.nan])
-        cases.append(dict(**agent_fields(data["agents"][i]), reference_episode=r + 1,
-                          final_episodes=[finals[0] + 1, finals[-1] + 1],
-                          recorded_mm=[1e3 * float(data["distance_m"][i, e]) for e in [r, *finals]],
-                          muscles_clipped=clipped, driven=int(driven.sum()),
-                          driven_ceiling_change=dict(median=float(np.median(change)), min=float(np.min(change)),
-                                                     max=float(np.max(change))),
-                          rows=rows))
+        cases.append(
+            dict(
+                **agent_fields(data["agents"][i]),
+                reference_episode=r + 1,
+                final_episodes=[finals[0] + 1, finals[-1] + 1],
+                recorded_mm=[1e3 * float(data["distance_m"][i, e]) for e in [r, *finals]],
+                muscles_clipped=clipped,
+                driven=int(driven.sum()),
+                driven_ceiling_change=dict(
+                    median=float(np.median(change)), min=float(np.min(change)), max=float(np.max(change))
+                ),
+                rows=rows,
+            )
+        )
     return cases, skipped
 
 
@@ -125,8 +133,9 @@ def replay(cases: list[dict], config: dict, worm_toml: Path | None) -> None:
     for c in cases:
         rows = slice(start, start + len(c["rows"]))
         start = rows.stop
-        _summarise_case(c, {k: record[k][rows] for k in ("target", "terminus", "distance", "unstable")},
-                        env.worm.rest_terminus)
+        _summarise_case(
+            c, {k: record[k][rows] for k in ("target", "terminus", "distance", "unstable")}, env.worm.rest_terminus
+        )
 
 
 def _summarise_case(c: dict, record: dict, rest: np.ndarray) -> None:
@@ -136,17 +145,19 @@ def _summarise_case(c: dict, record: dict, rest: np.ndarray) -> None:
     toward = (target - rest) / np.linalg.norm(target - rest, axis=1, keepdims=True)
     dist = 1e3 * record["distance"]
     past = 1e3 * np.einsum("ij,ij->i", terminus - target, toward)
-    replayed = np.concatenate([dist[:1], dist[1::len(KINDS)]])  # the reference and each final as recorded
+    replayed = np.concatenate([dist[:1], dist[1 :: len(KINDS)]])  # the reference and each final as recorded
     c["replay_error_mm"] = replay_error(replayed, np.asarray(c["recorded_mm"]))
     c["reference_mm"], c["reference_past_mm"] = float(dist[0]), float(past[0])
     c["unstable_replays"] = int(record["unstable"].sum())
     c["kinds"] = {}
     for k, name in enumerate(KINDS):
-        d, p = dist[1 + k::len(KINDS)], past[1 + k::len(KINDS)]
+        d, p = dist[1 + k :: len(KINDS)], past[1 + k :: len(KINDS)]
         with np.errstate(invalid="ignore"):  # unstable replays (NaN) count as misses
-            c["kinds"][name] = dict(median_mm=float(np.nanmedian(d)) if np.isfinite(d).any() else None,
-                                    success=float(np.mean(d < 1e3 * SUCCESS_RADIUS)),
-                                    median_past_mm=float(np.nanmedian(p)) if np.isfinite(p).any() else None)
+            c["kinds"][name] = dict(
+                median_mm=float(np.nanmedian(d)) if np.isfinite(d).any() else None,
+                success=float(np.mean(d < 1e3 * SUCCESS_RADIUS)),
+                median_past_mm=float(np.nanmedian(p)) if np.isfinite(p).any() else None,
+            )
 
 
 def replay_error(replayed: np.ndarray, recorded: np.ndarray) -> float:
@@ -166,27 +177,41 @@ def _check_words(c: dict) -> str:
 
 
 def markdown(cases: list[dict], skipped: list[dict], meta: dict) -> str:
-    lines = [f"# Replays at swapped ceilings: {meta['study']}", "",
-             f"`{meta['command']}` ({meta['date']}; {meta['machine']}; device {meta['device']}, {meta['dtype']}). Reference episode: {meta['reference']}; final episodes: the last {meta['last']}. "
-             "Per replay kind: the median distance to the target over the final episodes [mm] (success radius 1 mm), "
-             "the fraction of them within 1 mm, and in brackets the median error along the direction from the "
-             "rest terminus to the target [mm] (positive: past the target). 'Replay check': the recorded episodes "
-             "replayed give back the study's distances. 'A' > 1': the most muscles any final episode needed clipped "
-             "for the reference forces.", "",
-             "| agent | corner | seed | reference (past) | final episodes | replay check | " +
-             " | ".join(KINDS) + " | A' > 1 | driven muscles' ceilings, final / reference |",
-             "|---:|---:|---:|---|---|---|" + "---|" * len(KINDS) + "---:|---|"]
+    lines = [
+        f"# Replays at swapped ceilings: {meta['study']}",
+        "",
+        f"`{meta['command']}` ({meta['date']}; {meta['machine']}; device {meta['device']}, {meta['dtype']}). "
+        f"Reference episode: {meta['reference']}; final episodes: the last {meta['last']}. "
+        "Per replay kind: the median distance to the target over the final episodes [mm] (success radius 1 mm), "
+        "the fraction of them within 1 mm, and in brackets the median error along the direction from the "
+        "rest terminus to the target [mm] (positive: past the target). 'Replay check': the recorded episodes "
+        "replayed give back the study's distances. 'A' > 1': the most muscles any final episode needed clipped "
+        "for the reference forces.",
+        "",
+        "| agent | corner | seed | reference (past) | final episodes | replay check | "
+        + " | ".join(KINDS)
+        + " | A' > 1 | driven muscles' ceilings, final / reference |",
+        "|---:|---:|---:|---|---|---|" + "---|" * len(KINDS) + "---:|---|",
+    ]
     for c in cases:
         g = c["driven_ceiling_change"]
-        kinds = " | ".join(f"{_mm(v['median_mm'])}, {100 * v['success']:.0f} % ({_mm(v['median_past_mm'], '+.3f')})"
-                           for v in c["kinds"].values())
-        lines.append(f"| {c['agent']} | {c['corner']} | {c['seed']} | {c['reference_episode']:,}: "
-                     f"{c['reference_mm']:.3f} ({c['reference_past_mm']:+.3f}) | "
-                     f"{c['final_episodes'][0]:,}-{c['final_episodes'][1]:,} | {_check_words(c)} | {kinds} | "
-                     f"{c['muscles_clipped']} | x{g['median']:.3f} ({g['min']:.3f}-{g['max']:.3f}) over {c['driven']} |")
+        kinds = " | ".join(
+            f"{_mm(v['median_mm'])}, {100 * v['success']:.0f} % ({_mm(v['median_past_mm'], '+.3f')})"
+            for v in c["kinds"].values()
+        )
+        lines.append(
+            f"| {c['agent']} | {c['corner']} | {c['seed']} | {c['reference_episode']:,}: "
+            f"{c['reference_mm']:.3f} ({c['reference_past_mm']:+.3f}) | "
+            f"{c['final_episodes'][0]:,}-{c['final_episodes'][1]:,} | {_check_words(c)} | {kinds} | "
+            f"{c['muscles_clipped']} | x{g['median']:.3f} ({g['min']:.3f}-{g['max']:.3f}) over {c['driven']} |"
+        )
     if skipped:
-        lines += ["", "Never reached their corner (no reference episode): " +
-                  ", ".join(f"agent {s['agent']} (corner {s['corner']})" for s in skipped) + "."]
+        lines += [
+            "",
+            "Never reached their corner (no reference episode): "
+            + ", ".join(f"agent {s['agent']} (corner {s['corner']})" for s in skipped)
+            + ".",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -216,16 +241,25 @@ HELP = "replay a study's recorded episodes with the ceilings and the actions swa
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``warpworm replay``'s arguments."""
     add_study_arguments(parser, "results/ and study.json", "replay.md, replay.json and replay.png")
-    parser.add_argument("--reference", type=parse_reference, default="last-success",
-                        help="last-success (default), first-success or a 1-based episode number")
+    parser.add_argument(
+        "--reference",
+        type=parse_reference,
+        default="last-success",
+        help="last-success (default), first-success or a 1-based episode number",
+    )
     parser.add_argument("--last", type=int, default=50, help="how many final episodes to replay (default 50)")
     parser.add_argument("--device", default=None, help="Warp device of the replays (default: the study's)")
 
 
 def run(args: argparse.Namespace) -> int:
     """``warpworm replay``: replay the chosen agents' episodes and write the report to ``--out``."""
-    data, chosen, worm_toml = read_study(args.study, args.agents, fatigue_refusal=(
-        "cannot be replayed from its results (the tension depends on each muscle's capacity at the episode's start)"))
+    data, chosen, worm_toml = read_study(
+        args.study,
+        args.agents,
+        fatigue_refusal=(
+            "cannot be replayed from its results (the tension depends on each muscle's capacity at the episode's start)"
+        ),
+    )
     cases, skipped = replay_cases(data, chosen, args.reference, args.last)
     if not cases:
         raise ValueError("none of the chosen agents has a reference episode (none reached its corner)")
@@ -234,16 +268,40 @@ def run(args: argparse.Namespace) -> int:
     from ..host import describe_host, host_words
 
     host = describe_host(cfg["device"])
-    meta = dict(study=str(args.study), **stamp(args), warp=host["packages"]["warp-lang"], machine=host_words(host),
-                device=cfg["device"], dtype=cfg.get("dtype", "float32"), reference=args.reference, last=args.last)
+    meta = dict(
+        study=str(args.study),
+        **stamp(args),
+        warp=host["packages"]["warp-lang"],
+        machine=host_words(host),
+        device=cfg["device"],
+        dtype=cfg.get("dtype", "float32"),
+        reference=args.reference,
+        last=args.last,
+    )
     left_out = [dict(agent=int(data["agents"][i]["agent"]), corner=int(data["agents"][i]["corner"])) for i in skipped]
     for c in cases:
         c.pop("rows")
     md = markdown(cases, left_out, meta)
-    write_report(args.out, {"replay.json": dict(**meta, kinds=list(KINDS), driven_threshold=DRIVEN,
-                                                success_radius_m=SUCCESS_RADIUS, agents=cases, never_reached=left_out),
-                            "replay.md": md}, indent=2)
-    figure(cases, args.out / "replay.png", f"{args.study.name}: reference episode ({args.reference}) and the "
-                                           f"last {args.last} episodes, replayed and swapped")
+    write_report(
+        args.out,
+        {
+            "replay.json": dict(
+                **meta,
+                kinds=list(KINDS),
+                driven_threshold=DRIVEN,
+                success_radius_m=SUCCESS_RADIUS,
+                agents=cases,
+                never_reached=left_out,
+            ),
+            "replay.md": md,
+        },
+        indent=2,
+    )
+    figure(
+        cases,
+        args.out / "replay.png",
+        f"{args.study.name}: reference episode ({args.reference}) and the "
+        f"last {args.last} episodes, replayed and swapped",
+    )
     print(md)
     return 0

@@ -57,8 +57,11 @@ def policy_readout(policy, obs: np.ndarray) -> dict:
         dist = policy.get_distribution(o).distribution
         std = dist.stddev.double()
         outside = dist.cdf(torch.zeros_like(dist.mean)).double() + 1.0 - dist.cdf(torch.ones_like(dist.mean)).double()
-        return dict(value=policy.predict_values(o).double().cpu().numpy().ravel(),
-                    std=std.cpu().numpy(), clipped=outside.cpu().numpy())
+        return dict(
+            value=policy.predict_values(o).double().cpu().numpy().ravel(),
+            std=std.cpu().numpy(),
+            clipped=outside.cpu().numpy(),
+        )
 
 
 def rollout_pairs(episodes: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
@@ -74,8 +77,9 @@ def rollout_pairs(episodes: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.nd
     return np.array(j, dtype=int), np.array(l, dtype=int)
 
 
-def pair_signal(reward: np.ndarray, value: np.ndarray, distance: np.ndarray, tier: np.ndarray,
-                j: np.ndarray, l: np.ndarray) -> dict:
+def pair_signal(
+    reward: np.ndarray, value: np.ndarray, distance: np.ndarray, tier: np.ndarray, j: np.ndarray, l: np.ndarray
+) -> dict:
     """Per pair of a rollout's episodes (indices ``j``, ``l`` into the window's arrays): straddling
     or single-tier, the reward and value contrasts, and how the update treats the two draws. The
     advantages are computed as SB3 stores them, in float32 (r and V rounded to float32, then
@@ -96,7 +100,9 @@ def pair_signal(reward: np.ndarray, value: np.ndarray, distance: np.ndarray, tie
     single = ~straddle
     r32 = reward.astype(np.float32)
     out["reward_tied_single_tier"] = float(np.mean(r32[j][single] == r32[l][single])) if single.any() else None
-    out["reward_contrast_single_tier"] = float(np.median(np.abs(reward[j] - reward[l])[single])) if single.any() else None
+    out["reward_contrast_single_tier"] = (
+        float(np.median(np.abs(reward[j] - reward[l])[single])) if single.any() else None
+    )
     out["value_contrast"] = float(np.median(np.abs(value[j] - value[l]))) if len(j) else None
     return out
 
@@ -107,13 +113,17 @@ def agent_signal(run_dir: Path, data: dict, i: int, last: int, start_obs: np.nda
     E = int(episodes_per_agent(data)[i])
     window = np.arange(max(0, E - last), E)
     if window[0] == 0:
-        raise ValueError(f"agent {ag['agent']}: its last {last} episodes start at the first episode, whose policy "
-                         "(as initialised) is not saved; choose a smaller --last")
+        raise ValueError(
+            f"agent {ag['agent']}: its last {last} episodes start at the first episode, whose policy "
+            "(as initialised) is not saved; choose a smaller --last"
+        )
     saved = checkpoints(run_dir, int(ag["agent"]))
     if window[0] not in saved:
-        raise ValueError(f"agent {ag['agent']}: its last {last} episodes start at episode {window[0]:,}, where it has "
-                         f"no checkpoint (its checkpoints: {', '.join(f'{n:,}' for n in saved) or 'none'}); "
-                         "choose --last so that the window starts at one")
+        raise ValueError(
+            f"agent {ag['agent']}: its last {last} episodes start at episode {window[0]:,}, where it has "
+            f"no checkpoint (its checkpoints: {', '.join(f'{n:,}' for n in saved) or 'none'}); "
+            "choose --last so that the window starts at one"
+        )
     blocks = [n for n in saved if window[0] <= n < E]  # each block read with the value net saved at its start
     layout = dims["layout"]
     obs = recorded_observations(data, i, window, start_obs, layout, dims["lambda0"])
@@ -133,11 +143,17 @@ def agent_signal(run_dir: Path, data: dict, i: int, last: int, start_obs: np.nda
         trained = j < E - (E % n_steps or n_steps)
         j, l = j[trained], l[trained]
     A = data["A"][i, window]
-    return dict(**agent_fields(ag), episodes=[int(window[0]) + 1, int(window[-1]) + 1], checkpoints=blocks,
-                success=float(np.mean(tier == 2)), median_value=float(np.median(value)),
-                policy_std=float(np.median(np.concatenate(std))), clipped_draws=float(np.mean(np.concatenate(clipped))),
-                activations_at_bounds=float(np.mean((A == 0.0) | (A == 1.0))),
-                **pair_signal(reward, value, distance, tier, j - window[0], l - window[0]))
+    return dict(
+        **agent_fields(ag),
+        episodes=[int(window[0]) + 1, int(window[-1]) + 1],
+        checkpoints=blocks,
+        success=float(np.mean(tier == 2)),
+        median_value=float(np.median(value)),
+        policy_std=float(np.median(np.concatenate(std))),
+        clipped_draws=float(np.mean(np.concatenate(clipped))),
+        activations_at_bounds=float(np.mean((A == 0.0) | (A == 1.0))),
+        **pair_signal(reward, value, distance, tier, j - window[0], l - window[0]),
+    )
 
 
 def _share(v) -> str:
@@ -149,29 +165,35 @@ def _sci(v) -> str:
 
 
 def markdown(rows: list[dict], meta: dict) -> str:
-    lines = [f"# Update signal: {meta['study']}", "",
-             f"`{meta['command']}` ({meta['date']}; {meta['machine']}). Per agent over its last {meta['last']} episodes, "
-             "per pair of episodes within a rollout (*of N*: the pairs read; a pair whose two episodes ended at the same "
-             "distance, as two draws clipped to the same action do, or with an unstable episode is left out): how many "
-             "pairs straddle a reward tier; for the single-tier pairs "
-             "the median reward contrast and the share whose rewards are equal in float32 (as SB3 stores them); the "
-             "median value-net contrast |V(s1) - V(s2)| [reward units]; the share of pairs whose float32 advantages "
-             "r - V are equal (*tied*: the update pushes neither draw), and of the others the share whose larger "
-             "advantage goes to the closer draw (*aligned*; 50 % is a coin's), straddling and single-tier apart. V is "
-             "the agent's value net as saved at the checkpoint(s) listed (exact for each block's first rollout, an "
-             "estimate after it). 'Clipped draws': the policy's probability that a muscle's draw falls outside "
-             "[0, 1]; 'at bounds': the recorded activations exactly 0 or 1.", "",
-             "| agent | corner | seed | episodes | success | V (median) | straddling pairs | reward contrast, single tier "
-             "| rewards equal in float32 | value contrast | aligned, straddling | tied, single tier "
-             "| aligned, single tier | policy sd | clipped draws | at bounds |",
-             "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"# Update signal: {meta['study']}",
+        "",
+        f"`{meta['command']}` ({meta['date']}; {meta['machine']}). Per agent over its last {meta['last']} episodes, "
+        "per pair of episodes within a rollout (*of N*: the pairs read; a pair whose two episodes ended at the same "
+        "distance, as two draws clipped to the same action do, or with an unstable episode is left out): how many "
+        "pairs straddle a reward tier; for the single-tier pairs "
+        "the median reward contrast and the share whose rewards are equal in float32 (as SB3 stores them); the "
+        "median value-net contrast |V(s1) - V(s2)| [reward units]; the share of pairs whose float32 advantages "
+        "r - V are equal (*tied*: the update pushes neither draw), and of the others the share whose larger "
+        "advantage goes to the closer draw (*aligned*; 50 % is a coin's), straddling and single-tier apart. V is "
+        "the agent's value net as saved at the checkpoint(s) listed (exact for each block's first rollout, an "
+        "estimate after it). 'Clipped draws': the policy's probability that a muscle's draw falls outside "
+        "[0, 1]; 'at bounds': the recorded activations exactly 0 or 1.",
+        "",
+        "| agent | corner | seed | episodes | success | V (median) | straddling pairs | reward contrast, single tier "
+        "| rewards equal in float32 | value contrast | aligned, straddling | tied, single tier "
+        "| aligned, single tier | policy sd | clipped draws | at bounds |",
+        "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        lines.append(f"| {r['agent']} | {r['corner']} | {r['seed']} | {r['episodes'][0]:,}-{r['episodes'][1]:,} "
-                     f"| {_share(r['success'])} | {r['median_value']:.3f} | {r['straddling']} of {r['pairs']} "
-                     f"| {_sci(r['reward_contrast_single_tier'])} | {_share(r['reward_tied_single_tier'])} "
-                     f"| {_sci(r['value_contrast'])} | {_share(r['aligned_straddling'])} "
-                     f"| {_share(r['tied_single_tier'])} | {_share(r['aligned_single_tier'])} | {r['policy_std']:.2f} "
-                     f"| {_share(r['clipped_draws'])} | {_share(r['activations_at_bounds'])} |")
+        lines.append(
+            f"| {r['agent']} | {r['corner']} | {r['seed']} | {r['episodes'][0]:,}-{r['episodes'][1]:,} "
+            f"| {_share(r['success'])} | {r['median_value']:.3f} | {r['straddling']} of {r['pairs']} "
+            f"| {_sci(r['reward_contrast_single_tier'])} | {_share(r['reward_tied_single_tier'])} "
+            f"| {_sci(r['value_contrast'])} | {_share(r['aligned_straddling'])} "
+            f"| {_share(r['tied_single_tier'])} | {_share(r['aligned_single_tier'])} | {r['policy_std']:.2f} "
+            f"| {_share(r['clipped_draws'])} | {_share(r['activations_at_bounds'])} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -188,7 +210,9 @@ def figure(rows: list[dict], path: Path, title: str) -> Path:
     left.set_ylabel("median contrast within a rollout\n[reward units]")
     left.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     right.bar(x - 0.2, [r["straddling"] / max(r["pairs"], 1) for r in rows], 0.4, label="pairs straddling a tier")
-    right.bar(x + 0.2, or_nan(r["aligned_single_tier"] for r in rows), 0.4, label="single-tier pairs: closer draw reinforced")
+    right.bar(
+        x + 0.2, or_nan(r["aligned_single_tier"] for r in rows), 0.4, label="single-tier pairs: closer draw reinforced"
+    )
     right.plot(x, [r["success"] for r in rows], "kD", ms=5, label="success over the window")
     right.axhline(0.5, color="grey", lw=0.8, ls=":")
     right.set_ylim(0, 1.05)
@@ -206,16 +230,24 @@ HELP = "what ordered each PPO update of a study's agents: reward tiers against t
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``warpworm update-signal``'s arguments."""
     add_study_arguments(parser, "results/, agents/ and study.json", "signal.md, signal.json and signal.png")
-    parser.add_argument("--last", type=int, default=500,
-                        help="episodes at the end of each agent's run to read (default 500); the window must start "
-                             "at a checkpoint")
+    parser.add_argument(
+        "--last",
+        type=int,
+        default=500,
+        help="episodes at the end of each agent's run to read (default 500); the window must start at a checkpoint",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """``warpworm update-signal``: read the chosen agents' update signal and write the report to ``--out``."""
-    data, chosen, toml = read_study(args.study, args.agents, fatigue_refusal=(
-        "cannot be read: its observation holds each muscle's capacity at the episode's start, which the results "
-        "do not"))
+    data, chosen, toml = read_study(
+        args.study,
+        args.agents,
+        fatigue_refusal=(
+            "cannot be read: its observation holds each muscle's capacity at the episode's start, which the results "
+            "do not"
+        ),
+    )
     env = task_env(data["config"], [int(data["agents"][i]["corner"]) for i in chosen], toml)
     start_obs, _ = env.reset(seed=0)
     dims = dict(layout=env.observation_layout, lambda0=env.lambda0)

@@ -3,5 +3,4 @@
 from .design import Design, pruned_config, read_design, write_design
 from .ranking import MuscleRanking, rank_muscles, read_study_tail
 
-__all__ = ["Design", "MuscleRanking", "pruned_config", "rank_muscles", "read_design", "read_study_tail",
-           "write_design"]
+__all__ = ["Design", "MuscleRanking", "pruned_config", "rank_muscles", "read_design", "read_study_tail", "write_design"]

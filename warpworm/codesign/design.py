@@ -84,9 +84,17 @@ def fabrication_list(full_worm: LatticeWorm, muscles, scores=None) -> list[dict]
         m = full_worm.muscles[i]
         a = full_worm.junctions[m.junction_a].rest_position
         b = full_worm.junctions[m.junction_b].rest_position
-        row = dict(muscle=j, full_index=i, level=int(m.level), junction_a=int(m.junction_a),
-                   junction_b=int(m.junction_b), position_a_m=_nm(a), position_b_m=_nm(b), midpoint_m=_nm(0.5 * (a + b)),
-                   length_m=_nm([np.linalg.norm(b - a)])[0])
+        row = dict(
+            muscle=j,
+            full_index=i,
+            level=int(m.level),
+            junction_a=int(m.junction_a),
+            junction_b=int(m.junction_b),
+            position_a_m=_nm(a),
+            position_b_m=_nm(b),
+            midpoint_m=_nm(0.5 * (a + b)),
+            length_m=_nm([np.linalg.norm(b - a)])[0],
+        )
         if scores is not None:
             row["score_pa"] = float(scores[i])
         rows.append(row)
@@ -137,8 +145,9 @@ def config_toml(config: LatticeWormConfig, *, header: str = "", layout_note: str
         for key, entry in entries.items():
             name = toml_field_name(section, key)
             value = getattr(config, name)
-            unit, source, note = config.sources.get(name, (entry.get("unit", ""), entry.get("source", ""),
-                                                           entry.get("note", "")))
+            unit, source, note = config.sources.get(
+                name, (entry.get("unit", ""), entry.get("source", ""), entry.get("note", ""))
+            )
             if name == "muscle_pairs":
                 value = "ring" if value is None else [list(p) for p in value]
                 if layout_note:
@@ -146,8 +155,9 @@ def config_toml(config: LatticeWormConfig, *, header: str = "", layout_note: str
             lines.append(_entry(key, value, unit, source, note))
             written.add(name)
         if section == "geometry":
-            lines.append(_entry("clamp_base", config.clamp_base, "-", "ours",
-                                "clamp every helix's base node and element"))
+            lines.append(
+                _entry("clamp_base", config.clamp_base, "-", "ours", "clamp every helix's base node and element")
+            )
             written.add("clamp_base")
     left = {f.name for f in fields(config)} - written
     if left:
@@ -155,22 +165,37 @@ def config_toml(config: LatticeWormConfig, *, header: str = "", layout_note: str
     return "\n".join(lines) + "\n"
 
 
-def write_design(path: str | Path, base: LatticeWormConfig, design: Design, full_worm: LatticeWorm | None = None,
-                 *, scores=None, header: str = "") -> Path:
+def write_design(
+    path: str | Path,
+    base: LatticeWormConfig,
+    design: Design,
+    full_worm: LatticeWorm | None = None,
+    *,
+    scores=None,
+    header: str = "",
+) -> Path:
     """Write ``design`` (muscles of the ``base`` worm) as a config TOML plus its ``[fabrication]``
     parts list (see the module docstring); returns the path."""
     path = Path(path)
     full_worm = full_worm or build_lattice_worm(base)
     cfg = pruned_config(base, design.muscles)
-    note = (f"pruned design {design.name}: muscles {', '.join(str(i) for i in design.muscles)} of the "
-            f"{len(base_pairs(base))}-muscle layout ([fabrication] below lists them with positions)")
+    note = (
+        f"pruned design {design.name}: muscles {', '.join(str(i) for i in design.muscles)} of the "
+        f"{len(base_pairs(base))}-muscle layout ([fabrication] below lists them with positions)"
+    )
     text = config_toml(cfg, header=header or f"warpworm design {design.name}: {design.k} muscles", layout_note=note)
     rows = fabrication_list(full_worm, design.muscles, scores)
-    fab = ["", "# The parts list of this design, for the fabricator (build_lattice_worm reads [muscle] layout, not this).",
-           "# Positions are rest positions in metres, axis +z, base at z = 0; junction m*H + i lies on level m.",
-           "[fabrication]", f"design = {_toml_value(design.name)}", f"kind = {_toml_value(design.kind)}",
-           f"muscles = {design.k}", f"full_worm_muscles = {len(base_pairs(base))}",
-           f"full_indices = {_toml_value(design.muscles)}"]
+    fab = [
+        "",
+        "# The parts list of this design, for the fabricator (build_lattice_worm reads [muscle] layout, not this).",
+        "# Positions are rest positions in metres, axis +z, base at z = 0; junction m*H + i lies on level m.",
+        "[fabrication]",
+        f"design = {_toml_value(design.name)}",
+        f"kind = {_toml_value(design.kind)}",
+        f"muscles = {design.k}",
+        f"full_worm_muscles = {len(base_pairs(base))}",
+        f"full_indices = {_toml_value(design.muscles)}",
+    ]
     if design.corner is not None:
         fab.append(f"corner = {design.corner}")
     for row in rows:
@@ -189,10 +214,19 @@ def read_design(path: str | Path) -> tuple[LatticeWormConfig, list[dict]]:
     pairs = [tuple(p) for p in (cfg.muscle_pairs or cfg.ring_pairs())]
     listed = [(r["junction_a"], r["junction_b"]) for r in rows]
     if listed != pairs:
-        raise ValueError(f"{path}: the [fabrication] list ({len(listed)} muscles) does not match the layout "
-                         f"({len(pairs)} muscles)")
+        raise ValueError(
+            f"{path}: the [fabrication] list ({len(listed)} muscles) does not match the layout ({len(pairs)} muscles)"
+        )
     return cfg, rows
 
 
-__all__ = ["Design", "base_pairs", "check_muscles", "config_toml", "fabrication_list", "pruned_config",
-           "read_design", "write_design"]
+__all__ = [
+    "Design",
+    "base_pairs",
+    "check_muscles",
+    "config_toml",
+    "fabrication_list",
+    "pruned_config",
+    "read_design",
+    "write_design",
+]

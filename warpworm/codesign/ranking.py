@@ -124,16 +124,28 @@ class MuscleRanking:
 
         return dict(
             score="mean force A*lambda [Pa] over the successful episodes (n < 1 mm, stable) among the last "
-                  f"{self.last} episodes of each successful agent; overall: mean over the ranked corners of "
-                  "each corner's share of its summed score",
-            muscles=self.muscles, last=self.last, lambda0=self.lambda0,
-            overall=arr(self.overall), overall_corners=self.overall_corners,
+            f"{self.last} episodes of each successful agent; overall: mean over the ranked corners of "
+            "each corner's share of its summed score",
+            muscles=self.muscles,
+            last=self.last,
+            lambda0=self.lambda0,
+            overall=arr(self.overall),
+            overall_corners=self.overall_corners,
             overall_order=None if self.overall is None else [int(i) for i in self.order()],
-            corners={str(c): dict(corner=c, agents=s.agents, successful_agents=s.successful_agents,
-                                  episodes=s.episodes, scores=arr(s.scores), mean_activation=arr(s.mean_activation),
-                                  mean_ceiling=arr(s.mean_ceiling), reason=s.reason,
-                                  order=None if s.scores is None else [int(i) for i in self.order(c)])
-                     for c, s in sorted(self.corners.items())},
+            corners={
+                str(c): dict(
+                    corner=c,
+                    agents=s.agents,
+                    successful_agents=s.successful_agents,
+                    episodes=s.episodes,
+                    scores=arr(s.scores),
+                    mean_activation=arr(s.mean_activation),
+                    mean_ceiling=arr(s.mean_ceiling),
+                    reason=s.reason,
+                    order=None if s.scores is None else [int(i) for i in self.order(c)],
+                )
+                for c, s in sorted(self.corners.items())
+            },
         )
 
 
@@ -148,13 +160,16 @@ def read_study_tail(study_dir: str | Path, last: int = DEFAULT_LAST) -> dict:
     study_dir = Path(study_dir)
     info_path = study_dir / "study.json"
     if not info_path.exists():
-        raise FileNotFoundError(f"{study_dir}: not a warpworm study (no study.json); give a folder written by "
-                                "warpworm study --out")
+        raise FileNotFoundError(
+            f"{study_dir}: not a warpworm study (no study.json); give a folder written by warpworm study --out"
+        )
     info = json.loads(info_path.read_text())
     parts = result_parts(study_dir)
     if not parts:
-        raise FileNotFoundError(f"{study_dir}: the study has written no results yet (no results/part-*.parquet); "
-                                "its per-episode results are needed, not only its figures")
+        raise FileNotFoundError(
+            f"{study_dir}: the study has written no results yet (no results/part-*.parquet); "
+            "its per-episode results are needed, not only its figures"
+        )
     scalars = ["agent", "corner", "adaptive", "episode", "success_tier", "unstable"]
     muscles = ["A", "lambda", "force"]
     for p in parts:
@@ -184,8 +199,13 @@ def read_study_tail(study_dir: str | Path, last: int = DEFAULT_LAST) -> dict:
     return out
 
 
-def rank_muscles(study_dir: str | Path | dict, *, last: int = DEFAULT_LAST, corners: list[int] | None = None,
-                 lambda0: float | None = None) -> MuscleRanking:
+def rank_muscles(
+    study_dir: str | Path | dict,
+    *,
+    last: int = DEFAULT_LAST,
+    corners: list[int] | None = None,
+    lambda0: float | None = None,
+) -> MuscleRanking:
     """Score and rank the muscles of a study (a study folder, or :func:`read_study_tail`'s dict)
     for each of its corners (or ``corners``) and over them; see the module docstring."""
     if not isinstance(last, (int, np.integer)) or last < 1:
@@ -208,9 +228,16 @@ def rank_muscles(study_dir: str | Path | dict, *, last: int = DEFAULT_LAST, corn
         ids = [int(a["agent"]) for a in data["agents"] if int(a["corner"]) == c]
         succ = [i for i in ids if np.any(good & (agent == i))]
         if not succ:
-            per_corner[c] = CornerScore(c, len(ids), [], 0, None, None, None,
-                                        reason=f"none of its {len(ids)} agents reached the target (n < 1 mm) in its "
-                                               f"last {last} episodes")
+            per_corner[c] = CornerScore(
+                c,
+                len(ids),
+                [],
+                0,
+                None,
+                None,
+                None,
+                reason=f"none of its {len(ids)} agents reached the target (n < 1 mm) in its last {last} episodes",
+            )
             continue
         f, a, lam, n = [], [], [], 0
         for i in succ:
@@ -219,8 +246,7 @@ def rank_muscles(study_dir: str | Path | dict, *, last: int = DEFAULT_LAST, corn
             f.append(data["force"][rows].mean(axis=0))
             a.append(data["A"][rows].mean(axis=0))
             lam.append(data["lambda"][rows].mean(axis=0))
-        per_corner[c] = CornerScore(c, len(ids), succ, n, np.mean(f, axis=0), np.mean(a, axis=0),
-                                    np.mean(lam, axis=0))
+        per_corner[c] = CornerScore(c, len(ids), succ, n, np.mean(f, axis=0), np.mean(a, axis=0), np.mean(lam, axis=0))
     ranked = [c for c in corners if per_corner[c].ranked]
     overall = None
     if ranked:

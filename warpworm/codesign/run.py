@@ -43,11 +43,14 @@ def parse_ks(text: str, total: int = 42) -> list[int]:
         try:
             k = int(t)
         except ValueError:
-            raise ValueError(f"--k {text!r}: {t!r} is not a whole number of muscles; give comma-separated "
-                             f"integers 1-{total}, e.g. 6,12,20,30") from None
+            raise ValueError(
+                f"--k {text!r}: {t!r} is not a whole number of muscles; give comma-separated "
+                f"integers 1-{total}, e.g. 6,12,20,30"
+            ) from None
         if not 1 <= k <= total:
-            raise ValueError(f"--k {text!r}: {k} muscles is not a design of the {total}-muscle worm; "
-                             f"each k must lie in 1-{total}")
+            raise ValueError(
+                f"--k {text!r}: {k} muscles is not a design of the {total}-muscle worm; each k must lie in 1-{total}"
+            )
         ks.append(k)
     if len(set(ks)) != len(ks):
         dup = sorted({k for k in ks if ks.count(k) > 1})
@@ -82,11 +85,26 @@ def run_codesign(study_dir: str | Path, out: str | Path, **kwargs) -> dict:
         return _run_codesign(Path(study_dir), out, **kwargs)
 
 
-def _run_codesign(study_dir: Path, out: Path, *, ks: list[int], corners: list[int] | None = None,
-                  random_subsets: int = 20, seed: int = 0, last: int = DEFAULT_LAST, iterations: int = 12,
-                  episode_duration: float | None = None, dtype: str = "float32", device: str = "cpu",
-                  progress: bool = True, command: str = "", train_episodes: int = 0, train_seeds: int = 1,
-                  train_workers: int = 0, train_learner: str = "sb3") -> dict:
+def _run_codesign(
+    study_dir: Path,
+    out: Path,
+    *,
+    ks: list[int],
+    corners: list[int] | None = None,
+    random_subsets: int = 20,
+    seed: int = 0,
+    last: int = DEFAULT_LAST,
+    iterations: int = 12,
+    episode_duration: float | None = None,
+    dtype: str = "float32",
+    device: str = "cpu",
+    progress: bool = True,
+    command: str = "",
+    train_episodes: int = 0,
+    train_seeds: int = 1,
+    train_workers: int = 0,
+    train_learner: str = "sb3",
+) -> dict:
     import time
 
     t_start = time.perf_counter()
@@ -96,8 +114,10 @@ def _run_codesign(study_dir: Path, out: Path, *, ks: list[int], corners: list[in
     M = ranking.muscles
     full = build_lattice_worm(base, device=device)  # its rest geometry: the drawings and parts lists
     if full.muscle_count != M:
-        raise ValueError(f"{study_dir}: the study's worms have {M} muscles, the bundled worm {full.muscle_count}; "
-                         "codesign ranks the bundled worm's muscles")
+        raise ValueError(
+            f"{study_dir}: the study's worms have {M} muscles, the bundled worm {full.muscle_count}; "
+            "codesign ranks the bundled worm's muscles"
+        )
     ks = sorted(int(k) for k in ks)
     if not ks or any(not 1 <= k <= M for k in ks) or len(set(ks)) != len(ks):
         raise ValueError(f"ks must be distinct numbers of muscles in 1-{M}, got {ks}")
@@ -125,38 +145,80 @@ def _run_codesign(study_dir: Path, out: Path, *, ks: list[int], corners: list[in
         bar = tqdm(total=len(written), desc="design files", unit="design")
     for d in written:
         scores = ranking.corners[d.corner].scores if d.kind == "ranked" else ranking.overall
-        what = {"full": "the full worm, the reference", "overall": "the top k over all ranked corners",
-                "ranked": f"corner {d.corner}'s top k"}[d.kind]
-        header = (f"warpworm codesign: design {d.name}, {d.k} of {M} muscles ({what}),\n"
-                  f"ranked from the study {study_dir} (score: {_score_words(ranking)}).\n"
-                  "Build it with warpworm.worm.build_lattice_worm(LatticeWormConfig.from_toml(this file)).")
+        what = {
+            "full": "the full worm, the reference",
+            "overall": "the top k over all ranked corners",
+            "ranked": f"corner {d.corner}'s top k",
+        }[d.kind]
+        header = (
+            f"warpworm codesign: design {d.name}, {d.k} of {M} muscles ({what}),\n"
+            f"ranked from the study {study_dir} (score: {_score_words(ranking)}).\n"
+            "Build it with warpworm.worm.build_lattice_worm(LatticeWormConfig.from_toml(this file))."
+        )
         toml = write_design(out / "designs" / f"{d.name}.toml", base, d, full, scores=scores, header=header)
-        png = save_design_figure(full, d.muscles, out / "designs" / f"{d.name}.png",
-                                 title=f"design {d.name}: {d.k} muscles ({what})")
+        png = save_design_figure(
+            full, d.muscles, out / "designs" / f"{d.name}.png", title=f"design {d.name}: {d.k} muscles ({what})"
+        )
         files[d.name] = dict(toml=str(toml.relative_to(out)), png=str(png.relative_to(out)))
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
     t_search = time.perf_counter()
-    reach = reach_designs(base, designs, corners, ceilings, duration=episode_duration, iterations=iterations,
-                          dtype=dtype, device=device, progress=progress)
+    reach = reach_designs(
+        base,
+        designs,
+        corners,
+        ceilings,
+        duration=episode_duration,
+        iterations=iterations,
+        dtype=dtype,
+        device=device,
+        progress=progress,
+    )
     search_s = time.perf_counter() - t_search
     host = describe_host(device)
     record = dict(
-        study=str(study_dir), command=command, date=datetime.date.today().isoformat(),
-        machine=f"{host['machine']}, {host['cpu_cores']} CPU cores", host=host, device=device,
-        warp=host["packages"]["warp-lang"], settings=dict(ks=ks, corners=corners, random_subsets=random_subsets, seed=seed,
-                                            last=last, iterations=iterations, episode_duration=episode_duration,
-                                            dtype=dtype, ceilings=ceilings, success_radius_m=SUCCESS_RADIUS),
+        study=str(study_dir),
+        command=command,
+        date=datetime.date.today().isoformat(),
+        machine=f"{host['machine']}, {host['cpu_cores']} CPU cores",
+        host=host,
+        device=device,
+        warp=host["packages"]["warp-lang"],
+        settings=dict(
+            ks=ks,
+            corners=corners,
+            random_subsets=random_subsets,
+            seed=seed,
+            last=last,
+            iterations=iterations,
+            episode_duration=episode_duration,
+            dtype=dtype,
+            ceilings=ceilings,
+            success_radius_m=SUCCESS_RADIUS,
+        ),
         ranking=ranking.to_json(),
-        designs=[dict(name=d.name, kind=d.kind, corner=d.corner, subset=d.subset, k=d.k, muscles=d.muscles,
-                      files=files.get(d.name),
-                      distance_m={f"{lam:g}": {str(c): reach[tuple(d.muscles)]["distance"][ci][ti]
-                                               for ti, c in enumerate(corners)} for ci, lam in enumerate(ceilings)},
-                      activation={f"{lam:g}": {str(c): reach[tuple(d.muscles)]["activation"][ci][ti]
-                                               for ti, c in enumerate(corners)} for ci, lam in enumerate(ceilings)})
-                 for d in designs],
+        designs=[
+            dict(
+                name=d.name,
+                kind=d.kind,
+                corner=d.corner,
+                subset=d.subset,
+                k=d.k,
+                muscles=d.muscles,
+                files=files.get(d.name),
+                distance_m={
+                    f"{lam:g}": {str(c): reach[tuple(d.muscles)]["distance"][ci][ti] for ti, c in enumerate(corners)}
+                    for ci, lam in enumerate(ceilings)
+                },
+                activation={
+                    f"{lam:g}": {str(c): reach[tuple(d.muscles)]["activation"][ci][ti] for ti, c in enumerate(corners)}
+                    for ci, lam in enumerate(ceilings)
+                },
+            )
+            for d in designs
+        ],
     )
     record["summary"] = summarise(record)
     from .report import ranking_figure, reach_figure, results_markdown
@@ -171,10 +233,22 @@ def _run_codesign(study_dir: Path, out: Path, *, ks: list[int], corners: list[in
         trained = [d for d in designs if d.kind in ("full", "overall")]
         record["training"] = {}
         for d in trained:
-            record["training"][d.name] = dict(k=d.k, **train_design(
-                out / files[d.name]["toml"], out / "train" / d.name, corners=corners, episodes=train_episodes,
-                seeds=train_seeds, device=device, dtype=dtype, episode_duration=episode_duration,
-                workers=train_workers, learner=train_learner, progress=progress))
+            record["training"][d.name] = dict(
+                k=d.k,
+                **train_design(
+                    out / files[d.name]["toml"],
+                    out / "train" / d.name,
+                    corners=corners,
+                    episodes=train_episodes,
+                    seeds=train_seeds,
+                    device=device,
+                    dtype=dtype,
+                    episode_duration=episode_duration,
+                    workers=train_workers,
+                    learner=train_learner,
+                    progress=progress,
+                ),
+            )
         record["timing_train_s"] = time.perf_counter() - t_train
     record["timing"] = dict(search_s=search_s, searched_designs=len(reach), wall_s=time.perf_counter() - t_start)
     write_text_atomic(out / "results.md", results_markdown(record))
@@ -183,8 +257,10 @@ def _run_codesign(study_dir: Path, out: Path, *, ks: list[int], corners: list[in
 
 
 def _score_words(ranking: MuscleRanking) -> str:
-    return (f"mean A*lambda over the successful episodes among the last {ranking.last} of each agent that "
-            "reached the target")
+    return (
+        f"mean A*lambda over the successful episodes among the last {ranking.last} of each agent that "
+        "reached the target"
+    )
 
 
 def summarise(record: dict) -> dict:
@@ -199,17 +275,25 @@ def summarise(record: dict) -> dict:
         for c in s["corners"]:
             rows = {}
             for k in s["ks"]:
+
                 def dist(kind, corner=None, _k=k, _c=c, _lam=lam):
-                    return [d["distance_m"][_lam][str(_c)] for d in record["designs"]
-                            if d["kind"] == kind and d["k"] == _k and (corner is None or d["corner"] == corner)]
+                    return [
+                        d["distance_m"][_lam][str(_c)]
+                        for d in record["designs"]
+                        if d["kind"] == kind and d["k"] == _k and (corner is None or d["corner"] == corner)
+                    ]
+
                 ranked, overall, rnd = dist("ranked", c), dist("overall"), np.array(dist("random"), float)
                 finite = rnd[np.isfinite(rnd)]
                 rows[str(k)] = dict(
-                    ranked=ranked[0] if ranked else None, overall=overall[0] if overall else None,
+                    ranked=ranked[0] if ranked else None,
+                    overall=overall[0] if overall else None,
                     random_median=float(np.median(finite)) if len(finite) else None,
                     random_min=float(finite.min()) if len(finite) else None,
                     random_max=float(finite.max()) if len(finite) else None,
-                    random_reaching=int(np.sum(finite < d_ok)), random_subsets=int(len(rnd)))
+                    random_reaching=int(np.sum(finite < d_ok)),
+                    random_subsets=int(len(rnd)),
+                )
             full = [d["distance_m"][lam][str(c)] for d in record["designs"] if d["kind"] == "full"][0]
 
             def smallest(test):
@@ -219,13 +303,17 @@ def summarise(record: dict) -> dict:
                 return None
 
             per_lam[str(c)] = dict(
-                by_k=rows, full=full,
+                by_k=rows,
+                full=full,
                 smallest_k=dict(
                     ranked=smallest(lambda r: r["ranked"] is not None and r["ranked"] < d_ok),
                     overall=smallest(lambda r: r["overall"] is not None and r["overall"] < d_ok),
-                    random_median=smallest(lambda r: r["random_subsets"] > 0 and
-                                           2 * r["random_reaching"] >= r["random_subsets"]),
-                    random_any=smallest(lambda r: r["random_reaching"] > 0)))
+                    random_median=smallest(
+                        lambda r: r["random_subsets"] > 0 and 2 * r["random_reaching"] >= r["random_subsets"]
+                    ),
+                    random_any=smallest(lambda r: r["random_reaching"] > 0),
+                ),
+            )
         out[lam] = per_lam
     return out
 

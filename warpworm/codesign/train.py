@@ -27,14 +27,35 @@ def _checkpoint_every(episodes: int) -> int:
     return 500 if episodes >= 500 else episodes + episodes % 2
 
 
-def train_design(toml: str | Path, run_dir: str | Path, *, corners: list[int], episodes: int, seeds: int = 1,
-                 device: str = "cpu", dtype: str = "float32", episode_duration: float | None = None,
-                 workers: int = 0, learner: str = "sb3", progress: bool = True) -> dict:
+def train_design(
+    toml: str | Path,
+    run_dir: str | Path,
+    *,
+    corners: list[int],
+    episodes: int,
+    seeds: int = 1,
+    device: str = "cpu",
+    dtype: str = "float32",
+    episode_duration: float | None = None,
+    workers: int = 0,
+    learner: str = "sb3",
+    progress: bool = True,
+) -> dict:
     """Train PPO agents on the worm of design file ``toml`` (a study in ``run_dir``, with the study's
     ``learner``: "sb3" worker processes or "batched"); returns :func:`training_summary` of it."""
-    cfg = StudyConfig(corners=list(corners), adaptive=[True, False], seeds=seeds, episodes=episodes, device=device,
-                      dtype=dtype, workers=workers, learner=learner, checkpoint_every=_checkpoint_every(episodes),
-                      episode_duration=episode_duration, worm_config=str(toml))
+    cfg = StudyConfig(
+        corners=list(corners),
+        adaptive=[True, False],
+        seeds=seeds,
+        episodes=episodes,
+        device=device,
+        dtype=dtype,
+        workers=workers,
+        learner=learner,
+        checkpoint_every=_checkpoint_every(episodes),
+        episode_duration=episode_duration,
+        worm_config=str(toml),
+    )
     summary = run_study(cfg, run_dir, progress=progress)
     out = training_summary(run_dir)
     out["wall_s"] = summary["wall_s"]
@@ -54,14 +75,23 @@ def training_summary(run_dir: str | Path, last: int = 500) -> dict:
         cells.setdefault(key, dict(corner=a["corner"], adaptive=a["adaptive"], agents=[]))
         tier = data["success_tier"][i, tail]
         best = np.nanmax(roll[i]) if np.isfinite(roll[i]).any() else float("nan")
-        cells[key]["agents"].append(dict(agent=int(a["agent"]), seed=a["seed"], max_reward=float(best),
-                                         success_rate_last=float(np.mean(tier == 2)),
-                                         best_distance_m=float(np.nanmin(data["distance_m"][i]))))
+        cells[key]["agents"].append(
+            dict(
+                agent=int(a["agent"]),
+                seed=a["seed"],
+                max_reward=float(best),
+                success_rate_last=float(np.mean(tier == 2)),
+                best_distance_m=float(np.nanmin(data["distance_m"][i])),
+            )
+        )
     for c in cells.values():
         best = np.array([x["max_reward"] for x in c["agents"]])
-        c.update(max_reward_mean=float(np.mean(best)), max_reward_sd=float(np.std(best)),
-                 agents_succeeding=int(sum(x["success_rate_last"] > 0 for x in c["agents"])),
-                 success_rate_mean=float(np.mean([x["success_rate_last"] for x in c["agents"]])))
+        c.update(
+            max_reward_mean=float(np.mean(best)),
+            max_reward_sd=float(np.std(best)),
+            agents_succeeding=int(sum(x["success_rate_last"] > 0 for x in c["agents"])),
+            success_rate_mean=float(np.mean([x["success_rate_last"] for x in c["agents"]])),
+        )
     return dict(run_dir=str(run_dir), episodes=int(E), window=WINDOW, last=min(last, E), cells=cells)
 
 

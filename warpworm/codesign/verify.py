@@ -32,21 +32,49 @@ def random_designs(ks: list[int], subsets: int, total: int, seed: int) -> list[D
     return out
 
 
-def reach_design(base: LatticeWormConfig, muscles: list[int], corners: list[int], ceilings: list[float], *,
-                 duration: float, iterations: int = 12, dtype: str = "float32", device: str = "cpu") -> dict:
+def reach_design(
+    base: LatticeWormConfig,
+    muscles: list[int],
+    corners: list[int],
+    ceilings: list[float],
+    *,
+    duration: float,
+    iterations: int = 12,
+    dtype: str = "float32",
+    device: str = "cpu",
+) -> dict:
     """Direct search on the worm with only ``muscles``: per ceiling and corner the best distance
     [m] and the activation ``(k,)`` that gave it; ``distance[c][t]`` for ceiling c, corner t."""
     worm = build_lattice_worm(pruned_config(base, muscles), device=device, dtype=dtype)
     targets = worm.targets[[c - 1 for c in corners]]
-    res = reach_targets(targets, ceilings, worm=worm, duration=duration, iterations=iterations, dtype=dtype,
-                        device=device, progress=False)
-    return dict(distance=[[float(r.distance) for r in row] for row in res],
-                activation=[[[float(a) for a in r.activation] for r in row] for row in res])
+    res = reach_targets(
+        targets,
+        ceilings,
+        worm=worm,
+        duration=duration,
+        iterations=iterations,
+        dtype=dtype,
+        device=device,
+        progress=False,
+    )
+    return dict(
+        distance=[[float(r.distance) for r in row] for row in res],
+        activation=[[[float(a) for a in r.activation] for r in row] for row in res],
+    )
 
 
-def reach_designs(base: LatticeWormConfig, designs: list[Design], corners: list[int], ceilings: list[float], *,
-                  duration: float, iterations: int = 12, dtype: str = "float32", device: str = "cpu",
-                  progress: bool = True) -> dict[tuple[int, ...], dict]:
+def reach_designs(
+    base: LatticeWormConfig,
+    designs: list[Design],
+    corners: list[int],
+    ceilings: list[float],
+    *,
+    duration: float,
+    iterations: int = 12,
+    dtype: str = "float32",
+    device: str = "cpu",
+    progress: bool = True,
+) -> dict[tuple[int, ...], dict]:
     """:func:`reach_design` for every distinct muscle set of ``designs``, keyed by the sorted tuple."""
     unique = list(dict.fromkeys(tuple(d.muscles) for d in designs))
     bar = None
@@ -56,8 +84,9 @@ def reach_designs(base: LatticeWormConfig, designs: list[Design], corners: list[
         bar = tqdm(total=len(unique), desc="direct search per design", unit="design")
     out = {}
     for muscles in unique:
-        out[muscles] = reach_design(base, list(muscles), corners, ceilings, duration=duration, iterations=iterations,
-                                    dtype=dtype, device=device)
+        out[muscles] = reach_design(
+            base, list(muscles), corners, ceilings, duration=duration, iterations=iterations, dtype=dtype, device=device
+        )
         if bar is not None:
             bar.update(1)
             bar.set_postfix(k=len(muscles))

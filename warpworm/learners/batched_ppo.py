@@ -115,12 +115,22 @@ class PPOSettings:
         group = opt.param_groups[0]
         if type(opt) is not torch.optim.Adam or group["weight_decay"] or group["amsgrad"] or group["maximize"]:
             raise NotImplementedError("BatchedPPO: plain Adam (SB3's default optimiser) only")
-        return cls(n_steps=model.n_steps, batch_size=model.batch_size, n_epochs=model.n_epochs,
-                   gamma=float(model.gamma), gae_lambda=float(model.gae_lambda),
-                   normalize_advantage=bool(model.normalize_advantage), ent_coef=float(model.ent_coef),
-                   vf_coef=float(model.vf_coef), max_grad_norm=float(model.max_grad_norm),
-                   betas=tuple(group["betas"]), eps=float(group["eps"]), lr_schedule=model.lr_schedule,
-                   clip_range=model.clip_range, clip_range_vf=model.clip_range_vf)
+        return cls(
+            n_steps=model.n_steps,
+            batch_size=model.batch_size,
+            n_epochs=model.n_epochs,
+            gamma=float(model.gamma),
+            gae_lambda=float(model.gae_lambda),
+            normalize_advantage=bool(model.normalize_advantage),
+            ent_coef=float(model.ent_coef),
+            vf_coef=float(model.vf_coef),
+            max_grad_norm=float(model.max_grad_norm),
+            betas=tuple(group["betas"]),
+            eps=float(group["eps"]),
+            lr_schedule=model.lr_schedule,
+            clip_range=model.clip_range,
+            clip_range_vf=model.clip_range_vf,
+        )
 
 
 def _spaces_only_env(observation_space, action_space):
@@ -151,8 +161,14 @@ def make_sb3_ppo(observation_space, action_space, seed: int, **ppo_kwargs):
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
-        return PPO("MlpPolicy", _spaces_only_env(observation_space, action_space), seed=seed, device="cpu",
-                   verbose=0, **ppo_kwargs)
+        return PPO(
+            "MlpPolicy",
+            _spaces_only_env(observation_space, action_space),
+            seed=seed,
+            device="cpu",
+            verbose=0,
+            **ppo_kwargs,
+        )
 
 
 class _Call(nn.Module):
@@ -209,7 +225,7 @@ def minibatch_permutations(rngs: list[np.random.RandomState], n_epochs: int, n: 
     permutations with a tenth of the calls (``tests/test_batched_ppo.py`` checks both bitwise)."""
     if n != 2:
         return np.stack([np.stack([rs.permutation(n) for rs in rngs]) for _ in range(n_epochs)])
-    draws = np.stack([rs.randint(0, 2 ** 32, size=n_epochs, dtype=np.uint32) for rs in rngs], axis=1)
+    draws = np.stack([rs.randint(0, 2**32, size=n_epochs, dtype=np.uint32) for rs in rngs], axis=1)
     swap = (draws & 1) == 0  # (n_epochs, agents)
     return np.where(swap[..., None], np.array([1, 0]), np.array([0, 1])).astype(np.int64)
 
@@ -223,9 +239,17 @@ class BatchedPPO:
     on exactly (parameters, Adam, buffers, observations, counters, random streams).
     """
 
-    def __init__(self, observation_space, action_space, seeds: list[int], *, total_timesteps: int,
-                 device: str | torch.device = "cpu", ppo_kwargs: dict | None = None,
-                 cuda_graph: bool | None = None):
+    def __init__(
+        self,
+        observation_space,
+        action_space,
+        seeds: list[int],
+        *,
+        total_timesteps: int,
+        device: str | torch.device = "cpu",
+        ppo_kwargs: dict | None = None,
+        cuda_graph: bool | None = None,
+    ):
         """``seeds``: one per agent (SB3's ``PPO(seed=...)``); ``total_timesteps``: what the agents'
         ``learn`` would be given (the progress schedules use it); ``ppo_kwargs``: passed to SB3's
         ``PPO`` (the study: ``n_steps``); ``cuda_graph``: replay the update and the rollout step
@@ -270,8 +294,9 @@ class BatchedPPO:
         self._sizes = [int(np.prod(s)) for s in self._shapes]
         self._offsets = np.concatenate([[0], np.cumsum(self._sizes)]).astype(int)
         P = int(self._offsets[-1])
-        self.flat = torch.stack([torch.cat([p.detach().reshape(-1) for p in m.policy.parameters()])
-                                 for m in self.models]).to(self.device)
+        self.flat = torch.stack(
+            [torch.cat([p.detach().reshape(-1) for p in m.policy.parameters()]) for m in self.models]
+        ).to(self.device)
         """(N, P) every agent's parameters."""
         self.exp_avg = torch.zeros(N, P, device=self.device)
         """(N, P) Adam's first moments."""
@@ -289,10 +314,16 @@ class BatchedPPO:
         S, O, A = self.settings.n_steps, int(np.prod(observation_space.shape)), int(np.prod(action_space.shape))
         self.obs_dim, self.act_dim = O, A
         z = dict(device=self.device, dtype=torch.float32)
-        self.buffer = dict(observations=torch.zeros(N, S, O, **z), actions=torch.zeros(N, S, A, **z),
-                           rewards=torch.zeros(N, S, **z), episode_starts=torch.zeros(N, S, **z),
-                           values=torch.zeros(N, S, **z), log_probs=torch.zeros(N, S, **z),
-                           advantages=torch.zeros(N, S, **z), returns=torch.zeros(N, S, **z))
+        self.buffer = dict(
+            observations=torch.zeros(N, S, O, **z),
+            actions=torch.zeros(N, S, A, **z),
+            rewards=torch.zeros(N, S, **z),
+            episode_starts=torch.zeros(N, S, **z),
+            values=torch.zeros(N, S, **z),
+            log_probs=torch.zeros(N, S, **z),
+            advantages=torch.zeros(N, S, **z),
+            returns=torch.zeros(N, S, **z),
+        )
         """The agents' rollout buffers, SB3's ``RolloutBuffer`` fields as (N, S, ...) float32."""
         self.pos = 0
         self.last_obs = torch.zeros(N, O, **z)
@@ -333,19 +364,25 @@ class BatchedPPO:
     def report(self) -> dict:
         """The learner's lines of a run's ``summary.json``: its device, whether it replays CUDA
         graphs and the parts that fell back to eager (with why)."""
-        return dict(learner_device=str(self.device), learner_cuda_graph=self.cuda_graph,
-                    learner_eager_fallbacks=dict(self.eager_fallbacks))
+        return dict(
+            learner_device=str(self.device),
+            learner_cuda_graph=self.cuda_graph,
+            learner_eager_fallbacks=dict(self.eager_fallbacks),
+        )
 
     # -- parameters ---------------------------------------------------------------------------------
     def params(self) -> dict[str, torch.Tensor]:
         """The stacked parameters as ``{"policy.<name>": (N, *shape)}`` views of :attr:`flat`."""
-        return {f"policy.{k}": self.flat[:, a:a + n].view(self.n, *s)
-                for k, a, n, s in zip(self._names, self._offsets, self._sizes, self._shapes)}
+        return {
+            f"policy.{k}": self.flat[:, a : a + n].view(self.n, *s)
+            for k, a, n, s in zip(self._names, self._offsets, self._sizes, self._shapes)
+        }
 
     def _call(self, mod: nn.Module, *args, in_dims=0):
         with _no_distribution_validation():
             return vmap(lambda p, *a: functional_call(mod, p, a), in_dims=(0, *((in_dims,) * len(args))))(
-                self.params(), *args)
+                self.params(), *args
+            )
 
     def predict_values(self, obs: torch.Tensor) -> torch.Tensor:
         """SB3's ``predict_values`` for every agent: obs (N, O) -> values (N,)."""
@@ -375,8 +412,11 @@ class BatchedPPO:
             eps.zero_()
         else:  # the host buffer is not drawn into again before the .cpu() below has waited for this copy
             eps.copy_(self._noise(), non_blocking=True)
-        self._replay("rollout (deterministic)" if deterministic else "rollout", lambda: self._rollout(deterministic),
-                     self._rollout_out)
+        self._replay(
+            "rollout (deterministic)" if deterministic else "rollout",
+            lambda: self._rollout(deterministic),
+            self._rollout_out,
+        )
         actions, values, log_prob = (t.clone() for t in self._rollout_out)
         self._pending = (actions, values, log_prob)
         return torch.clamp(actions, self._low, self._high).cpu().numpy()
@@ -413,7 +453,8 @@ class BatchedPPO:
             cut_t = torch.as_tensor(cut, device=self.device)
             with torch.no_grad():
                 tv = vmap(lambda p, o: functional_call(self._values_mod, p, (o,)))(
-                    {k: v[cut_t] for k, v in self.params().items()}, term[:, None]).reshape(-1)
+                    {k: v[cut_t] for k, v in self.params().items()}, term[:, None]
+                ).reshape(-1)
             rewards[cut_t] += self.settings.gamma * tv
         b, s = self.buffer, self.pos
         b["observations"][:, s] = self.last_obs
@@ -501,7 +542,7 @@ class BatchedPPO:
         perm = minibatch_permutations(self.np_rngs, st.n_epochs, st.n_steps)
         beta1, beta2 = st.betas
         steps = (float(t) for t in range(self.adam_step + 1, self.adam_step + 1 + len(self._adam)))
-        adam = np.array([[-(lr / (1 - beta1 ** t)), (1 - beta2 ** t) ** 0.5] for t in steps])  # torch's Python floats
+        adam = np.array([[-(lr / (1 - beta1**t)), (1 - beta2**t) ** 0.5] for t in steps])  # torch's Python floats
         self._perm.copy_(torch.from_numpy(perm))
         self._clip.copy_(torch.tensor([1 - clip, 1 + clip, -clip_vf, clip_vf], dtype=torch.float32))
         self._adam.copy_(torch.from_numpy(adam.astype(np.float32)))
@@ -521,8 +562,14 @@ class BatchedPPO:
         for epoch in range(self.settings.n_epochs):
             for a, z in self._minibatches:
                 idx = self._perm[epoch, :, a:z]
-                batch = (b["observations"][rows, idx], b["actions"][rows, idx], b["values"][rows, idx],
-                         b["log_probs"][rows, idx], b["advantages"][rows, idx], b["returns"][rows, idx])
+                batch = (
+                    b["observations"][rows, idx],
+                    b["actions"][rows, idx],
+                    b["values"][rows, idx],
+                    b["log_probs"][rows, idx],
+                    b["advantages"][rows, idx],
+                    b["returns"][rows, idx],
+                )
                 with _no_distribution_validation():
                     grads = self._per_agent_grad(self.params(), *batch)
                 self._clip_and_step([grads[f"policy.{k}"] for k in self._names], self._adam[step])
@@ -577,8 +624,11 @@ class BatchedPPO:
 
     def _go_eager(self, part: str, why: str) -> None:
         self.eager_fallbacks[part] = why
-        warnings.warn(f"BatchedPPO: its {part} runs eagerly from now on: {why}", RuntimeWarning,
-                      stacklevel=5 if part == "returns and update" else 4)  # the caller of observe() / act() / train()
+        warnings.warn(
+            f"BatchedPPO: its {part} runs eagerly from now on: {why}",
+            RuntimeWarning,
+            stacklevel=5 if part == "returns and update" else 4,
+        )  # the caller of observe() / act() / train()
 
     @torch.no_grad()
     def _clip_and_step(self, grads: list[torch.Tensor], adam: torch.Tensor) -> None:
@@ -601,24 +651,41 @@ class BatchedPPO:
     # -- state --------------------------------------------------------------------------------------
     def state_dict(self) -> dict:
         """Everything that decides the agents' future (tensors on the CPU, plain Python otherwise)."""
-        cpu = lambda t: t.detach().cpu().clone()
+
+        def cpu(t):
+            return t.detach().cpu().clone()
+
         np_states = [rs.get_state() for rs in self.np_rngs]
         return dict(
-            seeds=list(self.seeds), names=list(self._names), flat=cpu(self.flat), exp_avg=cpu(self.exp_avg),
-            exp_avg_sq=cpu(self.exp_avg_sq), adam_step=self.adam_step, buffer={k: cpu(v) for k, v in self.buffer.items()},
-            pos=self.pos, last_obs=cpu(self.last_obs), last_episode_starts=cpu(self.last_episode_starts),
-            num_timesteps=self.num_timesteps, total_timesteps=self.total_timesteps,
-            progress_remaining=self.progress_remaining, n_updates=self.n_updates,
+            seeds=list(self.seeds),
+            names=list(self._names),
+            flat=cpu(self.flat),
+            exp_avg=cpu(self.exp_avg),
+            exp_avg_sq=cpu(self.exp_avg_sq),
+            adam_step=self.adam_step,
+            buffer={k: cpu(v) for k, v in self.buffer.items()},
+            pos=self.pos,
+            last_obs=cpu(self.last_obs),
+            last_episode_starts=cpu(self.last_episode_starts),
+            num_timesteps=self.num_timesteps,
+            total_timesteps=self.total_timesteps,
+            progress_remaining=self.progress_remaining,
+            n_updates=self.n_updates,
             torch_rng=torch.stack([g.get_state() for g in self.torch_rngs]),
             np_rng_keys=torch.as_tensor(np.stack([s[1] for s in np_states]).astype(np.int64)),
-            np_rng_pos=[int(s[2]) for s in np_states], np_rng_has_gauss=[int(s[3]) for s in np_states],
-            np_rng_cached=[float(s[4]) for s in np_states])
+            np_rng_pos=[int(s[2]) for s in np_states],
+            np_rng_has_gauss=[int(s[3]) for s in np_states],
+            np_rng_cached=[float(s[4]) for s in np_states],
+        )
 
     def load_state_dict(self, sd: dict) -> None:
         """Restore :meth:`state_dict` (the same seeds and parameter layout)."""
         if list(sd["seeds"]) != self.seeds or list(sd["names"]) != self._names:
             raise ValueError("BatchedPPO.load_state_dict: another set of agents or another policy layout")
-        dev = lambda t: t.to(self.device).clone()
+
+        def dev(t):
+            return t.to(self.device).clone()
+
         for name in ("flat", "exp_avg", "exp_avg_sq"):  # in place: a captured update keeps its tensors
             getattr(self, name).copy_(sd[name])
         self.adam_step, self.pos, self.n_updates = int(sd["adam_step"]), int(sd["pos"]), int(sd["n_updates"])
@@ -634,8 +701,20 @@ class BatchedPPO:
             rs.set_state(("MT19937", keys[i], sd["np_rng_pos"][i], sd["np_rng_has_gauss"][i], sd["np_rng_cached"][i]))
         self._pending = None
 
-    _PER_AGENT = ("seeds", "flat", "exp_avg", "exp_avg_sq", "buffer", "last_obs", "last_episode_starts",
-                  "torch_rng", "np_rng_keys", "np_rng_pos", "np_rng_has_gauss", "np_rng_cached")
+    _PER_AGENT = (
+        "seeds",
+        "flat",
+        "exp_avg",
+        "exp_avg_sq",
+        "buffer",
+        "last_obs",
+        "last_episode_starts",
+        "torch_rng",
+        "np_rng_keys",
+        "np_rng_pos",
+        "np_rng_has_gauss",
+        "np_rng_cached",
+    )
     """The :meth:`state_dict` entries with one row per agent (the rest are shared counters and the layout)."""
     _SHARED = ("names", "adam_step", "pos", "num_timesteps", "total_timesteps", "progress_remaining", "n_updates")
 
@@ -656,8 +735,14 @@ class BatchedPPO:
         if unknown:
             raise ValueError(f"BatchedPPO.select_agents: unknown state entries {unknown}")
         idx = [int(r) for r in rows]
-        pick = lambda v: ({k: pick(x) for k, x in v.items()} if isinstance(v, dict) else
-                          v[torch.as_tensor(idx)].clone() if isinstance(v, torch.Tensor) else [v[i] for i in idx])
+
+        def pick(v):
+            if isinstance(v, dict):
+                return {k: pick(x) for k, x in v.items()}
+            if isinstance(v, torch.Tensor):
+                return v[torch.as_tensor(idx)].clone()
+            return [v[i] for i in idx]
+
         return {k: pick(v) if k in cls._PER_AGENT else v for k, v in sd.items()}
 
     def save(self, path: str | Path) -> None:
@@ -677,11 +762,13 @@ class BatchedPPO:
         opt = model.policy.optimizer
         with torch.no_grad():
             for p, a, n in zip(model.policy.parameters(), self._offsets, self._sizes):
-                p.copy_(self.flat[i, a:a + n].view(p.shape).cpu())
+                p.copy_(self.flat[i, a : a + n].view(p.shape).cpu())
                 if self.adam_step:
-                    opt.state[p] = dict(step=torch.tensor(float(self.adam_step)),
-                                        exp_avg=self.exp_avg[i, a:a + n].view(p.shape).cpu().clone(),
-                                        exp_avg_sq=self.exp_avg_sq[i, a:a + n].view(p.shape).cpu().clone())
+                    opt.state[p] = dict(
+                        step=torch.tensor(float(self.adam_step)),
+                        exp_avg=self.exp_avg[i, a : a + n].view(p.shape).cpu().clone(),
+                        exp_avg_sq=self.exp_avg_sq[i, a : a + n].view(p.shape).cpu().clone(),
+                    )
         for group in opt.param_groups:
             group["lr"] = self.settings.lr_schedule(self.progress_remaining)
         model.num_timesteps = self.num_timesteps

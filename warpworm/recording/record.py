@@ -20,7 +20,11 @@ def load_activation(spec: str, worm, worms: int) -> np.ndarray:
     if path.suffix in (".npy", ".txt", ".csv") or path.exists():
         if not path.exists():
             raise FileNotFoundError(f"--activation: no such file {path}")
-        a = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None)
+        a = (
+            np.load(path)
+            if path.suffix == ".npy"
+            else np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None)
+        )
         a = np.atleast_2d(np.asarray(a, dtype=np.float64))
         if a.shape[1] != M or a.shape[0] not in (1, worms):
             raise ValueError(f"--activation {path}: expected ({M},) or ({worms}, {M}) values, got {a.shape}")
@@ -31,10 +35,21 @@ def load_activation(spec: str, worm, worms: int) -> np.ndarray:
     return np.broadcast_to(a, (worms, M)).copy()
 
 
-def rollout_for(run: str | Path | None = None, activation: str | None = None, *, corner=8, worms: int = 1,
-                episodes: int = 1, frame_stride: int = 10, include=None, device: str | None = None,
-                dtype: str = "float32", episode_duration: float | None = None, progress: bool = False,
-                fatigue: bool = False) -> Trajectory:
+def rollout_for(
+    run: str | Path | None = None,
+    activation: str | None = None,
+    *,
+    corner=8,
+    worms: int = 1,
+    episodes: int = 1,
+    frame_stride: int = 10,
+    include=None,
+    device: str | None = None,
+    dtype: str = "float32",
+    episode_duration: float | None = None,
+    progress: bool = False,
+    fatigue: bool = False,
+) -> Trajectory:
     """Record a trajectory of a trained run (its policy, final ceilings and settings, fatigue
     included) or of a fixed activation pattern applied to ``worms`` worms aiming at ``corner``
     (with muscle fatigue where ``fatigue``)."""
@@ -46,18 +61,35 @@ def rollout_for(run: str | Path | None = None, activation: str | None = None, *,
         env, policy, cfg = load_policy(run, device=device)
         meta = dict(run=str(run), seed=cfg.seed, corner=cfg.corner, adaptive=cfg.adaptive, source="policy")
     else:
-        env = WormReachVectorEnv(worms, targets=corner, adaptive=False, device=device or "cpu", dtype=dtype,
-                                 episode_duration=episode_duration, fatigue=fatigue)
+        env = WormReachVectorEnv(
+            worms,
+            targets=corner,
+            adaptive=False,
+            device=device or "cpu",
+            dtype=dtype,
+            episode_duration=episode_duration,
+            fatigue=fatigue,
+        )
         acts = load_activation(activation, env.worm, worms)
         policy = lambda obs: acts  # noqa: E731
         meta = dict(run=f"activation:{activation}", seed=0, corner=corner, adaptive=False, source="activation")
     meta.update(dt=env.solver.dt, episode_duration=env.episode_duration)
-    return record_rollout(env, policy, episodes=episodes, frame_stride=frame_stride, worms=include, metadata=meta,
-                          progress=progress)
+    return record_rollout(
+        env, policy, episodes=episodes, frame_stride=frame_stride, worms=include, metadata=meta, progress=progress
+    )
 
 
-def record(run=None, activation=None, *, rrd=None, usd=None, layout: str = "grid", spacing: float | None = None,
-           radius_scale=DEFAULT_RADIUS_SCALE, **kwargs) -> dict:
+def record(
+    run=None,
+    activation=None,
+    *,
+    rrd=None,
+    usd=None,
+    layout: str = "grid",
+    spacing: float | None = None,
+    radius_scale=DEFAULT_RADIUS_SCALE,
+    **kwargs,
+) -> dict:
     """Record and write the requested files; returns timings and sizes. ``layout``, ``spacing``
     and ``radius_scale`` choose how the worms are drawn (see
     :func:`~warpworm.recording.rerun_export.write_rrd`); the recorded data stay physical."""

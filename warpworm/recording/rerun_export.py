@@ -80,14 +80,22 @@ def blueprint(worms: list[int], eye: dict | None = None, capacity: bool = False)
         rrb.Horizontal(
             rrb.Spatial3DView(origin="/world", name="lattice worms", eye_controls=controls),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/distance_mm" for w in worms],
-                                   name="terminus - target [mm]", **shared),
-                rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/worm{w}/reward" for w in worms], name="reward",
-                                   **shared),
+                rrb.TimeSeriesView(
+                    origin="/plots",
+                    contents=[f"/plots/worm{w}/distance_mm" for w in worms],
+                    name="terminus - target [mm]",
+                    **shared,
+                ),
+                rrb.TimeSeriesView(
+                    origin="/plots", contents=[f"/plots/worm{w}/reward" for w in worms], name="reward", **shared
+                ),
                 rrb.TimeSeriesView(origin=f"/plots/worm{w0}/activation", name=f"worm {w0}: activation", **muscles),
                 rrb.TimeSeriesView(origin=f"/plots/worm{w0}/lambda", name=f"worm {w0}: lambda [Pa]", **muscles),
-                *([rrb.TimeSeriesView(origin=f"/plots/worm{w0}/capacity", name=f"worm {w0}: capacity f", **muscles)]
-                  if capacity else []),
+                *(
+                    [rrb.TimeSeriesView(origin=f"/plots/worm{w0}/capacity", name=f"worm {w0}: capacity f", **muscles)]
+                    if capacity
+                    else []
+                ),
             ),
             column_shares=[3, 2],
         ),
@@ -95,8 +103,15 @@ def blueprint(worms: list[int], eye: dict | None = None, capacity: bool = False)
     )
 
 
-def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warpworm", layout: str = "grid",
-              spacing: float | None = None, radius_scale=DEFAULT_RADIUS_SCALE) -> Path:
+def write_rrd(
+    traj: Trajectory,
+    path: str | Path,
+    *,
+    application_id: str = "warpworm",
+    layout: str = "grid",
+    spacing: float | None = None,
+    radius_scale=DEFAULT_RADIUS_SCALE,
+) -> Path:
     """Write ``traj`` to ``path`` (.rrd); returns the path. Written to a temporary file first.
 
     ``layout``, ``spacing`` [m]: where each worm is drawn (see
@@ -117,66 +132,123 @@ def write_rrd(traj: Trajectory, path: str | Path, *, application_id: str = "warp
     r_struct, r_musc = radii["structure"], radii["muscle"]
     ends = np.nonzero(np.r_[traj.episode[1:] != traj.episode[:-1], True])[0]  # last frame of each episode
     eye = eye_for(*traj.display_bounds(offsets, pad=max(r_struct, r_musc, radii["junction"])))
-    info = dict(traj.metadata, layout=layout, radius_scale=radius_scales(radius_scale),
-                offsets_m={int(w): [round(float(v), 6) for v in o] for w, o in zip(traj.worms, offsets)})
+    info = dict(
+        traj.metadata,
+        layout=layout,
+        radius_scale=radius_scales(radius_scale),
+        offsets_m={int(w): [round(float(v), 6) for v in o] for w, o in zip(traj.worms, offsets)},
+    )
     with atomic_output(path) as tmp:
         rec = rr.RecordingStream(application_id)
-        rec.save(str(tmp), default_blueprint=blueprint([int(w) for w in traj.worms], eye,
-                                                                  capacity=bool(traj.capacity.size)))
+        rec.save(
+            str(tmp), default_blueprint=blueprint([int(w) for w in traj.worms], eye, capacity=bool(traj.capacity.size))
+        )
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log("info", rr.TextDocument("\n".join(f"{k}: {v}" for k, v in info.items())), static=True)
         for k, w in enumerate(traj.worms):
             base = f"world/worm{w}"
             rec.log(base, rr.Transform3D(translation=offsets[k]), static=True)
             strips = [s for f in range(F) for s in traj.structure_strips(f, k)]
-            rec.send_columns(f"{base}/structure", indexes=idx, columns=rr.LineStrips3D.columns(
-                strips=strips, radii=np.full(len(strips), r_struct, np.float32),
-                colors=np.tile(np.array(STRUCTURE_RGB, np.uint8), (len(strips), 1))).partition([n_struct] * F))
+            rec.send_columns(
+                f"{base}/structure",
+                indexes=idx,
+                columns=rr.LineStrips3D.columns(
+                    strips=strips,
+                    radii=np.full(len(strips), r_struct, np.float32),
+                    colors=np.tile(np.array(STRUCTURE_RGB, np.uint8), (len(strips), 1)),
+                ).partition([n_struct] * F),
+            )
             mstrips = [s for f in range(F) for s in traj.muscle_strips(f, k)]
-            labels = [f"muscle {i}: A={traj.activation[f, k, i]:.2f} lambda={traj.ceiling[f, k, i]:.0f} Pa"
-                      for f in range(F) for i in range(n_musc)]
-            rec.send_columns(f"{base}/muscles", indexes=idx, columns=rr.LineStrips3D.columns(
-                strips=mstrips, radii=np.full(len(mstrips), r_musc, np.float32),
-                colors=activation_colors(traj.activation[:, k].reshape(-1)), labels=labels).partition([n_musc] * F))
+            labels = [
+                f"muscle {i}: A={traj.activation[f, k, i]:.2f} lambda={traj.ceiling[f, k, i]:.0f} Pa"
+                for f in range(F)
+                for i in range(n_musc)
+            ]
+            rec.send_columns(
+                f"{base}/muscles",
+                indexes=idx,
+                columns=rr.LineStrips3D.columns(
+                    strips=mstrips,
+                    radii=np.full(len(mstrips), r_musc, np.float32),
+                    colors=activation_colors(traj.activation[:, k].reshape(-1)),
+                    labels=labels,
+                ).partition([n_musc] * F),
+            )
             jp = np.concatenate([traj.junction_points(f, k) for f in range(F)])
             nj = len(worm.junctions)
-            rec.send_columns(f"{base}/junctions", indexes=idx, columns=rr.Points3D.columns(
-                positions=jp, radii=np.full(len(jp), radii["junction"], np.float32),
-                colors=np.tile(np.array(JUNCTION_RGB, np.uint8), (len(jp), 1))).partition([nj] * F))
-            rec.send_columns(f"{base}/terminus", indexes=idx, columns=rr.Points3D.columns(
-                positions=traj.terminus[:, k], radii=np.full(F, 1.2e-3, np.float32)))
+            rec.send_columns(
+                f"{base}/junctions",
+                indexes=idx,
+                columns=rr.Points3D.columns(
+                    positions=jp,
+                    radii=np.full(len(jp), radii["junction"], np.float32),
+                    colors=np.tile(np.array(JUNCTION_RGB, np.uint8), (len(jp), 1)),
+                ).partition([nj] * F),
+            )
+            rec.send_columns(
+                f"{base}/terminus",
+                indexes=idx,
+                columns=rr.Points3D.columns(positions=traj.terminus[:, k], radii=np.full(F, 1.2e-3, np.float32)),
+            )
             trails, start = [], 0
             for f in range(F):
                 if f and traj.episode[f] != traj.episode[f - 1]:
                     start = f
-                trails.append(traj.terminus[max(start, f - 199): f + 1, k] if f > start else traj.terminus[f: f + 1, k])
-            rec.send_columns(f"{base}/trail", indexes=idx, columns=rr.LineStrips3D.columns(
-                strips=trails, radii=np.full(F, TRAIL_RADIUS, np.float32),
-                colors=np.tile(np.array(TRAIL_RGB, np.uint8), (F, 1))))
+                trails.append(
+                    traj.terminus[max(start, f - 199) : f + 1, k] if f > start else traj.terminus[f : f + 1, k]
+                )
+            rec.send_columns(
+                f"{base}/trail",
+                indexes=idx,
+                columns=rr.LineStrips3D.columns(
+                    strips=trails,
+                    radii=np.full(F, TRAIL_RADIUS, np.float32),
+                    colors=np.tile(np.array(TRAIL_RGB, np.uint8), (F, 1)),
+                ),
+            )
             first = np.r_[0, ends[:-1] + 1]
-            ep_idx = [rr.TimeColumn("sim_time", duration=traj.time[first]),
-                      rr.TimeColumn("episode", sequence=traj.episode[first])]
-            rec.send_columns(f"{base}/target", indexes=ep_idx, columns=rr.Points3D.columns(
-                positions=traj.targets[:, k], radii=np.full(len(first), 1e-3, np.float32),
-                colors=np.tile(np.array(TARGET_RGB, np.uint8), (len(first), 1))))
+            ep_idx = [
+                rr.TimeColumn("sim_time", duration=traj.time[first]),
+                rr.TimeColumn("episode", sequence=traj.episode[first]),
+            ]
+            rec.send_columns(
+                f"{base}/target",
+                indexes=ep_idx,
+                columns=rr.Points3D.columns(
+                    positions=traj.targets[:, k],
+                    radii=np.full(len(first), 1e-3, np.float32),
+                    colors=np.tile(np.array(TARGET_RGB, np.uint8), (len(first), 1)),
+                ),
+            )
             plots = f"plots/worm{w}"
             rec.log(f"{plots}/distance_mm", rr.SeriesLines(names=f"worm {w}"), static=True)
-            rec.send_columns(f"{plots}/distance_mm", indexes=idx,
-                             columns=rr.Scalars.columns(scalars=1e3 * traj.distance[:, k]))
-            end_idx = [rr.TimeColumn("sim_time", duration=traj.time[ends]),
-                       rr.TimeColumn("episode", sequence=traj.episode[ends])]
+            rec.send_columns(
+                f"{plots}/distance_mm", indexes=idx, columns=rr.Scalars.columns(scalars=1e3 * traj.distance[:, k])
+            )
+            end_idx = [
+                rr.TimeColumn("sim_time", duration=traj.time[ends]),
+                rr.TimeColumn("episode", sequence=traj.episode[ends]),
+            ]
             rewards = np.array([np.nan if r is None else r for r in traj.rewards[:, k]], dtype=np.float64)
-            rec.log(f"{plots}/reward", rr.SeriesPoints(names=f"worm {w}", markers="circle", marker_sizes=4.0),
-                    static=True)  # one value per episode: markers, not a line
+            rec.log(
+                f"{plots}/reward", rr.SeriesPoints(names=f"worm {w}", markers="circle", marker_sizes=4.0), static=True
+            )  # one value per episode: markers, not a line
             rec.send_columns(f"{plots}/reward", indexes=end_idx, columns=rr.Scalars.columns(scalars=rewards))
-            series = [("activation", traj.activation[:, k]), ("lambda", traj.ceiling[:, k]), ("strain", traj.strain[:, k])]
+            series = [
+                ("activation", traj.activation[:, k]),
+                ("lambda", traj.ceiling[:, k]),
+                ("strain", traj.strain[:, k]),
+            ]
             if traj.capacity.size:
                 series.append(("capacity", traj.capacity[:, k]))
             muscle_names = [f"muscle {i}" for i in range(n_musc)]
             for name, values in series:
                 rec.log(f"{plots}/{name}", rr.SeriesLines(names=muscle_names), static=True)
-                rec.send_columns(f"{plots}/{name}", indexes=idx,
-                                 columns=rr.Scalars.columns(scalars=values.astype(np.float64).reshape(-1)).partition([n_musc] * F))
+                rec.send_columns(
+                    f"{plots}/{name}",
+                    indexes=idx,
+                    columns=rr.Scalars.columns(scalars=values.astype(np.float64).reshape(-1)).partition([n_musc] * F),
+                )
         rec.flush()
         rec.disconnect()
     return path

@@ -48,9 +48,14 @@ def check_layout(layout: str, spacing: float | None = None) -> None:
     if spacing is None:
         return
     if layout != "grid":
-        raise ValueError(f"--spacing {spacing}: only --layout grid spaces worms (--layout {layout} draws them "
-                         "all in place)")
-    if isinstance(spacing, bool) or not isinstance(spacing, numbers.Real) or not (math.isfinite(spacing) and spacing > 0):
+        raise ValueError(
+            f"--spacing {spacing}: only --layout grid spaces worms (--layout {layout} draws them all in place)"
+        )
+    if (
+        isinstance(spacing, bool)
+        or not isinstance(spacing, numbers.Real)
+        or not (math.isfinite(spacing) and spacing > 0)
+    ):
         raise ValueError(f"--spacing must be a positive number of metres, got {spacing!r}")
 
 
@@ -81,8 +86,10 @@ def radius_scales(value) -> tuple[float, float]:
         try:
             value = [float(v) for v in text.split(",")]
         except ValueError:
-            raise ValueError(f"--radius-scale {text!r}: expected a number or two comma-separated numbers "
-                             "(helices,muscles), e.g. 0.3 or 0.3,0.8") from None
+            raise ValueError(
+                f"--radius-scale {text!r}: expected a number or two comma-separated numbers "
+                "(helices,muscles), e.g. 0.3 or 0.3,0.8"
+            ) from None
     vals = [value] if isinstance(value, numbers.Real) else list(np.ravel(np.asarray(value, dtype=object)))
     if len(vals) == 1:
         vals = vals * 2
@@ -99,8 +106,9 @@ def drawn_radii(config, radius_scale=DEFAULT_RADIUS_SCALE) -> dict[str, float]:
     ``junction`` (a marker, :data:`JUNCTION_OVER_RODS` x the thicker of the two)."""
     s_struct, s_musc = radius_scales(radius_scale)
     r_struct, r_musc = s_struct * config.structure_radius, s_musc * config.muscle_radius
-    return dict(structure=r_struct, muscle=r_musc,
-                junction=max(JUNCTION_MIN_RADIUS, JUNCTION_OVER_RODS * max(r_struct, r_musc)))
+    return dict(
+        structure=r_struct, muscle=r_musc, junction=max(JUNCTION_MIN_RADIUS, JUNCTION_OVER_RODS * max(r_struct, r_musc))
+    )
 
 
 @dataclass
@@ -142,8 +150,21 @@ class Trajectory:
 
     def finish(self) -> "Trajectory":
         """Stack the frame lists into arrays (idempotent)."""
-        for name in ("time", "episode", "positions", "activation", "ceiling", "strain", "capacity", "terminus",
-                     "distance", "targets", "rewards", "final_distance", "unstable"):
+        for name in (
+            "time",
+            "episode",
+            "positions",
+            "activation",
+            "ceiling",
+            "strain",
+            "capacity",
+            "terminus",
+            "distance",
+            "targets",
+            "rewards",
+            "final_distance",
+            "unstable",
+        ):
             setattr(self, name, np.asarray(getattr(self, name)))
         self.positions = self.positions.astype(np.float32)
         return self
@@ -168,14 +189,26 @@ class Trajectory:
         """Lower and upper corners [m] of everything drawn -- every worm's nodes over all frames and
         its targets, each moved by its display offset ``(W, 3)`` -- padded by ``pad``."""
         offsets = np.asarray(offsets, dtype=np.float64)
-        pts = [self.positions.min(axis=(0, 2)) + offsets, self.positions.max(axis=(0, 2)) + offsets,
-               self.targets.min(axis=0) + offsets, self.targets.max(axis=0) + offsets]
+        pts = [
+            self.positions.min(axis=(0, 2)) + offsets,
+            self.positions.max(axis=(0, 2)) + offsets,
+            self.targets.min(axis=0) + offsets,
+            self.targets.max(axis=0) + offsets,
+        ]
         pts = np.concatenate(pts)
         return pts.min(axis=0) - pad, pts.max(axis=0) + pad
 
 
-def record_rollout(env: WormReachVectorEnv, policy: Callable[[np.ndarray], np.ndarray], *, episodes: int = 1,
-                   frame_stride: int = 10, worms=None, metadata: dict | None = None, progress: bool = False) -> Trajectory:
+def record_rollout(
+    env: WormReachVectorEnv,
+    policy: Callable[[np.ndarray], np.ndarray],
+    *,
+    episodes: int = 1,
+    frame_stride: int = 10,
+    worms=None,
+    metadata: dict | None = None,
+    progress: bool = False,
+) -> Trajectory:
     """Run ``episodes`` episodes of ``env`` with ``policy(obs) -> actions (num_envs, M)`` and
     sample the worms ``worms`` (default all) every ``frame_stride`` substeps."""
     if not isinstance(episodes, (int, np.integer)) or episodes < 1:
@@ -246,5 +279,3 @@ def check_output_path(path: str | Path | None, suffixes: tuple[str, ...]) -> Pat
     if path.exists() and not os.access(path, os.W_OK):
         raise ValueError(f"{path}: exists and is not writable")
     return path
-
-

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .rerun_export import STRUCTURE_RGB, activation_colors
 from ..rundir.files import atomic_output
+from .rerun_export import STRUCTURE_RGB, activation_colors
 from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, drawn_radii, layout_offsets, radius_scales
 
 
@@ -41,8 +41,14 @@ def _extent(points: np.ndarray, pad: float):
     return Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))])
 
 
-def write_usd(traj: Trajectory, path: str | Path, *, layout: str = "grid", spacing: float | None = None,
-              radius_scale=DEFAULT_RADIUS_SCALE) -> Path:
+def write_usd(
+    traj: Trajectory,
+    path: str | Path,
+    *,
+    layout: str = "grid",
+    spacing: float | None = None,
+    radius_scale=DEFAULT_RADIUS_SCALE,
+) -> Path:
     """Write ``traj`` to ``path`` (.usdc); returns the path. Written to a temporary file first.
     ``layout``, ``spacing``, ``radius_scale``: as for
     :func:`~warpworm.recording.rerun_export.write_rrd`."""
@@ -62,19 +68,26 @@ def write_usd(traj: Trajectory, path: str | Path, *, layout: str = "grid", spaci
         stage.SetStartTimeCode(0)
         stage.SetEndTimeCode(F - 1)
         meta = {k: (json.dumps(v) if not isinstance(v, (str, int, float)) else v) for k, v in traj.metadata.items()}
-        meta.update(frame_dt_s=float(traj.frame_dt), frames=int(F), worms=json.dumps([int(w) for w in traj.worms]),
-                    layout=layout, radius_scale=json.dumps(radius_scales(radius_scale)),
-                    offsets_m=json.dumps({str(int(w)): [float(v) for v in o] for w, o in zip(traj.worms, offsets)}))
+        meta.update(
+            frame_dt_s=float(traj.frame_dt),
+            frames=int(F),
+            worms=json.dumps([int(w) for w in traj.worms]),
+            layout=layout,
+            radius_scale=json.dumps(radius_scales(radius_scale)),
+            offsets_m=json.dumps({str(int(w)): [float(v) for v in o] for w, o in zip(traj.worms, offsets)}),
+        )
         stage.SetMetadata("customLayerData", {"warpworm": meta})
         stage.SetMetadata("comment", "warpworm rollout: " + ", ".join(f"{k}={v}" for k, v in meta.items()))
         world = UsdGeom.Xform.Define(stage, "/World")
         stage.SetDefaultPrim(world.GetPrim())
         helix_counts = [worm.model.rods[r].elements + 1 for r in worm.helix_rods]
         muscle_counts = [worm.model.rods[m.rod].elements + 1 for m in worm.muscles]
-        helix_nodes = np.concatenate([np.arange(worm.model.rods[r].nodes.start, worm.model.rods[r].nodes.stop)
-                                      for r in worm.helix_rods])
-        muscle_nodes = np.concatenate([np.arange(worm.model.rods[m.rod].nodes.start, worm.model.rods[m.rod].nodes.stop)
-                                       for m in worm.muscles])
+        helix_nodes = np.concatenate(
+            [np.arange(worm.model.rods[r].nodes.start, worm.model.rods[r].nodes.stop) for r in worm.helix_rods]
+        )
+        muscle_nodes = np.concatenate(
+            [np.arange(worm.model.rods[m.rod].nodes.start, worm.model.rods[m.rod].nodes.stop) for m in worm.muscles]
+        )
         true_s, true_m = worm.config.structure_radius, worm.config.muscle_radius
         r_s, r_m, r_j = drawn["structure"], drawn["muscle"], drawn["junction"]
         ends = np.r_[np.nonzero(traj.episode[1:] != traj.episode[:-1])[0], F - 1]
@@ -90,24 +103,29 @@ def write_usd(traj: Trajectory, path: str | Path, *, layout: str = "grid", spaci
             struct.CreateCurveVertexCountsAttr(Vt.IntArray(helix_counts))
             struct.CreateWidthsAttr(Vt.FloatArray([2 * r_s] * len(helix_nodes)))
             struct.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
-            UsdGeom.PrimvarsAPI(struct).CreatePrimvar("radius", Sdf.ValueTypeNames.Float,
-                                                      UsdGeom.Tokens.constant).Set(float(true_s))
+            UsdGeom.PrimvarsAPI(struct).CreatePrimvar("radius", Sdf.ValueTypeNames.Float, UsdGeom.Tokens.constant).Set(
+                float(true_s)
+            )
             struct.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*(c / 255.0 for c in STRUCTURE_RGB))]))
             musc = UsdGeom.BasisCurves.Define(stage, f"{base}/muscles")
             musc.CreateTypeAttr(UsdGeom.Tokens.linear)
             musc.CreateCurveVertexCountsAttr(Vt.IntArray(muscle_counts))
             musc.CreateWidthsAttr(Vt.FloatArray([2 * r_m] * len(muscle_nodes)))
             musc.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
-            UsdGeom.PrimvarsAPI(musc).CreatePrimvar("radius", Sdf.ValueTypeNames.Float,
-                                                    UsdGeom.Tokens.constant).Set(float(true_m))
-            colors = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
-                                                              UsdGeom.Tokens.uniform)
-            ceiling = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("ceiling", Sdf.ValueTypeNames.FloatArray,
-                                                               UsdGeom.Tokens.uniform)
+            UsdGeom.PrimvarsAPI(musc).CreatePrimvar("radius", Sdf.ValueTypeNames.Float, UsdGeom.Tokens.constant).Set(
+                float(true_m)
+            )
+            colors = UsdGeom.PrimvarsAPI(musc).CreatePrimvar(
+                "displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.uniform
+            )
+            ceiling = UsdGeom.PrimvarsAPI(musc).CreatePrimvar(
+                "ceiling", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.uniform
+            )
             capacity = None
             if traj.capacity.size:
-                capacity = UsdGeom.PrimvarsAPI(musc).CreatePrimvar("capacity", Sdf.ValueTypeNames.FloatArray,
-                                                                    UsdGeom.Tokens.uniform)
+                capacity = UsdGeom.PrimvarsAPI(musc).CreatePrimvar(
+                    "capacity", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.uniform
+                )
             junc = UsdGeom.Points.Define(stage, f"{base}/junctions")
             junc.CreateWidthsAttr(Vt.FloatArray([2 * r_j] * len(worm.junctions)))
             s_pts, m_pts, j_pts = struct.CreatePointsAttr(), musc.CreatePointsAttr(), junc.CreatePointsAttr()
@@ -153,5 +171,6 @@ def validate_usd(path: str | Path) -> list[str]:
     validators = registry.GetOrLoadAllValidators()
     ctx = UsdValidation.ValidationContext(validators)
     errors = ctx.Validate(stage)
-    return [f"{e.GetName()}: {e.GetMessage()}" for e in errors
-            if e.GetType() in (UsdValidation.ValidationErrorType.Error,)]
+    return [
+        f"{e.GetName()}: {e.GetMessage()}" for e in errors if e.GetType() in (UsdValidation.ValidationErrorType.Error,)
+    ]

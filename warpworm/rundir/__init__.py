@@ -5,5 +5,12 @@ the same experiment (:mod:`.resume`). Its errors (:mod:`.errors`) are one line e
 from .errors import FolderLocked, NoReadableCheckpoint, ResumeMismatch, RunFolderError, WriteFailed
 from .lock import LOCK_NAME, writer_lock
 
-__all__ = ["LOCK_NAME", "FolderLocked", "NoReadableCheckpoint", "ResumeMismatch", "RunFolderError", "WriteFailed",
-           "writer_lock"]
+__all__ = [
+    "LOCK_NAME",
+    "FolderLocked",
+    "NoReadableCheckpoint",
+    "ResumeMismatch",
+    "RunFolderError",
+    "WriteFailed",
+    "writer_lock",
+]

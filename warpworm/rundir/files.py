@@ -103,6 +103,7 @@ def rewrite_csv_atomic(path: Path, keep) -> int:
 
 # --- reading whole ------------------------------------------------------------------------------
 
+
 def read_npz(path: str | Path) -> dict[str, np.ndarray]:
     """Every array of an ``.npz``, loaded (no pickle)."""
     try:
@@ -191,6 +192,20 @@ def set_aside(paths, folder: Path) -> list[Path]:
     return moved
 
 
-__all__ = ["Unreadable", "atomic_output", "newest_readable", "read_bytes", "read_npz", "read_parquet",
-           "read_sb3_zip", "read_torch", "rewrite_csv_atomic", "save_npy_atomic", "save_sb3_atomic", "savez_atomic",
-           "set_aside", "write_bytes_atomic", "write_text_atomic"]
+__all__ = [
+    "Unreadable",
+    "atomic_output",
+    "newest_readable",
+    "read_bytes",
+    "read_npz",
+    "read_parquet",
+    "read_sb3_zip",
+    "read_torch",
+    "rewrite_csv_atomic",
+    "save_npy_atomic",
+    "save_sb3_atomic",
+    "savez_atomic",
+    "set_aside",
+    "write_bytes_atomic",
+    "write_text_atomic",
+]

@@ -71,15 +71,21 @@ def writer_lock(folder: str | Path, command: str = "warpworm"):
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 locked = True
             except BlockingIOError:
-                raise FolderLocked(f"{folder} is being written by another warpworm process: "
-                                   f"{describe_holder(folder)}; wait for it to end (or stop it), "
-                                   "then run this again") from None
+                raise FolderLocked(
+                    f"{folder} is being written by another warpworm process: "
+                    f"{describe_holder(folder)}; wait for it to end (or stop it), "
+                    "then run this again"
+                ) from None
             except OSError as err:
                 if err.errno not in _UNSUPPORTED:
                     raise
         if not locked:
-            print(f"warpworm: warning: {folder}: this file system does not support flock locks; a second "
-                  "writer on this folder would not be stopped", file=sys.stderr, flush=True)
+            print(
+                f"warpworm: warning: {folder}: this file system does not support flock locks; a second "
+                "writer on this folder would not be stopped",
+                file=sys.stderr,
+                flush=True,
+            )
         else:
             os.ftruncate(fd, 0)
             os.pwrite(fd, _holder_line(command).encode(), 0)

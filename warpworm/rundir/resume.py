@@ -21,23 +21,63 @@ from pathlib import Path
 from .errors import ResumeMismatch
 
 EXPERIMENT = {
-    "RunConfig": ("corner", "adaptive", "seed", "num_envs", "dtype", "control_steps", "episode_duration", "normalize",
-                  "n_steps", "atrophy", "fatigue", "learner"),
-    "StudyConfig": ("corners", "adaptive", "seeds", "base_seed", "agent_ids", "dtype", "episode_duration", "n_steps",
-                    "atrophy", "fatigue", "worm_config", "reward_distance_unit", "learner"),
+    "RunConfig": (
+        "corner",
+        "adaptive",
+        "seed",
+        "num_envs",
+        "dtype",
+        "control_steps",
+        "episode_duration",
+        "normalize",
+        "n_steps",
+        "atrophy",
+        "fatigue",
+        "learner",
+    ),
+    "StudyConfig": (
+        "corners",
+        "adaptive",
+        "seeds",
+        "base_seed",
+        "agent_ids",
+        "dtype",
+        "episode_duration",
+        "n_steps",
+        "atrophy",
+        "fatigue",
+        "worm_config",
+        "reward_distance_unit",
+        "learner",
+    ),
 }
 """Experiment-defining fields, per config class: a resume keeps them."""
 
 CHANGEABLE = {
-    "RunConfig": ("episodes", "checkpoint_every", "record_every", "record_formats", "device", "policy_device",
-                  "torch_threads"),
+    "RunConfig": (
+        "episodes",
+        "checkpoint_every",
+        "record_every",
+        "record_formats",
+        "device",
+        "policy_device",
+        "torch_threads",
+    ),
     "StudyConfig": ("episodes", "checkpoint_every", "device", "policy_device", "workers"),
 }
 """Fields a resume may change, per config class."""
 
-FLAGS = {"episodes": "--episodes", "checkpoint_every": "--checkpoint-every", "record_every": "--record-every",
-         "record_formats": "--record-format", "device": "--device", "policy_device": "--policy-device",
-         "torch_threads": "--torch-threads", "workers": "--workers", "base_seed": "--first-seed"}
+FLAGS = {
+    "episodes": "--episodes",
+    "checkpoint_every": "--checkpoint-every",
+    "record_every": "--record-every",
+    "record_formats": "--record-format",
+    "device": "--device",
+    "policy_device": "--policy-device",
+    "torch_threads": "--torch-threads",
+    "workers": "--workers",
+    "base_seed": "--first-seed",
+}
 """Command-line spellings that are not the field's name with dashes."""
 
 
@@ -86,15 +126,19 @@ def check_resume(cfg_class, stored: dict, given: dict, folder: Path | None = Non
     if unknown:
         raise ValueError(f"{kind} has no field {', '.join(unknown)}")
     what = "study" if kind == "StudyConfig" else "run"
-    wrong = [f"{_given_words(n, given[n])} (the {what} has {_given_words(n, stored.get(n))})"
-             for n in EXPERIMENT[kind] if n in given and not _same(n, stored.get(n), given[n], folder)]
+    wrong = [
+        f"{_given_words(n, given[n])} (the {what} has {_given_words(n, stored.get(n))})"
+        for n in EXPERIMENT[kind]
+        if n in given and not _same(n, stored.get(n), given[n], folder)
+    ]
     if wrong:
         where = f"{folder} " if folder is not None else ""
         raise ResumeMismatch(
             f"--resume continues the same experiment, and {where}was started with other settings: {'; '.join(wrong)}. "
             f"Leave these flags out to continue it (only {changeable_flags(kind, offered or known)} may change on a "
             "resume), "
-            "or start a new run in another --out")
+            "or start a new run in another --out"
+        )
     return {n: (stored.get(n), given[n]) for n in CHANGEABLE[kind] if n in given and stored.get(n) != given[n]}
 
 
@@ -104,13 +148,19 @@ def experiment_differences(cfg_class, stored: dict, cfg) -> dict:
     return {n: (stored.get(n), now[n]) for n in EXPERIMENT[cfg_class.__name__] if stored.get(n) != now[n]}
 
 
-def append_history(folder: Path, event: str, episode: int, *, device: str, changed: dict | None = None,
-                   fell_back: dict | None = None) -> None:
+def append_history(
+    folder: Path, event: str, episode: int, *, device: str, changed: dict | None = None, fell_back: dict | None = None
+) -> None:
     """One line in ``folder/history.jsonl`` per start or resume: when, where (host, PID, device), from
     which episode, what a resume changed (``{field: [old, new]}``) and any checkpoint it passed over."""
-    line = dict(event=event, episode=int(episode),
-                time=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-                host=socket.gethostname(), pid=os.getpid(), device=str(device))
+    line = dict(
+        event=event,
+        episode=int(episode),
+        time=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        host=socket.gethostname(),
+        pid=os.getpid(),
+        device=str(device),
+    )
     if changed:
         line["changed"] = {k: list(v) for k, v in changed.items()}
     if fell_back:
@@ -125,9 +175,19 @@ def check_classified(cfg_class) -> None:
     fields = {f.name for f in dataclasses.fields(cfg_class)}
     exp, chg = set(EXPERIMENT[kind]), set(CHANGEABLE[kind])
     if exp & chg or (exp | chg) != fields:
-        raise AssertionError(f"{kind}: unclassified {sorted(fields - exp - chg)}, both {sorted(exp & chg)}, "
-                             f"unknown {sorted((exp | chg) - fields)}")
+        raise AssertionError(
+            f"{kind}: unclassified {sorted(fields - exp - chg)}, both {sorted(exp & chg)}, "
+            f"unknown {sorted((exp | chg) - fields)}"
+        )
 
 
-__all__ = ["CHANGEABLE", "EXPERIMENT", "append_history", "changeable_flags", "check_classified", "check_resume",
-           "experiment_differences", "flag"]
+__all__ = [
+    "CHANGEABLE",
+    "EXPERIMENT",
+    "append_history",
+    "changeable_flags",
+    "check_classified",
+    "check_resume",
+    "experiment_differences",
+    "flag",
+]

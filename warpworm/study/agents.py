@@ -84,8 +84,19 @@ def make_view_class():
     return LockstepView
 
 
-def worker_main(conn, agents: list[dict], obs_dim: int, act_dim: int, first_obs: dict, run_dir: str,
-                episodes: int, start_episode: int, checkpoint_every: int, n_steps: int, policy_device: str) -> None:
+def worker_main(
+    conn,
+    agents: list[dict],
+    obs_dim: int,
+    act_dim: int,
+    first_obs: dict,
+    run_dir: str,
+    episodes: int,
+    start_episode: int,
+    checkpoint_every: int,
+    n_steps: int,
+    policy_device: str,
+) -> None:
     """Entry point of one worker process (see the module docstring)."""
     import warnings
 
@@ -136,8 +147,11 @@ def worker_main(conn, agents: list[dict], obs_dim: int, act_dim: int, first_obs:
             views[aid].restore_rng()
             model = models[aid]
             remaining = episodes - start_episode
-            model.learn(total_timesteps=model.num_timesteps + remaining + n_steps, callback=_Stop(aid),
-                        reset_num_timesteps=start_episode == 0)
+            model.learn(
+                total_timesteps=model.num_timesteps + remaining + n_steps,
+                callback=_Stop(aid),
+                reset_num_timesteps=start_episode == 0,
+            )
             save_sb3_atomic(model, ckpt_dir / f"agent{aid:03d}_final.zip")
         except EOFError:
             pass

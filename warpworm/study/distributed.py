@@ -50,8 +50,16 @@ def shard_agents(cfg: StudyConfig, shards: int) -> list[list[int]]:
     return [list(range(k, n, shards)) for k in range(shards)]
 
 
-def run_study_ray(cfg: StudyConfig, run_dir: str | Path, *, shards: int | None = None, address: str | None = None,
-                  resume: bool = False, max_retries: int = 3, progress: bool = False) -> dict:
+def run_study_ray(
+    cfg: StudyConfig,
+    run_dir: str | Path,
+    *,
+    shards: int | None = None,
+    address: str | None = None,
+    resume: bool = False,
+    max_retries: int = 3,
+    progress: bool = False,
+) -> dict:
     """Run (or resume) a study sharded over Ray; returns the per-shard summaries.
 
     The driver holds ``run_dir``'s writer lock throughout; each shard task writes only its own
@@ -87,22 +95,40 @@ def _run_ray_locked(cfg, run_dir: Path, shards, address, resume: bool, max_retri
         gpus = int(ray.cluster_resources().get("GPU", 0))
         on_gpu = cfg.device.startswith("cuda")
         if resume:
-            write_text_atomic(run_dir / "study.json", json.dumps({**saved, "config": dataclasses.asdict(cfg)}, indent=2))
+            write_text_atomic(
+                run_dir / "study.json", json.dumps({**saved, "config": dataclasses.asdict(cfg)}, indent=2)
+            )
         else:
             groups = shard_agents(cfg, shards or (gpus if on_gpu and gpus else 2))
-            write_text_atomic(run_dir / "study.json", json.dumps(dict(
-                config=dataclasses.asdict(cfg), agents=cfg.all_agents(), shards=groups, backend="ray"), indent=2))
+            write_text_atomic(
+                run_dir / "study.json",
+                json.dumps(
+                    dict(config=dataclasses.asdict(cfg), agents=cfg.all_agents(), shards=groups, backend="ray"),
+                    indent=2,
+                ),
+            )
         append_history(run_dir, "resume" if resume else "start", 0, device=cfg.device, changed=changed)
-        task = ray.remote(max_retries=max_retries, num_gpus=1 if on_gpu else 0,
-                          num_cpus=max(1, cfg.workers or 1))(_run_shard)
+        task = ray.remote(max_retries=max_retries, num_gpus=1 if on_gpu else 0, num_cpus=max(1, cfg.workers or 1))(
+            _run_shard
+        )
         base = dataclasses.asdict(cfg)
-        futures = [task.remote({**base, "agent_ids": ids, "device": "cuda:0" if on_gpu else cfg.device},
-                               str(run_dir / "shards" / f"{k:03d}"), progress) for k, ids in enumerate(groups)]
+        futures = [
+            task.remote(
+                {**base, "agent_ids": ids, "device": "cuda:0" if on_gpu else cfg.device},
+                str(run_dir / "shards" / f"{k:03d}"),
+                progress,
+            )
+            for k, ids in enumerate(groups)
+        ]
         summaries = ray.get(futures)
     finally:
         if started_here:
             ray.shutdown()
-    out = dict(shards=len(groups), summaries=summaries,
-               wall_s=max(s["wall_s"] for s in summaries), agents=sum(s["agents"] for s in summaries))
+    out = dict(
+        shards=len(groups),
+        summaries=summaries,
+        wall_s=max(s["wall_s"] for s in summaries),
+        agents=sum(s["agents"] for s in summaries),
+    )
     write_text_atomic(run_dir / "summary.json", json.dumps(out, indent=2))
     return out

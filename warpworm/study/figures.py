@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from ..host import host_words
-from ..rundir.files import atomic_output, write_text_atomic
 from ..plotting import MUSCLE_COLOUR, STRUCTURE_COLOUR, _pyplot
+from ..rundir.files import atomic_output, write_text_atomic
 from .runner import counted, read_results, study_timing
 
 WINDOW = 50
@@ -156,8 +156,15 @@ def max_reward_figure(data, out: Path) -> list[Path]:
     for j, m in enumerate(modes):
         mu = [np.mean(best[(c, m)]) for c in corners]
         sd = [np.std(best[(c, m)]) for c in corners]
-        ax.bar(np.arange(len(corners)) + (j - (len(modes) - 1) / 2) * width, mu, width, yerr=sd, capsize=3,
-               color="#d62728" if m else "#1f77b4", label="adaptive" if m else "non-adaptive")
+        ax.bar(
+            np.arange(len(corners)) + (j - (len(modes) - 1) / 2) * width,
+            mu,
+            width,
+            yerr=sd,
+            capsize=3,
+            color="#d62728" if m else "#1f77b4",
+            label="adaptive" if m else "non-adaptive",
+        )
     ax.set_xticks(np.arange(len(corners)), [f"corner {c}" for c in corners])
     ax.set_ylabel(f"max rolling-{WINDOW} reward")
     ax.legend(fontsize=8)
@@ -200,9 +207,11 @@ def adaptation_history(data, out: Path, agent: int | None = None) -> list[Path]:
         what = "ceiling lambda (blue) and force A lambda (red) [Pa] per episode"
     else:
         what = "lambda (blue), force A f lambda (red) [Pa], capacity f (green, right axis) per episode"
-    fig.suptitle(f"adaptation: {what} -- agent {agent} "
-                 f"(corner {a['corner']}, {'adaptive' if a['adaptive'] else 'non-adaptive'}, seed {a['seed']})",
-                 fontsize=10 if capacity is not None else None)
+    fig.suptitle(
+        f"adaptation: {what} -- agent {agent} "
+        f"(corner {a['corner']}, {'adaptive' if a['adaptive'] else 'non-adaptive'}, seed {a['seed']})",
+        fontsize=10 if capacity is not None else None,
+    )
     return _save(fig, out, "adaptation_history")
 
 
@@ -250,12 +259,16 @@ def activation_heatmap(data, out: Path, worm=None, device: str = "cpu") -> list[
 def results_table(data) -> str:
     corners, modes, pick = _groups(data)
     best = max_rewards(data)
-    lines = ["# Study results", "",
-             f"{len(data['agents'])} agents, {_episode_count(data)} episodes each; rolling window {WINDOW}.", "",
-             *_partial_note(data),
-             "| corner | max reward, adaptive | max reward, non-adaptive | first success, adaptive (episode; agents) | "
-             "first success, non-adaptive (episode; agents) | unstable, adaptive | unstable, non-adaptive |",
-             "|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "# Study results",
+        "",
+        f"{len(data['agents'])} agents, {_episode_count(data)} episodes each; rolling window {WINDOW}.",
+        "",
+        *_partial_note(data),
+        "| corner | max reward, adaptive | max reward, non-adaptive | first success, adaptive (episode; agents) | "
+        "first success, non-adaptive (episode; agents) | unstable, adaptive | unstable, non-adaptive |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
 
     def first_success(ids):
         """Mean +- sd of the first-success episode over the agents that ever succeeded, and how
@@ -292,18 +305,25 @@ def agent_table(data, last: int = 500) -> str:
 
     cfg = LatticeWormConfig.from_toml()
     roll = rolling_mean(data["reward"], data["unstable"])
-    lines = ["", f"## Per agent (success: n < d; last {last} episodes of each agent)", "",
-             "| agent | corner | mode | seed | max reward | first success (episode) | success, last episodes | "
-             "lambda / lambda_0 at the end (mean) | muscles at the cap |", "|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "",
+        f"## Per agent (success: n < d; last {last} episodes of each agent)",
+        "",
+        "| agent | corner | mode | seed | max reward | first success (episode) | success, last episodes | "
+        "lambda / lambda_0 at the end (mean) | muscles at the cap |",
+        "|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for i, a in enumerate(data["agents"]):
         n = int(np.isfinite(data["reward"][i]).sum())
         tier = data["success_tier"][i, :n]
         hit = np.nonzero(tier == 2)[0]
         lam = data["lambda"][i, n - 1] / cfg.force_ceiling
-        lines.append(f"| {a['agent']} | {a['corner']} | {'adaptive' if a['adaptive'] else 'non-adaptive'} | {a['seed']} | "
-                     f"{np.nanmax(roll[i]):.3f} | {hit[0] + 1 if len(hit) else 'never'} | "
-                     f"{100 * np.mean(tier[-last:] == 2):.0f}% | {lam.mean():.2f} | "
-                     f"{int(np.sum(lam >= cfg.force_ceiling_cap - 1e-6))} |")
+        lines.append(
+            f"| {a['agent']} | {a['corner']} | {'adaptive' if a['adaptive'] else 'non-adaptive'} | {a['seed']} | "
+            f"{np.nanmax(roll[i]):.3f} | {hit[0] + 1 if len(hit) else 'never'} | "
+            f"{100 * np.mean(tier[-last:] == 2):.0f}% | {lam.mean():.2f} | "
+            f"{int(np.sum(lam >= cfg.force_ceiling_cap - 1e-6))} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -325,8 +345,12 @@ def _partial_note(data) -> list[str]:
     if counts.min() >= target:
         return []
     ray = " --backend ray" if data["backend"] == "ray" else ""
-    return [f"**Partial study**: {_episode_count(data, ',')} of {target:,} episodes per agent ({100 * counts.min() / target:.1f}% "
-            f"complete); `warpworm study --resume{ray} --out RUN_DIR` continues it from its last complete checkpoint.", ""]
+    return [
+        f"**Partial study**: {_episode_count(data, ',')} of {target:,} episodes per agent "
+        f"({100 * counts.min() / target:.1f}% "
+        f"complete); `warpworm study --resume{ray} --out RUN_DIR` continues it from its last complete checkpoint.",
+        "",
+    ]
 
 
 def timing_section(run_dir: str | Path) -> str:
@@ -343,28 +367,39 @@ def _timing_lines(run_dir: Path, heading: str) -> str:
     t = study_timing(run_dir)
     if t is None:
         return ""
-    lines = ["", f"## {heading}", "",
-             "| segment (first episode) | episodes run | set-up [s] | wall to its last part [s] | first part [s] |",
-             "|---:|---:|---:|---:|---:|"]
-    lines += [f"| {s['start']} | {s['episodes']} | {s['setup_s']:.1f} | {s['wall_s']:.1f} | {s['first_part_s']:.1f} |"
-              for s in t["segments"]]
+    lines = [
+        "",
+        f"## {heading}",
+        "",
+        "| segment (first episode) | episodes run | set-up [s] | wall to its last part [s] | first part [s] |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {s['start']} | {s['episodes']} | {s['setup_s']:.1f} | {s['wall_s']:.1f} | {s['first_part_s']:.1f} |"
+        for s in t["segments"]
+    ]
     lines.append("")
     if "s_per_tick" in t:
-        kind = ("First part only, start-up included (an upper bound)" if t["rate_includes_startup"]
-                else "Steady state")
-        lines.append(f"{kind}: {t['s_per_tick']:.4f} s per lockstep tick ({counted(t['agents'])}, one episode each; "
-                     f"simulation {t['simulate_s_per_tick']:.4f} s, learners {t['agents_s_per_tick']:.4f} s); "
-                     f"set-up {t['setup_s']:.0f} s, start-up {t['startup_s']:.0f} s.")
+        kind = "First part only, start-up included (an upper bound)" if t["rate_includes_startup"] else "Steady state"
+        lines.append(
+            f"{kind}: {t['s_per_tick']:.4f} s per lockstep tick ({counted(t['agents'])}, one episode each; "
+            f"simulation {t['simulate_s_per_tick']:.4f} s, learners {t['agents_s_per_tick']:.4f} s); "
+            f"set-up {t['setup_s']:.0f} s, start-up {t['startup_s']:.0f} s."
+        )
     if "measured_wall_s" in t:
-        lines.append(f"Measured wall time of the whole study: {t['measured_wall_s']:.0f} s over "
-                     f"{len(t['segments'])} segment(s), each from its set-up to its last written part (a stopped "
-                     "segment's time after its last part is not in it).")
+        lines.append(
+            f"Measured wall time of the whole study: {t['measured_wall_s']:.0f} s over "
+            f"{len(t['segments'])} segment(s), each from its set-up to its last written part (a stopped "
+            "segment's time after its last part is not in it)."
+        )
     elif "full_run_estimate_s" in t:
         left = (t["episodes"] - t["episodes_done"]) * t["s_per_tick"]
-        lines.append(f"Extrapolated (not measured) time for all {t['episodes']:,} episodes at this rate: "
-                     f"{t['full_run_estimate_s']:.0f} s ({t['full_run_estimate_s'] / 60:.1f} min); "
-                     f"{t['episodes_done']:,} are done, the other {t['episodes'] - t['episodes_done']:,} would take "
-                     f"{left / 60:.1f} min more.")
+        lines.append(
+            f"Extrapolated (not measured) time for all {t['episodes']:,} episodes at this rate: "
+            f"{t['full_run_estimate_s']:.0f} s ({t['full_run_estimate_s'] / 60:.1f} min); "
+            f"{t['episodes_done']:,} are done, the other {t['episodes'] - t['episodes_done']:,} would take "
+            f"{left / 60:.1f} min more."
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -33,8 +33,10 @@ def worm_config_copy(run_dir: str | Path, config: dict) -> Path | None:
     if found:
         return found[0]
     if config.get("worm_config"):
-        raise ValueError(f"{run_dir}: the study ran with the worm config {config['worm_config']}, but its copy "
-                         "(worm.toml in the study folder) is missing; the replay would use another worm")
+        raise ValueError(
+            f"{run_dir}: the study ran with the worm config {config['worm_config']}, but its copy "
+            "(worm.toml in the study folder) is missing; the replay would use another worm"
+        )
     return None
 
 
@@ -56,8 +58,9 @@ def choose_agents(data: dict, text: str | None) -> list[int]:
     return [numbers.index(a) for a in wanted]
 
 
-def read_study(run_dir: str | Path, agents: str | None = None, *, fatigue_refusal: str | None = None
-               ) -> tuple[dict, list[int], Path | None]:
+def read_study(
+    run_dir: str | Path, agents: str | None = None, *, fatigue_refusal: str | None = None
+) -> tuple[dict, list[int], Path | None]:
     """A finished study for a script that reads it back: its results (:func:`~warpworm.study.figures.load`),
     the chosen agents (:func:`choose_agents`) and its worm config copy (:func:`worm_config_copy`).
     Raises ValueError, with the reason, for a folder that is not a study, missing results, bad
@@ -76,16 +79,19 @@ def read_study(run_dir: str | Path, agents: str | None = None, *, fatigue_refusa
     return data, choose_agents(data, agents), worm_config_copy(run_dir, data["config"])
 
 
-def recorded_observations(data: dict, i: int, episodes: range, start_obs: np.ndarray, layout: ObservationLayout,
-                          lambda0: float) -> np.ndarray:
+def recorded_observations(
+    data: dict, i: int, episodes: range, start_obs: np.ndarray, layout: ObservationLayout, lambda0: float
+) -> np.ndarray:
     """The observation (float32, ``[len(episodes), layout.size]``) agent ``i`` acted on at the start of
     each of ``episodes`` (0-based): ``start_obs`` (an observation of the agent's env at rest, e.g. from
     a seeded ``reset()``: the rest junctions, zero velocities and the target) with the previous
     episode's action and the episode's ceilings / ``lambda0`` written in where ``layout`` (the env's
     ``observation_layout``) puts them."""
     if data["config"].get("fatigue") or layout.fatigue:
-        raise ValueError("a study with fatigue on: the observation holds each muscle's capacity at the "
-                         "episode's start, which the results do not")
+        raise ValueError(
+            "a study with fatigue on: the observation holds each muscle's capacity at the "
+            "episode's start, which the results do not"
+        )
     if np.shape(start_obs) != (layout.size,):
         raise ValueError(f"start_obs: expected shape ({layout.size},) for this layout, got {np.shape(start_obs)}")
     ep = np.asarray(episodes)
@@ -114,8 +120,13 @@ def _batched_learner(path: str, seeds: tuple[int, ...], obs_dim: int, muscle_cou
     from ..learners import BatchedPPO
     from .agents import _spaces
 
-    learner = BatchedPPO(*_spaces(obs_dim, muscle_count), list(seeds), device="cpu",
-                         total_timesteps=episodes + n_steps, ppo_kwargs=dict(n_steps=n_steps))
+    learner = BatchedPPO(
+        *_spaces(obs_dim, muscle_count),
+        list(seeds),
+        device="cpu",
+        total_timesteps=episodes + n_steps,
+        ppo_kwargs=dict(n_steps=n_steps),
+    )
     learner.load(path)
     return learner
 
@@ -134,13 +145,21 @@ def agent_policy(run_dir: str | Path, data: dict, i: int, episode: int, obs_dim:
         policy = PPO.load(str(zip_path), device="cpu").policy
     elif batched.is_file():
         cfg = data["config"]
-        learner = _batched_learner(str(batched), tuple(int(a["seed"]) for a in data["agents"]), obs_dim, muscle_count,
-                                   int(cfg["episodes"]), int(cfg["n_steps"]))
+        learner = _batched_learner(
+            str(batched),
+            tuple(int(a["seed"]) for a in data["agents"]),
+            obs_dim,
+            muscle_count,
+            int(cfg["episodes"]),
+            int(cfg["n_steps"]),
+        )
         policy = learner.sb3_model(i).policy
     else:
         there = checkpoints(run_dir, int(ag["agent"]))
-        raise FileNotFoundError(f"{run_dir}: no checkpoint of agent {ag['agent']} at episode {episode:,} "
-                                f"(its checkpoints: {', '.join(f'{n:,}' for n in there) or 'none'})")
+        raise FileNotFoundError(
+            f"{run_dir}: no checkpoint of agent {ag['agent']} at episode {episode:,} "
+            f"(its checkpoints: {', '.join(f'{n:,}' for n in there) or 'none'})"
+        )
     policy.set_training_mode(False)
     return policy
 

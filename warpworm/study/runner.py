@@ -70,8 +70,19 @@ import numpy as np
 
 from ..host import describe_host
 from ..rundir import NoReadableCheckpoint, WriteFailed, writer_lock
-from ..rundir.files import (Unreadable, atomic_output, newest_readable, read_npz, read_parquet, read_sb3_zip,
-                            read_torch, save_sb3_atomic, savez_atomic, set_aside, write_text_atomic)
+from ..rundir.files import (
+    Unreadable,
+    atomic_output,
+    newest_readable,
+    read_npz,
+    read_parquet,
+    read_sb3_zip,
+    read_torch,
+    save_sb3_atomic,
+    savez_atomic,
+    set_aside,
+    write_text_atomic,
+)
 from ..rundir.resume import append_history, check_resume, experiment_differences
 
 MUSCLE_COLUMNS = ("A", "lambda", "force", "strain")
@@ -120,8 +131,9 @@ class StudyConfig:
         for corner in self.corners:
             for adaptive in self.adaptive:
                 for s in range(self.seeds):
-                    out.append(dict(agent=len(out), corner=int(corner), adaptive=bool(adaptive),
-                                    seed=int(self.base_seed + s)))
+                    out.append(
+                        dict(agent=len(out), corner=int(corner), adaptive=bool(adaptive), seed=int(self.base_seed + s))
+                    )
         return out
 
     def agents(self) -> list[dict]:
@@ -139,8 +151,10 @@ class StudyConfig:
         if not (self.reward_distance_unit > 0 and math.isfinite(self.reward_distance_unit)):
             raise ValueError(f"reward_distance_unit must be a positive length [m], got {self.reward_distance_unit!r}")
         if self.checkpoint_every < 1 or self.checkpoint_every % self.n_steps:
-            raise ValueError(f"checkpoint_every must be a positive multiple of n_steps={self.n_steps} "
-                             f"(checkpoints fall on PPO update boundaries), got {self.checkpoint_every}")
+            raise ValueError(
+                f"checkpoint_every must be a positive multiple of n_steps={self.n_steps} "
+                f"(checkpoints fall on PPO update boundaries), got {self.checkpoint_every}"
+            )
         return self
 
 
@@ -170,27 +184,48 @@ def _write_part(run_dir: Path, rows: dict, start: int, end: int) -> None:
         pq.write_table(pa.table(cols), tmp)
 
 
-def _log_progress(run_dir: Path, *, episode: int, cfg: "StudyConfig", agents: int, segment_start: int,
-                  setup_s: float, wall_s: float, timing: dict, echo: bool, previous: dict | None) -> dict:
+def _log_progress(
+    run_dir: Path,
+    *,
+    episode: int,
+    cfg: "StudyConfig",
+    agents: int,
+    segment_start: int,
+    setup_s: float,
+    wall_s: float,
+    timing: dict,
+    echo: bool,
+    previous: dict | None,
+) -> dict:
     """Append one line to ``hub/progress.jsonl`` and return it; with ``echo`` also print it (headless
     logs), with the rate since the ``previous`` line and the ETA at that rate (on a segment's first
     line the rate includes the start-up: worker spawn, imports, first graph capture).
 
     ``setup_s``: seconds from the call to the first tick (building the batched env, Warp module
     load); ``wall_s`` and ``timing`` count from the first tick."""
-    line = dict(episode=episode, episodes=cfg.episodes, agents=agents, segment_start=segment_start,
-                setup_s=round(setup_s, 4), wall_s=round(wall_s, 4), **{k: round(v, 4) for k, v in timing.items()},
-                unix_time=round(time.time(), 3))
+    line = dict(
+        episode=episode,
+        episodes=cfg.episodes,
+        agents=agents,
+        segment_start=segment_start,
+        setup_s=round(setup_s, 4),
+        wall_s=round(wall_s, 4),
+        **{k: round(v, 4) for k, v in timing.items()},
+        unix_time=round(time.time(), 3),
+    )
     with open(run_dir / "hub" / "progress.jsonl", "a") as f:
         f.write(json.dumps(line) + "\n")
     if echo:
         ref = previous or dict(episode=segment_start, wall_s=0.0, simulate_s=0.0, agents_s=0.0)
         ticks = max(episode - ref["episode"], 1)
         per_tick = (wall_s - ref["wall_s"]) / ticks
-        print(f"study: episode {episode:,}/{cfg.episodes:,} ({counted(agents)}), {wall_s:.0f} s, {per_tick:.3f} s per "
-              f"tick (simulation {(timing['simulate_s'] - ref['simulate_s']) / ticks:.3f}, learners "
-              f"{(timing['agents_s'] - ref['agents_s']) / ticks:.3f}{'' if previous else '; incl. start-up'}), "
-              f"ETA {per_tick * (cfg.episodes - episode) / 60:.1f} min", flush=True)
+        print(
+            f"study: episode {episode:,}/{cfg.episodes:,} ({counted(agents)}), {wall_s:.0f} s, {per_tick:.3f} s per "
+            f"tick (simulation {(timing['simulate_s'] - ref['simulate_s']) / ticks:.3f}, learners "
+            f"{(timing['agents_s'] - ref['agents_s']) / ticks:.3f}{'' if previous else '; incl. start-up'}), "
+            f"ETA {per_tick * (cfg.episodes - episode) / 60:.1f} min",
+            flush=True,
+        )
     return line
 
 
@@ -217,14 +252,25 @@ def study_timing(run_dir: str | Path) -> dict | None:
         return None
     segments: list[list[dict]] = []
     for ln in lines:
-        if not segments or ln["segment_start"] != segments[-1][0]["segment_start"] or ln["episode"] <= segments[-1][-1]["episode"]:
+        if (
+            not segments
+            or ln["segment_start"] != segments[-1][0]["segment_start"]
+            or ln["episode"] <= segments[-1][-1]["episode"]
+        ):
             segments.append([])
         segments[-1].append(ln)
     seg_out, ticks, wall, sim, ag = [], 0, 0.0, 0.0, 0.0
     for seg in segments:
         first, last = seg[0], seg[-1]
-        seg_out.append(dict(start=first["segment_start"], episodes=_ticks_of(last),
-                            wall_s=last["wall_s"], first_part_s=first["wall_s"], setup_s=first.get("setup_s", 0.0)))
+        seg_out.append(
+            dict(
+                start=first["segment_start"],
+                episodes=_ticks_of(last),
+                wall_s=last["wall_s"],
+                first_part_s=first["wall_s"],
+                setup_s=first.get("setup_s", 0.0),
+            )
+        )
         if len(seg) > 1:
             ticks += last["episode"] - first["episode"]
             wall += last["wall_s"] - first["wall_s"]
@@ -242,9 +288,15 @@ def study_timing(run_dir: str | Path) -> dict | None:
         per = wall / ticks
         startup = 0.0 if includes_startup else max(first_part["wall_s"] - per * _ticks_of(first_part), 0.0)
         setup = first_part.get("setup_s", 0.0)
-        out.update(s_per_tick=per, rate_includes_startup=includes_startup, simulate_s_per_tick=sim / ticks,
-                   agents_s_per_tick=ag / ticks, setup_s=setup, startup_s=startup,
-                   full_run_estimate_s=setup + startup + per * target)
+        out.update(
+            s_per_tick=per,
+            rate_includes_startup=includes_startup,
+            simulate_s_per_tick=sim / ticks,
+            agents_s_per_tick=ag / ticks,
+            setup_s=setup,
+            startup_s=startup,
+            full_run_estimate_s=setup + startup + per * target,
+        )
     if done >= target:
         out["measured_wall_s"] = sum(s["setup_s"] + s["wall_s"] for s in seg_out)
     return out
@@ -293,8 +345,8 @@ def result_parts(run_dir: str | Path) -> list[Path]:
 
 def read_results(run_dir: str | Path):
     """All episodes of a study as one pyarrow Table, sorted by (agent, episode)."""
-    import pyarrow.parquet as pq
     import pyarrow as pa
+    import pyarrow.parquet as pq
 
     parts = result_parts(run_dir)
     if not parts:
@@ -305,8 +357,22 @@ def read_results(run_dir: str | Path):
 
 def _new_rows(fatigue: bool = False) -> dict[str, list]:
     """Empty result columns; with ``fatigue`` also ``capacity`` (f per muscle at the episode's end)."""
-    return {k: [] for k in ("episode", "agent", "corner", "adaptive", "seed", "reward", "distance_m", "success_tier",
-                            "unstable", *MUSCLE_COLUMNS, *(("capacity",) if fatigue else ()))}
+    return {
+        k: []
+        for k in (
+            "episode",
+            "agent",
+            "corner",
+            "adaptive",
+            "seed",
+            "reward",
+            "distance_m",
+            "success_tier",
+            "unstable",
+            *MUSCLE_COLUMNS,
+            *(("capacity",) if fatigue else ()),
+        )
+    }
 
 
 def _append_rows(rows: dict, episode: int, agents: list[dict], rew: np.ndarray, final_info: dict) -> None:
@@ -362,7 +428,9 @@ def _checkpoint_files(run_dir: Path, n: int, cfg: StudyConfig, agents: list[dict
     return files + [run_dir / "agents" / f"agent{a['agent']:03d}_ep{n:07d}.zip" for a in agents]
 
 
-def _read_study_checkpoint(run_dir: Path, n: int, cfg: StudyConfig, agents: list[dict], parts: dict) -> _StudyCheckpoint:
+def _read_study_checkpoint(
+    run_dir: Path, n: int, cfg: StudyConfig, agents: list[dict], parts: dict
+) -> _StudyCheckpoint:
     """Checkpoint ``n`` read whole, with the result parts of the episodes before it (``parts``: a
     cache of the parts already read); :class:`~warpworm.rundir.files.Unreadable` if anything is not."""
     state = read_npz(run_dir / "hub" / f"state_{n:07d}.npz")
@@ -379,14 +447,18 @@ def _read_study_checkpoint(run_dir: Path, n: int, cfg: StudyConfig, agents: list
                 raise Unreadable(path, f"a result part that straddles checkpoint {n}")
             continue
         if a > covered:
-            raise Unreadable(run_dir / "results" / f"part-{covered:07d}-{a:07d}.parquet",
-                             f"missing (episodes {covered}-{a - 1} of checkpoint {n} have no results)")
+            raise Unreadable(
+                run_dir / "results" / f"part-{covered:07d}-{a:07d}.parquet",
+                f"missing (episodes {covered}-{a - 1} of checkpoint {n} have no results)",
+            )
         if path not in parts:
             parts[path] = read_parquet(path)
         covered = max(covered, b)
     if covered < n:
-        raise Unreadable(run_dir / "results" / f"part-{covered:07d}-{n:07d}.parquet",
-                         f"missing (episodes {covered}-{n - 1} of checkpoint {n} have no results)")
+        raise Unreadable(
+            run_dir / "results" / f"part-{covered:07d}-{n:07d}.parquet",
+            f"missing (episodes {covered}-{n - 1} of checkpoint {n} have no results)",
+        )
     return _StudyCheckpoint(n, state, learner_state)
 
 
@@ -407,18 +479,24 @@ def _study_resume_point(run_dir: Path, cfg: StudyConfig, agents: list[dict]) -> 
     why}`` of newer ones passed over (their files moved to ``unreadable/<episode>/``, with a note).
     :class:`~warpworm.rundir.NoReadableCheckpoint` if there are checkpoints and none reads."""
     parts: dict = {}
-    n, ckpt, bad = newest_readable(_complete_checkpoints(run_dir),
-                                   lambda m: _read_study_checkpoint(run_dir, m, cfg, agents, parts))
+    n, ckpt, bad = newest_readable(
+        _complete_checkpoints(run_dir), lambda m: _read_study_checkpoint(run_dir, m, cfg, agents, parts)
+    )
     if ckpt is None and bad:
         raise NoReadableCheckpoint(
             f"{run_dir}: no complete checkpoint can be read ({'; '.join(f'{m}: {e}' for m, e in bad)}); nothing "
-            "was changed. Restore a good copy of the files named, or start a new study in another --out")
+            "was changed. Restore a good copy of the files named, or start a new study in another --out"
+        )
     for m, _ in bad:
         set_aside(_checkpoint_files(run_dir, m, cfg, agents), run_dir / "unreadable" / f"{m:07d}")
     if bad:
-        print(f"warpworm study: {run_dir}: {'; '.join(f'checkpoint {m} cannot be read ({e})' for m, e in bad)}; "
-              f"resuming from {'checkpoint ' + str(n) if n is not None else 'the start'}; the unreadable files are "
-              f"kept in {run_dir}/unreadable/", file=sys.stderr, flush=True)
+        print(
+            f"warpworm study: {run_dir}: {'; '.join(f'checkpoint {m} cannot be read ({e})' for m, e in bad)}; "
+            f"resuming from {'checkpoint ' + str(n) if n is not None else 'the start'}; the unreadable files are "
+            f"kept in {run_dir}/unreadable/",
+            file=sys.stderr,
+            flush=True,
+        )
     return ckpt, {str(m): str(e) for m, e in bad}
 
 
@@ -453,20 +531,32 @@ def _run_study_locked(cfg: StudyConfig, run_dir: Path, resume: bool, progress: b
     agents = cfg.agents()
     N = len(agents)
     worm_config = study_worm_config(cfg, run_dir, resume=resume, copy=False)
-    env = WormReachVectorEnv(N, targets=[a["corner"] for a in agents], adaptive=[a["adaptive"] for a in agents],
-                             device=cfg.device, dtype=cfg.dtype, episode_duration=cfg.episode_duration,
-                             seed=cfg.base_seed, atrophy=cfg.atrophy, fatigue=cfg.fatigue, config=worm_config,
-                             reward_distance_unit=cfg.reward_distance_unit)
+    env = WormReachVectorEnv(
+        N,
+        targets=[a["corner"] for a in agents],
+        adaptive=[a["adaptive"] for a in agents],
+        device=cfg.device,
+        dtype=cfg.dtype,
+        episode_duration=cfg.episode_duration,
+        seed=cfg.base_seed,
+        atrophy=cfg.atrophy,
+        fatigue=cfg.fatigue,
+        config=worm_config,
+        reward_distance_unit=cfg.reward_distance_unit,
+    )
     ckpt, fell_back = _study_resume_point(run_dir, cfg, agents) if resume else (None, {})
     # the checkpoint is read whole: from here on the study folder changes
     start = 0 if ckpt is None else ckpt.episodes
     for sub in ("results", "agents", "hub"):
         (run_dir / sub).mkdir(parents=True, exist_ok=True)
     study_worm_config(cfg, run_dir, resume=resume)
-    write_text_atomic(run_dir / "study.json", json.dumps(dict(config=dataclasses.asdict(cfg), learner=cfg.learner,
-                                                              agents=agents), indent=2))
-    append_history(run_dir, "resume" if resume else "start", start, device=cfg.device, changed=changed,
-                   fell_back=fell_back)
+    write_text_atomic(
+        run_dir / "study.json",
+        json.dumps(dict(config=dataclasses.asdict(cfg), learner=cfg.learner, agents=agents), indent=2),
+    )
+    append_history(
+        run_dir, "resume" if resume else "start", start, device=cfg.device, changed=changed, fell_back=fell_back
+    )
     if ckpt is not None:
         env.set_state(ckpt.env_state)  # what env.get_state() saved, capacities included
     for a, _, part in _part_spans(run_dir):
@@ -477,22 +567,35 @@ def _run_study_locked(cfg: StudyConfig, run_dir: Path, resume: bool, progress: b
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=N * cfg.episodes, initial=N * start, unit="episode", desc=f"study ({counted(N)})",
-                   smoothing=0.05)
+        bar = tqdm(
+            total=N * cfg.episodes, initial=N * start, unit="episode", desc=f"study ({counted(N)})", smoothing=0.05
+        )
     run = _run_batched if cfg.learner == "batched" else _run_sb3_workers
     try:
-        timing, extra = run(cfg, run_dir, env, agents, obs, start, bar, t_call,
-                            None if ckpt is None else ckpt.learner_state)
+        timing, extra = run(
+            cfg, run_dir, env, agents, obs, start, bar, t_call, None if ckpt is None else ckpt.learner_state
+        )
         savez_atomic(run_dir / "hub" / "final_state.npz", env.get_state())
-        summary = dict(agents=N, episodes=cfg.episodes, started_at_episode=start, learner=cfg.learner, **extra,
-                       setup_s=timing.pop("setup_s"), wall_s=timing.pop("wall_s"), **timing, device=str(env.device),
-                       host=describe_host(str(env.device)))
+        summary = dict(
+            agents=N,
+            episodes=cfg.episodes,
+            started_at_episode=start,
+            learner=cfg.learner,
+            **extra,
+            setup_s=timing.pop("setup_s"),
+            wall_s=timing.pop("wall_s"),
+            **timing,
+            device=str(env.device),
+            host=describe_host(str(env.device)),
+        )
         write_text_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
     except OSError as err:
         done = _complete_checkpoints(run_dir)
         newest = f"its newest checkpoint, at {done[-1]} episodes, is intact" if done else "it has no checkpoint yet"
-        raise WriteFailed(f"could not write to {run_dir} ({err.strerror or err}); {newest}: free space or fix "
-                          f"the permission, then continue with warpworm study --resume --out {run_dir}") from err
+        raise WriteFailed(
+            f"could not write to {run_dir} ({err.strerror or err}); {newest}: free space or fix "
+            f"the permission, then continue with warpworm study --resume --out {run_dir}"
+        ) from err
     finally:
         if bar is not None:
             bar.close()
@@ -521,10 +624,18 @@ class _Parts:
             return False
         _write_part(self.run_dir, self.rows, self.part_start, n)
         now = time.perf_counter()
-        self.logged = _log_progress(self.run_dir, episode=n, cfg=self.cfg, agents=len(self.agents),
-                                    segment_start=self.start, setup_s=self.setup_s, wall_s=now - self.t_start,
-                                    timing=dict(self.timing, io_s=self.timing["io_s"] + now - t0),
-                                    echo=self.bar is None, previous=self.logged)
+        self.logged = _log_progress(
+            self.run_dir,
+            episode=n,
+            cfg=self.cfg,
+            agents=len(self.agents),
+            segment_start=self.start,
+            setup_s=self.setup_s,
+            wall_s=now - self.t_start,
+            timing=dict(self.timing, io_s=self.timing["io_s"] + now - t0),
+            echo=self.bar is None,
+            previous=self.logged,
+        )
         self.rows = _new_rows(self.cfg.fatigue)
         self.part_start = n
         return n < self.cfg.episodes
@@ -546,10 +657,23 @@ def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call, learner
     conns, procs = [], []
     for g in groups:
         parent, child = ctx.Pipe()
-        p = ctx.Process(target=worker_main, daemon=True, args=(
-            child, [agents[i] for i in g], obs.shape[1], env.muscle_count, {agents[i]["agent"]: obs[i] for i in g},
-            str(run_dir),
-            cfg.episodes, start, cfg.checkpoint_every, cfg.n_steps, cfg.policy_device))
+        p = ctx.Process(
+            target=worker_main,
+            daemon=True,
+            args=(
+                child,
+                [agents[i] for i in g],
+                obs.shape[1],
+                env.muscle_count,
+                {agents[i]["agent"]: obs[i] for i in g},
+                str(run_dir),
+                cfg.episodes,
+                start,
+                cfg.checkpoint_every,
+                cfg.n_steps,
+                cfg.policy_device,
+            ),
+        )
         p.start()
         child.close()
         conns.append(parent)
@@ -589,8 +713,15 @@ def _run_sb3_workers(cfg, run_dir, env, agents, obs, start, bar, t_call, learner
             timing["simulate_s"] += time.perf_counter() - t0
             per_agent = sb3_infos(infos, term, trunc)
             for c, g in zip(conns, groups):
-                c.send(("results", {agents[i]["agent"]: (obs[i], float(rew[i]), bool(term[i] or trunc[i]), per_agent[i])
-                                    for i in g}))
+                c.send(
+                    (
+                        "results",
+                        {
+                            agents[i]["agent"]: (obs[i], float(rew[i]), bool(term[i] or trunc[i]), per_agent[i])
+                            for i in g
+                        },
+                    )
+                )
             t0 = time.perf_counter()
             if parts.record(episode, rew, infos["final_info"], t0):
                 savez_atomic(run_dir / "hub" / f"state_{episode + 1:07d}.npz", env.get_state())
@@ -641,8 +772,14 @@ def _batched_loop(cfg, run_dir, env, agents, obs, start, bar, t_call, device, le
     obs_space, act_space = _spaces(obs.shape[1], env.muscle_count)
     ckpt_dir = run_dir / "agents"
     # SB3's learn(total_timesteps=episodes + n_steps) from a fresh start sets the schedules' progress
-    learner = BatchedPPO(obs_space, act_space, [a["seed"] for a in agents], device=device,
-                         total_timesteps=cfg.episodes + cfg.n_steps, ppo_kwargs=dict(n_steps=cfg.n_steps))
+    learner = BatchedPPO(
+        obs_space,
+        act_space,
+        [a["seed"] for a in agents],
+        device=device,
+        total_timesteps=cfg.episodes + cfg.n_steps,
+        ppo_kwargs=dict(n_steps=cfg.n_steps),
+    )
     if start:
         learner.load_state_dict(learner_state)
         learner.total_timesteps = cfg.episodes + cfg.n_steps

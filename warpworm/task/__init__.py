@@ -30,11 +30,22 @@ def _make_vector(num_envs: int = 1, **kwargs) -> WormReachVectorEnv:
 def register() -> None:
     """Register :data:`ENV_ID` with Gymnasium (idempotent)."""
     if ENV_ID not in gym.registry:
-        gym.register(ENV_ID, entry_point="warpworm.task.single_env:WormReachEnv",
-                     vector_entry_point="warpworm.task:_make_vector")
+        gym.register(
+            ENV_ID, entry_point="warpworm.task.single_env:WormReachEnv", vector_entry_point="warpworm.task:_make_vector"
+        )
 
 
 register()
 
-__all__ = ["Adaptation", "ENV_ID", "ObservationLayout", "SUCCESS_RADIUS", "UNSTABLE_REWARD", "WormReachEnv", "WormReachVectorEnv",
-           "reach_reward", "register", "success_tier"]
+__all__ = [
+    "Adaptation",
+    "ENV_ID",
+    "ObservationLayout",
+    "SUCCESS_RADIUS",
+    "UNSTABLE_REWARD",
+    "WormReachEnv",
+    "WormReachVectorEnv",
+    "reach_reward",
+    "register",
+    "success_tier",
+]

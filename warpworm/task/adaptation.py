@@ -52,8 +52,15 @@ class Adaptation:
     @classmethod
     def from_config(cls, config, *, atrophy: bool = False) -> "Adaptation":
         """From a :class:`~warpworm.worm.LatticeWormConfig` (``atrophy``: switch atrophy on)."""
-        return cls(config.force_ceiling, config.strain_coefficient, config.force_coefficient, config.force_ceiling_cap,
-                   bool(atrophy), config.atrophy_rate, config.atrophy_floor)
+        return cls(
+            config.force_ceiling,
+            config.strain_coefficient,
+            config.force_coefficient,
+            config.force_ceiling_cap,
+            bool(atrophy),
+            config.atrophy_rate,
+            config.atrophy_floor,
+        )
 
     def update(self, ceilings, strain, force, *, adaptive=True, stable=True, use=None) -> np.ndarray:
         """New ceilings ``(..., muscles)`` [Pa] after an episode with largest |strain| ``strain`` and
@@ -65,8 +72,11 @@ class Adaptation:
             if use is None:
                 raise ValueError("atrophy needs each muscle's use in the episode (use=activation in [0, 1])")
             u = np.clip(np.asarray(use, dtype=np.float64), 0.0, 1.0)
-            new = np.clip(alpha * (1.0 - self.atrophy_rate * (1.0 - u)) * lam, self.atrophy_floor * self.lambda0,
-                          self.cap * self.lambda0)
+            new = np.clip(
+                alpha * (1.0 - self.atrophy_rate * (1.0 - u)) * lam,
+                self.atrophy_floor * self.lambda0,
+                self.cap * self.lambda0,
+            )
         else:
             new = np.minimum(alpha * lam, self.cap * self.lambda0)
         keep = ~(np.asarray(adaptive, bool) & np.asarray(stable, bool))

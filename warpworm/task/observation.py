@@ -22,8 +22,10 @@ class ObservationLayout:
 
     def __post_init__(self):
         if self.junction_count < 1 or self.muscle_count < 1:
-            raise ValueError(f"an observation needs at least one junction and one muscle, got "
-                             f"junction_count={self.junction_count}, muscle_count={self.muscle_count}")
+            raise ValueError(
+                f"an observation needs at least one junction and one muscle, got "
+                f"junction_count={self.junction_count}, muscle_count={self.muscle_count}"
+            )
 
     @property
     def positions(self) -> slice:

@@ -28,8 +28,11 @@ class WormReachEnv(gym.Env):
         obs, rew, term, trunc, infos = self.vector.step(np.asarray(action, dtype=np.float64)[None])
         info = {}
         if "final_info" in infos:
-            info = {k: (v[0].item() if np.ndim(v[0]) == 0 else v[0]) for k, v in infos["final_info"].items()
-                    if not k.startswith("_")}
+            info = {
+                k: (v[0].item() if np.ndim(v[0]) == 0 else v[0])
+                for k, v in infos["final_info"].items()
+                if not k.startswith("_")
+            }
             info["final_obs"] = infos["final_obs"][0]
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
 

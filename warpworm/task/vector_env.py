@@ -53,8 +53,11 @@ from .reward import SUCCESS_RADIUS, reach_reward, success_tier
 
 
 def _per_env(value, n: int, name: str) -> list:
-    if isinstance(value, (list, tuple)) and len(value) == n and not (
-            name == "targets" and len(value) == 3 and all(isinstance(v, (float, np.floating)) for v in value)):
+    if (
+        isinstance(value, (list, tuple))
+        and len(value) == n
+        and not (name == "targets" and len(value) == 3 and all(isinstance(v, (float, np.floating)) for v in value))
+    ):
         return list(value)
     if isinstance(value, np.ndarray) and value.ndim == 2:
         if value.shape != (n, 3):
@@ -90,11 +93,25 @@ class WormReachVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, *, targets=1, adaptive=True, device: str = "cpu", dtype: str = "float32",
-                 control_steps: int = 1, episode_duration: float | None = None, dt: float | None = None,
-                 reward_radius: float = SUCCESS_RADIUS, config: LatticeWormConfig | None = None,
-                 seed: int | None = None, solver_path: str | None = None, atrophy: bool = False,
-                 fatigue: bool = False, reward_distance_unit: float = 1.0):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        targets=1,
+        adaptive=True,
+        device: str = "cpu",
+        dtype: str = "float32",
+        control_steps: int = 1,
+        episode_duration: float | None = None,
+        dt: float | None = None,
+        reward_radius: float = SUCCESS_RADIUS,
+        config: LatticeWormConfig | None = None,
+        seed: int | None = None,
+        solver_path: str | None = None,
+        atrophy: bool = False,
+        fatigue: bool = False,
+        reward_distance_unit: float = 1.0,
+    ):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if not isinstance(control_steps, (int, np.integer)) or control_steps < 1:
@@ -131,8 +148,9 @@ class WormReachVectorEnv(VectorEnv):
         self.state, self.control = model.state(), model.control()
         self._reset_mask = wp.zeros(self.num_envs, dtype=wp.int32, device=self.device)
         self._readback = wp.zeros((self.num_envs, 6 * J + M + 1), dtype=model.types.scalar, device=self.device)
-        self._junction_a, self._junction_b = (wp.array(n, dtype=wp.int32, device=self.device)
-                                              for n in self.worm.junction_nodes)
+        self._junction_a, self._junction_b = (
+            wp.array(n, dtype=wp.int32, device=self.device) for n in self.worm.junction_nodes
+        )
         self._pack = all_kernels(model.dtype).episode.pack_readback
         self._rest_junctions = np.array([j.rest_position for j in self.worm.junctions])
         self._top = np.array(self.worm.terminus_junctions)
@@ -189,10 +207,17 @@ class WormReachVectorEnv(VectorEnv):
             self.worm.model.reset_worlds(self.state, self._reset_mask)
             if self.fatigue is not None and rest:  # the rest between two episodes
                 scalar = self.worm.model.types.scalar
-                wp.launch(self._fatigue_kernels.rest_capacity, dim=(self.num_envs, self.muscle_count),
-                          device=self.device, inputs=[self._reset_mask, scalar(self.fatigue.rest_interval),
-                                                      scalar(1.0 / self.fatigue.recovery_time),
-                                                      self.state.muscle_capacity])
+                wp.launch(
+                    self._fatigue_kernels.rest_capacity,
+                    dim=(self.num_envs, self.muscle_count),
+                    device=self.device,
+                    inputs=[
+                        self._reset_mask,
+                        scalar(self.fatigue.rest_interval),
+                        scalar(1.0 / self.fatigue.recovery_time),
+                        self.state.muscle_capacity,
+                    ],
+                )
                 self.capacity = self.state.muscle_capacities().astype(np.float64)
         self._step_in_episode[mask] = 0
         self._episode_force[mask] = 0.0
@@ -200,14 +225,25 @@ class WormReachVectorEnv(VectorEnv):
 
     def _read(self):
         """One device-to-host copy: junction x, v; strain record; non-finite flag."""
-        wp.launch(self._pack, dim=(self.num_envs, self.junction_count + self.muscle_count + 1), device=self.device,
-                  inputs=[self._junction_a, self._junction_b, self.state.x, self.state.v, self.state.muscle_strain_max,
-                          self.state.nonfinite, self._readback])
+        wp.launch(
+            self._pack,
+            dim=(self.num_envs, self.junction_count + self.muscle_count + 1),
+            device=self.device,
+            inputs=[
+                self._junction_a,
+                self._junction_b,
+                self.state.x,
+                self.state.v,
+                self.state.muscle_strain_max,
+                self.state.nonfinite,
+                self._readback,
+            ],
+        )
         data = np.array(self._readback.numpy(), dtype=np.float64, copy=True)
         J, M = self.junction_count, self.muscle_count
         jx = data[:, : 3 * J].reshape(-1, J, 3)
-        jv = data[:, 3 * J: 6 * J].reshape(-1, J, 3)
-        return jx, jv, data[:, 6 * J: 6 * J + M], data[:, 6 * J + M] != 0
+        jv = data[:, 3 * J : 6 * J].reshape(-1, J, 3)
+        return jx, jv, data[:, 6 * J : 6 * J + M], data[:, 6 * J + M] != 0
 
     def _observe(self, rows: np.ndarray, jx: np.ndarray | None, jv: np.ndarray | None) -> None:
         """Write the observation of the envs in the boolean mask ``rows`` into ``self._obs``:
@@ -275,19 +311,30 @@ class WormReachVectorEnv(VectorEnv):
         if ended.any():
             self._observe(everyone, jx, jv)
             final_obs = self._obs.copy()
-            record = dict(distance=distance, success_tier=success_tier(distance, self.reward_radius),
-                          unstable=unstable.copy(), reward=rewards.copy(), **{"lambda": self.ceilings.copy()},
-                          strain=strain, force=self._episode_force.copy(), activation=a.copy(), terminus=terminus,
-                          target=self.targets.copy())
+            record = dict(
+                distance=distance,
+                success_tier=success_tier(distance, self.reward_radius),
+                unstable=unstable.copy(),
+                reward=rewards.copy(),
+                **{"lambda": self.ceilings.copy()},
+                strain=strain,
+                force=self._episode_force.copy(),
+                activation=a.copy(),
+                terminus=terminus,
+                target=self.targets.copy(),
+            )
             if self.fatigue is not None:
                 record["capacity"] = self.capacity.copy()
             mask = ended.copy()
-            infos["final_obs"] = np.array([final_obs[i] if mask[i] else None for i in range(self.num_envs)], dtype=object)
+            infos["final_obs"] = np.array(
+                [final_obs[i] if mask[i] else None for i in range(self.num_envs)], dtype=object
+            )
             infos["_final_obs"] = mask
             infos["final_info"] = {**record, **{f"_{k}": mask.copy() for k in record}}
             use = self._episode_use / np.maximum(self._step_in_episode, 1)[:, None]
-            self.ceilings = self.adaptation.update(self.ceilings, strain, self._episode_force, use=use,
-                                                   adaptive=self.adaptive & ended, stable=~unstable)
+            self.ceilings = self.adaptation.update(
+                self.ceilings, strain, self._episode_force, use=use, adaptive=self.adaptive & ended, stable=~unstable
+            )
             self.episodes_done += ended
             self._reset_worlds(ended)
             self._draw_targets(ended)
@@ -327,8 +374,12 @@ class WormReachVectorEnv(VectorEnv):
     def get_state(self) -> dict:
         """The task state that outlives episodes: ceilings [Pa], previous action, episode counts
         and, with fatigue on, the muscles' capacities."""
-        state = dict(ceilings=self.ceilings.copy(), prev_action=self.prev_action.copy(),
-                     episodes_done=self.episodes_done.copy(), adaptive=self.adaptive.copy())
+        state = dict(
+            ceilings=self.ceilings.copy(),
+            prev_action=self.prev_action.copy(),
+            episodes_done=self.episodes_done.copy(),
+            adaptive=self.adaptive.copy(),
+        )
         if self.fatigue is not None:
             state["capacity"] = self.state.muscle_capacities().astype(np.float64)
         return state
