@@ -12,6 +12,7 @@ Files (one room each):
 - :mod:`.joints`     -- node-pair forces (spring-damper joints, muscles), rotational springs
 - :mod:`.fatigue`    -- muscle fatigue: the capacity that scales a muscle's tension, and its law
 - :mod:`.loads`      -- the fused per-substep load pass (elements + Voronoi points + pairs)
+- :mod:`.torques`    -- muscle torques: a travelling wave of couples along a rod (PyElastica's)
 - :mod:`.integrate`  -- position-Verlet half steps, boundary conditions, analytic damping
 - :mod:`.observe`    -- per-world reductions (the finite-state check)
 - :mod:`.episode`    -- masked per-world resets and the packed per-step readback of a task
@@ -32,6 +33,7 @@ from .linalg import linalg_funcs, wp_dtype
 from .loads import load_kernels
 from .observe import observe_kernels
 from .rod import rod_kernels
+from .torques import torque_kernels
 
 
 def all_kernels(dtype) -> SimpleNamespace:
@@ -45,6 +47,7 @@ def all_kernels(dtype) -> SimpleNamespace:
         integrate=integrate_kernels(dtype),
         observe=observe_kernels(dtype),
         episode=episode_kernels(dtype),
+        torques=torque_kernels(dtype),
     )
 
 
@@ -58,5 +61,6 @@ __all__ = [
     "load_kernels",
     "observe_kernels",
     "rod_kernels",
+    "torque_kernels",
     "wp_dtype",
 ]

@@ -25,10 +25,11 @@ def episode_kernels(dtype) -> SimpleNamespace:
         omega: wp.array2d(dtype=vec3),
         muscle_strain_max: wp.array2d(dtype=scalar),
         nonfinite: wp.array(dtype=wp.int32),
+        time: wp.array(dtype=scalar),
     ):
         """Put every world with ``mask[w] != 0`` back at rest in its initial configuration, with a
-        fresh strain record and a cleared non-finite flag. Launched over (worlds, max(nodes,
-        elements, muscles)); worlds with mask 0 are not touched."""
+        fresh strain record, a cleared non-finite flag and its time at 0. Launched over (worlds,
+        max(nodes, elements, muscles)); worlds with mask 0 are not touched."""
         w, i = wp.tid()
         if mask[w] == 0:
             return
@@ -43,6 +44,7 @@ def episode_kernels(dtype) -> SimpleNamespace:
             muscle_strain_max[w, i] = scalar(0.0)
         if i == 0:
             nonfinite[w] = 0
+            time[w] = scalar(0.0)
 
     @wp.kernel(enable_backward=False, module=la.module)
     def pack_readback(

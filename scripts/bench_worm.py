@@ -79,7 +79,7 @@ def kernel_breakdown(worlds: int, device: str, dtype: str, repeats: int = 200) -
     calls = {
         "loads, fused (1 launch)": lambda: solver._launch_loads(state, control),
         "loads, unfused (3 launches)": lambda: unfused._launch_loads(state, control),
-        "dynamic_step": lambda: solver._launch_dynamic(state, control, solver.dt),
+        "dynamic_step": lambda: solver._launch_dynamic(state, control, solver.dt, control.element_couples),
         "kinematic_half_step (per call)": lambda: solver._kinematic_half_step(state),
         "flag_nonfinite (per call)": lambda: solver._flag_nonfinite(state),
         "reset_worlds (per episode)": lambda: worm.model.reset_worlds(state, mask),

@@ -40,6 +40,40 @@ ALPHA_C = 27.0 / 28.0
 DEFAULT_POISSON_RATIO = 0.5
 
 
+@dataclass(frozen=True)
+class MuscleTorqueSpec:
+    """A travelling wave of muscle torques on one rod (PyElastica's ``MuscleTorques``); every field
+    as :meth:`RodAssemblyBuilder.add_muscle_torques` documents it."""
+
+    amplitude: np.ndarray  # (N,) beta(s) of each element's sample [N m], PyElastica's tail-to-head order
+    s: np.ndarray  # (N,) s of each element's sample, the same order
+    angular_frequency: float  # 2 pi / period [1/s]
+    wave_number: float  # [rad per unit s]
+    phase_shift: float  # [rad]
+    ramp_up_time: float  # [s]
+    direction: np.ndarray  # (3,) lab
+
+
+def muscle_torque_spline(b_coeff, s) -> np.ndarray:
+    """PyElastica's muscle-torque amplitude beta(s) (``elastica.utils._bspline``): the cubic
+    B-spline whose coefficients are ``b_coeff`` [N m] on knots clamped at 0 and 1 with
+    ``len(b_coeff) - 2`` control points spread evenly between them, evaluated at ``s`` in [0, 1]."""
+    from scipy.interpolate import BSpline
+
+    c = np.asarray(b_coeff, dtype=np.float64).reshape(-1)
+    if c.size < 4:
+        raise ValueError(f"b_coeff: a cubic B-spline needs at least 4 coefficients, got {c.size}")
+    if not np.all(np.isfinite(c)):
+        raise ValueError("b_coeff must be finite")
+    degree = 3
+    points = np.linspace(0.0, 1.0, c.size - 2)
+    knots = np.zeros(c.size + degree + 1)
+    knots[:degree] = points[0]
+    knots[degree : knots.size - degree] = points
+    knots[knots.size - degree :] = points[-1]
+    return BSpline(knots, c, degree, extrapolate=False)(np.asarray(s, dtype=np.float64))
+
+
 @dataclass
 class _RodSpec:
     name: str
@@ -55,6 +89,7 @@ class _RodSpec:
     clamped_elements: set = field(default_factory=set)
     node_forces: dict = field(default_factory=dict)
     element_couples: dict = field(default_factory=dict)
+    muscle_torques: "MuscleTorqueSpec | None" = None
 
     @property
     def elements(self) -> int:
@@ -301,6 +336,65 @@ class RodAssemblyBuilder:
         j = self._index(element, spec.elements, "element")
         spec.element_couples[j] = spec.element_couples.get(j, 0.0) + _vector3(couple, "couple")
 
+    def add_muscle_torques(
+        self,
+        rod: int,
+        *,
+        b_coeff,
+        period: float,
+        wave_number: float,
+        phase_shift: float = 0.0,
+        ramp_up_time: float,
+        direction,
+        with_spline: bool = False,
+    ) -> None:
+        """A travelling wave of muscle torques along ``rod``, PyElastica 1.0's ``MuscleTorques``.
+
+        At time t the wave's sample k (k = 0..N-1) is the lab couple
+        ``direction * min(1, t / ramp_up_time) * beta(s_k) * sin(2 pi t / period - wave_number s_k
+        + phase_shift)``, with s_k = (l_hat_0 + ... + l_hat_k) / L the rod's rest arc length at
+        element k's end over its length, laid out tail to head: element j carries sample N-1-j,
+        taken into its frame, and gives it back to element j-1 (element 0 carries none), so the
+        couples sum to zero. t is the world's time at the force evaluation of each substep
+        (``State.time`` + dt/2, as PyElastica's PositionVerlet evaluates forces).
+
+        Args:
+            rod: the rod.
+            b_coeff: with ``with_spline``, the cubic B-spline coefficients of beta(s) [N m]
+                (:func:`muscle_torque_spline`); without, beta = 1 N m at every sample
+                (PyElastica's default, whose b_coeff is then unused).
+            period: T [s] of the wave (> 0).
+            wave_number: k [rad per unit s]: 2 pi / wavelength, the wavelength in rod lengths.
+            phase_shift: phi [rad].
+            ramp_up_time: [s] over which the amplitude ramps up linearly (> 0, as PyElastica asserts).
+            direction: lab vector of the couple (e.g. the plane's normal).
+            with_spline: take beta(s) from b_coeff.
+
+        ``Control.set_muscle_torques`` overrides the amplitudes and the wave number per world."""
+        spec = self._rod(rod)
+        if spec.muscle_torques is not None:
+            raise ValueError(f"rod {rod} already has muscle torques; a rod takes one wave")
+        T = _positive(period, "period")
+        ramp = _positive(ramp_up_time, "ramp_up_time")
+        k = float(wave_number)
+        phi = float(phase_shift)
+        if not (np.isfinite(k) and np.isfinite(phi)):
+            raise ValueError(f"wave_number and phase_shift must be finite, got {wave_number!r}, {phase_shift!r}")
+        d = _vector3(direction, "direction")
+        lh = np.linalg.norm(np.diff(spec.nodes, axis=0), axis=1)
+        s = np.cumsum(lh)
+        s /= s[-1]
+        beta = muscle_torque_spline(b_coeff, s) if with_spline else np.ones_like(s)
+        spec.muscle_torques = MuscleTorqueSpec(
+            amplitude=beta[::-1].copy(),
+            s=s[::-1].copy(),
+            angular_frequency=2.0 * np.pi / T,
+            wave_number=k,
+            phase_shift=phi,
+            ramp_up_time=ramp,
+            direction=d,
+        )
+
     # ----------------------------------------------------------- connections
     @property
     def joint_count(self) -> int:
@@ -487,6 +581,29 @@ class RodAssemblyBuilder:
             f = f + mass[:, None] * self._gravity[None, :]
             cols["node_force"].append(f)
             cols["elem_couple"].append(c)
+            mt = spec.muscle_torques
+            on = np.arange(n)
+            cols["torque_first"].append(((on > 0) & (mt is not None)).astype(np.int32))
+            cols["torque_next"].append(((on < n - 1) & (mt is not None)).astype(np.int32))
+            if mt is None:
+                for name in (
+                    "torque_s",
+                    "torque_angular_frequency",
+                    "torque_phase",
+                    "torque_amplitude",
+                    "torque_wave_number",
+                ):
+                    cols[name].append(np.zeros(n))
+                cols["torque_ramp_up_time"].append(np.ones(n))
+                cols["torque_direction"].append(np.zeros((n, 3)))
+            else:
+                cols["torque_s"].append(mt.s)
+                cols["torque_amplitude"].append(mt.amplitude)
+                cols["torque_angular_frequency"].append(np.full(n, mt.angular_frequency))
+                cols["torque_phase"].append(np.full(n, mt.phase_shift))
+                cols["torque_ramp_up_time"].append(np.full(n, mt.ramp_up_time))
+                cols["torque_wave_number"].append(np.full(n, mt.wave_number))
+                cols["torque_direction"].append(np.tile(mt.direction, (n, 1)))
             cols["elem_radius"].append(r)
             node0, el0, vor0 = node0 + n + 1, el0 + n, vor0 + n - 1
         out = {}

@@ -67,6 +67,9 @@ class State:
         muscle_capacity: each muscle's capacity f in (0, 1] (its tension is A f lambda pi r^2), 1 at
             the start and changed only by a solver with fatigue on (:mod:`warpworm.fatigue`),
             ``(W, muscles)`` [-]; back to 1 by :meth:`reset_muscle_capacity`.
+        time: each world's simulated time [s], ``(W,)``: 0 at the start, advanced by every
+            :meth:`warpworm.RodSolver.step`, back to 0 where :meth:`Model.reset_worlds` resets the
+            world (time-dependent loads such as muscle torques read it).
     """
 
     x: wp.array
@@ -76,6 +79,11 @@ class State:
     nonfinite: wp.array
     muscle_strain_max: wp.array
     muscle_capacity: wp.array
+    time: wp.array
+
+    def times(self) -> np.ndarray:
+        """Each world's simulated time as NumPy, ``(W,)`` [s]."""
+        return _to_numpy(self.time)
 
     def positions(self) -> np.ndarray:
         """Node positions as NumPy, ``(W, nodes, 3)`` [m] (a view on CPU, a copy from CUDA)."""
@@ -129,7 +137,7 @@ class State:
             wp.copy(getattr(self, name), getattr(other, name))
 
 
-_STATE_FIELDS = ("x", "v", "Q", "omega", "nonfinite", "muscle_strain_max", "muscle_capacity")
+_STATE_FIELDS = ("x", "v", "Q", "omega", "nonfinite", "muscle_strain_max", "muscle_capacity", "time")
 
 
 @dataclass
@@ -143,6 +151,11 @@ class Control:
         activation: muscle activation A in [0, 1], ``(W, muscles)``.
         force_ceiling: muscle force ceiling lambda [Pa] (active stress; the force is
             ``A lambda pi r^2``), ``(W, muscles)``, >= 0.
+        torque_amplitude: muscle-torque amplitude beta of the wave sample each element carries
+            [N m], ``(W, elements)`` (0 on rods without muscle torques; see
+            :meth:`warpworm.RodAssemblyBuilder.add_muscle_torques`).
+        torque_wave_number: wave number of the muscle torques each element carries [rad per unit
+            arc length s], ``(W, elements)``.
 
     The setters check shapes and values; the arrays may also be written directly (e.g. from
     torch on the GPU), in which case the caller keeps A in [0, 1] and lambda >= 0.
@@ -152,6 +165,21 @@ class Control:
     element_couples: wp.array
     activation: wp.array
     force_ceiling: wp.array
+    torque_amplitude: wp.array
+    torque_wave_number: wp.array
+
+    def set_muscle_torques(self, amplitude=None, wave_number=None) -> None:
+        """Override the muscle-torque wave per world: ``amplitude`` [N m] as ``(W, elements)``
+        (each element's sample, PyElastica's tail-to-head order: element j carries sample N-1-j
+        of its rod) and/or ``wave_number`` [rad per unit s] as ``(W,)`` (every rod with muscle
+        torques) or ``(W, elements)``. Elements of rods without muscle torques are not used."""
+        if amplitude is not None:
+            upload(self.torque_amplitude, _checked_scalars(self.torque_amplitude, amplitude, "amplitude"))
+        if wave_number is not None:
+            k = np.asarray(wave_number, dtype=np.float64)
+            if k.shape == (self.torque_wave_number.shape[0],):
+                k = np.repeat(k[:, None], self.torque_wave_number.shape[1], axis=1)
+            upload(self.torque_wave_number, _checked_scalars(self.torque_wave_number, k, "wave_number"))
 
     def set_node_forces(self, forces) -> None:
         """Overwrite all node forces from an array ``(W, nodes, 3)`` [N]."""
@@ -180,7 +208,7 @@ class Control:
 def _checked_scalars(dst: wp.array, values, name: str) -> np.ndarray:
     arr = np.asarray(values, dtype=np.float64)
     if arr.shape != tuple(dst.shape):
-        raise ValueError(f"{name}: expected shape {tuple(dst.shape)} (worlds, muscles), got {arr.shape}")
+        raise ValueError(f"{name}: expected shape {tuple(dst.shape)}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: must be finite (found NaN or inf)")
     np_scalar = np.float64 if dst.dtype == wp.float64 else np.float32
@@ -258,6 +286,11 @@ class Model:
         return len(self.muscles)
 
     @property
+    def has_muscle_torques(self) -> bool:
+        """Whether any rod carries muscle torques (:meth:`RodAssemblyBuilder.add_muscle_torques`)."""
+        return bool(np.any(self.host.torque_first) or np.any(self.host.torque_next))
+
+    @property
     def np_dtype(self) -> type:
         """NumPy dtype matching :attr:`dtype`."""
         return np.float64 if self.dtype == wp.float64 else np.float32
@@ -282,6 +315,7 @@ class Model:
             nonfinite=wp.zeros(self.num_worlds, dtype=wp.int32, device=self.device),
             muscle_strain_max=wp.zeros((self.num_worlds, self.muscle_count), dtype=t.scalar, device=self.device),
             muscle_capacity=wp.ones((self.num_worlds, self.muscle_count), dtype=t.scalar, device=self.device),
+            time=wp.zeros(self.num_worlds, dtype=t.scalar, device=self.device),
         )
 
     def control(self) -> Control:
@@ -292,6 +326,8 @@ class Model:
             element_couples=self._tile(self.default_element_couples, t.vec3),
             activation=wp.zeros((self.num_worlds, self.muscle_count), dtype=t.scalar, device=self.device),
             force_ceiling=self._tile(self.default_force_ceilings, t.scalar),
+            torque_amplitude=self._tile(self.host.torque_amplitude, t.scalar),
+            torque_wave_number=self._tile(self.host.torque_wave_number, t.scalar),
         )
 
     def reset_worlds(self, state: State, mask: wp.array) -> None:
@@ -315,6 +351,7 @@ class Model:
                 state.omega,
                 state.muscle_strain_max,
                 state.nonfinite,
+                state.time,
             ],
         )
 

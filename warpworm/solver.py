@@ -102,6 +102,11 @@ def choose_path(model: Model, requested: str | None = None, *, fatigue: bool = F
     precision = np.dtype(model.np_dtype).name
     if requested == "episode" and not fits:
         raise ValueError(f"path='episode': one world needs {need} B of shared memory in {precision}; {where}")
+    if model.has_muscle_torques:
+        if requested == "episode":
+            raise ValueError("path='episode': the episode kernel has no muscle torques; use path='passes' or 'per_rod'")
+        if requested is None and device.is_cuda:
+            return "passes", "the model has muscle torques, which the passes run and the episode kernel does not"
     if requested is not None:
         return requested, "requested"
     if device.is_cpu:
@@ -264,6 +269,7 @@ class RodSolver:
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
         self._joints, self._loads, self._fatigue = kernels.joints, kernels.loads, kernels.fatigue
+        self._torques = kernels.torques
         E, V, dev = model.element_count, model.voronoi_count, model.device
         # the intermediates of a substep in device memory: every world's for the passes, the pair
         # forces and spring couples for the per-rod pass; the episode kernel keeps them in shared
@@ -281,6 +287,9 @@ class RodSolver:
         self.pair_force = wp.zeros((Wc, max(model.pair_count, 1)), dtype=t.vec3, device=dev)
         self.spring_couple_a = wp.zeros((Wc, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
         self.spring_couple_b = wp.zeros((Wc, max(model.spring_count, 1)), dtype=t.vec3, device=dev)
+        # external couples plus the muscle torques of the substep (models with muscle torques)
+        Wt = model.num_worlds if model.has_muscle_torques else 1
+        self.couple_ext_total = wp.zeros((Wt, E), dtype=t.vec3, device=dev)
         h = model.host
         np_t = model.np_dtype
         self.node_damp_factor = wp.array(
@@ -321,14 +330,16 @@ class RodSolver:
             inputs=[m.types.scalar(0.5 * self.dt), self._rods, state.x, state.v, state.Q, state.omega],
         )
 
-    def _loads_and_kick(self, state: State, control: Control, drift: float) -> None:
-        """Internal loads at the midpoint, then kick + damping + a drift of ``drift`` seconds."""
+    def _loads_and_kick(self, state: State, control: Control, drift: float, substep: int) -> None:
+        """Internal loads at the midpoint of substep ``substep``, then kick + damping + a drift of
+        ``drift`` seconds."""
+        couple_ext = self._launch_muscle_torques(state, control, substep)
         if self.path == "per_rod":
             self._launch_connections(state, control)
-            self._launch_rod_substep(state, control, drift)
+            self._launch_rod_substep(state, control, drift, couple_ext)
         else:
             self._launch_loads(state, control)
-            self._launch_dynamic(state, control, drift)
+            self._launch_dynamic(state, control, drift, couple_ext)
         if self.fatigue is not None:
             m = self.model
             wp.launch(
@@ -337,6 +348,39 @@ class RodSolver:
                 device=m.device,
                 inputs=[self._pairs, control.activation, state.muscle_capacity],
             )
+
+    def _launch_muscle_torques(self, state: State, control: Control, substep: int) -> wp.array:
+        """The external couples of substep ``substep``: the control's, plus the muscle torques at
+        the midpoint state where the model has them (then in :attr:`couple_ext_total`)."""
+        m = self.model
+        if not m.has_muscle_torques:
+            return control.element_couples
+        wp.launch(
+            self._torques.muscle_torque_couples,
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[
+                wp.int32(substep),
+                m.types.scalar(self.dt),
+                self._rods,
+                state.time,
+                state.Q,
+                control.torque_amplitude,
+                control.torque_wave_number,
+                control.element_couples,
+                self.couple_ext_total,
+            ],
+        )
+        return self.couple_ext_total
+
+    def _advance_time(self, state: State, num_substeps: int) -> None:
+        m = self.model
+        wp.launch(
+            self._torques.advance_time,
+            dim=(m.num_worlds,),
+            device=m.device,
+            inputs=[state.time, wp.int32(num_substeps), m.types.scalar(self.dt)],
+        )
 
     def _launch_connections(self, state: State, control: Control) -> None:
         """Node-pair forces and rotational-spring couples at the midpoint (per-rod path)."""
@@ -374,7 +418,7 @@ class RodSolver:
                 inputs=[self._springs, state.Q, state.omega, self.spring_couple_a, self.spring_couple_b],
             )
 
-    def _launch_rod_substep(self, state: State, control: Control, drift: float) -> None:
+    def _launch_rod_substep(self, state: State, control: Control, drift: float, couple_ext: wp.array) -> None:
         """Loads, kick, clamp, damp and drift by ``drift`` seconds, one thread per rod."""
         m = self.model
         scalar = m.types.scalar
@@ -390,7 +434,7 @@ class RodSolver:
                 self._pairs,
                 self._springs,
                 control.node_forces,
-                control.element_couples,
+                couple_ext,
                 self.pair_force,
                 self.spring_couple_a,
                 self.spring_couple_b,
@@ -460,7 +504,7 @@ class RodSolver:
             self._launch_pair_forces(state, control)
         self._launch_spring_couples(state)
 
-    def _launch_dynamic(self, state: State, control: Control, drift: float) -> None:
+    def _launch_dynamic(self, state: State, control: Control, drift: float, couple_ext: wp.array) -> None:
         """Kick, clamp, damp and drift by ``drift`` seconds."""
         m = self.model
         scalar = m.types.scalar
@@ -476,7 +520,7 @@ class RodSolver:
                 self._pairs,
                 self._springs,
                 control.node_forces,
-                control.element_couples,
+                couple_ext,
                 self.pair_force,
                 self.spring_couple_a,
                 self.spring_couple_b,
@@ -534,6 +578,7 @@ class RodSolver:
     def _run(self, state: State, control: Control, num_substeps: int) -> None:
         if self.path == "episode":
             self._launch_episode(state, control, num_substeps)
+            self._advance_time(state, num_substeps)
             return
         # PyElastica's substep is drift(dt/2) kick drift(dt/2); the closing drift of one substep
         # and the opening drift of the next are merged into one drift(dt) (the same rotation
@@ -541,12 +586,13 @@ class RodSolver:
         # leaving dt/2 drifts at the ends of the call so the state is at whole substeps.
         self._kinematic_half_step(state)
         for i in range(num_substeps):
-            self._loads_and_kick(state, control, self.dt if i < num_substeps - 1 else 0.5 * self.dt)
+            self._loads_and_kick(state, control, self.dt if i < num_substeps - 1 else 0.5 * self.dt, i)
         self._flag_nonfinite(state)
+        self._advance_time(state, num_substeps)
 
     def step(self, state: State, control: Control, num_substeps: int = 1) -> None:
         """Advance ``state`` in place by ``num_substeps`` substeps of ``dt`` under ``control``,
-        then update ``state.nonfinite``.
+        then update ``state.nonfinite`` and ``state.time``.
 
         With graphs on, the first call for a given (state, control, num_substeps) records a
         graph, later calls replay it (no per-kernel launch cost). Arrays are updated in place,
