@@ -40,6 +40,7 @@ from .joints import joint_kernels
 from .linalg import linalg_funcs
 from .model_arrays import model_structs
 from .rod import rod_kernels
+from .torques import torque_kernels
 
 #: Warp aligns every shared tile to 16 bytes.
 _TILE_ALIGN = 16
@@ -63,11 +64,13 @@ def block_episode_shared_bytes(
     springs: int,
     muscles: int,
     fatigue: bool = False,
+    torques: bool = False,
 ) -> int:
     """Shared memory [bytes] one block of the episode kernel requests: the state tiles (x, v on
     nodes; Q, omega on elements; the muscle strain record and, with ``fatigue``, the capacities)
     and the intermediates (element stress, couple and dilatation; Voronoi bend and twist couples;
-    pair forces; spring couples), each padded to 16 bytes, plus Warp's static reservation."""
+    pair forces; spring couples; with ``torques``, each element's external couple with its muscle
+    torque), each padded to 16 bytes, plus Warp's static reservation."""
     v3, m33, s = 3 * scalar_bytes, 9 * scalar_bytes, scalar_bytes
     tiles = [(nodes, v3), (nodes, v3), (elements, m33), (elements, v3), (muscles, s)] + [(muscles, s)] * bool(fatigue)
     tiles += [
@@ -79,7 +82,7 @@ def block_episode_shared_bytes(
         (pairs, v3),
         (springs, v3),
         (springs, v3),
-    ]
+    ] + [(elements, v3)] * bool(torques)
     return sum(_tile_bytes(n, b) for n, b in tiles) + STATIC_SHARED_BYTES
 
 
@@ -95,6 +98,7 @@ def block_episode_kernel(
     block_dim: int,
     fatigue: bool = False,
     blocks_per_sm: int = 1,
+    torques: bool = False,
 ):
     """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
     compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
@@ -102,7 +106,10 @@ def block_episode_kernel(
     ``fatigue``: compile in the muscles' capacity (a shared tile, advanced after every kick phase
     by :func:`.fatigue.fatigue_kernels`' ``capacity_after``); without it the kernel is unchanged.
     ``blocks_per_sm``: the resident blocks per multiprocessor the CUDA compiler budgets registers
-    for (``__launch_bounds__(block_dim, blocks_per_sm)``); 1 leaves the block size's own cap."""
+    for (``__launch_bounds__(block_dim, blocks_per_sm)``); 1 leaves the block size's own cap.
+    ``torques``: compile in the muscle torques (:mod:`.torques`: each element's external couple
+    plus its muscle torque at the substep's force time, a shared tile written in the loads phase
+    and read by the kick); without it the kernel is unchanged."""
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
@@ -110,6 +117,9 @@ def block_episode_kernel(
     pair_load, spring_couples = joints.pair_load, joints.spring_couples
     element_drift = integ.element_drift
     capacity_after = fatigue_kernels(dtype).capacity_after
+    tq = torque_kernels(dtype)
+    load_time, muscle_torque_couple = tq.load_time, tq.muscle_torque_couple
+    with_torques = bool(torques)
     structs = model_structs(dtype)
     RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
     with_pairs, with_springs = pair_count > 0, spring_count > 0
@@ -145,6 +155,9 @@ def block_episode_kernel(
         muscle_strain_max: wp.array2d(dtype=scalar),
         capacity: wp.array2d(dtype=scalar),
         nonfinite: wp.array(dtype=wp.int32),
+        time: wp.array(dtype=scalar),
+        torque_amplitude: wp.array2d(dtype=scalar),
+        torque_wave_number: wp.array2d(dtype=scalar),
     ):
         w, lane = wp.tid()
         stride = wp.block_dim()
@@ -170,6 +183,9 @@ def block_episode_kernel(
         pair_t = wp.tile_zeros(shape=P, dtype=vec3, storage="shared")
         spring_a_t = wp.tile_zeros(shape=S, dtype=vec3, storage="shared")
         spring_b_t = wp.tile_zeros(shape=S, dtype=vec3, storage="shared")
+        if wp.static(with_torques):
+            couple_ext_t = wp.tile_zeros(shape=E, dtype=vec3, storage="shared")
+        time_w = time[w]
 
         act_w = activation[w]
         ceiling_w = force_ceiling[w]
@@ -208,6 +224,12 @@ def block_episode_kernel(
                 wp.tile_scatter_masked(dil_t, j, e, on_elem)
                 wp.tile_scatter_masked(bend_t, wp.max(k, 0), bend, on_elem and k >= 0)
                 wp.tile_scatter_masked(twist_t, wp.max(k, 0), twist, on_elem and k >= 0)
+                if wp.static(with_torques):
+                    t_load = load_time(time_w, step, dt)
+                    c_ext = elem_couple_ext[w, j] + muscle_torque_couple(
+                        rods, j, Qs, t_load, torque_amplitude[w], torque_wave_number[w]
+                    )
+                    wp.tile_scatter_masked(couple_ext_t, j, c_ext, on_elem)
                 if wp.static(with_pairs):
                     on_pair = i < P_count
                     p = wp.min(i, P_count - 1)
@@ -253,29 +275,54 @@ def block_episode_kernel(
                 x_end = zero
                 om_new = zero
                 Q_new = rods.Q_rest[j]
-                if valid:  # a lane past the last element reads nothing that another lane writes
-                    v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
-                        rods,
-                        pairs,
-                        springs,
-                        j,
-                        dt,
-                        drift,
-                        node_force_ext[w],
-                        elem_couple_ext[w],
-                        xs,
-                        vs,
-                        Qs,
-                        oms,
-                        stress_t,
-                        couple_t,
-                        dil_t,
-                        bend_t,
-                        twist_t,
-                        pair_t,
-                        spring_a_t,
-                        spring_b_t,
-                    )
+                if wp.static(with_torques):  # this substep's external couples, muscle torques included
+                    if valid:
+                        v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
+                            rods,
+                            pairs,
+                            springs,
+                            j,
+                            dt,
+                            drift,
+                            node_force_ext[w],
+                            couple_ext_t,
+                            xs,
+                            vs,
+                            Qs,
+                            oms,
+                            stress_t,
+                            couple_t,
+                            dil_t,
+                            bend_t,
+                            twist_t,
+                            pair_t,
+                            spring_a_t,
+                            spring_b_t,
+                        )
+                else:
+                    if valid:  # a lane past the last element reads nothing that another lane writes
+                        v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
+                            rods,
+                            pairs,
+                            springs,
+                            j,
+                            dt,
+                            drift,
+                            node_force_ext[w],
+                            elem_couple_ext[w],
+                            xs,
+                            vs,
+                            Qs,
+                            oms,
+                            stress_t,
+                            couple_t,
+                            dil_t,
+                            bend_t,
+                            twist_t,
+                            pair_t,
+                            spring_a_t,
+                            spring_b_t,
+                        )
                 wp.tile_scatter_masked(vs, n, v_start, valid)
                 wp.tile_scatter_masked(xs, n, x_start, valid)
                 wp.tile_scatter_masked(vs, n + 1, v_end, valid and last)

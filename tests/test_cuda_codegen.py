@@ -58,6 +58,8 @@ def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
         b"flag_nonfinite",
         b"reset_worlds",
         b"pack_readback",
+        b"muscle_torque_couples",
+        b"advance_time",
     ):
         assert b".entry " in text and kernel in text, f"{kernel.decode()} missing from {ptx[0].name}"
 
@@ -81,6 +83,37 @@ def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dt
     assert len(requested) == 1
     # the estimate adds STATIC_SHARED_BYTES (4 KB) for the kernel's static shared memory (2.4-3.4 KB measured)
     assert requested[0] + 3408 <= episode_shared_bytes(worm.model) <= requested[0] + 4096
+
+
+@pytest.mark.parametrize("arch", ARCHS)
+def test_the_episode_kernel_with_muscle_torques_compiles_to_ptx(dtype, arch, tmp_path):
+    """A rod with muscle torques (the continuum snake's): the episode kernel's variant with the
+    torques' shared tile compiles, within its shared-memory estimate."""
+    import json
+
+    import numpy as np
+
+    from warpworm import RodAssemblyBuilder, RodSolver, straight_rod_nodes
+    from warpworm.solver import episode_shared_bytes
+
+    b = RodAssemblyBuilder()
+    rod = b.add_rod(straight_rod_nodes(0.35, 50), radius=0.00385, density=1000.0, youngs_modulus=1e6)
+    b.add_muscle_torques(
+        rod,
+        b_coeff=[3.4e-3, 3.3e-3, 4.2e-3, 2.6e-3],
+        period=2.0,
+        wave_number=2 * np.pi,
+        ramp_up_time=2.0,
+        direction=[0.0, 1.0, 0.0],
+        with_spline=True,
+    )
+    model = b.finalize(dtype=dtype, device=_build_device())
+    solver = RodSolver(model, dt=5e-5, path="episode")
+    text = _episode_ptx(solver, arch, tmp_path)
+    assert ".entry block_episode" in text
+    meta = json.loads(next(tmp_path.glob("*.meta")).read_text())
+    requested = [v for k, v in meta.items() if k.endswith("_cuda_kernel_forward_smem_bytes")]
+    assert len(requested) == 1 and requested[0] + 3408 <= episode_shared_bytes(model) <= requested[0] + 4096
 
 
 @pytest.mark.parametrize("arch", ARCHS)

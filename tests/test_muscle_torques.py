@@ -17,7 +17,7 @@ B_COEFF = [3.4e-3, 3.3e-3, 4.2e-3, 2.6e-3, 3.6e-3, 3.5e-3]
 PERIOD, WAVELENGTH, RAMP, DT, STEPS = 2.0, 1.0, 0.05, 1e-4, 2000
 
 
-def _snake_rod(num_worlds: int = 1, dtype: str = "float64", *, ramp: float = RAMP):
+def _snake_rod(num_worlds: int = 1, dtype: str = "float64", *, ramp: float = RAMP, device: str = "cpu"):
     nodes = straight_rod_nodes(L, N)
     gamma_t, gamma_r = damping_constant_protocol(nodes, RADIUS, DENSITY, 2e-3)
     b = RodAssemblyBuilder()
@@ -40,7 +40,7 @@ def _snake_rod(num_worlds: int = 1, dtype: str = "float64", *, ramp: float = RAM
         direction=[0.0, 1.0, 0.0],
         with_spline=True,
     )
-    return b.finalize(num_worlds=num_worlds, dtype=dtype), nodes
+    return b.finalize(num_worlds=num_worlds, dtype=dtype, device=device), nodes
 
 
 def _pyelastica_snake_rod(steps: int) -> np.ndarray:
@@ -87,11 +87,11 @@ def test_the_spline_is_pyelastica_s():
     np.testing.assert_array_equal(muscle_torque_spline(B_COEFF, s), _bspline(np.array(B_COEFF))[0](s))
 
 
-@pytest.mark.parametrize("path", ["per_rod", "passes"])
-def test_a_free_rod_under_muscle_torques_moves_as_in_pyelastica(path):
+@pytest.mark.parametrize("path", ["per_rod", "passes", "episode"])
+def test_a_free_rod_under_muscle_torques_moves_as_in_pyelastica(path, device):
     """The snake's rod and optimised gait, free in space (no gravity, no ground), ramped up over
     0.05 s, for 0.2 s: node positions as PyElastica's in float64, to rounding."""
-    model, nodes = _snake_rod()
+    model, nodes = _snake_rod(device=device)
     state, control = model.state(), model.control()
     RodSolver(model, dt=DT, path=path).step(state, control, STEPS)
     x_ref = _pyelastica_snake_rod(STEPS)
@@ -103,12 +103,18 @@ def test_a_free_rod_under_muscle_torques_moves_as_in_pyelastica(path):
 
 
 def test_every_path_gives_the_same_bits_and_the_call_split_does_not_matter(dtype):
-    """per_rod, passes and the unfused passes agree to the last bit on the CPU, with the wave's
-    amplitude and wave number overridden per world; three calls of 200 substeps give one call of
-    600 to rounding (the time carried in State: the call boundaries' half drifts round apart from
-    a whole drift); the episode kernel, which has no muscle torques, is refused."""
+    """Every solver path -- per_rod, the passes, the unfused passes and the one-launch episode
+    kernel -- agrees to the last bit on the CPU, with the wave's amplitude and wave number
+    overridden per world; three calls of 200 substeps give one call of 600 to rounding (the time
+    carried in State: the call boundaries' half drifts round apart from a whole drift)."""
     runs = {}
-    for path, calls in (("per_rod", [600]), ("passes", [600]), ("passes_unfused", [600]), ("split", [200] * 3)):
+    for path, calls in (
+        ("per_rod", [600]),
+        ("passes", [600]),
+        ("passes_unfused", [600]),
+        ("episode", [600]),
+        ("split", [200] * 3),
+    ):
         model, _ = _snake_rod(num_worlds=3, dtype=dtype)
         state, control = model.state(), model.control()
         base = model.host.torque_amplitude
@@ -119,15 +125,14 @@ def test_every_path_gives_the_same_bits_and_the_call_split_does_not_matter(dtype
         for k in calls:
             solver.step(state, control, k)
         runs[path] = state
-    for path in ("passes", "passes_unfused"):
+    for path in ("passes", "passes_unfused", "episode"):
         np.testing.assert_array_equal(runs[path].positions(), runs["per_rod"].positions())
         np.testing.assert_array_equal(runs[path].directors(), runs["per_rod"].directors())
     x = runs["per_rod"].positions()
     assert not np.array_equal(x[0], x[1]) and not np.array_equal(x[0], x[2])  # the overrides act
     split = np.abs(runs["split"].positions() - x).max()
     assert split <= (1e-12 if dtype == "float64" else 1e-6) * L, split / L
-    with pytest.raises(ValueError, match="no muscle torques"):
-        RodSolver(_snake_rod()[0], dt=DT, path="episode")
+    assert runs["episode"].times().tolist() == runs["per_rod"].times().tolist()
 
 
 def test_a_reset_world_starts_its_wave_again():

@@ -78,6 +78,7 @@ def episode_shared_bytes(model: Model, *, fatigue: bool = False) -> int:
         model.spring_count,
         model.muscle_count,
         fatigue and model.muscle_count > 0,
+        model.has_muscle_torques,
     )
 
 
@@ -102,11 +103,6 @@ def choose_path(model: Model, requested: str | None = None, *, fatigue: bool = F
     precision = np.dtype(model.np_dtype).name
     if requested == "episode" and not fits:
         raise ValueError(f"path='episode': one world needs {need} B of shared memory in {precision}; {where}")
-    if model.has_muscle_torques:
-        if requested == "episode":
-            raise ValueError("path='episode': the episode kernel has no muscle torques; use path='passes' or 'per_rod'")
-        if requested is None and device.is_cuda:
-            return "passes", "the model has muscle torques, which the passes run and the episode kernel does not"
     if requested is not None:
         return requested, "requested"
     if device.is_cpu:
@@ -264,6 +260,7 @@ class RodSolver:
                 self.block_dim,
                 self.fatigue is not None,
                 self.blocks_per_sm,
+                model.has_muscle_torques,
             )
         t = model.types
         kernels = all_kernels(model.dtype)
@@ -572,6 +569,9 @@ class RodSolver:
                 state.muscle_strain_max,
                 state.muscle_capacity,
                 state.nonfinite,
+                state.time,
+                control.torque_amplitude,
+                control.torque_wave_number,
             ],
         )
 
