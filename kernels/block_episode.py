@@ -275,6 +275,7 @@ def block_episode_kernel(
                 x_end = zero
                 om_new = zero
                 Q_new = rods.Q_rest[j]
+                # two calls, not one on an alias: binding the tile to a new name made Warp request more shared memory
                 if wp.static(with_torques):  # this substep's external couples, muscle torques included
                     if valid:
                         v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
