@@ -225,6 +225,23 @@ def test_train_resume_refuses_each_experiment_setting_changed(small_run, tmp_pat
     assert _snapshot(run) == before
 
 
+def test_the_default_episode_duration_given_explicitly_is_the_same_experiment(tmp_path):
+    """A run started without --episode-duration stores None (the worm config's T, 0.35 s): giving
+    that T on a resume is the same experiment; another T is not."""
+    from warpworm.rundir.resume import check_resume
+    from warpworm.training import stored_run_config
+    from warpworm.worm import LatticeWormConfig
+
+    run = tmp_path / "R"
+    run.mkdir()
+    (run / "run.json").write_text(json.dumps(dataclasses.asdict(RunConfig())))
+    stored = stored_run_config(run)
+    assert stored["episode_duration"] is None
+    check_resume(RunConfig, stored, dict(episode_duration=LatticeWormConfig.from_toml().episode_duration), run)
+    with pytest.raises(ResumeMismatch, match="--episode-duration 0.3 "):
+        check_resume(RunConfig, stored, dict(episode_duration=0.3), run)
+
+
 def test_train_resume_takes_the_same_settings_and_the_changeable_ones(small_run, tmp_path):
     run = tmp_path / "R"
     shutil.copytree(small_run, run)

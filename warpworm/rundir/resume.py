@@ -90,9 +90,21 @@ def changeable_flags(kind: str, offered) -> str:
     return ", ".join(flag(n) for n in CHANGEABLE[kind] if n in offered)
 
 
+def _default_episode_duration(folder: Path | None) -> float:
+    """T [s] that ``episode_duration=None`` stands for: the folder's worm config (a study's
+    ``worm.toml`` copy) or the bundled worm's."""
+    from ..worm import LatticeWormConfig
+
+    copy = folder / "worm.toml" if folder is not None else None
+    return LatticeWormConfig.from_toml(copy if copy is not None and copy.exists() else None).episode_duration
+
+
 def _same(name: str, stored, given, folder: Path | None) -> bool:
     if stored == given:
         return True
+    if name == "episode_duration" and (stored is None) != (given is None):  # None: the worm config's T
+        default = _default_episode_duration(folder)
+        return float(default if stored is None else stored) == float(default if given is None else given)
     if name == "worm_config" and stored is not None and given is not None and folder is not None:
         copy = folder / "worm.toml"  # the study's copy of the file it was started with
         try:
