@@ -13,6 +13,7 @@ Files (one room each):
 - :mod:`.fatigue`    -- muscle fatigue: the capacity that scales a muscle's tension, and its law
 - :mod:`.loads`      -- the fused per-substep load pass (elements + Voronoi points + pairs)
 - :mod:`.torques`    -- muscle torques: a travelling wave of couples along a rod (PyElastica's)
+- :mod:`.contact`    -- ground contact: a rod's elements against a plane (PyElastica's RodPlaneContact)
 - :mod:`.integrate`  -- position-Verlet half steps, boundary conditions, analytic damping
 - :mod:`.observe`    -- per-world reductions (the finite-state check)
 - :mod:`.episode`    -- masked per-world resets and the packed per-step readback of a task
@@ -25,6 +26,7 @@ top-level ``kernels/`` folder is attached under that name by ``warpworm/__init__
 
 from types import SimpleNamespace
 
+from .contact import contact_kernels
 from .episode import episode_kernels
 from .fatigue import fatigue_kernels
 from .integrate import integrate_kernels
@@ -48,11 +50,13 @@ def all_kernels(dtype) -> SimpleNamespace:
         observe=observe_kernels(dtype),
         episode=episode_kernels(dtype),
         torques=torque_kernels(dtype),
+        contact=contact_kernels(dtype),
     )
 
 
 __all__ = [
     "all_kernels",
+    "contact_kernels",
     "episode_kernels",
     "fatigue_kernels",
     "integrate_kernels",

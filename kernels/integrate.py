@@ -528,7 +528,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             v[w, m] = v_new
             x[w, m] = x_new
 
-        return dynamic_step, rod_substep, element_kick
+        return dynamic_step, rod_substep, element_kick, start_force, end_force
 
     variants = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
     dynamic_steps = {key: kernels[0] for key, kernels in variants.items()}
@@ -536,7 +536,11 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     #: per (with_pairs, with_springs): the kick of one element and its nodes, shared with the
     #: one-launch episode kernel (:mod:`.block_episode`)
     element_kicks = {key: kernels[2] for key, kernels in variants.items()}
+    #: per with_pairs: the total force on an element's start node and on a rod's end node (internal +
+    #: external + joints/muscles), shared with the plane contact (:mod:`.contact`)
+    node_forces = {p: (variants[(p, False)][3], variants[(p, False)][4]) for p in (False, True)}
     return SimpleNamespace(
+        node_forces=node_forces,
         kinematic_half_step=kinematic_half_step,
         dynamic_steps=dynamic_steps,
         dynamic_step=dynamic_steps[(True, True)],

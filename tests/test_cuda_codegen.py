@@ -60,6 +60,8 @@ def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
         b"pack_readback",
         b"muscle_torque_couples",
         b"advance_time",
+        b"plane_contact_forces",
+        b"add_contact_to_nodes",
     ):
         assert b".entry " in text and kernel in text, f"{kernel.decode()} missing from {ptx[0].name}"
 

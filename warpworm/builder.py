@@ -41,6 +41,20 @@ DEFAULT_POISSON_RATIO = 0.5
 
 
 @dataclass(frozen=True)
+class GroundPlane:
+    """The model's ground plane (:meth:`RodAssemblyBuilder.add_ground_plane`): a point on it
+    ``origin`` [m], its unit ``normal``, the contact's ``stiffness`` [N/m] and ``damping`` [N s/m],
+    the indices of the ``rods`` in contact (None: all) and PyElastica's ``surface_tol`` [m]."""
+
+    origin: np.ndarray
+    normal: np.ndarray
+    stiffness: float
+    damping: float
+    rods: frozenset | None = None
+    surface_tol: float = 1.0e-4
+
+
+@dataclass(frozen=True)
 class MuscleTorqueSpec:
     """A travelling wave of muscle torques on one rod (PyElastica's ``MuscleTorques``); every field
     as :meth:`RodAssemblyBuilder.add_muscle_torques` documents it."""
@@ -176,6 +190,32 @@ class RodAssemblyBuilder:
         self._springs: list[RotationalSpringSpec] = []
         self._muscles: list[MuscleSpec] = []
         self._gravity = np.zeros(3)
+        self._plane: GroundPlane | None = None
+
+    def add_ground_plane(self, origin, normal, *, stiffness: float, damping: float, rods=None) -> None:
+        """A ground plane through ``origin`` [m] with unit ``normal`` (normalised here) that the
+        elements of ``rods`` (default: every rod) cannot pass: PyElastica 1.0's ``Plane`` with
+        ``RodPlaneContact(k=stiffness, nu=damping)`` (:mod:`warpworm.kernels.contact`). The plane
+        cancels each element's total force into it, plus ``stiffness`` [N/m] times the element's
+        penetration below its current radius and ``damping`` [N s/m] times its velocity into the
+        plane. One plane per model; its contact reads the total force, so it acts after every other
+        load, and a model with a plane runs the per-element passes (``path="passes"``)."""
+        if self._plane is not None:
+            raise ValueError("the model already has a ground plane; a model takes one")
+        o = _vector3(origin, "origin")
+        nrm = _vector3(normal, "normal")
+        length = float(np.linalg.norm(nrm))
+        if length == 0.0:
+            raise ValueError("normal must not be the zero vector")
+        k = _non_negative(stiffness, "stiffness")
+        nu = _non_negative(damping, "damping")
+        chosen = None
+        if rods is not None:
+            chosen = sorted({int(r) for r in rods})
+            for r in chosen:
+                self._rod(r)
+        self._plane = GroundPlane(origin=o, normal=nrm / length, stiffness=k, damping=nu,
+                                  rods=None if chosen is None else frozenset(chosen))
 
     def set_gravity(self, gravity) -> None:
         """Uniform gravitational acceleration [m/s^2] (default none); adds ``m g`` to every node's
@@ -536,6 +576,7 @@ class RodAssemblyBuilder:
             muscles=muscles,
             pair_count=len(conn["pair_node_a"]),
             spring_count=len(self._springs),
+            plane=self._plane,
             default_force_ceilings=np.asarray([m.force_ceiling for m in self._muscles], dtype=np.float64),
         )
         _set_rest_strains(model)
@@ -545,7 +586,7 @@ class RodAssemblyBuilder:
         """Concatenate all rods into float64/int32 NumPy arrays (per world)."""
         cols: dict[str, list] = {a.name: [] for a in model_arrays(source="rods")}
         node0 = el0 = vor0 = 0
-        for spec in self._rods:
+        for index, spec in enumerate(self._rods):
             n = spec.elements
             lh = np.linalg.norm(np.diff(spec.nodes, axis=0), axis=1)
             r = spec.radius
@@ -605,6 +646,9 @@ class RodAssemblyBuilder:
                 cols["torque_wave_number"].append(np.full(n, mt.wave_number))
                 cols["torque_direction"].append(np.tile(mt.direction, (n, 1)))
             cols["elem_radius"].append(r)
+            cols["elem_volume"].append(np.pi * r**2 * lh)
+            in_contact = self._plane is not None and (self._plane.rods is None or index in self._plane.rods)
+            cols["elem_contact"].append(np.full(n, int(in_contact), dtype=np.int32))
             node0, el0, vor0 = node0 + n + 1, el0 + n, vor0 + n - 1
         out = {}
         for a in model_arrays(source="rods"):

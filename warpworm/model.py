@@ -279,6 +279,8 @@ class Model:
     pair_count: int = 0
     spring_count: int = 0
     default_force_ceilings: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    plane: object | None = None
+    """The ground plane (:class:`warpworm.builder.GroundPlane`), or None."""
 
     @property
     def muscle_count(self) -> int:

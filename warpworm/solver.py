@@ -103,6 +103,14 @@ def choose_path(model: Model, requested: str | None = None, *, fatigue: bool = F
     precision = np.dtype(model.np_dtype).name
     if requested == "episode" and not fits:
         raise ValueError(f"path='episode': one world needs {need} B of shared memory in {precision}; {where}")
+    if model.plane is not None:
+        if requested in ("episode", "per_rod"):
+            raise ValueError(
+                f"path={requested!r}: a model with a ground plane runs the per-element passes "
+                "(path='passes' or 'passes_unfused'), whose contact reads each node's total force"
+            )
+        if requested is None:
+            return "passes", "the model has a ground plane, whose contact the per-element passes run"
     if requested is not None:
         return requested, "requested"
     if device.is_cpu:
@@ -159,7 +167,8 @@ def stable_dt_estimate(model: Model) -> float:
     blow-ups (see :data:`STABILITY_LIMIT_FRACTION`) it is the limit to within 10%, not a
     conservative bound. A joint of stiffness k between nodes of mass m_a, m_b adds the
     two-body spring limit dt < 2 / sqrt(k (1/m_a + 1/m_b)) (clamped nodes count as infinitely
-    heavy); muscle forces are loads, not stiffness, and are not included (their effect is
+    heavy); a ground plane's contact stiffness k adds dt < 2 / sqrt(k / m) over the nodes in
+    contact; muscle forces are loads, not stiffness, and are not included (their effect is
     measured per model, see ``scripts/measure_worm_timing.py``).
     """
     h = model.host
@@ -174,6 +183,12 @@ def stable_dt_estimate(model: Model) -> float:
         omega2 = k * (inv_m[h.pair_node_a] + inv_m[h.pair_node_b])
         if np.any(omega2 > 0):
             dt = min(dt, float(2.0 / np.sqrt(omega2.max())))
+    plane = getattr(model, "plane", None)
+    if plane is not None and plane.stiffness > 0 and np.any(h.elem_contact):
+        # each element in contact is a spring k on its two nodes, half each: k on a node between two
+        # such elements (k / 2 at a rod's end)
+        nodes = np.unique(np.concatenate([h.elem_node0[h.elem_contact != 0], h.elem_node0[h.elem_contact != 0] + 1]))
+        dt = min(dt, float(2.0 / np.sqrt(plane.stiffness / h.node_mass[nodes].min())))
     return dt
 
 
@@ -266,7 +281,7 @@ class RodSolver:
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
         self._joints, self._loads, self._fatigue = kernels.joints, kernels.loads, kernels.fatigue
-        self._torques = kernels.torques
+        self._torques, self._contact = kernels.torques, kernels.contact
         E, V, dev = model.element_count, model.voronoi_count, model.device
         # the intermediates of a substep in device memory: every world's for the passes, the pair
         # forces and spring couples for the per-rod pass; the episode kernel keeps them in shared
@@ -287,6 +302,10 @@ class RodSolver:
         # external couples plus the muscle torques of the substep (models with muscle torques)
         Wt = model.num_worlds if model.has_muscle_torques else 1
         self.couple_ext_total = wp.zeros((Wt, E), dtype=t.vec3, device=dev)
+        # the plane's force on each element and the nodes' external forces with it (models with a plane)
+        Wp = model.num_worlds if model.plane is not None else 1
+        self.contact_force = wp.zeros((Wp, E), dtype=t.vec3, device=dev)
+        self.force_ext_total = wp.zeros((Wp, model.node_count), dtype=t.vec3, device=dev)
         h = model.host
         np_t = model.np_dtype
         self.node_damp_factor = wp.array(
@@ -336,7 +355,8 @@ class RodSolver:
             self._launch_rod_substep(state, control, drift, couple_ext)
         else:
             self._launch_loads(state, control)
-            self._launch_dynamic(state, control, drift, couple_ext)
+            force_ext = self._launch_plane_contact(state, control)
+            self._launch_dynamic(state, control, drift, couple_ext, force_ext)
         if self.fatigue is not None:
             m = self.model
             wp.launch(
@@ -369,6 +389,44 @@ class RodSolver:
             ],
         )
         return self.couple_ext_total
+
+    def _launch_plane_contact(self, state: State, control: Control) -> wp.array:
+        """The nodes' external forces of this substep: the control's, plus the ground plane's
+        contact (after every other load: it reads each node's total force) where the model has one."""
+        m = self.model
+        plane = m.plane
+        if plane is None:
+            return control.node_forces
+        t, a = m.types, m.arrays
+        wp.launch(
+            self._contact.plane_contact_forces[m.pair_count > 0],
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[
+                self._rods,
+                self._pairs,
+                a.elem_contact,
+                a.elem_volume,
+                t.vec3(*plane.origin),
+                t.vec3(*plane.normal),
+                t.scalar(plane.stiffness),
+                t.scalar(plane.damping),
+                t.scalar(plane.surface_tol),
+                control.node_forces,
+                self.pair_force,
+                self.elem_stress,
+                state.x,
+                state.v,
+                self.contact_force,
+            ],
+        )
+        wp.launch(
+            self._contact.add_contact_to_nodes,
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[self._rods, control.node_forces, self.contact_force, self.force_ext_total],
+        )
+        return self.force_ext_total
 
     def _advance_time(self, state: State, num_substeps: int) -> None:
         m = self.model
@@ -501,7 +559,9 @@ class RodSolver:
             self._launch_pair_forces(state, control)
         self._launch_spring_couples(state)
 
-    def _launch_dynamic(self, state: State, control: Control, drift: float, couple_ext: wp.array) -> None:
+    def _launch_dynamic(
+        self, state: State, control: Control, drift: float, couple_ext: wp.array, force_ext: wp.array | None = None
+    ) -> None:
         """Kick, clamp, damp and drift by ``drift`` seconds."""
         m = self.model
         scalar = m.types.scalar
@@ -516,7 +576,7 @@ class RodSolver:
                 self._rods,
                 self._pairs,
                 self._springs,
-                control.node_forces,
+                control.node_forces if force_ext is None else force_ext,
                 couple_ext,
                 self.pair_force,
                 self.spring_couple_a,

@@ -1,0 +1,168 @@
+"""Ground contact: a rod's elements against a plane, PyElastica 1.0's ``RodPlaneContact``
+(``elastica/_contact_functions.py``, ``_calculate_contact_forces_rod_plane``; Gazzola et al. 2018,
+eq. 4.8), term for term.
+
+Per element j of a rod in contact, at the substep's midpoint state and after every other load:
+the element's total force F_j (the mean of its two nodes' total forces, internal + external +
+joints/muscles, with the rod's end elements also taking half of their end node's) is cancelled
+into the plane (``-n (n . F_j)`` where ``n . F_j < 0``), plus the spring-damper response
+``-k n min(d - r, 0) - nu n (n . v_j)`` on the distance d of the element's midpoint from the
+plane, r its current radius ``sqrt(V / l / pi)`` and v_j its mass-weighted velocity; an element
+farther than ``surface_tol`` from the plane gets nothing. Half of the force goes to each node.
+"""
+
+import functools
+import math
+from types import SimpleNamespace
+
+import warp as wp
+
+from .integrate import integrate_kernels
+from .linalg import linalg_funcs
+from .model_arrays import model_structs
+from .rod import rod_kernels
+
+#: PyElastica's surface tolerance of the plane contact [m]
+SURFACE_TOL = 1.0e-4
+
+
+@functools.cache
+def contact_kernels(dtype) -> SimpleNamespace:
+    """The plane-contact kernels for one precision, per ``with_pairs``."""
+    la = linalg_funcs(dtype)
+    scalar, vec3 = la.scalar, la.vec3
+    structs = model_structs(dtype)
+    RodArrays, PairArrays = structs.RodArrays, structs.PairArrays
+    segment_length = rod_kernels(dtype).segment_length
+    node_forces = integrate_kernels(dtype).node_forces
+
+    @wp.func
+    def element_total_force(f_start: vec3, f_end: vec3, first: wp.bool, last: wp.bool):
+        """PyElastica's ``_node_to_element_mass_or_force`` for one element from its nodes' forces."""
+        f = scalar(0.5) * (f_start + f_end)
+        if first:
+            f = f + scalar(0.5) * f_start
+        if last:
+            f = f + scalar(0.5) * f_end
+        return f
+
+    @wp.func
+    def plane_response(
+        f_el: vec3,
+        x_a: vec3,
+        x_b: vec3,
+        v_a: vec3,
+        v_b: vec3,
+        m_a: scalar,
+        m_b: scalar,
+        volume: scalar,
+        origin: vec3,
+        normal: vec3,
+        k: scalar,
+        nu: scalar,
+        tol: scalar,
+    ):
+        """The plane's force on one element [N] (zero beyond the surface tolerance)."""
+        fn = wp.dot(normal, f_el)
+        along = normal * fn
+        if fn > scalar(0.0):
+            along = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        position = scalar(0.5) * (x_a + x_b)
+        distance = wp.dot(normal, position - origin)
+        radius = wp.sqrt(volume / segment_length(x_a, x_b) / scalar(math.pi))
+        penetration = wp.min(distance - radius, scalar(0.0))
+        velocity = (m_b * v_b + m_a * v_a) / (m_b + m_a)
+        total = -along + -k * (normal * penetration) + -nu * (normal * wp.dot(normal, velocity))
+        if distance - radius > tol:
+            total = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        return total
+
+    def make(with_pairs: bool):
+        start_force, end_force = node_forces[with_pairs]
+
+        @wp.kernel(enable_backward=False, module=la.module)
+        def plane_contact_forces(
+            rods: RodArrays,
+            pairs: PairArrays,
+            elem_contact: wp.array(dtype=wp.int32),
+            elem_volume: wp.array(dtype=scalar),
+            origin: vec3,
+            normal: vec3,
+            k: scalar,
+            nu: scalar,
+            tol: scalar,
+            node_force_ext: wp.array2d(dtype=vec3),
+            pair_force: wp.array2d(dtype=vec3),
+            elem_stress: wp.array2d(dtype=vec3),
+            x: wp.array2d(dtype=vec3),
+            v: wp.array2d(dtype=vec3),
+            contact_force: wp.array2d(dtype=vec3),
+        ):
+            """The plane's force on every element in contact [N], at the midpoint state."""
+            w, j = wp.tid()
+            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+            if elem_contact[j] == 0:
+                contact_force[w, j] = zero
+                return
+            n = rods.elem_node0[j]
+            vp = rods.elem_vor_prev[j]
+            vn = rods.elem_vor_next[j]
+            stress = elem_stress[w]
+            s_prev = zero
+            if vp >= 0:
+                s_prev = stress[j - 1]
+            offsets, items = pairs.node_pair_offsets, pairs.node_pair_items
+            f_a = start_force(node_force_ext[w, n], stress[j], s_prev, vp >= 0, offsets, items, pair_force[w], n)
+            f_b = zero
+            if vn >= 0:
+                f_b = start_force(
+                    node_force_ext[w, n + 1], stress[j + 1], stress[j], True, offsets, items, pair_force[w], n + 1
+                )
+            else:
+                f_b = end_force(node_force_ext[w, n + 1], stress[j], offsets, items, pair_force[w], n + 1)
+            f_el = element_total_force(f_a, f_b, vp < 0, vn < 0)
+            contact_force[w, j] = plane_response(
+                f_el,
+                x[w, n],
+                x[w, n + 1],
+                v[w, n],
+                v[w, n + 1],
+                rods.node_mass[n],
+                rods.node_mass[n + 1],
+                elem_volume[j],
+                origin,
+                normal,
+                k,
+                nu,
+                tol,
+            )
+
+        return plane_contact_forces
+
+    @wp.kernel(enable_backward=False, module=la.module)
+    def add_contact_to_nodes(
+        rods: RodArrays,
+        node_force_ext: wp.array2d(dtype=vec3),
+        contact_force: wp.array2d(dtype=vec3),
+        node_force_out: wp.array2d(dtype=vec3),
+    ):
+        """Every node's external force plus half of each adjacent element's contact force
+        (PyElastica's ``_elements_to_nodes_inplace``: the element before first, then its own)."""
+        w, j = wp.tid()
+        n = rods.elem_node0[j]
+        f = node_force_ext[w, n]
+        if rods.elem_vor_prev[j] >= 0:
+            f = f + scalar(0.5) * contact_force[w, j - 1]
+        node_force_out[w, n] = f + scalar(0.5) * contact_force[w, j]
+        if rods.elem_vor_next[j] < 0:
+            node_force_out[w, n + 1] = node_force_ext[w, n + 1] + scalar(0.5) * contact_force[w, j]
+
+    return SimpleNamespace(
+        plane_contact_forces={p: make(p) for p in (False, True)},
+        add_contact_to_nodes=add_contact_to_nodes,
+        element_total_force=element_total_force,
+        plane_response=plane_response,
+    )
+
+
+__all__ = ["SURFACE_TOL", "contact_kernels"]
