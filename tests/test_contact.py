@@ -1,5 +1,6 @@
-"""Ground contact without friction (PyElastica 1.0's ``Plane`` + ``RodPlaneContact``): a closed form
-and PyElastica in float64."""
+"""Ground contact (PyElastica 1.0's ``Plane`` with ``RodPlaneContact``, and with the kinetic part of
+``RodPlaneContactWithAnisotropicFriction``): a closed form, a dropped rod and the continuum snake
+against PyElastica in float64."""
 
 import numpy as np
 import pytest
@@ -92,3 +93,82 @@ def test_the_plane_is_checked_and_the_paths_that_cannot_run_it_say_so():
             RodSolver(model, dt=1e-5, path=path)
     a = RodSolver(model, dt=1e-5, path="passes")
     assert a.dt_estimate <= 2.0 / np.sqrt(1.0 / model.host.node_mass.min()) + 1e-15
+
+
+def _continuum_snake(dtype: str = "float64"):
+    """PyElastica's continuum snake (examples/ContinuumSnakeCase, warpworm.snake_reference's
+    settings) built in warpworm: the rod, gravity, the optimised muscle-torque wave, the plane with
+    anisotropic kinetic friction, the deprecated damper (told dt = 1e-4 s while stepping at
+    final_time / total_steps, as the example does)."""
+    from warpworm import damping_constant_protocol
+    from warpworm.snake_reference import stored_continuum_snake
+
+    cfg = stored_continuum_snake()["settings"]
+    n, length, r = cfg["n_elem"], cfg["base_length"], cfg["base_radius"]
+    nodes = straight_rod_nodes(length, n)
+    gamma_t, gamma_r = damping_constant_protocol(nodes, r, cfg["density"], cfg["damping_constant"])
+    scale = cfg["dt"] / cfg["step_dt"]  # the damper's dt over the step's
+    b = RodAssemblyBuilder()
+    rod = b.add_rod(
+        nodes,
+        radius=r,
+        density=cfg["density"],
+        youngs_modulus=cfg["youngs_modulus"],
+        shear_modulus=cfg["shear_modulus"],
+        normal=[0.0, 1.0, 0.0],
+        damping=gamma_t * scale,
+        rotational_damping=gamma_r * scale,
+    )
+    b.set_gravity([0.0, cfg["gravitational_acc"], 0.0])
+    b.add_muscle_torques(
+        rod,
+        b_coeff=cfg["b_coeff"],
+        period=cfg["period"],
+        wave_number=cfg["wave_number"],
+        phase_shift=cfg["phase_shift"],
+        ramp_up_time=cfg["period"],
+        direction=[0.0, 1.0, 0.0],
+        with_spline=True,
+    )
+    b.add_ground_plane(
+        [0.0, -r, 0.0],
+        [0.0, 1.0, 0.0],
+        stiffness=cfg["k"],
+        damping=cfg["nu"],
+        kinetic_friction=cfg["kinetic_mu_array"],
+        static_friction=cfg["static_mu_array"],
+        slip_velocity_tol=cfg["slip_velocity_tol"],
+    )
+    return b.finalize(dtype=dtype), cfg
+
+
+@pytest.mark.filterwarnings("ignore:dt = .* leaves less than a 2x margin:UserWarning")
+def test_the_continuum_snake_crawls_at_pyelastica_s_speed():
+    """PyElastica's continuum snake with its optimised gait, 11.01 periods (220,116 steps, sampled
+    every 166 as the example does): its average forward speed, by the example's post-processing,
+    within 0.5 % of PyElastica 1.0's (stored in assets/reference/continuum_snake.json); and over
+    its first 100 steps, before the gait's rounding sensitivity shows, its nodes as PyElastica's
+    to 1e-9 L."""
+    from warpworm.snake_reference import average_speed, pyelastica_continuum_snake, stored_continuum_snake
+
+    model, cfg = _continuum_snake()
+    state, control = model.state(), model.control()
+    solver = RodSolver(model, dt=cfg["step_dt"])
+    ref = pyelastica_continuum_snake()
+    solver.step(state, control, 100)
+    ref.step(100)
+    assert np.abs(state.positions()[0] - ref.positions.T).max() <= 1e-9 * cfg["base_length"]
+    model, cfg = _continuum_snake()
+    state, control = model.state(), model.control()
+    solver = RodSolver(model, dt=cfg["step_dt"])
+    m = model.host.node_mass
+    times, com, vcom = [], [], []
+    for k in range(0, cfg["total_steps"] + 1, cfg["step_skip"]):
+        if k:
+            solver.step(state, control, cfg["step_skip"])
+        times.append(k * cfg["step_dt"])
+        com.append(m @ state.positions()[0] / m.sum())
+        vcom.append(m @ state.velocities()[0] / m.sum())
+    speed = average_speed(np.array(times), np.array(com), np.array(vcom), cfg["period"])
+    forward = stored_continuum_snake()["speed"]["forward_m_per_s"]
+    assert speed.forward == pytest.approx(forward, rel=5e-3)

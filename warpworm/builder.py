@@ -44,12 +44,15 @@ DEFAULT_POISSON_RATIO = 0.5
 class GroundPlane:
     """The model's ground plane (:meth:`RodAssemblyBuilder.add_ground_plane`): a point on it
     ``origin`` [m], its unit ``normal``, the contact's ``stiffness`` [N/m] and ``damping`` [N s/m],
+    the kinetic friction coefficients (forward, backward, sideways) and ``slip_velocity_tol`` [m/s],
     the indices of the ``rods`` in contact (None: all) and PyElastica's ``surface_tol`` [m]."""
 
     origin: np.ndarray
     normal: np.ndarray
     stiffness: float
     damping: float
+    kinetic_friction: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    slip_velocity_tol: float = 1.0e-4
     rods: frozenset | None = None
     surface_tol: float = 1.0e-4
 
@@ -192,14 +195,31 @@ class RodAssemblyBuilder:
         self._gravity = np.zeros(3)
         self._plane: GroundPlane | None = None
 
-    def add_ground_plane(self, origin, normal, *, stiffness: float, damping: float, rods=None) -> None:
+    def add_ground_plane(
+        self,
+        origin,
+        normal,
+        *,
+        stiffness: float,
+        damping: float,
+        kinetic_friction=(0.0, 0.0, 0.0),
+        static_friction=(0.0, 0.0, 0.0),
+        slip_velocity_tol: float = 1.0e-4,
+        rods=None,
+    ) -> None:
         """A ground plane through ``origin`` [m] with unit ``normal`` (normalised here) that the
         elements of ``rods`` (default: every rod) cannot pass: PyElastica 1.0's ``Plane`` with
         ``RodPlaneContact(k=stiffness, nu=damping)`` (:mod:`warpworm.kernels.contact`). The plane
         cancels each element's total force into it, plus ``stiffness`` [N/m] times the element's
         penetration below its current radius and ``damping`` [N s/m] times its velocity into the
         plane. One plane per model; its contact reads the total force, so it acts after every other
-        load, and a model with a plane runs the per-element passes (``path="passes"``)."""
+        load, and a model with a plane runs the per-element passes (``path="passes"``).
+
+        ``kinetic_friction``: PyElastica's ``kinetic_mu_array`` (forward, backward, sideways) of
+        ``RodPlaneContactWithAnisotropicFriction``, forward and backward along each element's
+        tangent in the plane, sideways across it (rolling included); ``slip_velocity_tol`` [m/s] its
+        slip tolerance. ``static_friction`` must be zero (as in PyElastica's continuum snake):
+        the plane has no static friction."""
         if self._plane is not None:
             raise ValueError("the model already has a ground plane; a model takes one")
         o = _vector3(origin, "origin")
@@ -209,13 +229,29 @@ class RodAssemblyBuilder:
             raise ValueError("normal must not be the zero vector")
         k = _non_negative(stiffness, "stiffness")
         nu = _non_negative(damping, "damping")
+        mu_k = np.asarray(kinetic_friction, dtype=np.float64)
+        if mu_k.shape != (3,) or not np.all(np.isfinite(mu_k) & (mu_k >= 0.0)):
+            raise ValueError(
+                f"kinetic_friction must be three coefficients >= 0 (forward, backward, sideways), "
+                f"got {kinetic_friction!r}"
+            )
+        if np.any(np.asarray(static_friction, dtype=np.float64) != 0.0):
+            raise ValueError(f"static_friction {static_friction!r}: the plane has no static friction; give (0, 0, 0)")
+        tol = _positive(slip_velocity_tol, "slip_velocity_tol")
         chosen = None
         if rods is not None:
             chosen = sorted({int(r) for r in rods})
             for r in chosen:
                 self._rod(r)
-        self._plane = GroundPlane(origin=o, normal=nrm / length, stiffness=k, damping=nu,
-                                  rods=None if chosen is None else frozenset(chosen))
+        self._plane = GroundPlane(
+            origin=o,
+            normal=nrm / length,
+            stiffness=k,
+            damping=nu,
+            kinetic_friction=mu_k,
+            slip_velocity_tol=tol,
+            rods=None if chosen is None else frozenset(chosen),
+        )
 
     def set_gravity(self, gravity) -> None:
         """Uniform gravitational acceleration [m/s^2] (default none); adds ``m g`` to every node's

@@ -306,6 +306,8 @@ class RodSolver:
         Wp = model.num_worlds if model.plane is not None else 1
         self.contact_force = wp.zeros((Wp, E), dtype=t.vec3, device=dev)
         self.force_ext_total = wp.zeros((Wp, model.node_count), dtype=t.vec3, device=dev)
+        self.contact_couple = wp.zeros((Wp, E), dtype=t.vec3, device=dev)
+        self.couple_ext_contact = wp.zeros((Wp, E), dtype=t.vec3, device=dev)
         h = model.host
         np_t = model.np_dtype
         self.node_damp_factor = wp.array(
@@ -355,7 +357,7 @@ class RodSolver:
             self._launch_rod_substep(state, control, drift, couple_ext)
         else:
             self._launch_loads(state, control)
-            force_ext = self._launch_plane_contact(state, control)
+            force_ext, couple_ext = self._launch_plane_contact(state, control, couple_ext)
             self._launch_dynamic(state, control, drift, couple_ext, force_ext)
         if self.fatigue is not None:
             m = self.model
@@ -390,13 +392,14 @@ class RodSolver:
         )
         return self.couple_ext_total
 
-    def _launch_plane_contact(self, state: State, control: Control) -> wp.array:
-        """The nodes' external forces of this substep: the control's, plus the ground plane's
-        contact (after every other load: it reads each node's total force) where the model has one."""
+    def _launch_plane_contact(self, state: State, control: Control, couple_ext: wp.array) -> tuple:
+        """The nodes' external forces and the elements' external couples of this substep: the
+        control's (``couple_ext``: with the muscle torques), plus the ground plane's contact and
+        friction (after every other load: it reads each node's total force) where the model has one."""
         m = self.model
         plane = m.plane
         if plane is None:
-            return control.node_forces
+            return control.node_forces, couple_ext
         t, a = m.types, m.arrays
         wp.launch(
             self._contact.plane_contact_forces[m.pair_count > 0],
@@ -412,12 +415,17 @@ class RodSolver:
                 t.scalar(plane.stiffness),
                 t.scalar(plane.damping),
                 t.scalar(plane.surface_tol),
+                t.vec3(*plane.kinetic_friction),
+                t.scalar(plane.slip_velocity_tol),
                 control.node_forces,
                 self.pair_force,
                 self.elem_stress,
                 state.x,
                 state.v,
+                state.Q,
+                state.omega,
                 self.contact_force,
+                self.contact_couple,
             ],
         )
         wp.launch(
@@ -426,7 +434,15 @@ class RodSolver:
             device=m.device,
             inputs=[self._rods, control.node_forces, self.contact_force, self.force_ext_total],
         )
-        return self.force_ext_total
+        if not np.any(plane.kinetic_friction):
+            return self.force_ext_total, couple_ext
+        wp.launch(
+            self._contact.add_contact_couples,
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[couple_ext, self.contact_couple, self.couple_ext_contact],
+        )
+        return self.force_ext_total, self.couple_ext_contact
 
     def _advance_time(self, state: State, num_substeps: int) -> None:
         m = self.model
