@@ -8,6 +8,7 @@ worlds are identical copies); state and control arrays are 2-D, ``[world, index]
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import TYPE_CHECKING
@@ -287,9 +288,10 @@ class Model:
         """Number of muscles per world."""
         return len(self.muscles)
 
-    @property
+    @functools.cached_property
     def has_muscle_torques(self) -> bool:
-        """Whether any rod carries muscle torques (:meth:`RodAssemblyBuilder.add_muscle_torques`)."""
+        """Whether any rod carries muscle torques (:meth:`RodAssemblyBuilder.add_muscle_torques`);
+        read at every substep, so computed once."""
         return bool(np.any(self.host.torque_first) or np.any(self.host.torque_next))
 
     @property

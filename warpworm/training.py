@@ -72,7 +72,7 @@ from .rundir.files import (
     set_aside,
     write_text_atomic,
 )
-from .rundir.resume import append_history, check_resume, experiment_differences
+from .rundir.resume import append_history, check_resume
 from .task import WormReachVectorEnv
 from .task.sb3 import SB3WormVecEnv
 
@@ -216,10 +216,9 @@ def _read_checkpoint(run_dir: Path, n: int, cfg: RunConfig) -> _Checkpoint:
     norm = learner = None
     if cfg.normalize:
         path = stem.with_suffix(".vecnormalize.pkl")
+        data = read_bytes(path)
         try:
-            norm = pickle.loads(read_bytes(path))  # SB3's VecNormalize.load, without its env
-        except Unreadable:
-            raise
+            norm = pickle.loads(data)  # SB3's VecNormalize.load, without its env
         except Exception as err:
             raise Unreadable(path, f"not a readable pickle ({type(err).__name__}: {err})") from None
     if cfg.learner == "batched":
@@ -386,11 +385,7 @@ def _train_locked(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool) -
     changed = {}
     if resume:
         stored = stored_run_config(run_dir)
-        wrong = experiment_differences(RunConfig, stored, cfg)
-        if wrong:
-            check_resume(RunConfig, stored, {k: v[1] for k, v in wrong.items()}, run_dir)  # raises, naming them
-        now = dataclasses.asdict(cfg)
-        changed = {k: (v, now[k]) for k, v in stored.items() if now[k] != v}
+        changed = check_resume(RunConfig, stored, dataclasses.asdict(cfg), run_dir)  # raises on another experiment
     elif (run_dir / "run.json").exists():
         raise FileExistsError(f"{run_dir} already holds a run; use --resume to continue it or another --out")
     cfg.validate()
@@ -430,15 +425,7 @@ def _train_locked(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool) -
         )
         write_text_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
     except OSError as err:
-        newest = (
-            f"its newest checkpoint, at {log.last_ckpt} episodes, is intact"
-            if log.last_ckpt
-            else "it has no checkpoint yet"
-        )
-        raise WriteFailed(
-            f"could not write to {run_dir} ({err.strerror or err}); {newest}: free space or fix "
-            f"the permission, then continue with warpworm train --resume --out {run_dir}"
-        ) from err
+        raise WriteFailed.of(err, run_dir, log.last_ckpt, "train") from err
     finally:
         log.close()
     return summary

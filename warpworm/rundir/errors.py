@@ -23,5 +23,15 @@ class WriteFailed(RunFolderError):
     """A checkpoint or record could not be written (disk full, permission); the previous checkpoint
     is intact."""
 
+    @classmethod
+    def of(cls, err: OSError, folder, newest: int | None, command: str) -> "WriteFailed":
+        """The one line for ``err`` while writing ``folder``: what failed, the newest checkpoint
+        (episodes; None or 0: none yet) and how to go on (``command``: "train" or "study")."""
+        intact = f"its newest checkpoint, at {newest} episodes, is intact" if newest else "it has no checkpoint yet"
+        return cls(
+            f"could not write to {folder} ({err.strerror or err}); {intact}: free space or fix the "
+            f"permission, then continue with warpworm {command} --resume --out {folder}"
+        )
+
 
 __all__ = ["FolderLocked", "NoReadableCheckpoint", "ResumeMismatch", "RunFolderError", "WriteFailed"]

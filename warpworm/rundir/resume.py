@@ -154,12 +154,6 @@ def check_resume(cfg_class, stored: dict, given: dict, folder: Path | None = Non
     return {n: (stored.get(n), given[n]) for n in CHANGEABLE[kind] if n in given and stored.get(n) != given[n]}
 
 
-def experiment_differences(cfg_class, stored: dict, cfg) -> dict:
-    """Experiment-defining fields where a full config ``cfg`` differs from ``stored``: ``{field: (stored, cfg's)}``."""
-    now = dataclasses.asdict(cfg)
-    return {n: (stored.get(n), now[n]) for n in EXPERIMENT[cfg_class.__name__] if stored.get(n) != now[n]}
-
-
 def append_history(
     folder: Path, event: str, episode: int, *, device: str, changed: dict | None = None, fell_back: dict | None = None
 ) -> None:
@@ -200,6 +194,5 @@ __all__ = [
     "changeable_flags",
     "check_classified",
     "check_resume",
-    "experiment_differences",
     "flag",
 ]

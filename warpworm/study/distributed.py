@@ -27,7 +27,7 @@ from pathlib import Path
 
 from ..rundir import writer_lock
 from ..rundir.files import write_text_atomic
-from ..rundir.resume import append_history, check_resume, experiment_differences
+from ..rundir.resume import append_history, check_resume
 from .runner import StudyConfig, run_study
 
 
@@ -80,11 +80,7 @@ def _run_ray_locked(cfg, run_dir: Path, shards, address, resume: bool, max_retri
     if resume:
         saved = json.loads((run_dir / "study.json").read_text())
         stored = dataclasses.asdict(StudyConfig(**saved["config"]))
-        wrong = experiment_differences(StudyConfig, stored, cfg)
-        if wrong:
-            check_resume(StudyConfig, stored, {k: v[1] for k, v in wrong.items()}, run_dir)  # raises, naming them
-        now = dataclasses.asdict(cfg)
-        changed = {k: (v, now[k]) for k, v in stored.items() if now[k] != v}
+        changed = check_resume(StudyConfig, stored, dataclasses.asdict(cfg), run_dir)  # raises on another experiment
         groups = saved["shards"]
     elif (run_dir / "study.json").exists():
         raise FileExistsError(f"{run_dir} already holds a study; use --resume or another --out")

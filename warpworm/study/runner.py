@@ -83,7 +83,7 @@ from ..rundir.files import (
     set_aside,
     write_text_atomic,
 )
-from ..rundir.resume import append_history, check_resume, experiment_differences
+from ..rundir.resume import append_history, check_resume
 
 MUSCLE_COLUMNS = ("A", "lambda", "force", "strain")
 LEARNERS = ("sb3", "batched")
@@ -309,21 +309,18 @@ def _ticks_of(line: dict) -> int:
 
 def _episodes_on_disk(run_dir: Path) -> int:
     """Where the contiguous run of result parts from episode 0 ends (0 if there is none)."""
-    spans = sorted(tuple(int(x) for x in p.stem.split("-")[1:3]) for p in run_dir.glob("results/part-*.parquet"))
     end = 0
-    for a, b in spans:
+    for a, b, _ in _part_spans(run_dir):
         if a > end:
             break
         end = max(end, b)
     return end
 
 
-def study_worm_config(cfg: StudyConfig, run_dir: Path, *, resume: bool = False, copy: bool = True):
+def study_worm_config(cfg: StudyConfig, run_dir: Path, *, resume: bool = False):
     """The worm config of a study: None for the bundled worm, else the config read from
-    ``cfg.worm_config`` (copied to ``RUN_DIR/worm.toml`` unless ``copy`` is False), or on ``resume``
-    from that copy."""
-    import shutil
-
+    ``cfg.worm_config``, or on ``resume`` from the study's copy ``RUN_DIR/worm.toml``
+    (:func:`keep_worm_config` writes it). Reads only."""
     from ..worm import LatticeWormConfig
 
     kept = Path(run_dir) / "worm.toml"
@@ -331,10 +328,18 @@ def study_worm_config(cfg: StudyConfig, run_dir: Path, *, resume: bool = False, 
         return LatticeWormConfig.from_toml(kept)
     if cfg.worm_config is None:
         return None
-    worm_config = LatticeWormConfig.from_toml(cfg.worm_config)
-    if copy and not (kept.exists() and kept.samefile(cfg.worm_config)):
-        shutil.copyfile(cfg.worm_config, kept)
-    return worm_config
+    return LatticeWormConfig.from_toml(cfg.worm_config)
+
+
+def keep_worm_config(cfg: StudyConfig, run_dir: Path, *, resume: bool = False) -> None:
+    """Copy the study's worm config file to ``RUN_DIR/worm.toml``: nothing for the bundled worm,
+    where the copy is the file itself, or on ``resume`` where the study already keeps one."""
+    import shutil
+
+    kept = Path(run_dir) / "worm.toml"
+    if cfg.worm_config is None or (kept.exists() and (resume or kept.samefile(cfg.worm_config))):
+        return
+    shutil.copyfile(cfg.worm_config, kept)
 
 
 def result_parts(run_dir: str | Path) -> list[Path]:
@@ -521,16 +526,12 @@ def _run_study_locked(cfg: StudyConfig, run_dir: Path, resume: bool, progress: b
     changed = {}
     if resume:
         stored = stored_study_config(run_dir)
-        wrong = experiment_differences(StudyConfig, stored, cfg)
-        if wrong:
-            check_resume(StudyConfig, stored, {k: v[1] for k, v in wrong.items()}, run_dir)  # raises, naming them
-        now = dataclasses.asdict(cfg)
-        changed = {k: (v, now[k]) for k, v in stored.items() if now[k] != v}
+        changed = check_resume(StudyConfig, stored, dataclasses.asdict(cfg), run_dir)  # raises on another experiment
     elif (run_dir / "study.json").exists():
         raise FileExistsError(f"{run_dir} already holds a study; use --resume or another --out")
     agents = cfg.agents()
     N = len(agents)
-    worm_config = study_worm_config(cfg, run_dir, resume=resume, copy=False)
+    worm_config = study_worm_config(cfg, run_dir, resume=resume)
     env = WormReachVectorEnv(
         N,
         targets=[a["corner"] for a in agents],
@@ -549,7 +550,7 @@ def _run_study_locked(cfg: StudyConfig, run_dir: Path, resume: bool, progress: b
     start = 0 if ckpt is None else ckpt.episodes
     for sub in ("results", "agents", "hub"):
         (run_dir / sub).mkdir(parents=True, exist_ok=True)
-    study_worm_config(cfg, run_dir, resume=resume)
+    keep_worm_config(cfg, run_dir, resume=resume)
     write_text_atomic(
         run_dir / "study.json",
         json.dumps(dict(config=dataclasses.asdict(cfg), learner=cfg.learner, agents=agents), indent=2),
@@ -591,11 +592,7 @@ def _run_study_locked(cfg: StudyConfig, run_dir: Path, resume: bool, progress: b
         write_text_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
     except OSError as err:
         done = _complete_checkpoints(run_dir)
-        newest = f"its newest checkpoint, at {done[-1]} episodes, is intact" if done else "it has no checkpoint yet"
-        raise WriteFailed(
-            f"could not write to {run_dir} ({err.strerror or err}); {newest}: free space or fix "
-            f"the permission, then continue with warpworm study --resume --out {run_dir}"
-        ) from err
+        raise WriteFailed.of(err, run_dir, done[-1] if done else None, "study") from err
     finally:
         if bar is not None:
             bar.close()
