@@ -109,7 +109,7 @@ MODEL_ARRAYS: tuple[ModelArray, ...] = (
     _a("torque_ramp_up_time", "scalar", "elements", "s", "rods", "rods", "ramp-up time of its rod's wave (1: none)"),
     _a("torque_direction", "vec3", "elements", "", "rods", "rods", "lab direction of its rod's muscle torque"),
     _a("torque_first", "int32", "elements", "", "rods", "rods", "1: the element takes +Q_j tau_j of its own sample"),
-    _a("torque_next", "int32", "elements", "", "rods", "rods", "1: the element takes -Q_j+1 tau_j+1 (its successor's)"),
+    _a("torque_next", "int32", "elements", "", "rods", "rods", "1: the element takes -Q_j tau_j+1 (next sample)"),
     _a("rod_elem_start", "int32", "rods", "", "rods", "layout", "first element of each rod"),
     _a("rod_elem_count", "int32", "rods", "", "rods", "layout", "elements of each rod"),
     _a("rod_node_start", "int32", "rods", "", "rods", "layout", "first node of each rod"),

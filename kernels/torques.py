@@ -4,9 +4,9 @@ wave of couples along a rod, as ``@wp.func`` bodies and the kernels of the per-e
 Element j carries the wave's sample k = N-1-j of its rod (PyElastica lays the wave out tail to
 head): at time t the lab couple ``tau_j = d min(1, t / t_ramp) beta_j sin(omega t - k s_j + phi)``
 (direction d, amplitude beta_j, arc length s_j: the ``torque_*`` entries of
-:data:`~.model_arrays.MODEL_ARRAYS`); element j takes ``+Q_j tau_j`` (j > 0 of its rod) and
-``-Q_{j+1} tau_{j+1}`` (j < N-1), each sample in its own element's frame, exactly as PyElastica
-adds and subtracts them. t is the
+:data:`~.model_arrays.MODEL_ARRAYS`); element j takes ``+Q_j tau_j`` (j > 0 of its rod) and then
+``-Q_j tau_{j+1}`` (j < N-1): both in element j's own frame, exactly as PyElastica adds and
+subtracts them (``director_collection[..., :-1] @ torque[..., 1:]``). t is the
 world's time at the force evaluation of a substep: ``State.time + (i + 1/2) dt`` for substep i
 of a ``step(k)`` call (PositionVerlet evaluates forces after its first half drift).
 """
@@ -42,13 +42,13 @@ def torque_kernels(dtype) -> SimpleNamespace:
 
     @wp.func
     def muscle_torque_couple(rods: RodArrays, j: wp.int32, Q: Any, t: scalar, amplitude: Any, wave_number: Any):
-        """The muscle-torque couple on element j in its frame [N m]: +Q_j tau_j - Q_{j+1} tau_{j+1}
+        """The muscle-torque couple on element j in its frame [N m]: +Q_j tau_j - Q_j tau_{j+1}
         (the terms its rod has). ``Q``, ``amplitude``, ``wave_number``: one world's rows."""
         c = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         if rods.torque_first[j] != 0:
             c = c + Q[j] * muscle_torque(rods, j, t, amplitude[j], wave_number[j])
         if rods.torque_next[j] != 0:
-            c = c - Q[j + 1] * muscle_torque(rods, j + 1, t, amplitude[j + 1], wave_number[j + 1])
+            c = c - Q[j] * muscle_torque(rods, j + 1, t, amplitude[j + 1], wave_number[j + 1])
         return c
 
     @wp.kernel(enable_backward=False, module=la.module)

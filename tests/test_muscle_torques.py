@@ -17,7 +17,9 @@ B_COEFF = [3.4e-3, 3.3e-3, 4.2e-3, 2.6e-3, 3.6e-3, 3.5e-3]
 PERIOD, WAVELENGTH, RAMP, DT, STEPS = 2.0, 1.0, 0.05, 1e-4, 2000
 
 
-def _snake_rod(num_worlds: int = 1, dtype: str = "float64", *, ramp: float = RAMP, device: str = "cpu"):
+def _snake_rod(
+    num_worlds: int = 1, dtype: str = "float64", *, ramp: float = RAMP, device: str = "cpu", direction=(0.0, 1.0, 0.0)
+):
     nodes = straight_rod_nodes(L, N)
     gamma_t, gamma_r = damping_constant_protocol(nodes, RADIUS, DENSITY, 2e-3)
     b = RodAssemblyBuilder()
@@ -37,13 +39,13 @@ def _snake_rod(num_worlds: int = 1, dtype: str = "float64", *, ramp: float = RAM
         period=PERIOD,
         wave_number=2 * np.pi / WAVELENGTH,
         ramp_up_time=ramp,
-        direction=[0.0, 1.0, 0.0],
+        direction=direction,
         with_spline=True,
     )
     return b.finalize(num_worlds=num_worlds, dtype=dtype, device=device), nodes
 
 
-def _pyelastica_snake_rod(steps: int) -> np.ndarray:
+def _pyelastica_snake_rod(steps: int, direction=(0.0, 1.0, 0.0)) -> np.ndarray:
     import elastica as ea
 
     class Sim(ea.BaseSystemCollection, ea.Forcing, ea.Damping):
@@ -71,7 +73,7 @@ def _pyelastica_snake_rod(steps: int) -> np.ndarray:
         phase_shift=0.0,
         rest_lengths=rod.rest_lengths,
         ramp_up_time=RAMP,
-        direction=np.array([0.0, 1.0, 0.0]),
+        direction=np.array(direction),
         with_spline=True,
     )
     sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=2e-3, time_step=DT)
@@ -100,6 +102,21 @@ def test_a_free_rod_under_muscle_torques_moves_as_in_pyelastica(path, device):
     error = np.abs(state.positions()[0] - x_ref).max() / displacement
     assert error <= 1e-10, error
     assert state.times()[0] == pytest.approx(STEPS * DT, rel=1e-12)
+
+
+def test_a_wave_about_a_skew_direction_twists_and_bends_as_in_pyelastica():
+    """The wave about a lab direction off the rod's normal bends it out of plane and twists it, so
+    neighbouring elements' frames differ: each subtracted couple is taken in the frame of the
+    element it acts on, as PyElastica does. 0.1 s, float64, to rounding."""
+    direction = (0.6, 0.0, 0.8)
+    model, nodes = _snake_rod(direction=direction)
+    state, control = model.state(), model.control()
+    RodSolver(model, dt=DT, path="passes").step(state, control, STEPS // 2)
+    x_ref = _pyelastica_snake_rod(STEPS // 2, direction)
+    displacement = np.abs(x_ref - nodes).max()
+    assert displacement > 1e-4
+    error = np.abs(state.positions()[0] - x_ref).max() / displacement
+    assert error <= 1e-10, error
 
 
 def test_every_path_gives_the_same_bits_and_the_call_split_does_not_matter(dtype):
