@@ -18,6 +18,7 @@ Files (one room each):
 - :mod:`.observe`    -- per-world reductions (the finite-state check)
 - :mod:`.episode`    -- masked per-world resets and the packed per-step readback of a task
 - :mod:`.block_episode` -- a whole ``step(k)`` in one launch: one block per world, state in shared memory
+- :mod:`.shared_write`  -- a shared-tile store without a barrier, and the block barrier, for the phases above
 - :mod:`.model_arrays`  -- the model's constant arrays as three ``@wp.struct`` kernel arguments
 
 Installed from a wheel this package is ``warpworm.kernels``; in a source checkout the

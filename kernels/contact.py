@@ -10,17 +10,22 @@ into the plane (``-n (n . F_j)`` where ``n . F_j < 0``), plus the spring-damper 
 plane, r its current radius ``sqrt(V / l / pi)`` and v_j its mass-weighted velocity; an element
 farther than ``surface_tol`` from the plane gets nothing. Half of the force goes to each node.
 
-With kinetic friction (PyElastica's ``RodPlaneContactWithAnisotropicFriction`` with zero static
-coefficients, as the continuum snake uses it): Coulomb friction of magnitude mu |R| (R: the force
-the plane cancels) opposes the unit total slip -- the velocity along the tangent projected into the
-plane, plus the rolling slip across it, which includes omega x r -- weighted forward/backward
-along the tangent by the sign of that velocity and sideways by its own coefficient, each scaled by
-PyElastica's slip function; the sideways friction also gives the element the couple r x F.
+With friction (PyElastica's ``RodPlaneContactWithAnisotropicFriction``), in its order:
+
+- kinetic: Coulomb friction of magnitude mu_k |R| (R: the force the plane cancels) opposes the
+  unit total slip -- the velocity along the tangent projected into the plane, plus the rolling
+  slip across it, which includes omega x r -- weighted forward/backward along the tangent by the
+  sign of that velocity and sideways by its own coefficient, each scaled by 1 - the slip function
+  (0 at rest, 1 beyond twice the slip tolerance); the sideways part gives the couple r x F;
+- static (a second pass: it reads the total force and couple after the kinetic friction): along
+  the tangent it cancels the push up to s mu_s |R|, across it the no-slip rolling force
+  -(r F_roll - 2 T_axial) / (3 r) up to s mu_s,side |R| (s: the slip function), with its couple.
 """
 
 import functools
 import math
 from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
@@ -39,9 +44,12 @@ def contact_kernels(dtype) -> SimpleNamespace:
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     structs = model_structs(dtype)
-    RodArrays, PairArrays = structs.RodArrays, structs.PairArrays
+    RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
     segment_length = rod_kernels(dtype).segment_length
     node_forces = integrate_kernels(dtype).node_forces
+    element_couples = integrate_kernels(dtype).element_couples
+    element_kicks = integrate_kernels(dtype).element_kicks
+    element_and_voronoi_loads = rod_kernels(dtype).element_and_voronoi_loads
 
     @wp.func
     def element_total_force(f_start: vec3, f_end: vec3, first: wp.bool, last: wp.bool):
@@ -107,6 +115,23 @@ def contact_kernels(dtype) -> SimpleNamespace:
         return out
 
     @wp.func
+    def friction_frame(x_a: vec3, x_b: vec3, normal: vec3):
+        """The element's axial direction (its tangent projected into the plane, normalised as
+        PyElastica does, + 1e-14) and its rolling direction ``axial x normal``."""
+        t = (x_b - x_a) / segment_length(x_a, x_b)
+        t_plane = t - normal * wp.dot(normal, t)
+        axial = t_plane * (scalar(1.0) / (wp.length(t_plane) + scalar(1.0e-14)))
+        return axial, wp.cross(axial, normal)
+
+    @wp.func
+    def rolling_slip(velocity: vec3, Qj: mat33, om: vec3, radius: scalar, normal: vec3, rolling: vec3):
+        """The element's slip speed across its axis [m/s]: its velocity plus omega x r at the contact
+        point (r = -normal radius), along the rolling direction."""
+        arm = -normal * radius
+        rotation_velocity = wp.transpose(Qj) * wp.cross(om, Qj * arm)
+        return wp.dot(velocity, rolling) + wp.dot(rotation_velocity, rolling)
+
+    @wp.func
     def kinetic_friction(
         response_mag: scalar,
         x_a: vec3,
@@ -121,20 +146,16 @@ def contact_kernels(dtype) -> SimpleNamespace:
         mu_side: scalar,
         slip_tol: scalar,
     ):
-        """PyElastica's kinetic friction on one element in contact: (force [N], couple in its frame [N m])."""
-        t = (x_b - x_a) / segment_length(x_a, x_b)
-        t_plane = t - normal * wp.dot(normal, t)
-        axial = t_plane * (scalar(1.0) / (wp.length(t_plane) + scalar(1.0e-14)))
+        """PyElastica's kinetic friction on one element in contact: (axial force [N], rolling force
+        [N], couple in its frame [N m])."""
+        axial, rolling = friction_frame(x_a, x_b, normal)
         v_axial_mag = wp.dot(velocity, axial)
         v_axial = axial * v_axial_mag
         s = sign(v_axial_mag)
         mu = scalar(0.5) * (mu_forward * (scalar(1.0) + s) + mu_backward * (scalar(1.0) - s))
         slip_axial = slip_function(v_axial, slip_tol)
-        rolling = wp.cross(axial, normal)
         arm = -normal * radius
-        rotation_velocity = wp.transpose(Qj) * wp.cross(om, Qj * arm)
-        slip_rolling_mag = wp.dot(velocity, rolling) + wp.dot(rotation_velocity, rolling)
-        slip_rolling = rolling * slip_rolling_mag
+        slip_rolling = rolling * rolling_slip(velocity, Qj, om, radius, normal, rolling)
         slip_side = slip_function(slip_rolling, slip_tol)
         total = slip_rolling + v_axial
         one = scalar(1.0e-14)
@@ -143,8 +164,211 @@ def contact_kernels(dtype) -> SimpleNamespace:
         f_rolling = -((scalar(1.0) - slip_side) * mu_side * response_mag * wp.dot(total, rolling) * rolling)
         return f_axial, f_rolling, Qj * wp.cross(arm, f_rolling)
 
-    def make(with_pairs: bool):
+    @wp.func
+    def static_friction(
+        response_mag: scalar,
+        f_el: vec3,
+        torque_local: vec3,
+        x_a: vec3,
+        x_b: vec3,
+        velocity: vec3,
+        Qj: mat33,
+        om: vec3,
+        radius: scalar,
+        normal: vec3,
+        mu_forward: scalar,
+        mu_backward: scalar,
+        mu_side: scalar,
+        slip_tol: scalar,
+    ):
+        """PyElastica's static friction on one element in contact, from its total force ``f_el`` [N]
+        and total couple ``torque_local`` [N m] (its frame) after the kinetic friction: (axial
+        force [N], rolling force [N], couple in its frame [N m]). Axially it cancels the push along
+        the tangent up to s mu |R| (s: the slip function, 1 at rest); across, the no-slip rolling
+        force -(r F_roll - 2 T_axial) / (3 r) up to s_side mu_side |R|."""
+        axial, rolling = friction_frame(x_a, x_b, normal)
+        slip_axial = slip_function(axial * wp.dot(velocity, axial), slip_tol)
+        slip_side = slip_function(rolling * rolling_slip(velocity, Qj, om, radius, normal, rolling), slip_tol)
+        push = wp.dot(f_el, axial)
+        s = sign(push)
+        mu = scalar(0.5) * (mu_forward * (scalar(1.0) + s) + mu_backward * (scalar(1.0) - s))
+        f_axial = -(wp.min(wp.abs(push), slip_axial * mu * response_mag) * s * axial)
+        torque_axial = wp.dot(wp.transpose(Qj) * torque_local, axial)
+        noslip = -((radius * wp.dot(f_el, rolling) - scalar(2.0) * torque_axial) / scalar(3.0) / radius)
+        f_rolling = wp.min(wp.abs(noslip), slip_side * mu_side * response_mag) * sign(noslip) * rolling
+        return f_axial, f_rolling, Qj * wp.cross(-normal * radius, f_rolling)
+
+    def make(with_pairs: bool, with_springs: bool):
         start_force, end_force = node_forces[with_pairs]
+        element_couple = element_couples[(with_pairs, with_springs)]
+
+        @wp.func
+        def element_force(
+            rods: RodArrays,
+            pairs: PairArrays,
+            j: wp.int32,
+            force_ext: Any,
+            stress: Any,
+            pair_force: Any,
+        ):
+            """Element j's total force [N]: PyElastica's ``_node_to_element_mass_or_force`` of its
+            nodes' internal + external + joint/muscle forces (``force_ext``, ``stress``,
+            ``pair_force``: one world's rows)."""
+            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+            n = rods.elem_node0[j]
+            vp = rods.elem_vor_prev[j]
+            vn = rods.elem_vor_next[j]
+            s_prev = zero
+            if vp >= 0:
+                s_prev = stress[j - 1]
+            offsets, items = pairs.node_pair_offsets, pairs.node_pair_items
+            f_a = start_force(force_ext[n], stress[j], s_prev, vp >= 0, offsets, items, pair_force, n)
+            f_b = zero
+            if vn >= 0:
+                f_b = start_force(force_ext[n + 1], stress[j + 1], stress[j], True, offsets, items, pair_force, n + 1)
+            else:
+                f_b = end_force(force_ext[n + 1], stress[j], offsets, items, pair_force, n + 1)
+            return element_total_force(f_a, f_b, vp < 0, vn < 0)
+
+        @wp.func
+        def element_contact(
+            rods: RodArrays,
+            pairs: PairArrays,
+            j: wp.int32,
+            elem_contact: wp.array(dtype=wp.int32),
+            elem_volume: wp.array(dtype=scalar),
+            origin: vec3,
+            normal: vec3,
+            k: scalar,
+            nu: scalar,
+            tol: scalar,
+            kinetic_mu: vec3,
+            slip_tol: scalar,
+            force_ext: Any,
+            pair_force: Any,
+            stress: Any,
+            x: Any,
+            v: Any,
+            Q: Any,
+            omega: Any,
+        ):
+            """The plane's force [N] and couple (element frame) [N m] on element j at the midpoint
+            state (``kinetic_mu``: forward, backward, sideways; zero: no friction), and the magnitude
+            [N] of the force it cancels into the plane (zero out of contact: the static friction's
+            bound). Every argument after ``slip_tol`` is one world's row."""
+            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+            f = zero
+            couple = zero
+            response_mag = scalar(0.0)
+            if elem_contact[j] != 0:
+                n = rods.elem_node0[j]
+                f_el = element_force(rods, pairs, j, force_ext, stress, pair_force)
+                x_a = x[n]
+                x_b = x[n + 1]
+                touching = wp.int32(0)
+                radius = scalar(0.0)
+                velocity = zero
+                f, response_mag, touching, radius, velocity = plane_response(
+                    f_el,
+                    x_a,
+                    x_b,
+                    v[n],
+                    v[n + 1],
+                    rods.node_mass[n],
+                    rods.node_mass[n + 1],
+                    elem_volume[j],
+                    origin,
+                    normal,
+                    k,
+                    nu,
+                    tol,
+                )
+                if touching != 0 and (
+                    kinetic_mu[0] != scalar(0.0) or kinetic_mu[1] != scalar(0.0) or kinetic_mu[2] != scalar(0.0)
+                ):
+                    f_axial, f_rolling, c_rolling = kinetic_friction(
+                        response_mag,
+                        x_a,
+                        x_b,
+                        velocity,
+                        Q[j],
+                        omega[j],
+                        radius,
+                        normal,
+                        kinetic_mu[0],
+                        kinetic_mu[1],
+                        kinetic_mu[2],
+                        slip_tol,
+                    )
+                    f = f + f_axial + f_rolling
+                    couple = c_rolling
+            return f, couple, response_mag
+
+        @wp.func
+        def element_static(
+            rods: RodArrays,
+            pairs: PairArrays,
+            springs: SpringArrays,
+            j: wp.int32,
+            elem_contact: wp.array(dtype=wp.int32),
+            elem_volume: wp.array(dtype=scalar),
+            origin: vec3,
+            normal: vec3,
+            tol: scalar,
+            static_mu: vec3,
+            slip_tol: scalar,
+            response_mag: scalar,
+            c_total: vec3,
+            force_total: Any,
+            pair_force: Any,
+            spring_a: Any,
+            spring_b: Any,
+            stress: Any,
+            couple: Any,
+            bend: Any,
+            twist: Any,
+            x: Any,
+            v: Any,
+            Q: Any,
+            omega: Any,
+        ):
+            """PyElastica's static friction on element j (after the kinetic friction, which
+            ``force_total`` and the element's external couple ``c_total`` already hold): (its static
+            force [N], ``c_total`` plus its couple [N m]). Every argument after ``c_total`` is one
+            world's row."""
+            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+            f_static = zero
+            c_out = c_total
+            if elem_contact[j] != 0:
+                n = rods.elem_node0[j]
+                x_a = x[n]
+                x_b = x[n + 1]
+                radius = wp.sqrt(elem_volume[j] / segment_length(x_a, x_b) / scalar(math.pi))
+                if wp.dot(normal, scalar(0.5) * (x_a + x_b) - origin) - radius <= tol:
+                    f_el = element_force(rods, pairs, j, force_total, stress, pair_force)
+                    torque = element_couple(rods, springs, j, couple[j], c_total, bend, twist, spring_a, spring_b)
+                    m_a = rods.node_mass[n]
+                    m_b = rods.node_mass[n + 1]
+                    velocity = (m_b * v[n + 1] + m_a * v[n]) / (m_b + m_a)
+                    f_axial, f_rolling, c_rolling = static_friction(
+                        response_mag,
+                        f_el,
+                        torque,
+                        x_a,
+                        x_b,
+                        velocity,
+                        Q[j],
+                        omega[j],
+                        radius,
+                        normal,
+                        static_mu[0],
+                        static_mu[1],
+                        static_mu[2],
+                        slip_tol,
+                    )
+                    f_static = f_axial + f_rolling
+                    c_out = c_total + c_rolling
+            return f_static, c_out
 
         @wp.kernel(enable_backward=False, module=la.module)
         def plane_contact_forces(
@@ -168,73 +392,276 @@ def contact_kernels(dtype) -> SimpleNamespace:
             omega: wp.array2d(dtype=vec3),
             contact_force: wp.array2d(dtype=vec3),
             contact_couple: wp.array2d(dtype=vec3),
+            contact_response: wp.array2d(dtype=scalar),
         ):
-            """The plane's force [N] and couple (element frame) [N m] on every element in contact, at
-            the midpoint state (``kinetic_mu``: forward, backward, sideways; zero: no friction)."""
+            """:func:`element_contact` of every element: its force, couple and response magnitude."""
             w, j = wp.tid()
-            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-            if elem_contact[j] == 0:
-                contact_force[w, j] = zero
-                contact_couple[w, j] = zero
-                return
-            n = rods.elem_node0[j]
-            vp = rods.elem_vor_prev[j]
-            vn = rods.elem_vor_next[j]
-            stress = elem_stress[w]
-            s_prev = zero
-            if vp >= 0:
-                s_prev = stress[j - 1]
-            offsets, items = pairs.node_pair_offsets, pairs.node_pair_items
-            f_a = start_force(node_force_ext[w, n], stress[j], s_prev, vp >= 0, offsets, items, pair_force[w], n)
-            f_b = zero
-            if vn >= 0:
-                f_b = start_force(
-                    node_force_ext[w, n + 1], stress[j + 1], stress[j], True, offsets, items, pair_force[w], n + 1
-                )
-            else:
-                f_b = end_force(node_force_ext[w, n + 1], stress[j], offsets, items, pair_force[w], n + 1)
-            f_el = element_total_force(f_a, f_b, vp < 0, vn < 0)
-            x_a = x[w, n]
-            x_b = x[w, n + 1]
-            f, response_mag, touching, radius, velocity = plane_response(
-                f_el,
-                x_a,
-                x_b,
-                v[w, n],
-                v[w, n + 1],
-                rods.node_mass[n],
-                rods.node_mass[n + 1],
-                elem_volume[j],
+            f, couple, response_mag = element_contact(
+                rods,
+                pairs,
+                j,
+                elem_contact,
+                elem_volume,
                 origin,
                 normal,
                 k,
                 nu,
                 tol,
+                kinetic_mu,
+                slip_tol,
+                node_force_ext[w],
+                pair_force[w],
+                elem_stress[w],
+                x[w],
+                v[w],
+                Q[w],
+                omega[w],
             )
-            couple = zero
-            if touching != 0 and (
-                kinetic_mu[0] != scalar(0.0) or kinetic_mu[1] != scalar(0.0) or kinetic_mu[2] != scalar(0.0)
-            ):
-                f_axial, f_rolling, c_rolling = kinetic_friction(
-                    response_mag,
-                    x_a,
-                    x_b,
-                    velocity,
-                    Q[w, j],
-                    omega[w, j],
-                    radius,
-                    normal,
-                    kinetic_mu[0],
-                    kinetic_mu[1],
-                    kinetic_mu[2],
-                    slip_tol,
-                )
-                f = f + f_axial + f_rolling
-                couple = c_rolling
             contact_force[w, j] = f
             contact_couple[w, j] = couple
+            contact_response[w, j] = response_mag
 
-        return plane_contact_forces
+        @wp.kernel(enable_backward=False, module=la.module)
+        def plane_static_friction(
+            rods: RodArrays,
+            pairs: PairArrays,
+            springs: SpringArrays,
+            elem_contact: wp.array(dtype=wp.int32),
+            elem_volume: wp.array(dtype=scalar),
+            origin: vec3,
+            normal: vec3,
+            tol: scalar,
+            static_mu: vec3,
+            slip_tol: scalar,
+            node_force_total: wp.array2d(dtype=vec3),
+            pair_force: wp.array2d(dtype=vec3),
+            spring_couple_a: wp.array2d(dtype=vec3),
+            spring_couple_b: wp.array2d(dtype=vec3),
+            elem_stress: wp.array2d(dtype=vec3),
+            elem_couple: wp.array2d(dtype=vec3),
+            vor_bend: wp.array2d(dtype=vec3),
+            vor_twist: wp.array2d(dtype=vec3),
+            x: wp.array2d(dtype=vec3),
+            v: wp.array2d(dtype=vec3),
+            Q: wp.array2d(dtype=mat33),
+            omega: wp.array2d(dtype=vec3),
+            contact_response: wp.array2d(dtype=scalar),
+            static_force: wp.array2d(dtype=vec3),
+            couple_total: wp.array2d(dtype=vec3),
+        ):
+            """:func:`element_static` of every element: its static force into ``static_force`` and
+            its couple added to ``couple_total`` in place."""
+            w, j = wp.tid()
+            f_static, c_out = element_static(
+                rods,
+                pairs,
+                springs,
+                j,
+                elem_contact,
+                elem_volume,
+                origin,
+                normal,
+                tol,
+                static_mu,
+                slip_tol,
+                contact_response[w, j],
+                couple_total[w, j],
+                node_force_total[w],
+                pair_force[w],
+                spring_couple_a[w],
+                spring_couple_b[w],
+                elem_stress[w],
+                elem_couple[w],
+                vor_bend[w],
+                vor_twist[w],
+                x[w],
+                v[w],
+                Q[w],
+                omega[w],
+            )
+            static_force[w, j] = f_static
+            couple_total[w, j] = c_out
+
+        element_kick = element_kicks[(with_pairs, with_springs)]
+
+        @wp.kernel(enable_backward=False, module=la.module)
+        def rod_substep_on_plane(
+            dt: scalar,
+            h: scalar,
+            rods: RodArrays,
+            pairs: PairArrays,
+            springs: SpringArrays,
+            elem_contact: wp.array(dtype=wp.int32),
+            elem_volume: wp.array(dtype=scalar),
+            origin: vec3,
+            normal: vec3,
+            k: scalar,
+            nu: scalar,
+            tol: scalar,
+            kinetic_mu: vec3,
+            static_mu: vec3,
+            slip_tol: scalar,
+            friction: wp.int32,
+            with_static: wp.int32,
+            node_force_ext: wp.array2d(dtype=vec3),
+            elem_couple_ext: wp.array2d(dtype=vec3),
+            pair_force: wp.array2d(dtype=vec3),
+            spring_couple_a: wp.array2d(dtype=vec3),
+            spring_couple_b: wp.array2d(dtype=vec3),
+            elem_stress: wp.array2d(dtype=vec3),
+            elem_couple: wp.array2d(dtype=vec3),
+            elem_dilatation: wp.array2d(dtype=scalar),
+            vor_bend: wp.array2d(dtype=vec3),
+            vor_twist: wp.array2d(dtype=vec3),
+            contact_force: wp.array2d(dtype=vec3),
+            contact_response: wp.array2d(dtype=scalar),
+            force_total: wp.array2d(dtype=vec3),
+            couple_total: wp.array2d(dtype=vec3),
+            x: wp.array2d(dtype=vec3),
+            v: wp.array2d(dtype=vec3),
+            Q: wp.array2d(dtype=mat33),
+            omega: wp.array2d(dtype=vec3),
+        ):
+            """One whole substep of rod r on the plane, one thread per rod (the per-rod path of a
+            model with a ground plane): its loads, the plane's contact, the nodes' forces with it,
+            the static friction (``with_static``) and the kick, each a walk along the rod through
+            the intermediates in device memory, the same ``@wp.func`` bodies as the passes in the
+            same order per node and element (bitwise the passes' result on the CPU). Pair forces and
+            spring couples are launched before."""
+            w, r = wp.tid()
+            e0 = rods.rod_elem_start[r]
+            ne = rods.rod_elem_count[r]
+            for i in range(ne):
+                j = e0 + i
+                stress, couple, e, kv, bend, twist = element_and_voronoi_loads(rods, j, x[w], v[w], Q[w], omega[w])
+                elem_stress[w, j] = stress
+                elem_couple[w, j] = couple
+                elem_dilatation[w, j] = e
+                if kv >= 0:
+                    vor_bend[w, kv] = bend
+                    vor_twist[w, kv] = twist
+            for i in range(ne):
+                j = e0 + i
+                f_c, c_c, r_c = element_contact(
+                    rods,
+                    pairs,
+                    j,
+                    elem_contact,
+                    elem_volume,
+                    origin,
+                    normal,
+                    k,
+                    nu,
+                    tol,
+                    kinetic_mu,
+                    slip_tol,
+                    node_force_ext[w],
+                    pair_force[w],
+                    elem_stress[w],
+                    x[w],
+                    v[w],
+                    Q[w],
+                    omega[w],
+                )
+                contact_force[w, j] = f_c
+                contact_response[w, j] = r_c
+                c_ext = elem_couple_ext[w, j]
+                if friction != 0:
+                    c_ext = c_ext + c_c
+                couple_total[w, j] = c_ext
+            for i in range(ne):
+                j = e0 + i
+                f_n, f_end = node_with_contact(rods, j, node_force_ext[w], contact_force[w])
+                force_total[w, rods.elem_node0[j]] = f_n
+                if rods.elem_vor_next[j] < 0:
+                    force_total[w, rods.elem_node0[j] + 1] = f_end
+            if with_static != 0:
+                for i in range(ne):
+                    j = e0 + i
+                    f_s, c_s = element_static(
+                        rods,
+                        pairs,
+                        springs,
+                        j,
+                        elem_contact,
+                        elem_volume,
+                        origin,
+                        normal,
+                        tol,
+                        static_mu,
+                        slip_tol,
+                        contact_response[w, j],
+                        couple_total[w, j],
+                        force_total[w],
+                        pair_force[w],
+                        spring_couple_a[w],
+                        spring_couple_b[w],
+                        elem_stress[w],
+                        elem_couple[w],
+                        vor_bend[w],
+                        vor_twist[w],
+                        x[w],
+                        v[w],
+                        Q[w],
+                        omega[w],
+                    )
+                    contact_force[w, j] = f_s
+                    couple_total[w, j] = c_s
+                for i in range(ne):
+                    j = e0 + i
+                    f_n, f_end = node_with_contact(rods, j, force_total[w], contact_force[w])
+                    force_total[w, rods.elem_node0[j]] = f_n
+                    if rods.elem_vor_next[j] < 0:
+                        force_total[w, rods.elem_node0[j] + 1] = f_end
+            for i in range(ne):  # each element reads only the state it writes
+                j = e0 + i
+                v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
+                    rods,
+                    pairs,
+                    springs,
+                    j,
+                    dt,
+                    h,
+                    force_total[w],
+                    couple_total[w],
+                    x[w],
+                    v[w],
+                    Q[w],
+                    omega[w],
+                    elem_stress[w],
+                    elem_couple[w],
+                    elem_dilatation[w],
+                    vor_bend[w],
+                    vor_twist[w],
+                    pair_force[w],
+                    spring_couple_a[w],
+                    spring_couple_b[w],
+                )
+                n = rods.elem_node0[j]
+                v[w, n] = v_start
+                x[w, n] = x_start
+                if rods.elem_vor_next[j] < 0:
+                    v[w, n + 1] = v_end
+                    x[w, n + 1] = x_end
+                omega[w, j] = om_new
+                Q[w, j] = Q_new
+
+        return plane_contact_forces, plane_static_friction, element_contact, element_static, rod_substep_on_plane
+
+    @wp.func
+    def node_with_contact(rods: RodArrays, j: wp.int32, node_force: Any, contact: Any):
+        """Element j's start node's force plus half of each adjacent element's contact force (the
+        element before first, then its own: PyElastica's ``_elements_to_nodes_inplace``), and its
+        rod's end node's, for the last element (zero otherwise). ``node_force``, ``contact``: one
+        world's rows."""
+        n = rods.elem_node0[j]
+        f = node_force[n]
+        if rods.elem_vor_prev[j] >= 0:
+            f = f + scalar(0.5) * contact[j - 1]
+        f_end = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        if rods.elem_vor_next[j] < 0:
+            f_end = node_force[n + 1] + scalar(0.5) * contact[j]
+        return f + scalar(0.5) * contact[j], f_end
 
     @wp.kernel(enable_backward=False, module=la.module)
     def add_contact_to_nodes(
@@ -244,15 +671,12 @@ def contact_kernels(dtype) -> SimpleNamespace:
         node_force_out: wp.array2d(dtype=vec3),
     ):
         """Every node's external force plus half of each adjacent element's contact force
-        (PyElastica's ``_elements_to_nodes_inplace``: the element before first, then its own)."""
+        (:func:`node_with_contact`)."""
         w, j = wp.tid()
-        n = rods.elem_node0[j]
-        f = node_force_ext[w, n]
-        if rods.elem_vor_prev[j] >= 0:
-            f = f + scalar(0.5) * contact_force[w, j - 1]
-        node_force_out[w, n] = f + scalar(0.5) * contact_force[w, j]
+        f, f_end = node_with_contact(rods, j, node_force_ext[w], contact_force[w])
+        node_force_out[w, rods.elem_node0[j]] = f
         if rods.elem_vor_next[j] < 0:
-            node_force_out[w, n + 1] = node_force_ext[w, n + 1] + scalar(0.5) * contact_force[w, j]
+            node_force_out[w, rods.elem_node0[j] + 1] = f_end
 
     @wp.kernel(enable_backward=False, module=la.module)
     def add_contact_couples(
@@ -262,8 +686,27 @@ def contact_kernels(dtype) -> SimpleNamespace:
         w, j = wp.tid()
         couple_out[w, j] = couple_ext[w, j] + contact_couple[w, j]
 
+    @wp.kernel(enable_backward=False, module=la.module)
+    def add_static_to_nodes(rods: RodArrays, static_force: wp.array2d(dtype=vec3), node_force: wp.array2d(dtype=vec3)):
+        """Every node's force plus half of each adjacent element's static friction, in place (each
+        thread reads and writes only its own nodes)."""
+        w, j = wp.tid()
+        f, f_end = node_with_contact(rods, j, node_force[w], static_force[w])
+        node_force[w, rods.elem_node0[j]] = f
+        if rods.elem_vor_next[j] < 0:
+            node_force[w, rods.elem_node0[j] + 1] = f_end
+
+    variants = {(p, q): make(p, q) for p in (False, True) for q in (False, True)}
     return SimpleNamespace(
-        plane_contact_forces={p: make(p) for p in (False, True)},
+        plane_contact_forces={key: kernels[0] for key, kernels in variants.items()},
+        plane_static_friction={key: kernels[1] for key, kernels in variants.items()},
+        #: per (with_pairs, with_springs): the per-element bodies, shared with the episode kernel
+        element_contact={key: kernels[2] for key, kernels in variants.items()},
+        element_static={key: kernels[3] for key, kernels in variants.items()},
+        rod_substeps_on_plane={key: kernels[4] for key, kernels in variants.items()},
+        node_with_contact=node_with_contact,
+        add_static_to_nodes=add_static_to_nodes,
+        static_friction=static_friction,
         add_contact_to_nodes=add_contact_to_nodes,
         add_contact_couples=add_contact_couples,
         kinetic_friction=kinetic_friction,

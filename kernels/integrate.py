@@ -253,6 +253,49 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             return c
 
         @wp.func
+        def element_couple(
+            rods: RodArrays,
+            springs: SpringArrays,
+            j: wp.int32,
+            couple_j: vec3,
+            couple_ext_j: vec3,
+            bend: Any,
+            twist: Any,
+            spring_a: Any,
+            spring_b: Any,
+        ):
+            """:func:`total_couple` of element j with its Voronoi neighbours' bend and twist couples
+            gathered from one world's rows (``bend``, ``twist``, ``spring_a``, ``spring_b``: array
+            views or shared tiles); ``couple_j`` its own couple, ``couple_ext_j`` its external one."""
+            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+            vp = rods.elem_vor_prev[j]
+            vn = rods.elem_vor_next[j]
+            bend_next = zero
+            twist_next = zero
+            bend_prev = zero
+            twist_prev = zero
+            if vn >= 0:
+                bend_next = bend[vn]
+                twist_next = twist[vn]
+            if vp >= 0:
+                bend_prev = bend[vp]
+                twist_prev = twist[vp]
+            return total_couple(
+                bend_next,
+                twist_next,
+                bend_prev,
+                twist_prev,
+                vp >= 0,
+                couple_j,
+                couple_ext_j,
+                springs.elem_spring_offsets,
+                springs.elem_spring_items,
+                spring_a,
+                spring_b,
+                j,
+            )
+
+        @wp.func
         def element_kick(
             rods: RodArrays,
             pairs: PairArrays,
@@ -301,30 +344,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 v_end, x_end = kick_rod_node(rods, m, f_end, v[m], x[m], dt, h)
 
             # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
-            bend_next = zero
-            twist_next = zero
-            bend_prev = zero
-            twist_prev = zero
-            if vn >= 0:
-                bend_next = bend[vn]
-                twist_next = twist[vn]
-            if vp >= 0:
-                bend_prev = bend[vp]
-                twist_prev = twist[vp]
-            c = total_couple(
-                bend_next,
-                twist_next,
-                bend_prev,
-                twist_prev,
-                vp >= 0,
-                couple[j],
-                couple_ext[j],
-                springs.elem_spring_offsets,
-                springs.elem_spring_items,
-                spring_a,
-                spring_b,
-                j,
-            )
+            c = element_couple(rods, springs, j, couple[j], couple_ext[j], bend, twist, spring_a, spring_b)
             om_new, Q_new = kick_rod_element(rods, j, c, omega[j], dilatation[j], Q[j], dt, h)
             return v_start, x_start, v_end, x_end, om_new, Q_new
 
@@ -528,7 +548,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             v[w, m] = v_new
             x[w, m] = x_new
 
-        return dynamic_step, rod_substep, element_kick, start_force, end_force
+        return dynamic_step, rod_substep, element_kick, start_force, end_force, element_couple
 
     variants = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
     dynamic_steps = {key: kernels[0] for key, kernels in variants.items()}
@@ -539,8 +559,12 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     #: per with_pairs: the total force on an element's start node and on a rod's end node (internal +
     #: external + joints/muscles), shared with the plane contact (:mod:`.contact`)
     node_forces = {p: (variants[(p, False)][3], variants[(p, False)][4]) for p in (False, True)}
+    #: per (with_pairs, with_springs): the total couple on an element (internal + external + springs),
+    #: shared by the kick and the plane's static rolling friction (:mod:`.contact`)
+    element_couples = {key: kernels[5] for key, kernels in variants.items()}
     return SimpleNamespace(
         node_forces=node_forces,
+        element_couples=element_couples,
         kinematic_half_step=kinematic_half_step,
         dynamic_steps=dynamic_steps,
         dynamic_step=dynamic_steps[(True, True)],

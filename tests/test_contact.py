@@ -31,12 +31,12 @@ def _rod_on_plane(height: float, dtype: str = "float64", *, tilt: float = 0.0):
     return b.finalize(dtype=dtype), nodes
 
 
-def test_a_rod_lying_on_the_plane_stays_put(dtype):
+@pytest.mark.parametrize("path", ["per_rod", "passes", "episode"])
+def test_a_rod_lying_on_the_plane_stays_put(dtype, path):
     """At zero penetration the plane cancels gravity element by element: nothing moves."""
     model, nodes = _rod_on_plane(RADIUS, dtype)
     state, control = model.state(), model.control()
-    solver = RodSolver(model, dt=DT)
-    assert solver.path == "passes" and "ground plane" in solver.path_reason
+    solver = RodSolver(model, dt=DT, path=path)
     solver.step(state, control, STEPS)
     assert np.abs(state.positions()[0] - nodes).max() <= (1e-12 if dtype == "float64" else 1e-7)
 
@@ -75,7 +75,7 @@ def test_a_rod_dropped_at_an_angle_lands_as_in_pyelastica():
     assert error <= 1e-9, error
 
 
-def test_the_plane_is_checked_and_the_paths_that_cannot_run_it_say_so():
+def test_the_plane_is_checked():
     b = RodAssemblyBuilder()
     b.add_rod(straight_rod_nodes(L, 4), radius=RADIUS, density=DENSITY, youngs_modulus=E)
     with pytest.raises(ValueError, match="zero vector"):
@@ -84,91 +84,51 @@ def test_the_plane_is_checked_and_the_paths_that_cannot_run_it_say_so():
         b.add_ground_plane([0, 0, 0], [0, 1, 0], stiffness=-1.0, damping=0.0)
     with pytest.raises(ValueError, match="rod"):
         b.add_ground_plane([0, 0, 0], [0, 1, 0], stiffness=1.0, damping=0.0, rods=[3])
+    for name in ("kinetic_friction", "static_friction"):
+        for bad in ((0.1, -0.1, 0.2), (0.1, 0.2), (0.1, np.nan, 0.2)):
+            with pytest.raises(ValueError, match=name):
+                b.add_ground_plane([0, 0, 0], [0, 1, 0], stiffness=1.0, damping=0.0, **{name: bad})
     b.add_ground_plane([0, 0, 0], [0, 1, 0], stiffness=1.0, damping=0.0)
     with pytest.raises(ValueError, match="already has a ground plane"):
         b.add_ground_plane([0, 0, 0], [0, 1, 0], stiffness=1.0, damping=0.0)
     model = b.finalize()
-    for path in ("per_rod", "episode"):
-        with pytest.raises(ValueError, match="ground plane"):
-            RodSolver(model, dt=1e-5, path=path)
     a = RodSolver(model, dt=1e-5, path="passes")
     assert a.dt_estimate <= 2.0 / np.sqrt(1.0 / model.host.node_mass.min()) + 1e-15
 
 
-def _continuum_snake(dtype: str = "float64"):
-    """PyElastica's continuum snake (examples/ContinuumSnakeCase, warpworm.snake_reference's
-    settings) built in warpworm: the rod, gravity, the optimised muscle-torque wave, the plane with
-    anisotropic kinetic friction, the deprecated damper (told dt = 1e-4 s while stepping at
-    final_time / total_steps, as the example does)."""
-    from warpworm import damping_constant_protocol
-    from warpworm.snake_reference import stored_continuum_snake
-
-    cfg = stored_continuum_snake()["settings"]
-    n, length, r = cfg["n_elem"], cfg["base_length"], cfg["base_radius"]
-    nodes = straight_rod_nodes(length, n)
-    gamma_t, gamma_r = damping_constant_protocol(nodes, r, cfg["density"], cfg["damping_constant"])
-    scale = cfg["dt"] / cfg["step_dt"]  # the damper's dt over the step's
-    b = RodAssemblyBuilder()
-    rod = b.add_rod(
-        nodes,
-        radius=r,
-        density=cfg["density"],
-        youngs_modulus=cfg["youngs_modulus"],
-        shear_modulus=cfg["shear_modulus"],
-        normal=[0.0, 1.0, 0.0],
-        damping=gamma_t * scale,
-        rotational_damping=gamma_r * scale,
-    )
-    b.set_gravity([0.0, cfg["gravitational_acc"], 0.0])
-    b.add_muscle_torques(
-        rod,
-        b_coeff=cfg["b_coeff"],
-        period=cfg["period"],
-        wave_number=cfg["wave_number"],
-        phase_shift=cfg["phase_shift"],
-        ramp_up_time=cfg["period"],
-        direction=[0.0, 1.0, 0.0],
-        with_spline=True,
-    )
-    b.add_ground_plane(
-        [0.0, -r, 0.0],
-        [0.0, 1.0, 0.0],
-        stiffness=cfg["k"],
-        damping=cfg["nu"],
-        kinetic_friction=cfg["kinetic_mu_array"],
-        static_friction=cfg["static_mu_array"],
-        slip_velocity_tol=cfg["slip_velocity_tol"],
-    )
-    return b.finalize(dtype=dtype), cfg
-
-
 @pytest.mark.filterwarnings("ignore:dt = .* leaves less than a 2x margin:UserWarning")
 def test_the_continuum_snake_crawls_at_pyelastica_s_speed():
-    """PyElastica's continuum snake with its optimised gait, 11.01 periods (220,116 steps, sampled
-    every 166 as the example does): its average forward speed, by the example's post-processing,
-    within 0.5 % of PyElastica 1.0's (stored in assets/reference/continuum_snake.json); and over
-    its first 100 steps, before the gait's rounding sensitivity shows, its nodes as PyElastica's
-    to 1e-9 L."""
-    from warpworm.snake_reference import average_speed, pyelastica_continuum_snake, stored_continuum_snake
+    """PyElastica's continuum snake with its optimised gait, ``build_continuum_snake``, against
+    PyElastica 1.0 (live, and as stored in assets/reference/continuum_snake.json by
+    scripts/pyelastica_snake.py):
 
-    model, cfg = _continuum_snake()
+    - its first 100 steps, before the gait's rounding sensitivity grows: nodes to 1e-12 L
+      (measured 1.6e-13 L; PyElastica's own run with its start moved by 1e-15 m differs from
+      itself by 5.0e-14 L there, and a muscle couple taken in the wrong element's frame by 1e-10 L);
+    - at 0.5 s, nodes to 2e-5 L: from 0.05 s on the gait is at its rounding floor, where
+      PyElastica's own 1e-15 m moved starts differ from it by up to 2.0e-5 L (9.4e-6 L at 0.5 s)
+      and warpworm by 4e-6 to 1.5e-5 L depending on how the steps are split into calls
+      (scripts/snake_rounding.py, docs/contact.md);
+    - over the example's 11.01 periods (220,199 steps, sampled every 166 steps as the example
+      does), its average forward speed, by the example's post-processing, within 0.5 % of
+      PyElastica's."""
+    from warpworm import build_continuum_snake
+    from warpworm.snake import SnakeSettings, run_snakes
+    from warpworm.snake_reference import pyelastica_continuum_snake, stored_continuum_snake
+
+    settings, stored = SnakeSettings(), stored_continuum_snake()
+    snapshot = stored["positions_at_0_5_s"]
+    model = build_continuum_snake()
     state, control = model.state(), model.control()
-    solver = RodSolver(model, dt=cfg["step_dt"])
+    solver = RodSolver(model, dt=settings.step_dt)
     ref = pyelastica_continuum_snake()
     solver.step(state, control, 100)
     ref.step(100)
-    assert np.abs(state.positions()[0] - ref.positions.T).max() <= 1e-9 * cfg["base_length"]
-    model, cfg = _continuum_snake()
-    state, control = model.state(), model.control()
-    solver = RodSolver(model, dt=cfg["step_dt"])
-    m = model.host.node_mass
-    times, com, vcom = [], [], []
-    for k in range(0, cfg["total_steps"] + 1, cfg["step_skip"]):
-        if k:
-            solver.step(state, control, cfg["step_skip"])
-        times.append(k * cfg["step_dt"])
-        com.append(m @ state.positions()[0] / m.sum())
-        vcom.append(m @ state.velocities()[0] / m.sum())
-    speed = average_speed(np.array(times), np.array(com), np.array(vcom), cfg["period"])
-    forward = stored_continuum_snake()["speed"]["forward_m_per_s"]
-    assert speed.forward == pytest.approx(forward, rel=5e-3)
+    assert np.abs(state.positions()[0] - ref.positions.T).max() <= 1e-12 * settings.base_length
+    solver.step(state, control, snapshot["step"] - 100)
+    error = np.abs(state.positions()[0] - np.array(snapshot["positions_m"]).T).max() / settings.base_length
+    assert error <= 2e-5, error
+
+    run = run_snakes(model, solver, model.state(), control, settings)
+    assert run.finite.all()
+    assert run.forward[0] == pytest.approx(stored["speed"]["forward_m_per_s"], rel=5e-3)

@@ -44,7 +44,8 @@ DEFAULT_POISSON_RATIO = 0.5
 class GroundPlane:
     """The model's ground plane (:meth:`RodAssemblyBuilder.add_ground_plane`): a point on it
     ``origin`` [m], its unit ``normal``, the contact's ``stiffness`` [N/m] and ``damping`` [N s/m],
-    the kinetic friction coefficients (forward, backward, sideways) and ``slip_velocity_tol`` [m/s],
+    the kinetic and static friction coefficients (forward, backward, sideways) and
+    ``slip_velocity_tol`` [m/s],
     the indices of the ``rods`` in contact (None: all) and PyElastica's ``surface_tol`` [m]."""
 
     origin: np.ndarray
@@ -52,9 +53,20 @@ class GroundPlane:
     stiffness: float
     damping: float
     kinetic_friction: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    static_friction: np.ndarray = field(default_factory=lambda: np.zeros(3))
     slip_velocity_tol: float = 1.0e-4
     rods: frozenset | None = None
     surface_tol: float = 1.0e-4
+
+    @property
+    def has_static_friction(self) -> bool:
+        """Whether any static coefficient is non-zero (the static pass runs only then)."""
+        return bool(np.any(self.static_friction))
+
+    @property
+    def has_friction(self) -> bool:
+        """Whether any kinetic or static coefficient is non-zero (the plane then gives couples)."""
+        return bool(np.any(self.kinetic_friction)) or self.has_static_friction
 
 
 @dataclass(frozen=True)
@@ -215,11 +227,12 @@ class RodAssemblyBuilder:
         plane. One plane per model; its contact reads the total force, so it acts after every other
         load, and a model with a plane runs the per-element passes (``path="passes"``).
 
-        ``kinetic_friction``: PyElastica's ``kinetic_mu_array`` (forward, backward, sideways) of
-        ``RodPlaneContactWithAnisotropicFriction``, forward and backward along each element's
-        tangent in the plane, sideways across it (rolling included); ``slip_velocity_tol`` [m/s] its
-        slip tolerance. ``static_friction`` must be zero (as in PyElastica's continuum snake):
-        the plane has no static friction."""
+        ``kinetic_friction`` and ``static_friction``: PyElastica's ``kinetic_mu_array`` and
+        ``static_mu_array`` (forward, backward, sideways) of ``RodPlaneContactWithAnisotropicFriction``,
+        forward and backward along each element's tangent in the plane, sideways across it (rolling
+        included). Kinetic friction mu_k |R| opposes the unit slip; static friction cancels the
+        push along the tangent up to mu_s |R| and gives the no-slip rolling force across it, both
+        weighted by the slip function, 1 below ``slip_velocity_tol`` [m/s] and 0 above twice it."""
         if self._plane is not None:
             raise ValueError("the model already has a ground plane; a model takes one")
         o = _vector3(origin, "origin")
@@ -235,8 +248,12 @@ class RodAssemblyBuilder:
                 f"kinetic_friction must be three coefficients >= 0 (forward, backward, sideways), "
                 f"got {kinetic_friction!r}"
             )
-        if np.any(np.asarray(static_friction, dtype=np.float64) != 0.0):
-            raise ValueError(f"static_friction {static_friction!r}: the plane has no static friction; give (0, 0, 0)")
+        mu_s = np.asarray(static_friction, dtype=np.float64)
+        if mu_s.shape != (3,) or not np.all(np.isfinite(mu_s) & (mu_s >= 0.0)):
+            raise ValueError(
+                f"static_friction must be three coefficients >= 0 (forward, backward, sideways), "
+                f"got {static_friction!r}"
+            )
         tol = _positive(slip_velocity_tol, "slip_velocity_tol")
         chosen = None
         if rods is not None:
@@ -249,6 +266,7 @@ class RodAssemblyBuilder:
             stiffness=k,
             damping=nu,
             kinetic_friction=mu_k,
+            static_friction=mu_s,
             slip_velocity_tol=tol,
             rods=None if chosen is None else frozenset(chosen),
         )

@@ -79,6 +79,8 @@ def episode_shared_bytes(model: Model, *, fatigue: bool = False) -> int:
         model.muscle_count,
         fatigue and model.muscle_count > 0,
         model.has_muscle_torques,
+        model.plane is not None,
+        model.plane is not None and model.plane.has_static_friction,
     )
 
 
@@ -103,14 +105,6 @@ def choose_path(model: Model, requested: str | None = None, *, fatigue: bool = F
     precision = np.dtype(model.np_dtype).name
     if requested == "episode" and not fits:
         raise ValueError(f"path='episode': one world needs {need} B of shared memory in {precision}; {where}")
-    if model.plane is not None:
-        if requested in ("episode", "per_rod"):
-            raise ValueError(
-                f"path={requested!r}: a model with a ground plane runs the per-element passes "
-                "(path='passes' or 'passes_unfused'), whose contact reads each node's total force"
-            )
-        if requested is None:
-            return "passes", "the model has a ground plane, whose contact the per-element passes run"
     if requested is not None:
         return requested, "requested"
     if device.is_cpu:
@@ -276,6 +270,8 @@ class RodSolver:
                 self.fatigue is not None,
                 self.blocks_per_sm,
                 model.has_muscle_torques,
+                model.plane is not None,
+                model.plane is not None and model.plane.has_static_friction,
             )
         t = model.types
         kernels = all_kernels(model.dtype)
@@ -284,9 +280,11 @@ class RodSolver:
         self._torques, self._contact = kernels.torques, kernels.contact
         E, V, dev = model.element_count, model.voronoi_count, model.device
         # the intermediates of a substep in device memory: every world's for the passes, the pair
-        # forces and spring couples for the per-rod pass; the episode kernel keeps them in shared
-        # memory, so its solver holds one-world placeholders
-        passes = self.path in ("passes", "passes_unfused")
+        # forces and spring couples for the per-rod pass (all of them on a ground plane, whose
+        # contact walks the rod between the loads and the kick); the episode kernel keeps them in
+        # shared memory, so its solver holds one-world placeholders
+        on_plane = self.path == "per_rod" and model.plane is not None
+        passes = self.path in ("passes", "passes_unfused") or on_plane
         W = model.num_worlds if passes else 1
         Wc = model.num_worlds if passes or self.path == "per_rod" else 1
         self.elem_stress = wp.zeros((W, E), dtype=t.vec3, device=dev)
@@ -308,6 +306,8 @@ class RodSolver:
         self.force_ext_total = wp.zeros((Wp, model.node_count), dtype=t.vec3, device=dev)
         self.contact_couple = wp.zeros((Wp, E), dtype=t.vec3, device=dev)
         self.couple_ext_contact = wp.zeros((Wp, E), dtype=t.vec3, device=dev)
+        self.contact_response = wp.zeros((Wp, E), dtype=t.scalar, device=dev)
+        self.static_force = wp.zeros((Wp, E), dtype=t.vec3, device=dev)
         h = model.host
         np_t = model.np_dtype
         self.node_damp_factor = wp.array(
@@ -354,7 +354,10 @@ class RodSolver:
         couple_ext = self._launch_muscle_torques(state, control, substep)
         if self.path == "per_rod":
             self._launch_connections(state, control)
-            self._launch_rod_substep(state, control, drift, couple_ext)
+            if self.model.plane is not None:
+                self._launch_rod_substep_on_plane(state, control, drift, couple_ext)
+            else:
+                self._launch_rod_substep(state, control, drift, couple_ext)
         else:
             self._launch_loads(state, control)
             force_ext, couple_ext = self._launch_plane_contact(state, control, couple_ext)
@@ -401,8 +404,9 @@ class RodSolver:
         if plane is None:
             return control.node_forces, couple_ext
         t, a = m.types, m.arrays
+        variant = (m.pair_count > 0, m.spring_count > 0)
         wp.launch(
-            self._contact.plane_contact_forces[m.pair_count > 0],
+            self._contact.plane_contact_forces[variant],
             dim=(m.num_worlds, m.element_count),
             device=m.device,
             inputs=[
@@ -426,6 +430,7 @@ class RodSolver:
                 state.omega,
                 self.contact_force,
                 self.contact_couple,
+                self.contact_response,
             ],
         )
         wp.launch(
@@ -434,13 +439,53 @@ class RodSolver:
             device=m.device,
             inputs=[self._rods, control.node_forces, self.contact_force, self.force_ext_total],
         )
-        if not np.any(plane.kinetic_friction):
+        if not plane.has_friction:
             return self.force_ext_total, couple_ext
         wp.launch(
             self._contact.add_contact_couples,
             dim=(m.num_worlds, m.element_count),
             device=m.device,
             inputs=[couple_ext, self.contact_couple, self.couple_ext_contact],
+        )
+        if not plane.has_static_friction:
+            return self.force_ext_total, self.couple_ext_contact
+        wp.launch(
+            self._contact.plane_static_friction[variant],
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[
+                self._rods,
+                self._pairs,
+                self._springs,
+                a.elem_contact,
+                a.elem_volume,
+                t.vec3(*plane.origin),
+                t.vec3(*plane.normal),
+                t.scalar(plane.surface_tol),
+                t.vec3(*plane.static_friction),
+                t.scalar(plane.slip_velocity_tol),
+                self.force_ext_total,
+                self.pair_force,
+                self.spring_couple_a,
+                self.spring_couple_b,
+                self.elem_stress,
+                self.elem_couple,
+                self.vor_bend,
+                self.vor_twist,
+                state.x,
+                state.v,
+                state.Q,
+                state.omega,
+                self.contact_response,
+                self.static_force,
+                self.couple_ext_contact,
+            ],
+        )
+        wp.launch(
+            self._contact.add_static_to_nodes,
+            dim=(m.num_worlds, m.element_count),
+            device=m.device,
+            inputs=[self._rods, self.static_force, self.force_ext_total],
         )
         return self.force_ext_total, self.couple_ext_contact
 
@@ -509,6 +554,45 @@ class RodSolver:
                 self.pair_force,
                 self.spring_couple_a,
                 self.spring_couple_b,
+                state.x,
+                state.v,
+                state.Q,
+                state.omega,
+            ],
+        )
+
+    def _launch_rod_substep_on_plane(self, state: State, control: Control, drift: float, couple_ext) -> None:
+        """Loads, the plane's contact and friction, kick, clamp, damp and drift by ``drift`` seconds,
+        one thread per rod."""
+        m = self.model
+        scalar = m.types.scalar
+        plane_args = self._plane_arguments()
+        wp.launch(
+            self._contact.rod_substeps_on_plane[(m.pair_count > 0, m.spring_count > 0)],
+            dim=(m.num_worlds, len(m.rods)),
+            device=m.device,
+            inputs=[
+                scalar(self.dt),
+                scalar(drift),
+                self._rods,
+                self._pairs,
+                self._springs,
+                *plane_args,
+                wp.int32(m.plane.has_static_friction),
+                control.node_forces,
+                couple_ext,
+                self.pair_force,
+                self.spring_couple_a,
+                self.spring_couple_b,
+                self.elem_stress,
+                self.elem_couple,
+                self.elem_dilatation,
+                self.vor_bend,
+                self.vor_twist,
+                self.contact_force,
+                self.contact_response,
+                self.force_ext_total,
+                self.couple_ext_contact,
                 state.x,
                 state.v,
                 state.Q,
@@ -648,8 +732,30 @@ class RodSolver:
                 state.time,
                 control.torque_amplitude,
                 control.torque_wave_number,
+                *self._plane_arguments(),
             ],
         )
+
+    def _plane_arguments(self) -> list:
+        """The episode kernel's ground-plane arguments (placeholders for a model without one)."""
+        m = self.model
+        t, a, plane = m.types, m.arrays, m.plane
+        if plane is None:
+            zero, none = t.vec3(0.0, 0.0, 0.0), t.scalar(0.0)
+            return [a.elem_contact, a.elem_volume, zero, zero, none, none, none, zero, zero, none, wp.int32(0)]
+        return [
+            a.elem_contact,
+            a.elem_volume,
+            t.vec3(*plane.origin),
+            t.vec3(*plane.normal),
+            t.scalar(plane.stiffness),
+            t.scalar(plane.damping),
+            t.scalar(plane.surface_tol),
+            t.vec3(*plane.kinetic_friction),
+            t.vec3(*plane.static_friction),
+            t.scalar(plane.slip_velocity_tol),
+            wp.int32(plane.has_friction),
+        ]
 
     def _run(self, state: State, control: Control, num_substeps: int) -> None:
         if self.path == "episode":
