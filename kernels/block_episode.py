@@ -5,41 +5,81 @@ from device memory twice per substep. Here each block loads its world's state (x
 the muscle strain record) into shared-memory tiles once, runs all k substeps with block-wide
 barriers between the phases, and writes the state back once:
 
-    load state -> half drift -> k times [ loads | kick + damp + drift ] -> non-finite check -> store
+    load state -> half drift | k times [ loads | (contact | nodes [| static | nodes]) kick ] -> check -> store
 
+(``|``: a block barrier). The load and the store are plain per-thread loops (thread t copies nodes,
+elements and muscles t, t + block_dim, ...; one barrier after the load), not ``wp.tile_load`` /
+``wp.tile_store``: those unroll their copy paths over the block and precompute each thread's
+offsets, which the compiler kept live from the load across the substep loop to the store (in float32
+the worm's kernel, at the 96 registers its 576 threads allow, spilled them: a 312-byte stack frame on
+sm_90, 48 bytes without). The intermediates' tiles are ``wp.tile_empty``: each substep writes every
+entry its phases read before they read it. One block per world, so no grid-stride loop (Warp's
+``grid_stride=False``, where this Warp takes it). The phases, and why their barriers suffice:
+
+- *half drift* (opening): thread j drifts element j's frame and its own nodes (its start node, and
+  the end node for a rod's last element), reading only the state it writes. One barrier after: the
+  loads read the neighbours' nodes.
 - *loads*: thread i computes element i (stress, couple, dilatation) and, where element i has a
   successor in its rod, the Voronoi point between them (the successor's length recomputed from
-  its nodes, as the fused pass does), node pair i (joint spring-damper + muscle tension, and the
-  strain record of the muscle's first pair) and rotational spring i. These read the state and
-  write the intermediates (shared tiles).
+  its nodes, as the fused pass does), with muscle torques element i's external couple, node pair i
+  (joint spring-damper + muscle tension, and the strain record of the muscle's first pair) and
+  rotational spring i. They read the state (and, with fatigue, the capacities) at any index and
+  write only the intermediates, which no load reads; the strain record of muscle m is read and
+  written by the thread of its first pair alone. One barrier after: the next phases read the
+  intermediates at other threads' indices, and the kick overwrites the state read here.
+- *contact* (ground plane): thread j's element contact force and couple (and the response the
+  static friction is bounded by) from the loads (the neighbouring elements' stresses, the pair
+  forces) and the state; it reads the external couple of element j only, which it writes. One
+  barrier after: the nodes read the previous element's contact force, and the kick overwrites the
+  state read here at the next element's nodes.
+- *nodes*: thread j's own nodes' external forces plus half of each adjacent element's contact
+  force. Without static friction the kick follows with no barrier: it reads only the forces of
+  the nodes its own thread has just written. With static friction, a barrier: the static phase
+  reads the next element's start node.
+- *static* friction: thread j's static force and couple from the total forces and couples;
+  writes element j's contact force and couple only (the contact force is read by no static
+  thread). A barrier after: the second node phase reads the previous element's static force,
+  overwrites the node forces read here, and the kick the state read here.
+- *nodes* again: thread j's own nodes' forces updated in place (each thread reads and writes only
+  its own nodes), then the kick with no barrier, as above.
 - *kick*: thread j gathers the loads of element j's start node (and end node, for the last element
-  of a rod) and of element j, kicks, clamps, damps and drifts them. Each thread reads only the
-  state it writes, so the phase needs no barrier before its writes.
+  of a rod) and of element j, kicks, clamps, damps and drifts them; with fatigue, then thread m
+  advances muscle m's capacity. Each thread reads only the state (and capacity) it writes, so the
+  phase needs no barrier before its writes. One barrier after: the next substep's loads (or the
+  check and store) read the state at every index, and overwrite the intermediates read here.
+
+That is 2 barriers per substep (the reach worm, with or without fatigue), 3 with a ground plane,
+5 with its static friction; ``tests/test_episode_barriers.py`` counts them in the compiled PTX.
 
 Blocks are narrower than a world when the model has more than 1,024 elements: each thread then
-takes elements i, i + block_dim, ... (the trip count is uniform over the block, so every thread
-reaches every barrier). The arithmetic is the same ``@wp.func`` bodies as the passes, in the same
-order per node and element, so the result equals the passes' result up to the compiler's
-contraction of multiply-adds (bitwise on the CPU, where the same kernel runs a single lane per
-block and walks the elements in order).
+takes elements i, i + block_dim, ... in every phase alike (the same thread owns the same element,
+nodes and pair in all of them; the trip count is uniform over the block, so every thread reaches
+every barrier). The arithmetic is the same ``@wp.func`` bodies as the passes, in the same order per
+node and element, so the result equals the passes' result up to the compiler's contraction of
+multiply-adds (bitwise on the CPU, where the same kernel runs a single lane per block and walks the
+elements in order, and with Warp's cooperative CPU blocks, whose lanes switch at the barriers).
 
-Every per-thread write into a shared tile is ``wp.tile_scatter_masked``: all threads call it,
-those with nothing to write pass ``has_value=False``, and it ends with a block barrier. The tile
-shapes are the model's sizes, so the kernel is built per model (:func:`block_episode_kernel`) in
-a Warp module of its own. Shared memory per block: :func:`block_episode_shared_bytes`.
+Every per-thread write into a shared tile is :mod:`.shared_write`'s ``tile_write`` (the store of
+``wp.tile_scatter_masked`` without its barrier): all threads call it, those with nothing to write
+pass ``mask=False``; each phase ends with one ``block_barrier()`` where the next one needs it. The
+tile shapes are the model's sizes, so the kernel is built per model (:func:`block_episode_kernel`)
+in a Warp module of its own. Shared memory per block: :func:`block_episode_shared_bytes`.
 """
 
 import functools
+import inspect
 
 import warp as wp
 
 from ..compat import kernel_launch_bounds_supported
+from .contact import contact_kernels
 from .fatigue import fatigue_kernels
 from .integrate import integrate_kernels
 from .joints import joint_kernels
 from .linalg import linalg_funcs
 from .model_arrays import model_structs
 from .rod import rod_kernels
+from .shared_write import shared_write_funcs
 from .torques import torque_kernels
 
 #: Warp aligns every shared tile to 16 bytes.
@@ -65,12 +105,16 @@ def block_episode_shared_bytes(
     muscles: int,
     fatigue: bool = False,
     torques: bool = False,
+    plane: bool = False,
+    plane_static: bool = False,
 ) -> int:
     """Shared memory [bytes] one block of the episode kernel requests: the state tiles (x, v on
     nodes; Q, omega on elements; the muscle strain record and, with ``fatigue``, the capacities)
     and the intermediates (element stress, couple and dilatation; Voronoi bend and twist couples;
     pair forces; spring couples; with ``torques``, each element's external couple with its muscle
-    torque), each padded to 16 bytes, plus Warp's static reservation."""
+    torque; with a ``plane``, each element's contact force, each node's external force with it and,
+    without torques, the external couples with the friction's; with ``plane_static``, the plane's
+    response per element), each padded to 16 bytes, plus Warp's static reservation."""
     v3, m33, s = 3 * scalar_bytes, 9 * scalar_bytes, scalar_bytes
     tiles = [(nodes, v3), (nodes, v3), (elements, m33), (elements, v3), (muscles, s)] + [(muscles, s)] * bool(fatigue)
     tiles += [
@@ -82,7 +126,8 @@ def block_episode_shared_bytes(
         (pairs, v3),
         (springs, v3),
         (springs, v3),
-    ] + [(elements, v3)] * bool(torques)
+    ] + [(elements, v3)] * bool(torques or plane)
+    tiles += [(elements, v3), (nodes, v3)] * bool(plane) + [(elements, s)] * bool(plane and plane_static)
     return sum(_tile_bytes(n, b) for n, b in tiles) + STATIC_SHARED_BYTES
 
 
@@ -99,6 +144,8 @@ def block_episode_kernel(
     fatigue: bool = False,
     blocks_per_sm: int = 1,
     torques: bool = False,
+    plane: bool = False,
+    plane_static: bool = False,
 ):
     """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
     compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
@@ -109,7 +156,11 @@ def block_episode_kernel(
     for (``__launch_bounds__(block_dim, blocks_per_sm)``); 1 leaves the block size's own cap.
     ``torques``: compile in the muscle torques (:mod:`.torques`: each element's external couple
     plus its muscle torque at the substep's force time, a shared tile written in the loads phase
-    and read by the kick); without it the kernel is unchanged."""
+    and read by the kick); without it the kernel is unchanged. ``plane``: compile in the ground
+    plane's contact and kinetic friction (:mod:`.contact`: two phases after the loads, the
+    elements' contact forces, then each node's external force with them), ``plane_static`` its
+    static friction (two more: the static forces, then the nodes again); without them the kernel is
+    unchanged."""
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
@@ -120,21 +171,32 @@ def block_episode_kernel(
     tq = torque_kernels(dtype)
     load_time, muscle_torque_couple = tq.load_time, tq.muscle_torque_couple
     with_torques = bool(torques)
+    with_plane = bool(plane)
+    with_static = with_plane and bool(plane_static)
+    with_couple_tile = with_torques or with_plane
     structs = model_structs(dtype)
     RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
     with_pairs, with_springs = pair_count > 0, spring_count > 0
     element_kick = integ.element_kicks[(with_pairs, with_springs)]
+    contact = contact_kernels(dtype)
+    element_contact = contact.element_contact[(with_pairs, with_springs)]
+    element_static = contact.element_static[(with_pairs, with_springs)]
+    node_with_contact = contact.node_with_contact
+    shared = shared_write_funcs(dtype)
+    tile_write, block_barrier = shared.tile_write, shared.block_barrier
 
     N, E, V = wp.constant(nodes), wp.constant(elements), wp.constant(max(voronoi, 1))
     P, S, M = wp.constant(max(pair_count, 1)), wp.constant(max(spring_count, 1)), wp.constant(max(muscles, 1))
     has_muscles = muscles > 0
     with_fatigue = bool(fatigue) and has_muscles
-    E_count, P_count, S_count, M_count = elements, pair_count, spring_count, muscles
+    N_count, E_count, P_count, S_count, M_count = nodes, elements, pair_count, spring_count, muscles
     load_count = max(elements, pair_count, spring_count)
 
     kernel_options = dict(enable_backward=False, module="unique")
     if kernel_launch_bounds_supported():  # registers capped for the block size (and blocks per SM)
         kernel_options["launch_bounds"] = (block_dim, blocks_per_sm) if blocks_per_sm > 1 else block_dim
+    if "grid_stride" in inspect.signature(wp.kernel).parameters:  # one block per world: no grid-stride loop
+        kernel_options["grid_stride"] = False
 
     @wp.kernel(**kernel_options)
     def block_episode(
@@ -158,33 +220,70 @@ def block_episode_kernel(
         time: wp.array(dtype=scalar),
         torque_amplitude: wp.array2d(dtype=scalar),
         torque_wave_number: wp.array2d(dtype=scalar),
+        elem_contact: wp.array(dtype=wp.int32),
+        elem_volume: wp.array(dtype=scalar),
+        plane_origin: vec3,
+        plane_normal: vec3,
+        plane_k: scalar,
+        plane_nu: scalar,
+        plane_tol: scalar,
+        kinetic_mu: vec3,
+        static_mu: vec3,
+        slip_tol: scalar,
+        friction: wp.int32,
     ):
         w, lane = wp.tid()
         stride = wp.block_dim()
         zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
 
-        # the world's state, loaded once
-        xs = wp.tile_load(x[w], shape=N, storage="shared")
-        vs = wp.tile_load(v[w], shape=N, storage="shared")
-        Qs = wp.tile_load(Q[w], shape=E, storage="shared")
-        oms = wp.tile_load(omega[w], shape=E, storage="shared")
+        # the world's state, loaded once: thread t copies nodes, elements and muscles t, t + stride, ...
+        # (plain per-thread loops, not tile_load: its unrolled copy paths precompute per-thread offsets
+        # that the compiler keeps live across the substep loop for the tile_store at the end)
+        xs = wp.tile_empty(shape=N, dtype=vec3, storage="shared")
+        vs = wp.tile_empty(shape=N, dtype=vec3, storage="shared")
+        Qs = wp.tile_empty(shape=E, dtype=mat33, storage="shared")
+        oms = wp.tile_empty(shape=E, dtype=vec3, storage="shared")
         if wp.static(has_muscles):
-            strain = wp.tile_load(muscle_strain_max[w], shape=M, storage="shared")
+            strain = wp.tile_empty(shape=M, dtype=scalar, storage="shared")
         else:
             strain = wp.tile_zeros(shape=M, dtype=scalar, storage="shared")
         if wp.static(with_fatigue):
-            cap_t = wp.tile_load(capacity[w], shape=M, storage="shared")
-        # the intermediates of one substep
-        stress_t = wp.tile_zeros(shape=E, dtype=vec3, storage="shared")
-        couple_t = wp.tile_zeros(shape=E, dtype=vec3, storage="shared")
-        dil_t = wp.tile_zeros(shape=E, dtype=scalar, storage="shared")
-        bend_t = wp.tile_zeros(shape=V, dtype=vec3, storage="shared")
-        twist_t = wp.tile_zeros(shape=V, dtype=vec3, storage="shared")
-        pair_t = wp.tile_zeros(shape=P, dtype=vec3, storage="shared")
-        spring_a_t = wp.tile_zeros(shape=S, dtype=vec3, storage="shared")
-        spring_b_t = wp.tile_zeros(shape=S, dtype=vec3, storage="shared")
-        if wp.static(with_torques):
-            couple_ext_t = wp.tile_zeros(shape=E, dtype=vec3, storage="shared")
+            cap_t = wp.tile_empty(shape=M, dtype=scalar, storage="shared")
+        for it in range((N_count + stride - 1) // stride):
+            n = wp.min(lane + it * stride, N_count - 1)
+            on_node = lane + it * stride < N_count
+            tile_write(xs, n, x[w, n], on_node)
+            tile_write(vs, n, v[w, n], on_node)
+        for it in range((E_count + stride - 1) // stride):
+            j = wp.min(lane + it * stride, E_count - 1)
+            on_elem = lane + it * stride < E_count
+            tile_write(Qs, j, Q[w, j], on_elem)
+            tile_write(oms, j, omega[w, j], on_elem)
+        if wp.static(has_muscles):
+            for it in range((M_count + stride - 1) // stride):
+                mi = wp.min(lane + it * stride, M_count - 1)
+                on_muscle = lane + it * stride < M_count
+                tile_write(strain, mi, muscle_strain_max[w, mi], on_muscle)
+                if wp.static(with_fatigue):
+                    tile_write(cap_t, mi, capacity[w, mi], on_muscle)
+        # the intermediates of one substep, uninitialized: each substep writes every entry its phases read
+        # before they read them (the one-entry stand-ins of a model without Voronoi points, pairs or
+        # springs are never read)
+        stress_t = wp.tile_empty(shape=E, dtype=vec3, storage="shared")
+        couple_t = wp.tile_empty(shape=E, dtype=vec3, storage="shared")
+        dil_t = wp.tile_empty(shape=E, dtype=scalar, storage="shared")
+        bend_t = wp.tile_empty(shape=V, dtype=vec3, storage="shared")
+        twist_t = wp.tile_empty(shape=V, dtype=vec3, storage="shared")
+        pair_t = wp.tile_empty(shape=P, dtype=vec3, storage="shared")
+        spring_a_t = wp.tile_empty(shape=S, dtype=vec3, storage="shared")
+        spring_b_t = wp.tile_empty(shape=S, dtype=vec3, storage="shared")
+        if wp.static(with_couple_tile):
+            couple_ext_t = wp.tile_empty(shape=E, dtype=vec3, storage="shared")
+        if wp.static(with_plane):
+            contact_t = wp.tile_empty(shape=E, dtype=vec3, storage="shared")
+            force_t = wp.tile_empty(shape=N, dtype=vec3, storage="shared")
+        if wp.static(with_static):
+            response_t = wp.tile_empty(shape=E, dtype=scalar, storage="shared")
         time_w = time[w]
 
         act_w = activation[w]
@@ -192,6 +291,8 @@ def block_episode_kernel(
         elem_trips = (E_count + stride - 1) // stride
         muscle_trips = (M_count + stride - 1) // stride
         load_trips = (load_count + stride - 1) // stride
+
+        block_barrier()  # the drift reads nodes that other threads loaded
 
         # opening half drift: x += dt/2 v, Q <- exp(-dt/2 [omega]x) Q, clamps restored
         for it in range(elem_trips):
@@ -204,9 +305,10 @@ def block_episode_kernel(
             Q_new = rods.Q_rest[j]
             if valid:  # a lane past the last element reads nothing that another lane writes
                 x_start, x_end, Q_new = element_drift(rods, j, half_dt, xs, vs, Qs, oms)
-            wp.tile_scatter_masked(xs, n, x_start, valid)
-            wp.tile_scatter_masked(xs, n + 1, x_end, valid and last)
-            wp.tile_scatter_masked(Qs, j, Q_new, valid)
+            tile_write(xs, n, x_start, valid)
+            tile_write(xs, n + 1, x_end, valid and last)
+            tile_write(Qs, j, Q_new, valid)
+        block_barrier()  # the loads read the neighbours' drifted nodes
 
         for step in range(num_substeps):
             drift = dt
@@ -219,17 +321,17 @@ def block_episode_kernel(
                 on_elem = i < E_count
                 j = wp.min(i, E_count - 1)
                 stress, couple, e, k, bend, twist = element_and_voronoi_loads(rods, j, xs, vs, Qs, oms)
-                wp.tile_scatter_masked(stress_t, j, stress, on_elem)
-                wp.tile_scatter_masked(couple_t, j, couple, on_elem)
-                wp.tile_scatter_masked(dil_t, j, e, on_elem)
-                wp.tile_scatter_masked(bend_t, wp.max(k, 0), bend, on_elem and k >= 0)
-                wp.tile_scatter_masked(twist_t, wp.max(k, 0), twist, on_elem and k >= 0)
+                tile_write(stress_t, j, stress, on_elem)
+                tile_write(couple_t, j, couple, on_elem)
+                tile_write(dil_t, j, e, on_elem)
+                tile_write(bend_t, wp.max(k, 0), bend, on_elem and k >= 0)
+                tile_write(twist_t, wp.max(k, 0), twist, on_elem and k >= 0)
                 if wp.static(with_torques):
                     t_load = load_time(time_w, step, dt)
                     c_ext = elem_couple_ext[w, j] + muscle_torque_couple(
                         rods, j, Qs, t_load, torque_amplitude[w], torque_wave_number[w]
                     )
-                    wp.tile_scatter_masked(couple_ext_t, j, c_ext, on_elem)
+                    tile_write(couple_ext_t, j, c_ext, on_elem)
                 if wp.static(with_pairs):
                     on_pair = i < P_count
                     p = wp.min(i, P_count - 1)
@@ -241,8 +343,8 @@ def block_episode_kernel(
                             f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, cap_t)
                         else:  # the capacity is not read: the device row stands in
                             f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, capacity[w])
-                    wp.tile_scatter_masked(pair_t, p, f_pair, on_pair)
-                    wp.tile_scatter_masked(strain, wp.max(m, 0), s_new, m >= 0)
+                    tile_write(pair_t, p, f_pair, on_pair)
+                    tile_write(strain, wp.max(m, 0), s_new, m >= 0)
                 if wp.static(with_springs):
                     on_spring = i < S_count
                     q = wp.min(i, S_count - 1)
@@ -260,8 +362,118 @@ def block_episode_kernel(
                             springs.spring_damping[q],
                             springs.spring_rest_rotation[q],
                         )
-                    wp.tile_scatter_masked(spring_a_t, q, ca, on_spring)
-                    wp.tile_scatter_masked(spring_b_t, q, cb, on_spring)
+                    tile_write(spring_a_t, q, ca, on_spring)
+                    tile_write(spring_b_t, q, cb, on_spring)
+            # the next phases read the intermediates at other threads' indices, and the kick
+            # overwrites the state the loads read at other threads' indices
+            block_barrier()
+
+            if wp.static(with_plane):
+                # the plane's contact (after every other load: it reads each node's total force)
+                for it in range(elem_trips):
+                    j = wp.min(lane + it * stride, E_count - 1)
+                    valid = lane + it * stride < E_count
+                    f_c = zero
+                    c_c = zero
+                    r_c = scalar(0.0)
+                    if valid:
+                        f_c, c_c, r_c = element_contact(
+                            rods,
+                            pairs,
+                            j,
+                            elem_contact,
+                            elem_volume,
+                            plane_origin,
+                            plane_normal,
+                            plane_k,
+                            plane_nu,
+                            plane_tol,
+                            kinetic_mu,
+                            slip_tol,
+                            node_force_ext[w],
+                            pair_t,
+                            stress_t,
+                            xs,
+                            vs,
+                            Qs,
+                            oms,
+                        )
+                    c_ext = elem_couple_ext[w, j]
+                    if wp.static(with_torques):
+                        c_ext = couple_ext_t[j]
+                    if friction != 0:
+                        c_ext = c_ext + c_c
+                    tile_write(contact_t, j, f_c, valid)
+                    tile_write(couple_ext_t, j, c_ext, valid)
+                    if wp.static(with_static):
+                        tile_write(response_t, j, r_c, valid)
+                # the nodes read the neighbouring element's contact force; the kick overwrites the
+                # nodes and frames the contact read at the neighbours
+                block_barrier()
+                # each node's external force with half of each adjacent element's contact force
+                for it in range(elem_trips):
+                    j = wp.min(lane + it * stride, E_count - 1)
+                    valid = lane + it * stride < E_count
+                    n = rods.elem_node0[j]
+                    last = rods.elem_vor_next[j] < 0
+                    f_n, f_end = node_with_contact(rods, j, node_force_ext[w], contact_t)
+                    tile_write(force_t, n, f_n, valid)
+                    tile_write(force_t, n + 1, f_end, valid and last)
+                # without static friction the kick follows with no barrier: it reads only the
+                # forces of the nodes its own thread has just written
+                if wp.static(with_static):
+                    # the static friction reads the next element's start node and overwrites the
+                    # contact forces the nodes read at the previous element
+                    block_barrier()
+                    # static friction: reads the forces and couples with the kinetic friction in them
+                    for it in range(elem_trips):
+                        j = wp.min(lane + it * stride, E_count - 1)
+                        valid = lane + it * stride < E_count
+                        f_s = zero
+                        c_s = couple_ext_t[j]
+                        if valid:
+                            f_s, c_s = element_static(
+                                rods,
+                                pairs,
+                                springs,
+                                j,
+                                elem_contact,
+                                elem_volume,
+                                plane_origin,
+                                plane_normal,
+                                plane_tol,
+                                static_mu,
+                                slip_tol,
+                                response_t[j],
+                                c_s,
+                                force_t,
+                                pair_t,
+                                spring_a_t,
+                                spring_b_t,
+                                stress_t,
+                                couple_t,
+                                bend_t,
+                                twist_t,
+                                xs,
+                                vs,
+                                Qs,
+                                oms,
+                            )
+                        tile_write(contact_t, j, f_s, valid)
+                        tile_write(couple_ext_t, j, c_s, valid)
+                    # the nodes read the previous element's static force and overwrite the nodes'
+                    # forces the static friction read at the neighbours; the kick overwrites the
+                    # nodes and frames it read there
+                    block_barrier()
+                    # each thread reads and writes only its own nodes (in place), then kicks them
+                    for it in range(elem_trips):
+                        j = wp.min(lane + it * stride, E_count - 1)
+                        valid = lane + it * stride < E_count
+                        n = rods.elem_node0[j]
+                        last = rods.elem_vor_next[j] < 0
+                        f_n, f_end = node_with_contact(rods, j, force_t, contact_t)
+                        tile_write(force_t, n, f_n, valid)
+                        tile_write(force_t, n + 1, f_end, valid and last)
 
             # kick, clamp, damp, drift: each thread reads and writes only its own nodes/element
             for it in range(elem_trips):
@@ -276,7 +488,31 @@ def block_episode_kernel(
                 om_new = zero
                 Q_new = rods.Q_rest[j]
                 # two calls, not one on an alias: binding the tile to a new name made Warp request more shared memory
-                if wp.static(with_torques):  # this substep's external couples, muscle torques included
+                if wp.static(with_plane):  # the nodes' forces with the plane's, the couples with its friction's
+                    if valid:
+                        v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
+                            rods,
+                            pairs,
+                            springs,
+                            j,
+                            dt,
+                            drift,
+                            force_t,
+                            couple_ext_t,
+                            xs,
+                            vs,
+                            Qs,
+                            oms,
+                            stress_t,
+                            couple_t,
+                            dil_t,
+                            bend_t,
+                            twist_t,
+                            pair_t,
+                            spring_a_t,
+                            spring_b_t,
+                        )
+                elif wp.static(with_torques):  # this substep's external couples, muscle torques included
                     if valid:
                         v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
                             rods,
@@ -324,14 +560,16 @@ def block_episode_kernel(
                             spring_a_t,
                             spring_b_t,
                         )
-                wp.tile_scatter_masked(vs, n, v_start, valid)
-                wp.tile_scatter_masked(xs, n, x_start, valid)
-                wp.tile_scatter_masked(vs, n + 1, v_end, valid and last)
-                wp.tile_scatter_masked(xs, n + 1, x_end, valid and last)
-                wp.tile_scatter_masked(oms, j, om_new, valid)
-                wp.tile_scatter_masked(Qs, j, Q_new, valid)
+                tile_write(vs, n, v_start, valid)
+                tile_write(xs, n, x_start, valid)
+                tile_write(vs, n + 1, v_end, valid and last)
+                tile_write(xs, n + 1, x_end, valid and last)
+                tile_write(oms, j, om_new, valid)
+                tile_write(Qs, j, Q_new, valid)
 
-            if wp.static(with_fatigue):  # the muscles' capacities, one substep on (read after the loads)
+            # the muscles' capacities, one substep on: each thread reads and writes its own muscles, which
+            # only the loads read (before the barrier behind them), so no barrier of their own
+            if wp.static(with_fatigue):
                 for it in range(muscle_trips):
                     mi = wp.min(lane + it * stride, M_count - 1)
                     on_muscle = lane + it * stride < M_count
@@ -340,7 +578,10 @@ def block_episode_kernel(
                         c_new = capacity_after(
                             cap_t[mi], act_w[mi], pairs.inv_fatigue_time, pairs.inv_recovery_time, dt
                         )
-                    wp.tile_scatter_masked(cap_t, mi, c_new, on_muscle)
+                    tile_write(cap_t, mi, c_new, on_muscle)
+            # the state and capacities before the next loads (or the store), the intermediates
+            # free to be overwritten
+            block_barrier()
 
         # sticky non-finite flag of the world (as ``flag_nonfinite``)
         for it in range(elem_trips):
@@ -353,14 +594,24 @@ def block_episode_kernel(
                 if not ok:
                     nonfinite[w] = 1  # lanes that see a bad value all write the same 1
 
-        wp.tile_store(x[w], xs)
-        wp.tile_store(v[w], vs)
-        wp.tile_store(Q[w], Qs)
-        wp.tile_store(omega[w], oms)
+        # the state written back, each thread its own nodes, elements and muscles, as loaded
+        for it in range((N_count + stride - 1) // stride):
+            if lane + it * stride < N_count:
+                n = lane + it * stride
+                x[w, n] = xs[n]
+                v[w, n] = vs[n]
+        for it in range((E_count + stride - 1) // stride):
+            if lane + it * stride < E_count:
+                j = lane + it * stride
+                Q[w, j] = Qs[j]
+                omega[w, j] = oms[j]
         if wp.static(has_muscles):
-            wp.tile_store(muscle_strain_max[w], strain)
-        if wp.static(with_fatigue):
-            wp.tile_store(capacity[w], cap_t)
+            for it in range((M_count + stride - 1) // stride):
+                if lane + it * stride < M_count:
+                    mi = lane + it * stride
+                    muscle_strain_max[w, mi] = strain[mi]
+                    if wp.static(with_fatigue):
+                        capacity[w, mi] = cap_t[mi]
 
     return block_episode
 

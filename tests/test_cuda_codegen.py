@@ -62,6 +62,10 @@ def test_every_kernel_compiles_to_ptx(dtype, arch, tmp_path):
         b"advance_time",
         b"plane_contact_forces",
         b"add_contact_to_nodes",
+        b"add_contact_couples",
+        b"plane_static_friction",
+        b"add_static_to_nodes",
+        b"rod_substep_on_plane",
     ):
         assert b".entry " in text and kernel in text, f"{kernel.decode()} missing from {ptx[0].name}"
 
@@ -87,10 +91,12 @@ def test_the_episode_kernel_compiles_to_ptx_within_its_shared_memory_estimate(dt
     assert requested[0] + 3408 <= episode_shared_bytes(worm.model) <= requested[0] + 4096
 
 
+@pytest.mark.parametrize("plane", [False, True], ids=["torques", "torques+plane"])
 @pytest.mark.parametrize("arch", ARCHS)
-def test_the_episode_kernel_with_muscle_torques_compiles_to_ptx(dtype, arch, tmp_path):
-    """A rod with muscle torques (the continuum snake's): the episode kernel's variant with the
-    torques' shared tile compiles, within its shared-memory estimate."""
+def test_the_episode_kernel_with_muscle_torques_compiles_to_ptx(dtype, arch, plane, tmp_path):
+    """A rod with muscle torques (the continuum snake's), and with a ground plane with kinetic and
+    static friction: the episode kernel's variants with their shared tiles compile, within their
+    shared-memory estimates."""
     import json
 
     import numpy as np
@@ -109,6 +115,10 @@ def test_the_episode_kernel_with_muscle_torques_compiles_to_ptx(dtype, arch, tmp
         direction=[0.0, 1.0, 0.0],
         with_spline=True,
     )
+    if plane:
+        b.add_ground_plane(
+            [0, 0, 0], [0, 1, 0], stiffness=1.0, damping=1e-6, kinetic_friction=(1, 1.5, 2), static_friction=(1, 1, 1)
+        )
     model = b.finalize(dtype=dtype, device=_build_device())
     solver = RodSolver(model, dt=5e-5, path="episode")
     text = _episode_ptx(solver, arch, tmp_path)

@@ -1,0 +1,70 @@
+"""A write into a shared-memory tile without a block barrier, and the block barrier on its own.
+
+``wp.tile_scatter_masked(t, i, value, mask)`` stores ``value`` at ``t[i]`` where ``mask`` is true
+and then waits for the whole block (Warp's ``WP_TILE_SYNC()``, ``__syncthreads()`` on CUDA): one
+barrier per write. A kernel whose threads write several tiles in one phase and read them only in
+the next needs one barrier per phase, not per write. Here the two halves are apart:
+
+- :func:`shared_write_funcs` ``(dtype).tile_write(t, i, value, mask)``: the store of
+  ``tile_scatter_masked`` -- ``if (mask) t.data(wp::tile_coord(i)) = value;`` in Warp's
+  ``native/tile.h`` (1.17 and 1.20), the shared tile's ``data`` being its pointer into shared memory
+  with the tile's layout -- and nothing else. Lanes with ``mask`` false write nothing. Overloaded
+  for the precision's scalar, 3-vector and 3x3-matrix tiles of any 1-D shape. ``t`` must be a shared
+  tile (a register tile has no ``data`` to call: the C++ does not compile).
+- :func:`block_barrier`: ``WP_TILE_SYNC()``, the barrier Warp's tile functions end with:
+  ``__syncthreads()`` on CUDA; on the CPU a no-op where a block runs as one lane, and the switch to
+  the block's next lane with Warp's cooperative CPU blocks (``wp.config.enable_cpu_blocks``,
+  Warp >= 1.18), so the CPU runs every barrier the GPU does.
+
+A kernel using them calls :func:`block_barrier` once at the end of each phase whose writes another
+thread reads (or whose reads another thread's next write would clobber); where a phase writes a
+tile that the same phase reads at another thread's index, it needs a barrier before the write too.
+"""
+
+import functools
+from types import SimpleNamespace
+from typing import Any
+
+import warp as wp
+
+from .linalg import linalg_funcs
+
+#: the store of ``wp.tile_scatter_masked`` (Warp's native/tile.h), without its ``WP_TILE_SYNC()``
+_WRITE = "if (mask) t.data(wp::tile_coord(i)) = value;\n"
+#: Warp's block barrier: ``__syncthreads()`` on CUDA, the next lane (or nothing) on the CPU
+_BARRIER = "WP_TILE_SYNC();\n"
+
+
+@wp.func_native(_BARRIER)
+def block_barrier():
+    """Wait until every thread of the block has reached this barrier: their shared-memory writes
+    before it are then visible to every thread after it (``__syncthreads()`` on CUDA)."""
+    ...
+
+
+@functools.cache
+def shared_write_funcs(dtype) -> SimpleNamespace:
+    """``tile_write(t, i, value, mask)`` for one precision: ``t[i] = value`` where ``mask``, with no
+    barrier, on a shared tile of scalars, 3-vectors or 3x3 matrices (one overloaded function)."""
+    la = linalg_funcs(dtype)
+    scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
+
+    @wp.func_native(_WRITE)
+    def tile_write(t: wp.tile(dtype=scalar, shape=Any), i: wp.int32, value: scalar, mask: wp.bool):
+        """``t[i] = value`` where ``mask`` (a shared tile of scalars), no barrier."""
+        ...
+
+    @wp.func_native(_WRITE)
+    def tile_write(t: wp.tile(dtype=vec3, shape=Any), i: wp.int32, value: vec3, mask: wp.bool):  # noqa: F811
+        """``t[i] = value`` where ``mask`` (a shared tile of 3-vectors), no barrier."""
+        ...
+
+    @wp.func_native(_WRITE)
+    def tile_write(t: wp.tile(dtype=mat33, shape=Any), i: wp.int32, value: mat33, mask: wp.bool):  # noqa: F811
+        """``t[i] = value`` where ``mask`` (a shared tile of 3x3 matrices), no barrier."""
+        ...
+
+    return SimpleNamespace(tile_write=tile_write, block_barrier=block_barrier)
+
+
+__all__ = ["block_barrier", "shared_write_funcs"]
