@@ -1,5 +1,6 @@
 """Recording round trips (Rerun .rrd read back with rerun's reader, USD .usdc with pxr) and bad input."""
 
+import dataclasses
 import os
 import shutil
 import subprocess
@@ -381,3 +382,32 @@ def test_record_cli_display_options(tmp_path, capsys):
     widths = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/worm_0/muscles")).GetWidthsAttr().Get()
     assert widths[0] == pytest.approx(0.5 * 2 * 0.005)
     assert not list(tmp_path.glob("x.rrd"))
+
+
+def test_worm_ground_plane_is_drawn_only_where_the_model_has_one(traj, tmp_path):
+    from pxr import Usd, UsdGeom
+
+    from warpworm.recording import PlaneInfo
+
+    assert traj.plane is None  # the reaching worm has no ground plane: nothing drawn for one
+    stage = Usd.Stage.Open(str(write_usd(traj, tmp_path / "none.usdc")))
+    assert not stage.GetPrimAtPath("/World/ground_plane").IsValid()
+    assert not any("ground_plane" in e for e in read_rrd_entities(write_rrd(traj, tmp_path / "none.rrd")))
+    floor = float(traj.positions[..., 2].min()) - 0.01
+    flat = dataclasses.replace(traj, plane=PlaneInfo(origin=[0.0, 0.0, floor], normal=[0.0, 0.0, 2.0]))
+    off = layout_offsets(2, traj.worm.config.diameter)
+    shown = traj.positions.astype(np.float64) + off[None, :, None, :]  # every node where it is drawn
+    path = write_usd(flat, tmp_path / "plane.usdc")
+    assert validate_usd(path) == []
+    stage = Usd.Stage.Open(str(path))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/ground_plane"))
+    quad = np.array(mesh.GetPointsAttr().Get(), dtype=np.float64)
+    np.testing.assert_allclose(quad[:, 2], floor, atol=1e-6)
+    np.testing.assert_allclose(np.array(mesh.GetNormalsAttr().Get()), [[0.0, 0.0, 1.0]])
+    ents = read_rrd_entities(write_rrd(flat, tmp_path / "plane.rrd"))
+    drawn = np.array(_column(ents["/world/ground_plane"], "Mesh3D:vertex_positions")[0], dtype=np.float64)
+    for q in (quad, drawn):
+        for axis in (0, 1):
+            assert q[:, axis].min() < shown[..., axis].min() and q[:, axis].max() > shown[..., axis].max()
+    np.testing.assert_allclose(drawn, quad, atol=1e-6)
+    assert "/world/ground_plane/grid" in ents and "/world/worm1/structure" in ents

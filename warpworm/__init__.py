@@ -55,6 +55,7 @@ from .builder import RodAssemblyBuilder, damping_constant_protocol  # noqa: E402
 from .fatigue import MuscleFatigue  # noqa: E402
 from .geometry import helix_nodes, straight_rod_nodes  # noqa: E402
 from .model import Control, Model, State  # noqa: E402
+from .snake import build_continuum_snake  # noqa: E402
 from .solver import RodSolver  # noqa: E402
 from .worm import LatticeWorm, LatticeWormConfig, build_lattice_worm  # noqa: E402
 
@@ -65,6 +66,7 @@ __all__ = [
     "Model",
     "MuscleFatigue",
     "RodAssemblyBuilder",
+    "build_continuum_snake",
     "damping_constant_protocol",
     "RodSolver",
     "State",

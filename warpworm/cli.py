@@ -88,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     worm.add_argument("--device", default="cpu", help="Warp device (default cpu)")
     worm.add_argument("--dtype", default="float32", choices=["float32", "float64"], help="precision (default float32)")
     worm.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    _add_snake(sub, common)
     tr = sub.add_parser("train", parents=[common], help="train the paper's PPO agent on the reaching task")
     # defaults are None where the flag sets a RunConfig field: a --resume compares only what is given
     tr.add_argument("--corner", type=int, default=None, help="target corner 1-8 (default 8)")
@@ -345,6 +346,72 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_snake(sub, common: argparse.ArgumentParser) -> None:
+    """``warpworm snake``: PyElastica's continuum snake, one gait or a CMA-ES search of gaits."""
+    sn = sub.add_parser(
+        "snake",
+        parents=[common],
+        help="PyElastica's continuum snake: its average forward and lateral speed for a gait "
+        "(default the example's optimised one), or --optimize the gait by CMA-ES",
+    )
+    sn.add_argument(
+        "--b-coeff",
+        nargs="+",
+        default=None,
+        metavar="A",
+        help="the six B-spline amplitudes of the muscle torque [N m], space- or comma-separated "
+        "(default the example's optimised 3.4e-3 3.3e-3 4.2e-3 2.6e-3 3.6e-3 3.5e-3); with "
+        "--optimize: the start",
+    )
+    sn.add_argument(
+        "--wavelength",
+        type=float,
+        default=None,
+        help="wavelength of the torque wave [L] (default the example's optimised 1.0); with --optimize: the start",
+    )
+    sn.add_argument(
+        "--periods",
+        type=float,
+        default=11.0,
+        help="muscle periods simulated, T = 2 s each (default 11, the example's; at least 3, as the "
+        "example's post-processing needs)",
+    )
+    sn.add_argument("--dtype", default="float64", choices=["float32", "float64"], help="precision (default float64)")
+    sn.add_argument("--device", default="cpu", help='Warp device, e.g. "cpu" or "cuda:0" (default cpu)')
+    sn.add_argument("--json", default=None, metavar="PATH", help="save the run's result here (.json)")
+    sn.add_argument(
+        "--optimize",
+        action="store_true",
+        help="search the six amplitudes and the wavelength by CMA-ES (the cma package), each "
+        "generation one batched model of --population snakes, the fitness their forward speed",
+    )
+    sn.add_argument("--population", type=int, default=None, help="--optimize: gaits per generation (default 64)")
+    sn.add_argument("--generations", type=int, default=None, help="--optimize: generations (default 20)")
+    sn.add_argument(
+        "--sigma",
+        type=float,
+        default=None,
+        help="--optimize: CMA-ES's initial step in normalised coordinates, value / the example's "
+        "optimised value in each of the seven (default 0.1: 10%% of each)",
+    )
+    sn.add_argument(
+        "--wavelength-bounds",
+        nargs="+",
+        default=None,
+        metavar="L",
+        help="--optimize: LO HI, the wavelengths searched [L] (default 0.5 2.0); the amplitudes are bounded >= 0",
+    )
+    sn.add_argument("--seed", type=int, default=None, help="--optimize: cma's seed, at least 1 (default 1)")
+    sn.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="--optimize: output folder for snake_optimize.json (rewritten after every generation) and "
+        "speed_per_generation.png; one that already holds a search is refused (default runs/snake-optimize)",
+    )
+    sn.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+
+
 def _add_analyses(sub, common: argparse.ArgumentParser) -> None:
     """A command per module of :mod:`warpworm.analysis`, with the module's help line and arguments."""
     for verb in ANALYSES:
@@ -431,6 +498,8 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "codesign":
         return _codesign(args)
+    if args.command == "snake":
+        return _snake_optimize(args) if args.optimize else _snake(args)
     if args.command == "record":
         from .recording.record import record
 
@@ -605,6 +674,138 @@ def _codesign(args: argparse.Namespace) -> int:
         f"{out}/designs/*.toml and *.png"
     )
     return 0
+
+
+def _snake_settings(args: argparse.Namespace):
+    """The snake of ``warpworm snake``: the example's, with the gait and horizon asked for."""
+    from .snake import SnakeSettings
+
+    given = {"periods": float(args.periods)}
+    if args.b_coeff is not None:
+        given["b_coeff"] = tuple(_numbers(args.b_coeff, "--b-coeff", 6))
+    if args.wavelength is not None:
+        given["wavelength"] = float(args.wavelength)
+    return SnakeSettings(**given)
+
+
+def _describe_gait(settings) -> str:
+    from .snake import OPTIMIZED_COEFFICIENTS
+
+    gait = f"amplitudes {', '.join(f'{b:.4g}' for b in settings.b_coeff)} N m, wavelength {settings.wavelength:g} L"
+    if (*settings.b_coeff, settings.wavelength) == tuple(OPTIMIZED_COEFFICIENTS):
+        gait += " (the example's optimised gait)"
+    return gait
+
+
+def _run_record(args: argparse.Namespace) -> dict:
+    """What every ``warpworm snake`` output file records about its run."""
+    import datetime
+    import shlex
+
+    import warp as wp
+
+    from .host import describe_host
+
+    return dict(
+        command="warpworm " + shlex.join(args.argv),
+        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        warp=wp.config.version,
+        host=describe_host(args.device),
+    )
+
+
+def _snake(args: argparse.Namespace) -> int:
+    import time
+
+    from tqdm.auto import tqdm
+
+    from .snake import EXAMPLE, build_continuum_snake, run_snakes, snake_solver
+
+    settings = _snake_settings(args)
+    t0 = time.perf_counter()
+    model = build_continuum_snake(1, device=args.device, dtype=args.dtype, settings=settings)
+    solver = snake_solver(model, settings)
+    state, control = model.state(), model.control()
+    build_s = time.perf_counter() - t0
+    with tqdm(total=settings.last_record_step, unit="step", desc="snake", disable=args.no_progress) as bar:
+        t0 = time.perf_counter()
+        run = run_snakes(model, solver, state, control, settings, progress=lambda k: bar.update(k - bar.n))
+        wall_s = time.perf_counter() - t0
+    forward, lateral, finite = float(run.forward[0]), float(run.lateral[0]), bool(run.finite[0])
+    L = settings.base_length
+    print(
+        f"continuum snake ({args.dtype}, {model.device}): {settings.periods:g} periods, "
+        f"{settings.last_record_step} steps of {settings.step_dt:.8g} s to the last of the example's records "
+        f"(of its {settings.total_steps}) in {wall_s:.1f} s wall (model built in {build_s:.1f} s)"
+    )
+    print(f"gait: {_describe_gait(settings)}")
+    if finite:
+        print(f"average forward speed: {forward:.6g} m/s = {forward / L:.6g} L/s")
+        print(f"average lateral speed: {lateral:.6g} m/s = {lateral / L:.6g} L/s")
+    else:
+        print("the snake went non-finite: no speed")
+    if args.json is not None:
+        from .rundir.files import write_text_atomic
+
+        record = _run_record(args) | dict(
+            case=EXAMPLE,
+            dtype=args.dtype,
+            device=str(model.device),
+            settings=settings.as_dict(),
+            finite=finite,
+            speed=dict(
+                forward_m_per_s=forward if finite else None,
+                lateral_m_per_s=lateral if finite else None,
+                forward_L_per_s=forward / L if finite else None,
+                lateral_L_per_s=lateral / L if finite else None,
+            ),
+            wall_s=wall_s,
+            build_s=build_s,
+        )
+        Path(args.json).absolute().parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(args.json, json.dumps(record, indent=1) + "\n")
+        print(f"saved: {args.json}")
+    return 0 if finite else 1
+
+
+def _snake_optimize(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from .rundir.files import write_text_atomic
+    from .snake_optimize import optimize_gait, plot_speed_per_generation
+
+    settings = _snake_settings(args)
+    o = _snake_optimize_options(args)
+    out = Path(o.pop("out"))
+    record = _run_record(args)
+
+    def save(res) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out / SNAKE_OPTIMIZE_JSON, json.dumps(record | res.as_dict(), indent=1) + "\n")
+
+    res = optimize_gait(
+        settings=settings, device=args.device, dtype=args.dtype, progress=not args.no_progress, callback=save, **o
+    )
+    plot_speed_per_generation(res, out / "speed_per_generation.png")
+    L = settings.base_length
+    ran = len(res.forward)
+    print(
+        f"continuum snake CMA-ES ({args.dtype}, {args.device}): {ran} generation{'s' * (ran != 1)} x "
+        f"{res.population} snakes of {settings.periods:g} periods in {res.wall_s:.1f} s wall "
+        f"({res.wall_s / ran:.1f} s per generation)"
+        + (f"; cma stopped early: {', '.join(res.stop)}" if res.stop else "")
+    )
+    print(f"start: {_describe_gait(settings)}: forward {res.start_forward:.6g} m/s = {res.start_forward / L:.6g} L/s")
+    if res.best_generation >= 0:
+        best = dataclasses.replace(settings, b_coeff=res.best_b_coeff, wavelength=res.best_wavelength)
+        print(
+            f"best (generation {res.best_generation}): {_describe_gait(best)}: forward {res.best_forward:.6g} m/s "
+            f"= {res.best_forward / L:.6g} L/s, lateral {res.best_lateral:.6g} m/s"
+        )
+    else:
+        print("best: none -- every snake went non-finite")
+    print(f"outputs: {out / SNAKE_OPTIMIZE_JSON}, {out / 'speed_per_generation.png'}")
+    return 0 if res.best_generation >= 0 else 1
 
 
 def _progress(args: argparse.Namespace) -> int:
@@ -782,6 +983,99 @@ def _check_new_run_dir(path: str | Path, kind: str, marker: str) -> None:
     _check_writable_dir(path, "--out")
     if (Path(path) / marker).exists():
         raise FileExistsError(f"{path} already holds a {kind}; add --resume to continue it, or choose another --out")
+
+
+def _numbers(values: list[str], flag: str, count: int) -> list[float]:
+    """``count`` finite numbers from a flag's values, each space- or comma-separated."""
+    import math
+
+    text = " ".join(values)
+    try:
+        numbers = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise ValueError(f"{flag} {text!r}: expected {count} numbers") from None
+    if len(numbers) != count:
+        raise ValueError(f"{flag} {text!r}: expected {count} numbers, got {len(numbers)}")
+    if not all(math.isfinite(v) for v in numbers):
+        raise ValueError(f"{flag} {text!r}: the numbers must be finite")
+    return numbers
+
+
+SNAKE_OPTIMIZE_JSON = "snake_optimize.json"
+_SNAKE_OPTIMIZE_FLAGS = dict(
+    population="--population",
+    generations="--generations",
+    sigma="--sigma",
+    wavelength_bounds="--wavelength-bounds",
+    seed="--seed",
+    out="--out",
+)
+"""``warpworm snake``'s flags (argparse dest) that only --optimize takes."""
+
+
+def _snake_optimize_options(args) -> dict:
+    """:func:`~warpworm.snake_optimize.optimize_gait`'s options from ``warpworm snake --optimize``'s
+    flags (the defaults where left out), and ``out``."""
+    from . import snake_optimize as so
+
+    bounds = so.DEFAULT_WAVELENGTH_BOUNDS
+    if args.wavelength_bounds is not None:
+        bounds = tuple(_numbers(args.wavelength_bounds, "--wavelength-bounds", 2))
+    return dict(
+        population=so.DEFAULT_POPULATION if args.population is None else args.population,
+        generations=so.DEFAULT_GENERATIONS if args.generations is None else args.generations,
+        sigma=so.DEFAULT_SIGMA if args.sigma is None else args.sigma,
+        wavelength_bounds=bounds,
+        seed=so.DEFAULT_SEED if args.seed is None else args.seed,
+        out="runs/snake-optimize" if args.out is None else args.out,
+    )
+
+
+def _check_snake(args) -> None:
+    import math
+
+    settings = _snake_settings(args)
+    if not (math.isfinite(settings.wavelength) and settings.wavelength > 0):
+        raise ValueError(f"--wavelength must be positive [L], got {settings.wavelength}")
+    if not (math.isfinite(args.periods) and args.periods >= 3):
+        raise ValueError(
+            f"--periods must be at least 3 (the example's post-processing averages from the third period), "
+            f"got {args.periods:g}"
+        )
+    if not args.optimize:
+        given = [flag for dest, flag in _SNAKE_OPTIMIZE_FLAGS.items() if getattr(args, dest) is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)}: only with --optimize")
+        if args.json is not None:
+            p = Path(args.json)
+            if p.suffix != ".json":
+                raise ValueError(f"--json {args.json}: expected a file ending in .json")
+            if p.is_dir():
+                raise IsADirectoryError(f"--json {args.json}: is a folder; give a file name ending in .json")
+            _check_writable_dir(p.absolute().parent, "--json")
+        return
+    if args.json is not None:
+        raise ValueError("--json: --optimize writes its results into --out DIR instead")
+    o = _snake_optimize_options(args)
+    _at_least(o["population"], 2, "--population")
+    _at_least(o["generations"], 1, "--generations")
+    if not (math.isfinite(o["sigma"]) and o["sigma"] > 0):
+        raise ValueError(f"--sigma must be positive, got {o['sigma']}")
+    lo, hi = o["wavelength_bounds"]
+    if not 0 < lo < hi:
+        raise ValueError(f"--wavelength-bounds {lo:g} {hi:g}: expected 0 < LO < HI [L]")
+    if not lo <= settings.wavelength <= hi:
+        raise ValueError(
+            f"--wavelength {settings.wavelength:g}: the start must lie within --wavelength-bounds {lo:g} {hi:g}"
+        )
+    if any(b < 0 for b in settings.b_coeff):
+        raise ValueError(f"--b-coeff: the start amplitudes must be >= 0 (the search's bound), got {settings.b_coeff}")
+    _at_least(o["seed"], 1, "--seed")
+    _check_writable_dir(o["out"], "--out")
+    if (Path(o["out"]) / SNAKE_OPTIMIZE_JSON).exists():
+        raise FileExistsError(
+            f"--out {o['out']} already holds a gait search ({SNAKE_OPTIMIZE_JSON}); choose another --out"
+        )
 
 
 def _check_demo(args) -> None:
@@ -1049,6 +1343,7 @@ def _check_where_runs_part(args) -> None:
 
 _CHECKS = {
     "demo": _check_demo,
+    "snake": _check_snake,
     "worm": _check_worm,
     "train": _check_train,
     "eval": _check_eval,

@@ -15,12 +15,19 @@ and ``episode``:
 - ``world/worm<w>/junctions`` (markers a little thicker than the drawn rods), ``.../terminus``
   (points), ``.../trail`` (the terminus' path in the current episode, 3 UI points wide whatever
   the zoom), ``.../target`` (a sphere of the success radius, green);
+- ``world/ground_plane`` (where the worm's model has a ground plane): the plane, static, a
+  semi-transparent grey quad covering every drawn worm and target plus a margin, with
+  ``world/ground_plane/grid``, its outline and grid lines (:func:`log_plane`); drawn in physical
+  coordinates, so a display offset off the plane moves a worm off it;
 - ``plots/worm<w>/distance_mm``, ``.../reward`` (at each episode's end), ``.../activation``,
   ``.../lambda`` and ``.../strain`` (42 series each), and ``.../capacity`` (f, 42 series) where
   the env had fatigue on.
 
-The file opens with a default blueprint: the 3D view, its eye framing every worm and target box of
-the layout, beside the distance, reward and muscle plots.
+Any other model's rods (:class:`~warpworm.recording.model_rollout.ModelTrajectory`) go to
+:func:`write_model_rrd`, which lists its entities.
+
+The worm's file opens with a default blueprint: the 3D view, its eye framing every worm and
+target box of the layout, beside the distance, reward and muscle plots.
 """
 
 from __future__ import annotations
@@ -30,12 +37,26 @@ from pathlib import Path
 import numpy as np
 
 from ..rundir.files import atomic_output
+from .model_rollout import ModelTrajectory, model_radius_scale
+from .plane import (
+    PLANE_LINE_RGB,
+    PLANE_RGBA,
+    PlaneInfo,
+    plane_grid_lines,
+    plane_quad,
+    rotation_from_z,
+    up_direction,
+)
 from .rollout import DEFAULT_RADIUS_SCALE, Trajectory, drawn_radii, layout_offsets, radius_scales
 
 STRUCTURE_RGB = (123, 63, 160)
 JUNCTION_RGB = (20, 20, 20)
 TARGET_RGB = (44, 160, 44)
 TRAIL_RGB = (30, 110, 220)
+ROD_RGB = (226, 118, 28)
+"""Colour of a model's rods (:func:`write_model_rrd`)."""
+PLANE_LINE_RADIUS = -0.75
+"""Half-width of the plane's outline and grid lines in UI points."""
 TRAIL_RADIUS = -1.5
 """Trail half-width in UI points (negative radius), so the millimetre-sized path shows at any zoom."""
 EYE_DIRECTION = (0.433, -0.75, 0.5)
@@ -52,17 +73,27 @@ def activation_colors(a: np.ndarray) -> np.ndarray:
     return ((1 - a) * white + a * red).astype(np.uint8)
 
 
-def eye_for(lo, hi, *, direction=EYE_DIRECTION, fov_y_deg: float = FOV_Y_DEG, margin: float = 1.15) -> dict:
+def eye_for(
+    lo,
+    hi,
+    *,
+    direction=EYE_DIRECTION,
+    fov_y_deg: float = FOV_Y_DEG,
+    margin: float = 1.15,
+    eye_up=(0.0, 0.0, 1.0),
+) -> dict:
     """Eye ``position``, ``look_target`` and ``eye_up`` [m] that frame the box ``lo``..``hi``: the
     eye looks at the box's centre along ``-direction``, far enough back that the box's bounding
     sphere (times ``margin``) fits the vertical field of view ``fov_y_deg`` (of a view at
-    least as wide as it is tall)."""
+    least as wide as it is tall); ``eye_up`` is the view's up."""
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
     centre, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
     d = np.asarray(direction, np.float64)
     d /= np.linalg.norm(d)
     distance = margin * max(radius, 1e-3) / np.sin(0.5 * np.radians(fov_y_deg))
-    return dict(position=tuple(centre + distance * d), look_target=tuple(centre), eye_up=(0.0, 0.0, 1.0))
+    return dict(
+        position=tuple(centre + distance * d), look_target=tuple(centre), eye_up=tuple(float(v) for v in eye_up)
+    )
 
 
 def blueprint(worms: list[int], eye: dict | None = None, capacity: bool = False):
@@ -110,16 +141,30 @@ def write_rrd(
     application_id: str = "warpworm",
     layout: str = "grid",
     spacing: float | None = None,
-    radius_scale=DEFAULT_RADIUS_SCALE,
+    radius_scale=None,
 ) -> Path:
     """Write ``traj`` to ``path`` (.rrd); returns the path. Written to a temporary file first.
 
     ``layout``, ``spacing`` [m]: where each worm is drawn (see
     :func:`~warpworm.recording.rollout.layout_offsets`); ``radius_scale``: drawn / true radius of
     the helices and muscles, one number or a pair (see
-    :func:`~warpworm.recording.rollout.drawn_radii`; 1 = true radii)."""
+    :func:`~warpworm.recording.rollout.drawn_radii`; 1 = true radii; default
+    :data:`~warpworm.recording.rollout.DEFAULT_RADIUS_SCALE`). A
+    :class:`~warpworm.recording.model_rollout.ModelTrajectory` goes to :func:`write_model_rrd`
+    (its ``radius_scale`` one number, default 1). Where the trajectory has a ground plane it is
+    drawn as ``world/ground_plane`` (see :func:`log_plane`)."""
+    if isinstance(traj, ModelTrajectory):
+        return write_model_rrd(
+            traj,
+            path,
+            application_id=application_id,
+            layout=layout,
+            spacing=spacing,
+            radius_scale=1.0 if radius_scale is None else radius_scale,
+        )
     import rerun as rr
 
+    radius_scale = DEFAULT_RADIUS_SCALE if radius_scale is None else radius_scale
     path = Path(path)
     worm = traj.worm
     F = traj.frame_count
@@ -138,6 +183,9 @@ def write_rrd(
         radius_scale=radius_scales(radius_scale),
         offsets_m={int(w): [round(float(v), 6) for v in o] for w, o in zip(traj.worms, offsets)},
     )
+    plane = traj.plane
+    if plane is not None:
+        info["plane"] = plane.as_dict()
     with atomic_output(path) as tmp:
         rec = rr.RecordingStream(application_id)
         rec.save(
@@ -145,6 +193,8 @@ def write_rrd(
         )
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log("info", rr.TextDocument("\n".join(f"{k}: {v}" for k, v in info.items())), static=True)
+        if plane is not None:
+            log_plane(rec, plane, traj.drawn_points(offsets), pad=max(r_struct, r_musc, radii["junction"]))
         for k, w in enumerate(traj.worms):
             base = f"world/worm{w}"
             rec.log(base, rr.Transform3D(translation=offsets[k]), static=True)
@@ -249,6 +299,128 @@ def write_rrd(
                     indexes=idx,
                     columns=rr.Scalars.columns(scalars=values.astype(np.float64).reshape(-1)).partition([n_musc] * F),
                 )
+        rec.flush()
+        rec.disconnect()
+    return path
+
+
+def log_plane(rec, plane: PlaneInfo, points, *, pad: float = 0.0, entity: str = "world/ground_plane") -> np.ndarray:
+    """Log ``plane`` once, static, as ``entity``: a semi-transparent grey ``Mesh3D`` quad (two
+    triangles, both faces drawn) covering ``points`` projected onto it plus a margin
+    (:func:`~warpworm.recording.plane.plane_quad`), and ``entity/grid``, its outline and grid
+    lines (``LineStrips3D``). Returns the quad's corners ``(4, 3)``."""
+    import rerun as rr
+
+    quad = plane_quad(plane, points, pad=pad)
+    rec.log(
+        entity,
+        rr.Mesh3D(
+            vertex_positions=quad.astype(np.float32),
+            triangle_indices=np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
+            vertex_normals=np.tile(plane.normal.astype(np.float32), (4, 1)),
+            albedo_factor=PLANE_RGBA,
+            face_rendering="DoubleSided",
+        ),
+        static=True,
+    )
+    lines = plane_grid_lines(plane, quad)
+    rec.log(
+        f"{entity}/grid",
+        rr.LineStrips3D(
+            [ln.astype(np.float32) for ln in lines],
+            radii=np.full(len(lines), PLANE_LINE_RADIUS, np.float32),
+            colors=np.tile(np.array(PLANE_LINE_RGB, np.uint8), (len(lines), 1)),
+        ),
+        static=True,
+    )
+    return quad
+
+
+def model_blueprint(eye: dict | None = None):
+    """The default blueprint of a model's recording: the 3D view of ``/world``."""
+    import rerun.blueprint as rrb
+
+    controls = None if eye is None else rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, **eye)
+    return rrb.Blueprint(rrb.Spatial3DView(origin="/world", name="rods", eye_controls=controls), collapse_panels=True)
+
+
+_VIEW_UP = {
+    (0, 1): "RIGHT_HAND_X_UP",
+    (0, -1): "RIGHT_HAND_X_DOWN",
+    (1, 1): "RIGHT_HAND_Y_UP",
+    (1, -1): "RIGHT_HAND_Y_DOWN",
+    (2, 1): "RIGHT_HAND_Z_UP",
+    (2, -1): "RIGHT_HAND_Z_DOWN",
+}
+
+
+def write_model_rrd(
+    traj: ModelTrajectory,
+    path: str | Path,
+    *,
+    application_id: str = "warpworm",
+    layout: str = "grid",
+    spacing: float | None = None,
+    radius_scale=1.0,
+) -> Path:
+    """Write a model's trajectory (:func:`~warpworm.recording.model_rollout.trajectory_of_model`)
+    to ``path`` (.rrd); returns the path. Written to a temporary file first.
+
+    Entities (``w`` = world index in the model), on the timelines ``sim_time`` and ``step``:
+
+    - ``world``: right-handed view coordinates whose up is the lab axis closest to the plane's
+      normal (z without a plane);
+    - ``world/ground_plane`` (where the model has one): the plane, static (:func:`log_plane`),
+      covering every drawn world over the whole recording plus a margin;
+    - ``world/world<w>``: a static ``Transform3D``, the world's display offset (``layout="grid"``:
+      side by side along the plane, ``spacing`` [m] apart; ``"overlay"``: zero,
+      :meth:`~warpworm.recording.model_rollout.ModelTrajectory.layout_offsets`);
+    - ``world/world<w>/rods``: one line strip per rod (orange), its radius the rod's mean
+      current radius times ``radius_scale`` (one number; 1 = true radii).
+    """
+    import rerun as rr
+
+    path = Path(path)
+    scale = model_radius_scale(radius_scale)
+    F = traj.frame_count
+    offsets = traj.layout_offsets(layout, spacing)
+    up = up_direction(traj.plane)
+    axis = int(np.argmax(np.abs(up)))
+    idx = [rr.TimeColumn("sim_time", duration=traj.time), rr.TimeColumn("step", sequence=traj.step)]
+    n_rods = len(traj.model.rods)
+    pad = scale * float(np.nanmax(traj.radii, initial=0.0))
+    lo, hi = traj.display_bounds(offsets, pad=pad)
+    eye = eye_for(lo, hi, direction=rotation_from_z(up) @ np.asarray(EYE_DIRECTION), eye_up=up)
+    info = dict(
+        traj.metadata,
+        worlds=[int(w) for w in traj.worlds],
+        layout=layout,
+        radius_scale=scale,
+        offsets_m={int(w): [round(float(v), 6) for v in o] for w, o in zip(traj.worlds, offsets)},
+    )
+    if traj.plane is not None:
+        info["plane"] = traj.plane.as_dict()
+    with atomic_output(path) as tmp:
+        rec = rr.RecordingStream(application_id)
+        rec.save(str(tmp), default_blueprint=model_blueprint(eye))
+        rec.log("world", getattr(rr.ViewCoordinates, _VIEW_UP[(axis, int(up[axis]))]), static=True)
+        rec.log("info", rr.TextDocument("\n".join(f"{k}: {v}" for k, v in info.items())), static=True)
+        if traj.plane is not None:
+            log_plane(rec, traj.plane, traj.drawn_points(offsets), pad=pad)
+        for k, w in enumerate(traj.worlds):
+            base = f"world/world{w}"
+            rec.log(base, rr.Transform3D(translation=offsets[k]), static=True)
+            strips = [s for f in range(F) for s in traj.rod_strips(f, k)]
+            radii = np.concatenate([scale * traj.rod_radii(f, k) for f in range(F)]).astype(np.float32)
+            rec.send_columns(
+                f"{base}/rods",
+                indexes=idx,
+                columns=rr.LineStrips3D.columns(
+                    strips=strips,
+                    radii=radii,
+                    colors=np.tile(np.array(ROD_RGB, np.uint8), (len(strips), 1)),
+                ).partition([n_rods] * F),
+            )
         rec.flush()
         rec.disconnect()
     return path

@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ..task import WormReachVectorEnv
+from .plane import PlaneInfo, plane_of
 
 LAYOUTS = ("grid", "overlay")
 """``grid``: the recorded worms side by side in rows along x (display only); ``overlay``: every
@@ -128,6 +129,8 @@ class Trajectory:
         terminus: ``(F, W, 3)`` [m]; distance: to the target, ``(F, W)`` [m].
         targets: ``(E, W, 3)`` [m]; rewards, final_distance: ``(E, W)``; unstable: ``(E, W)`` bool.
         metadata: run name, seed, corner... (written into the files).
+        plane: the worm model's ground plane (:class:`~warpworm.recording.plane.PlaneInfo`), or
+            None where it has none; the exporters draw it.
     """
 
     worm: object
@@ -147,6 +150,7 @@ class Trajectory:
     final_distance: list = field(default_factory=list)
     unstable: list = field(default_factory=list)
     metadata: dict = field(default_factory=dict)
+    plane: PlaneInfo | None = None
 
     def finish(self) -> "Trajectory":
         """Stack the frame lists into arrays (idempotent)."""
@@ -185,6 +189,16 @@ class Trajectory:
     def junction_points(self, f: int, w: int) -> np.ndarray:
         return self.worm.junction_points(self.positions[f, w])
 
+    def drawn_points(self, offsets: np.ndarray) -> list[np.ndarray]:
+        """Every node of each recorded worm over all frames, and its targets, as drawn (moved by
+        its row of ``offsets`` ``(W, 3)``): two float64 arrays ``(points, 3)`` per worm."""
+        offsets = np.asarray(offsets, dtype=np.float64)
+        out = []
+        for k in range(len(self.worms)):
+            out.append((self.positions[:, k].astype(np.float64) + offsets[k]).reshape(-1, 3))
+            out.append(self.targets[:, k].astype(np.float64) + offsets[k])
+        return out
+
     def display_bounds(self, offsets: np.ndarray, pad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper corners [m] of everything drawn -- every worm's nodes over all frames and
         its targets, each moved by its display offset ``(W, 3)`` -- padded by ``pad``."""
@@ -217,7 +231,13 @@ def record_rollout(
     if not worms or any(not 0 <= w < env.num_envs for w in worms):
         raise ValueError(f"worms: indices must lie in 0..{env.num_envs - 1}, got {worms}")
     worm = env.worm
-    traj = Trajectory(worm=worm, worms=worms, frame_dt=frame_stride * env.solver.dt, metadata=dict(metadata or {}))
+    traj = Trajectory(
+        worm=worm,
+        worms=worms,
+        frame_dt=frame_stride * env.solver.dt,
+        metadata=dict(metadata or {}),
+        plane=plane_of(worm.model),
+    )
     clock = dict(t0=0.0, episode=0, action=np.zeros((env.num_envs, env.muscle_count)))
 
     def sample(e, t):
