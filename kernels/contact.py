@@ -124,6 +124,19 @@ def contact_kernels(dtype) -> SimpleNamespace:
         return axial, wp.cross(axial, normal)
 
     @wp.func
+    def friction_segment(rods: RodArrays, j: wp.int32, x_a: vec3, x_b: vec3):
+        """The two points whose direction :func:`friction_frame` takes as forward: element j's own
+        nodes (PyElastica's), or the origin and the plane's heading where the model sets one
+        (``rods.elem_friction_axis[j]`` non-zero)."""
+        axis = rods.elem_friction_axis[j]
+        a = x_a
+        b = x_b
+        if wp.length_sq(axis) > scalar(0.0):
+            a = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+            b = axis
+        return a, b
+
+    @wp.func
     def rolling_slip(velocity: vec3, Qj: mat33, om: vec3, radius: scalar, normal: vec3, rolling: vec3):
         """The element's slip speed across its axis [m/s]: its velocity plus omega x r at the contact
         point (r = -normal radius), along the rolling direction."""
@@ -286,10 +299,11 @@ def contact_kernels(dtype) -> SimpleNamespace:
                 if touching != 0 and (
                     kinetic_mu[0] != scalar(0.0) or kinetic_mu[1] != scalar(0.0) or kinetic_mu[2] != scalar(0.0)
                 ):
+                    t_a, t_b = friction_segment(rods, j, x_a, x_b)
                     f_axial, f_rolling, c_rolling = kinetic_friction(
                         response_mag,
-                        x_a,
-                        x_b,
+                        t_a,
+                        t_b,
                         velocity,
                         Q[j],
                         omega[j],
@@ -350,12 +364,13 @@ def contact_kernels(dtype) -> SimpleNamespace:
                     m_a = rods.node_mass[n]
                     m_b = rods.node_mass[n + 1]
                     velocity = (m_b * v[n + 1] + m_a * v[n]) / (m_b + m_a)
+                    t_a, t_b = friction_segment(rods, j, x_a, x_b)
                     f_axial, f_rolling, c_rolling = static_friction(
                         response_mag,
                         f_el,
                         torque,
-                        x_a,
-                        x_b,
+                        t_a,
+                        t_b,
                         velocity,
                         Q[j],
                         omega[j],

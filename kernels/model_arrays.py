@@ -160,6 +160,15 @@ MODEL_ARRAYS: tuple[ModelArray, ...] = (
     ),
     _a("elem_contact", "int32", "elements", "", None, "rods", "1: the element touches the ground plane"),
     _a("elem_volume", "scalar", "elements", "m^3", None, "rods", "pi r^2 l_hat (current radius: sqrt(V / l / pi))"),
+    _a(
+        "elem_friction_axis",
+        "vec3",
+        "elements",
+        "",
+        "rods",
+        "rods",
+        "unit lab direction of the plane friction's forward (zero: the element's own tangent, PyElastica's)",
+    ),
     # --- node pairs (joints and muscle tension) and muscles
     _a("pair_node_a", "int32", "pairs", "", "pairs", "connections", "first node of each pair"),
     _a("pair_node_b", "int32", "pairs", "", "pairs", "connections", "second node of each pair"),

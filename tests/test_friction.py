@@ -16,7 +16,7 @@ STATIC = (0.5, 0.7, 0.9)
 DT = 2e-5
 
 
-def _warpworm_rod(acc, *, kinetic=KINETIC, static=STATIC, height=RADIUS, tilt=0.0, dtype="float64"):
+def _warpworm_rod(acc, *, kinetic=KINETIC, static=STATIC, height=RADIUS, tilt=0.0, dtype="float64", heading=None):
     """A straight rod along +z from (0, height, 0), rising by ``tilt`` [m] over its length, on the
     plane y = 0, under the uniform acceleration ``acc`` [m/s^2] (gravity plus any push)."""
     d = np.array([0.0, tilt, L])
@@ -40,6 +40,7 @@ def _warpworm_rod(acc, *, kinetic=KINETIC, static=STATIC, height=RADIUS, tilt=0.
         kinetic_friction=kinetic,
         static_friction=static,
         slip_velocity_tol=SLIP_TOL,
+        heading=heading,
     )
     return b.finalize(dtype=dtype), nodes
 
@@ -117,6 +118,33 @@ def test_a_rod_sliding_along_its_axis_decelerates_at_mu_k_g(direction, mu, dtype
     x = state.positions()[0]
     np.testing.assert_allclose(x[:, 2] - nodes[:, 2], v0 * t - 0.5 * direction * mu * G * t * t, atol=tol * abs(v0) * t)
     assert np.abs(state.angular_velocities()[0]).max() <= tol
+
+
+@pytest.mark.parametrize("direction, mu", [(1.0, KINETIC[0]), (-1.0, KINETIC[1])], ids=["forward", "backward"])
+def test_with_a_heading_a_rod_sliding_across_its_axis_along_the_heading_decelerates_at_mu_k_g(direction, mu, dtype):
+    """The plane's ``heading`` option: forward and backward are taken along a lab direction, not the
+    element's tangent. A rod lying along z, sliding along x = the heading at 0.1 m/s, decelerates at
+    the forward (or backward) coefficient times g, not the sideways one it would get from its own
+    tangent, without rolling (the kinetic force along the heading gives no couple)."""
+    model, nodes = _warpworm_rod([0.0, -G, 0.0], dtype=dtype, heading=[2.0, 0.0, 0.0])
+    assert np.array_equal(model.plane.heading, [1.0, 0.0, 0.0])
+    v0 = 0.1 * direction
+    state, control = _start(model, velocity=[v0, 0.0, 0.0])
+    steps = 500
+    RodSolver(model, dt=DT).step(state, control, steps)
+    t = steps * DT
+    v = state.velocities()[0]
+    tol = 1e-9 if dtype == "float64" else 3e-3
+    np.testing.assert_allclose(v[:, 0], v0 - direction * mu * G * t, rtol=0, atol=tol * abs(v0))
+    assert np.abs(v[:, 1:]).max() <= tol * abs(v0)
+    assert np.abs(state.angular_velocities()[0]).max() <= tol
+
+
+def test_a_heading_along_the_normal_is_refused():
+    with pytest.raises(ValueError, match="heading must not be zero or along the plane's normal"):
+        _warpworm_rod([0.0, -G, 0.0], heading=[0.0, -3.0, 0.0])
+    with pytest.raises(ValueError, match="heading"):
+        _warpworm_rod([0.0, -G, 0.0], heading=[0.0, 0.0])
 
 
 def test_a_rod_pushed_along_its_axis_below_the_static_threshold_stays_put(dtype):
@@ -204,8 +232,9 @@ def test_a_rod_dropped_at_an_angle_with_friction_lands_as_in_pyelastica():
     assert error <= 1e-9 * displacement, error / displacement
 
 
-def _rod_with_everything(num_worlds, dtype):
-    """A rod lying on the plane with kinetic and static friction and a muscle-torque wave."""
+def _rod_with_everything(num_worlds, dtype, heading=None):
+    """A rod lying on the plane with kinetic and static friction and a muscle-torque wave (friction
+    along ``heading`` if given)."""
     nodes = straight_rod_nodes(L, N, start=np.array([0.0, RADIUS, 0.0]))
     b = RodAssemblyBuilder()
     rod = b.add_rod(nodes, radius=RADIUS, density=DENSITY, youngs_modulus=E, shear_modulus=E / 1.5, normal=[0, 1, 0])
@@ -227,17 +256,19 @@ def _rod_with_everything(num_worlds, dtype):
         kinetic_friction=KINETIC,
         static_friction=STATIC,
         slip_velocity_tol=SLIP_TOL,
+        heading=heading,
     )
     return b.finalize(num_worlds=num_worlds, dtype=dtype)
 
 
-def test_every_path_gives_the_same_bits_on_the_plane_and_a_nan_world_stays_apart(dtype):
+@pytest.mark.parametrize("heading", [None, (1.0, 0.0, 1.0)], ids=["tangent", "heading"])
+def test_every_path_gives_the_same_bits_on_the_plane_and_a_nan_world_stays_apart(dtype, heading):
     """Contact, kinetic and static friction and muscle torques: the per-rod path, the passes, the
     unfused passes and the one-launch episode kernel agree to the last bit on the CPU, with the
     wave's amplitude set per world; a world started with a NaN velocity goes non-finite alone."""
     runs = {}
     for path in ("per_rod", "passes", "passes_unfused", "episode"):
-        model = _rod_with_everything(3, dtype)
+        model = _rod_with_everything(3, dtype, heading)
         state, control = model.state(), model.control()
         base = model.host.torque_amplitude
         control.set_muscle_torques(amplitude=np.stack([base, 2.0 * base, 0.5 * base]))
@@ -254,7 +285,7 @@ def test_every_path_gives_the_same_bits_on_the_plane_and_a_nan_world_stays_apart
         assert state.nonfinite_worlds().tolist() == [False, True, False], path
     x = ref.positions()
     assert np.abs(x[0] - x[2]).max() > 1e-6  # the per-world amplitudes act
-    clean = _rod_with_everything(1, dtype)
+    clean = _rod_with_everything(1, dtype, heading)
     state, control = clean.state(), clean.control()
     RodSolver(clean, dt=DT, path="passes").step(state, control, 400)
     np.testing.assert_array_equal(state.positions()[0], x[0])

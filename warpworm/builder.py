@@ -57,6 +57,9 @@ class GroundPlane:
     slip_velocity_tol: float = 1.0e-4
     rods: frozenset | None = None
     surface_tol: float = 1.0e-4
+    heading: np.ndarray | None = None
+    """Unit lab direction that friction's forward/backward is taken along (None: each element's own
+    tangent, PyElastica's)."""
 
     @property
     def has_static_friction(self) -> bool:
@@ -218,6 +221,7 @@ class RodAssemblyBuilder:
         static_friction=(0.0, 0.0, 0.0),
         slip_velocity_tol: float = 1.0e-4,
         rods=None,
+        heading=None,
     ) -> None:
         """A ground plane through ``origin`` [m] with unit ``normal`` (normalised here) that the
         elements of ``rods`` (default: every rod) cannot pass: PyElastica 1.0's ``Plane`` with
@@ -232,7 +236,13 @@ class RodAssemblyBuilder:
         forward and backward along each element's tangent in the plane, sideways across it (rolling
         included). Kinetic friction mu_k |R| opposes the unit slip; static friction cancels the
         push along the tangent up to mu_s |R| and gives the no-slip rolling force across it, both
-        weighted by the slip function, 1 below ``slip_velocity_tol`` [m/s] and 0 above twice it."""
+        weighted by the slip function, 1 below ``slip_velocity_tol`` [m/s] and 0 above twice it.
+
+        ``heading``: a lab direction (normalised here, not along ``normal``); where given, forward
+        and backward are taken along it, projected into the plane, for every element in contact
+        instead of along each element's own tangent, and sideways across it. A departure from
+        PyElastica, for bodies whose rods run off their direction of travel (the lattice worm's
+        helices cross its axis at ~50 degrees); the rolling slip keeps its formula."""
         if self._plane is not None:
             raise ValueError("the model already has a ground plane; a model takes one")
         o = _vector3(origin, "origin")
@@ -255,6 +265,13 @@ class RodAssemblyBuilder:
                 f"got {static_friction!r}"
             )
         tol = _positive(slip_velocity_tol, "slip_velocity_tol")
+        axis = None
+        if heading is not None:
+            axis = _vector3(heading, "heading")
+            in_plane = axis - (axis @ nrm) * nrm / length**2
+            if float(np.linalg.norm(in_plane)) <= 1e-9 * max(float(np.linalg.norm(axis)), 1e-300):
+                raise ValueError(f"heading must not be zero or along the plane's normal, got {heading!r}")
+            axis = axis / float(np.linalg.norm(axis))
         chosen = None
         if rods is not None:
             chosen = sorted({int(r) for r in rods})
@@ -269,6 +286,7 @@ class RodAssemblyBuilder:
             static_friction=mu_s,
             slip_velocity_tol=tol,
             rods=None if chosen is None else frozenset(chosen),
+            heading=axis,
         )
 
     def set_gravity(self, gravity) -> None:
@@ -703,6 +721,8 @@ class RodAssemblyBuilder:
             cols["elem_volume"].append(np.pi * r**2 * lh)
             in_contact = self._plane is not None and (self._plane.rods is None or index in self._plane.rods)
             cols["elem_contact"].append(np.full(n, int(in_contact), dtype=np.int32))
+            heading = self._plane.heading if in_contact else None
+            cols["elem_friction_axis"].append(np.zeros((n, 3)) if heading is None else np.tile(heading, (n, 1)))
             node0, el0, vor0 = node0 + n + 1, el0 + n, vor0 + n - 1
         out = {}
         for a in model_arrays(source="rods"):
