@@ -282,6 +282,37 @@ class Model:
     default_force_ceilings: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     plane: object | None = None
     """The ground plane (:class:`warpworm.builder.GroundPlane`), or None."""
+    start_pose: tuple | None = field(default=None, repr=False)
+    """Device arrays ``(x (N,) vec3, Q (E,) mat33)`` that new states and resets start from
+    (:meth:`set_start_pose`); None: the rest configuration ``arrays.x_rest`` / ``arrays.Q_rest``."""
+
+    def set_start_pose(self, positions, directors) -> None:
+        """Start every new :meth:`state` and every :meth:`reset_worlds` from ``positions``
+        ``(nodes, 3)`` [m] and ``directors`` ``(elements, 3, 3)`` at rest (zero velocities), e.g. a
+        pose settled under gravity on the ground plane, instead of the rest configuration. The rest
+        shape (strains, clamps) is unchanged. ``None, None``: back to the rest configuration."""
+        if positions is None and directors is None:
+            self.start_pose = None
+            return
+        x = np.asarray(positions, dtype=np.float64)
+        Q = np.asarray(directors, dtype=np.float64)
+        if x.shape != (self.node_count, 3) or Q.shape != (self.element_count, 3, 3):
+            raise ValueError(
+                f"start pose: positions must be ({self.node_count}, 3) and directors ({self.element_count}, 3, 3), "
+                f"got {x.shape} and {Q.shape}"
+            )
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(Q))):
+            raise ValueError("start pose: positions and directors must be finite")
+        t = self.types
+        self.start_pose = (
+            wp.array(x.astype(self.np_dtype), dtype=t.vec3, device=self.device),
+            wp.array(Q.astype(self.np_dtype), dtype=t.mat33, device=self.device),
+        )
+
+    def _start_arrays(self) -> tuple:
+        if self.start_pose is not None:
+            return self.start_pose
+        return self.arrays.x_rest, self.arrays.Q_rest
 
     @property
     def muscle_count(self) -> int:
@@ -309,12 +340,16 @@ class Model:
         return wp.array(np.ascontiguousarray(tiled), dtype=dtype, device=self.device)
 
     def state(self) -> State:
-        """A new state at rest in the initial configuration, in every world."""
+        """A new state at rest in the initial configuration (or the :meth:`set_start_pose`), in every world."""
         t = self.types
+        if self.start_pose is None:
+            x0, Q0 = self.host.x_rest, self.host.Q_rest
+        else:
+            x0, Q0 = (p.numpy() for p in self.start_pose)
         return State(
-            x=self._tile(self.host.x_rest, t.vec3),
+            x=self._tile(x0, t.vec3),
             v=wp.zeros((self.num_worlds, self.node_count), dtype=t.vec3, device=self.device),
-            Q=self._tile(self.host.Q_rest, t.mat33),
+            Q=self._tile(Q0, t.mat33),
             omega=wp.zeros((self.num_worlds, self.element_count), dtype=t.vec3, device=self.device),
             nonfinite=wp.zeros(self.num_worlds, dtype=wp.int32, device=self.device),
             muscle_strain_max=wp.zeros((self.num_worlds, self.muscle_count), dtype=t.scalar, device=self.device),
@@ -336,10 +371,10 @@ class Model:
 
     def reset_worlds(self, state: State, mask: wp.array) -> None:
         """Put the worlds with ``mask[w] != 0`` (int32 device array ``(W,)``) back at rest in
-        the initial configuration, with a fresh muscle-strain record and a cleared non-finite
-        flag; the other worlds are not touched. No host round trip (graph-capturable)."""
+        the initial configuration (or the :meth:`set_start_pose`), with a fresh muscle-strain
+        record and a cleared non-finite flag; the other worlds are not touched. No host round
+        trip (graph-capturable)."""
         k = all_kernels(self.dtype).episode
-        a = self.arrays
         width = max(self.node_count, self.element_count, self.muscle_count)
         wp.launch(
             k.reset_worlds,
@@ -347,8 +382,7 @@ class Model:
             device=self.device,
             inputs=[
                 mask,
-                a.x_rest,
-                a.Q_rest,
+                *self._start_arrays(),
                 state.x,
                 state.v,
                 state.Q,

@@ -52,8 +52,14 @@ def asset_path(name: str) -> Path:
     raise FileNotFoundError(f"asset {name!r} not found beside {here}")
 
 
-_SECTION_PREFIXES = {"structure": "structure_", "muscle": "muscle_", "targets": "target_", "connections": "connection_"}
-_RENAMES = {"muscle_force_ceiling": "force_ceiling", "muscle_layout": "muscle_pairs"}
+_SECTION_PREFIXES = {
+    "structure": "structure_",
+    "muscle": "muscle_",
+    "targets": "target_",
+    "connections": "connection_",
+    "ground": "ground_",
+}
+_RENAMES = {"muscle_force_ceiling": "force_ceiling", "muscle_layout": "muscle_pairs", "ground_plane": "ground"}
 
 
 def toml_field_name(section: str, key: str) -> str:
@@ -111,6 +117,28 @@ class LatticeWormConfig:
     """Muscle fatigue, when switched on: tau_r [s], a resting muscle recovers as 1 - (1 - f) exp(-t / tau_r)."""
     rest_interval: float = 1.0
     """Muscle fatigue, when switched on: the rest between two episodes of the task [s]."""
+    lying: bool = False
+    """Lay the worm on its side: its axis along +x (the heading), up +z, its lowest helix surface
+    touching z = 0 (False: upright, axis +z, the reach task's)."""
+    ground: bool = False
+    """A ground plane z = 0 (normal +z) under every rod, with the ``ground_*`` contact and friction
+    below (PyElastica's ``RodPlaneContactWithAnisotropicFriction``)."""
+    ground_stiffness: float = 1.0
+    """The plane's contact stiffness k [N/m] (per element, on its penetration)."""
+    ground_damping: float = 0.0
+    """The plane's contact damping nu [N s/m] (per element, on its velocity into the plane)."""
+    ground_kinetic_friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Kinetic friction coefficients (forward, backward, sideways)."""
+    ground_static_friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Static friction coefficients (forward, backward, sideways)."""
+    ground_slip_velocity_tol: float = 1.0e-6
+    """Slip speed below which friction fades into its static part [m/s]."""
+    settle_time: float = 0.0
+    """Time the worm settles under gravity at zero activation before its episodes start [s]
+    (:func:`warpworm.crawl.settled_pose`; 0: episodes start from the rest shape)."""
+    ground_friction_heading: bool = True
+    """Take forward/backward along the worm's heading (+x when lying) instead of each element's
+    tangent (:meth:`~warpworm.RodAssemblyBuilder.add_ground_plane`'s ``heading``)."""
     sources: dict = field(default_factory=dict, compare=False, repr=False)
     """Per field: (unit, source, note) as read from the TOML file."""
 
@@ -148,6 +176,15 @@ class LatticeWormConfig:
             "fatigue_time",
             "recovery_time",
             "rest_interval",
+            "lying",
+            "ground",
+            "ground_stiffness",
+            "ground_damping",
+            "ground_kinetic_friction",
+            "ground_static_friction",
+            "ground_slip_velocity_tol",
+            "ground_friction_heading",
+            "settle_time",
         }
         missing = known - set(values) - optional
         if missing:
@@ -218,6 +255,7 @@ class LatticeWormConfig:
             "target_z_near",
             "target_z_far",
             "rest_interval",
+            "settle_time",
         )
         for name in non_negative:
             v = getattr(self, name)
@@ -240,6 +278,19 @@ class LatticeWormConfig:
             raise ValueError(f"structure_elements must be >= {self.levels - 1} (one per segment between levels)")
         if 2 * self.structure_radius >= self.diameter:
             raise ValueError("structure_radius must be smaller than the worm's radius (diameter / 2)")
+        for name in ("ground_stiffness", "ground_damping"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be >= 0 and finite, got {v!r}")
+        if not (math.isfinite(self.ground_slip_velocity_tol) and self.ground_slip_velocity_tol > 0):
+            tol = self.ground_slip_velocity_tol
+            raise ValueError(f"ground_slip_velocity_tol must be a positive speed [m/s], got {tol!r}")
+        for name in ("ground_kinetic_friction", "ground_static_friction"):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(math.isfinite(m) and m >= 0 for m in v):
+                raise ValueError(f"{name} must be three coefficients >= 0 (forward, backward, sideways), got {v!r}")
+        if self.ground and not self.lying:
+            raise ValueError("ground needs lying = true: the plane z = 0 lies under the worm on its side")
         if len(self.gravity) != 3 or not all(math.isfinite(g) for g in self.gravity):
             raise ValueError(f"gravity must be three finite numbers [m/s^2], got {self.gravity!r}")
         if self.muscle_pairs is not None:
@@ -259,8 +310,9 @@ def _normalise(values: dict) -> dict:
     for name in ("helices_per_hand", "structure_elements", "muscle_elements"):
         if name in out and isinstance(out[name], float) and out[name].is_integer():
             out[name] = int(out[name])
-    if "gravity" in out:
-        out["gravity"] = tuple(float(g) for g in out["gravity"])
+    for name in ("gravity", "ground_kinetic_friction", "ground_static_friction"):
+        if name in out:
+            out[name] = tuple(float(g) for g in out[name])
     if out.get("muscle_pairs") is not None:
         out["muscle_pairs"] = tuple(tuple(p) for p in out["muscle_pairs"])
     for name, v in list(out.items()):
@@ -408,9 +460,25 @@ def _radial_directors(nodes: np.ndarray) -> np.ndarray:
     return np.stack([d1, np.cross(d3, d1), d3], axis=1)
 
 
+LYING_ROTATION = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+"""The rotation that lays the worm on its side (``lying``): its axis +z onto +x, its x onto -z."""
+LYING_HEADING = np.array([1.0, 0.0, 0.0])
+"""The lying worm's heading (its axis, base to top) [lab]."""
+
+
+def worm_pose(config: LatticeWormConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, offset)``: a point p of the worm as built (axis +z, base at z = 0) sits at
+    ``R p + offset`` [m]. Upright: the identity. Lying: :data:`LYING_ROTATION`, lifted so that the
+    lowest helix surface touches z = 0."""
+    if not config.lying:
+        return np.eye(3), np.zeros(3)
+    return LYING_ROTATION, np.array([0.0, 0.0, 0.5 * config.diameter + config.structure_radius])
+
+
 def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder, dict]:
     """A builder holding the worm described by ``config``, and the parts' bookkeeping."""
     c = config
+    rotation, offset = worm_pose(c)
     H, L, N = c.helices_per_hand, c.levels, c.structure_elements
     R, h = 0.5 * c.diameter, c.height
     level_node = c.level_nodes
@@ -434,8 +502,10 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
     right, left, nodes = [], [], {}
     for hand, rods in ((True, right), (False, left)):
         for i in range(H):
-            x = _helix(R, h, c.turns, N, hand, 2.0 * np.pi * i / H, z)
-            rod = b.add_rod(x, directors=_radial_directors(x), name=f"{'right' if hand else 'left'}{i}", **structure)
+            x0 = _helix(R, h, c.turns, N, hand, 2.0 * np.pi * i / H, z)
+            x = x0 @ rotation.T + offset
+            directors = _radial_directors(x0) @ rotation.T
+            rod = b.add_rod(x, directors=directors, name=f"{'right' if hand else 'left'}{i}", **structure)
             if c.clamp_base:
                 b.clamp_end(rod, 0)
             rods.append(rod)
@@ -459,9 +529,10 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
             raise ValueError(f"muscle_pairs[{k}] = {(ja, jb)}: the junctions are too close for a muscle")
         s = np.linspace(0.0, 1.0, c.muscle_elements + 1)[:, None]
         x = xa[None, :] * (1.0 - s) + xb[None, :] * s
+        x0 = (x - offset) @ rotation  # the chord in the worm's own frame, for its radial directors
         rod = b.add_rod(
             x,
-            directors=_radial_directors(x),
+            directors=_radial_directors(x0) @ rotation.T,
             radius=c.muscle_radius,
             density=c.muscle_density,
             youngs_modulus=c.muscle_youngs_modulus,
@@ -475,6 +546,17 @@ def lattice_worm_builder(config: LatticeWormConfig) -> tuple[RodAssemblyBuilder,
         same_level = A["level"] if A["level"] == B["level"] else -1
         muscles.append(
             dict(index=k, level=same_level, position_index=A["position_index"], junction_a=ja, junction_b=jb, rod=rod)
+        )
+    if c.ground:
+        b.add_ground_plane(
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+            stiffness=c.ground_stiffness,
+            damping=c.ground_damping,
+            kinetic_friction=c.ground_kinetic_friction,
+            static_friction=c.ground_static_friction,
+            slip_velocity_tol=c.ground_slip_velocity_tol,
+            heading=LYING_HEADING if c.ground_friction_heading else None,
         )
     return b, dict(right=right, left=left, junctions=junctions, muscles=muscles)
 
