@@ -89,25 +89,37 @@ def build_parser() -> argparse.ArgumentParser:
     worm.add_argument("--dtype", default="float32", choices=["float32", "float64"], help="precision (default float32)")
     worm.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     _add_snake(sub, common)
-    tr = sub.add_parser("train", parents=[common], help="train the paper's PPO agent on the reaching task")
+    tr = sub.add_parser("train", parents=[common], help="train a PPO agent: the paper's reaching task, or --task crawl")
     # defaults are None where the flag sets a RunConfig field: a --resume compares only what is given
-    tr.add_argument("--corner", type=int, default=None, help="target corner 1-8 (default 8)")
+    tr.add_argument(
+        "--task",
+        default=None,
+        choices=["reach", "crawl"],
+        help="reach: the paper's task, one target corner (default); crawl: the worm on the ground, "
+        "rewarded for the distance it crawls forward (warpworm/LatticeWormCrawl-v0; defaults: 3,000 "
+        "episodes of K = 10 actions of 0.1 s, PPO n_steps = 20)",
+    )
+    tr.add_argument("--corner", type=int, default=None, help="reach: target corner 1-8 (default 8)")
     tr.add_argument(
         "--adaptive", action=argparse.BooleanOptionalAction, default=None, help="muscle adaptation on/off (default on)"
     )
     tr.add_argument("--seed", type=int, default=None, help="PPO and env seed (default 0)")
-    tr.add_argument("--episodes", type=int, default=None, help="episodes in all (default 8,500, the paper's)")
+    tr.add_argument(
+        "--episodes", type=int, default=None, help="episodes in all (default 8,500, the paper's; crawl: 3,000)"
+    )
     tr.add_argument("--num-envs", type=int, default=None, help="worms stepped together for this agent (default 1)")
     tr.add_argument(
         "--device", default=None, help='simulation device, "cpu" or "cuda:0" (default cpu; on a --resume: the run\'s)'
     )
     tr.add_argument("--dtype", default=None, choices=["float32", "float64"], help="precision (default float32)")
-    tr.add_argument("--control-steps", type=int, default=None, help="actions per episode (default 1, the paper's)")
+    tr.add_argument(
+        "--control-steps", type=int, default=None, help="actions per episode (default 1, the paper's; crawl: 10)"
+    )
     tr.add_argument(
         "--episode-duration",
         type=float,
         default=None,
-        help="T [s] an episode's activation is held (default: the worm config's, 0.35 s)",
+        help="T [s] of an episode (default: the worm config's, 0.35 s; crawl: 1.0 s)",
     )
     tr.add_argument(
         "--normalize",
@@ -207,18 +219,35 @@ def build_parser() -> argparse.ArgumentParser:
         "study",
         parents=[common],
         help="the paper's study: corners x {adaptive, non-adaptive} x seeds PPO agents, "
-        "all worms in one batched simulation",
+        "all worms in one batched simulation; --task crawl: adaptive vs fixed muscles over seeds on the "
+        "crawl task, each agent its own run; corners do not apply",
     )
     # defaults are None where the flag sets a StudyConfig field: a --resume compares only what is given
+    st.add_argument(
+        "--task",
+        default=None,
+        choices=["reach", "crawl"],
+        help="reach: the paper's study, corners x modes x seeds in one batched lockstep simulation (default); "
+        "crawl: modes x seeds on the crawl task (warpworm/LatticeWormCrawl-v0), each agent its own run "
+        "(warpworm train --task crawl, one after another, in OUT/agents/<adaptive|fixed>-seed<s>/); corners "
+        "do not apply, and the reach-only flags (--corners, --workers, --atrophy, --fatigue, --worm-config, "
+        "--reward-distance-unit, --backend, --ray-address, --shards) are refused. Defaults: 3 seeds from 101, "
+        "both modes, 3,000 episodes; OUT/results.md, summary.json, distance_per_episode.png, ceilings.png. "
+        "A --resume of a crawl study needs no --task",
+    )
     st.add_argument("--corners", default=None, help="comma-separated corners (default all 8: 1,2,3,4,5,6,7,8)")
     st.add_argument(
-        "--adaptive", default=None, choices=["both", "adaptive", "fixed"], help="muscle modes (default both)"
+        "--adaptive",
+        "--modes",
+        default=None,
+        choices=["both", "adaptive", "fixed"],
+        help="muscle modes (default both)",
     )
     st.add_argument(
         "--seeds",
         type=int,
         default=None,
-        help="seeds per corner and mode (default 5: --first-seed .. --first-seed + 4)",
+        help="seeds per corner and mode (default 5: --first-seed .. --first-seed + 4; crawl: 3)",
     )
     st.add_argument(
         "--first-seed",
@@ -227,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the first PPO seed (default 101, the paper's; e.g. 103 with --seeds 2 adds seeds "
         "103 and 104 to a study of seeds 101 and 102)",
     )
-    st.add_argument("--episodes", type=int, default=None, help="episodes per agent (default 8,500)")
+    st.add_argument("--episodes", type=int, default=None, help="episodes per agent (default 8,500; crawl: 3,000)")
     st.add_argument("--device", default=None, help="simulation device (default cpu; on a --resume: the study's)")
     st.add_argument("--dtype", default=None, choices=["float32", "float64"], help="precision (default float32)")
     st.add_argument(
@@ -236,7 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["sb3", "batched"],
         help="sb3: each agent SB3's own PPO in --workers processes (the reference; default); batched: "
         "all agents' PPO in this process as batched tensor ops (SB3's update for update; on the "
-        "study's CUDA device with --device cuda:N)",
+        "study's CUDA device with --device cuda:N); crawl: each agent's run's learner, as warpworm train --learner",
     )
     st.add_argument(
         "--workers", type=int, default=None, help="agent processes of the sb3 learner (default 0: one per core)"
@@ -271,7 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="u [m] of the reward's distance term -(n/u)^2 (default 1: the paper's -n^2 in metres; "
         "0.001 gives it a slope inside each reward tier, beyond the paper)",
     )
-    st.add_argument("--out", default="runs/study", help="run directory (default runs/study)")
+    st.add_argument("--out", default=None, help="run directory (default runs/study; --task crawl: runs/study-crawl)")
     st.add_argument(
         "--resume",
         action="store_true",
@@ -462,6 +491,10 @@ def _run(args: argparse.Namespace) -> int:
             for path in make_all(args.run, agent=args.agent, device=args.device):
                 print(path)
             return 0
+        if args.task == "crawl":
+            from .study.crawl import run_from_cli
+
+            return run_from_cli(args)
         from .study import StudyConfig, run_study
         from .study.runner import counted, resume_study_config
 
@@ -530,9 +563,14 @@ def _run(args: argparse.Namespace) -> int:
 
         if args.command == "eval":
             res = training.evaluate(args.run, args.episodes, device=args.device)
+            crawl = training.stored_run_config(args.run)["task"] == "crawl"
             print(
                 f"{args.run}: {res['episodes']} episodes, reward {res['mean_reward']:.4f} +- {res['std_reward']:.4f}, "
-                f"distance {res['mean_distance_mm']:.3f} mm, success {100 * res['success_rate']:.0f}%"
+                + (
+                    f"distance crawled {res['mean_distance_mm']:.3f} mm per episode"
+                    if crawl
+                    else f"distance {res['mean_distance_mm']:.3f} mm, success {100 * res['success_rate']:.0f}%"
+                )
             )
             return 0
         given = _train_settings(args)
@@ -541,10 +579,16 @@ def _run(args: argparse.Namespace) -> int:
         if args.out is None:
             _check_new_run_dir(out, "run", "run.json")
         summary = training.train(cfg, out, resume=args.resume, progress=not args.no_progress)
+        crawled = (
+            f"; distance crawled per episode, mean of the first 100 {summary['first100_mean_distance_mm']:.3f} mm, "
+            f"last 100 {summary['last100_mean_distance_mm']:.3f} mm"
+            if cfg.task == "crawl" and summary.get("last100_mean_distance_mm") is not None
+            else ""
+        )
         print(
             f"run {out}: {summary['episodes']} episodes in {summary['wall_s']:.0f} s; mean reward first 100 "
             f"{summary['first100_mean_reward']:.3f}, last 100 {summary['last100_mean_reward']:.3f}; best distance "
-            f"{summary['best_distance_mm']:.3f} mm"
+            f"{summary['best_distance_mm']:.3f} mm{crawled}"
         )
         if summary["learner"] == "batched":
             print(
@@ -577,6 +621,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 _TRAIN_FIELDS = dict(
+    task="task",
     corner="corner",
     adaptive="adaptive",
     seed="seed",
@@ -1090,6 +1135,8 @@ def _check_train(args) -> None:
     _at_least(args.episodes, 1, "--episodes")
     if args.corner is not None:
         _check_corner(args.corner)
+        if args.task == "crawl":
+            raise ValueError("--corner: the crawl task has no targets (corners are the reach task's)")
     _at_least(args.num_envs, 1, "--num-envs")
     _at_least(args.control_steps, 1, "--control-steps")
     _at_least(args.checkpoint_every, 1, "--checkpoint-every")
@@ -1154,6 +1201,13 @@ def _check_record(args) -> None:
 
 
 def _check_study(args) -> None:
+    from .study import crawl
+
+    if args.out is None:
+        args.out = crawl.DEFAULT_OUT if args.task == "crawl" else "runs/study"
+    args.task = crawl.cli_task(args)  # --task, or a --resume's study.json
+    if args.task == "crawl":
+        return crawl.check_cli_args(args)
     if args.corners is not None:
         _corner_list(args.corners)
     _at_least(args.seeds, 1, "--seeds")

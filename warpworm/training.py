@@ -80,19 +80,32 @@ LEARNERS = ("sb3", "batched")
 _MINI_BATCH_WARNING = r"You have specified a mini-batch size of \d+, but because the `RolloutBuffer` is of size"
 
 
+TASKS = ("reach", "crawl")
+TASK_DEFAULTS = {
+    "reach": dict(episodes=8500, control_steps=1, n_steps=2),
+    "crawl": dict(episodes=3000, control_steps=10, n_steps=20),
+}
+"""Per task, the settings a run takes when they are not given. reach: the paper's agent (8,500
+one-action episodes, SB3's PPO with ``n_steps=2``). crawl: K = 10 actions per episode
+(:data:`~warpworm.task.crawl_env.DEFAULT_CONTROL_STEPS`), ``n_steps = 2 K`` so that PPO updates
+after every two episodes as the paper's agent does, and 3,000 episodes (30,000 actions)."""
+
+
 @dataclass
 class RunConfig:
-    """Settings of one training run (defaults: the paper's agent)."""
+    """Settings of one training run (defaults: the paper's agent; ``None``: the task's default,
+    :data:`TASK_DEFAULTS`)."""
 
     corner: int = 8
+    """reach: the target corner 1-8 (crawl: not used)."""
     adaptive: bool = True
     seed: int = 0
-    episodes: int = 8500
+    episodes: int | None = None
     """Episodes in all (over all envs)."""
     num_envs: int = 1
     device: str = "cpu"
     dtype: str = "float32"
-    control_steps: int = 1
+    control_steps: int | None = None
     episode_duration: float | None = None
     normalize: bool = False
     """Wrap the env in SB3's VecNormalize (observations and rewards); the paper did not."""
@@ -103,7 +116,7 @@ class RunConfig:
     the current policy and ceilings, written to ``recordings/episode_<n>.rrd`` (and ``.usdc``)."""
     record_formats: str = "rrd"
     policy_device: str = "cpu"
-    n_steps: int = 2
+    n_steps: int | None = None
     torch_threads: int = 1
     """CPU threads for the policy (1: fastest for the paper's small MLP, and bitwise reproducible --
     the same as a study's agent processes)."""
@@ -114,8 +127,19 @@ class RunConfig:
     learner: str = "sb3"
     """``"sb3"``: SB3's ``PPO.learn`` (the reference); ``"batched"``: :class:`~warpworm.learners.BatchedPPO`
     with one agent (the same PPO; CUDA graphs and the policy on the GPU when ``device`` is CUDA)."""
+    task: str = "reach"
+    """``"reach"``: the paper's reaching task (:class:`~warpworm.task.WormReachVectorEnv`);
+    ``"crawl"``: the crawling worm (:class:`~warpworm.task.crawl_env.WormCrawlVectorEnv`)."""
+
+    def __post_init__(self) -> None:
+        if self.task in TASK_DEFAULTS:
+            for name, value in TASK_DEFAULTS[self.task].items():
+                if getattr(self, name) is None:
+                    setattr(self, name, value)
 
     def validate(self) -> "RunConfig":
+        if self.task not in TASKS:
+            raise ValueError(f"task must be one of {', '.join(TASKS)}, got {self.task!r}")
         if not 1 <= self.corner <= 8:
             raise ValueError(f"corner must be 1..8, got {self.corner}")
         for name in ("episodes", "num_envs", "control_steps", "checkpoint_every", "n_steps"):
@@ -149,7 +173,8 @@ def load_run_config(run_dir: str | Path, **given) -> RunConfig:
 
 
 def default_run_dir(cfg: RunConfig) -> Path:
-    return Path("runs") / f"corner{cfg.corner}-{'adaptive' if cfg.adaptive else 'fixed'}-seed{cfg.seed}"
+    where = f"corner{cfg.corner}" if cfg.task == "reach" else cfg.task
+    return Path("runs") / f"{where}-{'adaptive' if cfg.adaptive else 'fixed'}-seed{cfg.seed}"
 
 
 def _csv_header(muscles: int) -> list[str]:
@@ -159,14 +184,12 @@ def _csv_header(muscles: int) -> list[str]:
     return cols
 
 
-def _make_env(cfg: RunConfig):
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
-    env = WormReachVectorEnv(
-        cfg.num_envs,
-        targets=cfg.corner,
-        adaptive=cfg.adaptive,
-        device=cfg.device,
+def task_env(cfg: RunConfig, *, num_envs: int | None = None, adaptive: bool | None = None, device: str | None = None):
+    """The vector env of ``cfg``'s task with its settings (``num_envs``, ``adaptive``, ``device``:
+    other values than the run's, e.g. one worm without adaptation for an evaluation)."""
+    kwargs = dict(
+        adaptive=cfg.adaptive if adaptive is None else adaptive,
+        device=cfg.device if device is None else device,
         dtype=cfg.dtype,
         control_steps=cfg.control_steps,
         episode_duration=cfg.episode_duration,
@@ -174,6 +197,25 @@ def _make_env(cfg: RunConfig):
         atrophy=cfg.atrophy,
         fatigue=cfg.fatigue,
     )
+    n = cfg.num_envs if num_envs is None else num_envs
+    if cfg.task == "crawl":
+        from .task.crawl_env import WormCrawlVectorEnv
+
+        return WormCrawlVectorEnv(n, **kwargs)
+    return WormReachVectorEnv(n, targets=cfg.corner, **kwargs)
+
+
+def _tensorboard_dir(run_dir: Path) -> str | None:
+    """``run_dir/tb`` where the tensorboard package is installed (SB3 needs it to log there), else None."""
+    import importlib.util
+
+    return str(run_dir / "tb") if importlib.util.find_spec("tensorboard") is not None else None
+
+
+def _make_env(cfg: RunConfig):
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    env = task_env(cfg)
     venv = VecMonitor(SB3WormVecEnv(env))
     if cfg.normalize:
         venv = VecNormalize(venv)
@@ -269,7 +311,8 @@ class _EpisodeLog:
         if progress:
             from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=cfg.episodes, initial=start, unit="episode", desc=f"corner {cfg.corner}")
+            desc = f"corner {cfg.corner}" if cfg.task == "reach" else cfg.task
+            self.bar = tqdm(total=cfg.episodes, initial=start, unit="episode", desc=desc)
 
     @property
     def full(self) -> bool:
@@ -283,7 +326,7 @@ class _EpisodeLog:
             int(env_index),
             f"{info['reward']:.17g}",
             f"{info['distance']:.17g}",
-            int(info["success_tier"]),
+            int(info.get("success_tier", 0)),
             int(info["unstable"]),
         ]
         for key in ("lambda", "activation", "strain", "force"):
@@ -294,7 +337,8 @@ class _EpisodeLog:
         logger.record_mean("episode/reward", float(info["reward"]))
         if np.isfinite(info["distance"]):
             logger.record_mean("episode/distance_mm", 1e3 * float(info["distance"]))
-        logger.record_mean("episode/success", float(info["success_tier"] == 2))
+        if "success_tier" in info:
+            logger.record_mean("episode/success", float(info["success_tier"] == 2))
         if self.bar is not None:
             self.bar.update(1)
             self.bar.set_postfix(reward50=f"{np.mean(self.rewards[-50:]):.3f}")
@@ -333,16 +377,7 @@ class _Recorder:
 
         cfg = self.cfg
         if self.env is None:
-            self.env = WormReachVectorEnv(
-                1,
-                targets=cfg.corner,
-                adaptive=False,
-                device=cfg.device,
-                dtype=cfg.dtype,
-                control_steps=cfg.control_steps,
-                episode_duration=cfg.episode_duration,
-                fatigue=cfg.fatigue,
-            )
+            self.env = task_env(dataclasses.replace(cfg, atrophy=False), num_envs=1, adaptive=False)
         now = train_env.get_state()
         self.env.set_state({k: now[k][:1] for k in ("ceilings", "prev_action", "capacity") if k in now})
         traj = record_rollout(
@@ -445,7 +480,7 @@ def _learn_sb3(
             inner, venv = venv.venv, ckpt.vecnormalize
             venv.set_venv(inner)
         model = PPO.load(
-            io.BytesIO(ckpt.model_zip), env=venv, device=cfg.policy_device, tensorboard_log=str(run_dir / "tb")
+            io.BytesIO(ckpt.model_zip), env=venv, device=cfg.policy_device, tensorboard_log=_tensorboard_dir(run_dir)
         )
         set_random_seed(cfg.seed + log.episodes)
     else:
@@ -459,7 +494,7 @@ def _learn_sb3(
                 n_steps=cfg.n_steps,
                 seed=cfg.seed,
                 device=cfg.policy_device,
-                tensorboard_log=str(run_dir / "tb"),
+                tensorboard_log=_tensorboard_dir(run_dir),
                 verbose=0,
             )
 
@@ -529,7 +564,7 @@ def _learn_batched(
     # as SB3's learn resets SB3WormVecEnv: seeded by PPO(seed=...) at the start, unseeded after PPO.load
     obs, _ = env.reset(seed=cfg.seed if ckpt is None else None, options={"keep_muscles": True})
     learner.reset(obs)
-    logger = configure_logger(0, str(run_dir / "tb"), "batched", ckpt is None)
+    logger = configure_logger(0, _tensorboard_dir(run_dir), "batched", ckpt is None)
     timing = dict(simulate_s=0.0, learner_s=0.0, io_s=0.0)
 
     def save_learner(stem: Path) -> None:
@@ -583,14 +618,26 @@ def summarize(run_dir: str | Path) -> dict:
     r, d = ep["reward"], ep["distance_m"]
     k = min(100, len(r))
     finite = np.isfinite(d)
-    return dict(
+    crawl = stored_run_config(run_dir)["task"] == "crawl"
+    out = dict(
         episodes=int(len(r)),
         first100_mean_reward=float(r[:k].mean()) if k else None,
         last100_mean_reward=float(r[-k:].mean()) if k else None,
-        last100_success_rate=float((ep["success_tier"][-k:] == 2).mean()) if k else None,
-        best_distance_mm=float(1e3 * d[finite].min()) if finite.any() else None,
         unstable_fraction=float(ep["unstable"].mean()) if k else None,
     )
+    if crawl:  # distance travelled forward: the farther the better
+        last = d[-k:][np.isfinite(d[-k:])]
+        out.update(
+            best_distance_mm=float(1e3 * d[finite].max()) if finite.any() else None,
+            first100_mean_distance_mm=float(1e3 * np.nanmean(d[:k])) if k and finite[:k].any() else None,
+            last100_mean_distance_mm=float(1e3 * last.mean()) if last.size else None,
+        )
+    else:  # distance to the target: the nearer the better
+        out.update(
+            last100_success_rate=float((ep["success_tier"][-k:] == 2).mean()) if k else None,
+            best_distance_mm=float(1e3 * d[finite].min()) if finite.any() else None,
+        )
+    return out
 
 
 def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: bool | None = None):
@@ -603,18 +650,7 @@ def load_policy(run_dir: str | Path, *, device: str | None = None, adaptive: boo
     if not (run_dir / "model.zip").exists():
         raise FileNotFoundError(f"{run_dir}: no trained model (model.zip missing)")
     cfg = load_run_config(run_dir)
-    env = WormReachVectorEnv(
-        cfg.num_envs,
-        targets=cfg.corner,
-        adaptive=cfg.adaptive if adaptive is None else adaptive,
-        device=device or cfg.device,
-        dtype=cfg.dtype,
-        control_steps=cfg.control_steps,
-        episode_duration=cfg.episode_duration,
-        seed=cfg.seed,
-        atrophy=cfg.atrophy,
-        fatigue=cfg.fatigue,
-    )
+    env = task_env(cfg, adaptive=adaptive, device=device or cfg.device)
     final = np.load(run_dir / "final_state.npz", allow_pickle=False)
     env.set_state({k: final[k] for k in ("ceilings", "prev_action", "capacity") if k in final.files})
     model = PPO.load(str(run_dir / "model.zip"), device="cpu")

@@ -22,6 +22,7 @@ from .errors import ResumeMismatch
 
 EXPERIMENT = {
     "RunConfig": (
+        "task",
         "corner",
         "adaptive",
         "seed",
