@@ -221,6 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="the paper's study: corners x {adaptive, non-adaptive} x seeds PPO agents, "
         "all worms in one batched simulation; --task crawl: adaptive vs fixed muscles over seeds on the "
         "crawl task, each agent its own run; corners do not apply",
+        description="The paper's study (--task reach, the default): corners x {adaptive, non-adaptive} x seeds "
+        "PPO agents, all worms in one batched lockstep simulation. --task crawl: adaptive vs fixed muscles "
+        "over seeds on the crawl task; each agent its own run; corners do not apply.",
     )
     # defaults are None where the flag sets a StudyConfig field: a --resume compares only what is given
     st.add_argument(

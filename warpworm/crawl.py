@@ -45,7 +45,7 @@ def _settled(config: LatticeWormConfig, dtype: str, device: str) -> tuple[np.nda
     state, control = worm.model.state(), worm.model.control()
     steps = int(round(config.settle_time / config.dt))
     if steps:
-        worm.solver().step(state, control, steps)
+        crawl_solver(worm).step(state, control, steps)
     if state.nonfinite_worlds()[0]:
         raise FloatingPointError(f"the crawling worm went non-finite while settling for {config.settle_time} s")
     x, Q = state.positions()[0].astype(np.float64), state.directors()[0].astype(np.float64)
@@ -84,6 +84,20 @@ def build_crawling_worm(
     return worm
 
 
+def crawl_solver(worm: LatticeWorm, path: str | None = None, **kwargs):
+    """A :class:`~warpworm.RodSolver` of the crawling worm at its config's dt: on the one-launch
+    episode kernel wherever one world fits a block (on the CPU too, where it is the fastest path
+    for this worm, about 9x the per-rod path), else the device's path; ``path`` another."""
+    from .solver import choose_path
+
+    if path is None:
+        try:
+            path = choose_path(worm.model, "episode")[0]
+        except ValueError:  # one world does not fit a block's shared memory
+            path = None
+    return worm.solver(path=path, **kwargs)
+
+
 def junction_centroid(worm: LatticeWorm, positions: np.ndarray) -> np.ndarray:
     """Centroid of the junctions [m], ``(..., 3)``, from node positions ``(..., nodes, 3)``."""
     return worm.junction_points(positions).mean(axis=-2)
@@ -114,6 +128,7 @@ __all__ = [
     "body_heading",
     "build_crawling_worm",
     "crawl_config",
+    "crawl_solver",
     "junction_centroid",
     "settled_pose",
     "worm_frame",
