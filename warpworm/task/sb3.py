@@ -1,7 +1,9 @@
-"""Stable-Baselines3 adapter: :class:`SB3WormVecEnv` wraps a :class:`~warpworm.task.WormReachVectorEnv`
-as a ``stable_baselines3.common.vec_env.VecEnv``.
+"""Stable-Baselines3 adapter: :class:`SB3WormVecEnv` wraps a task's vector env
+(:class:`~warpworm.task.WormReachVectorEnv`, :class:`~warpworm.task.WormCrawlVectorEnv`) as a
+``stable_baselines3.common.vec_env.VecEnv``.
 
-- one device-to-host copy per step (the vector env's packed readback); observations stay float32;
+- the vector env's readback per step (the reach task's: one packed device-to-host copy); observations
+  stay float32;
 - SB3's conventions: ``dones = terminated | truncated``; for finished envs only, ``info
   ["terminal_observation"]`` (the last observation; the returned one already starts the next
   episode) and ``info["TimeLimit.truncated"]``, plus the episode record (``distance``,
@@ -18,6 +20,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
+from .crawl_env import WormCrawlVectorEnv
 from .vector_env import WormReachVectorEnv
 
 
@@ -59,11 +62,12 @@ def sb3_infos(infos: dict, terminated: np.ndarray, truncated: np.ndarray) -> lis
 
 
 class SB3WormVecEnv(VecEnv):
-    """The worms of one :class:`WormReachVectorEnv` as an SB3 ``VecEnv``."""
+    """The worms of one task's vector env (:class:`WormReachVectorEnv`, :class:`WormCrawlVectorEnv`)
+    as an SB3 ``VecEnv``."""
 
     render_mode = None
 
-    def __init__(self, env: WormReachVectorEnv):
+    def __init__(self, env: WormReachVectorEnv | WormCrawlVectorEnv):
         self.env = env
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
         self._actions: np.ndarray | None = None
@@ -71,7 +75,9 @@ class SB3WormVecEnv(VecEnv):
     def reset(self) -> np.ndarray:
         seed = self._seeds[0]
         obs, info = self.env.reset(seed=seed, options={"keep_muscles": True})
-        self.reset_infos = [{"target": info["target"][i]} for i in range(self.num_envs)]
+        self.reset_infos = [
+            {key: values[i] for key, values in info.items() if not key.startswith("_")} for i in range(self.num_envs)
+        ]
         self._reset_seeds()
         self._reset_options()
         return obs
