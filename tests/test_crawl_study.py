@@ -199,7 +199,8 @@ def test_the_command_line_runs_and_resumes_a_crawl_study(tmp_path, capfd):
     "words, needle",
     [
         (["--corners", "1,2"], "--corners: reach-study flag"),
-        (["--workers", "2"], "--workers"),
+        (["--workers", "0"], "--workers must be at least 1"),
+        (["--num-envs", "0"], "--num-envs must be at least 1"),
         (["--no-atrophy"], "--atrophy/--no-atrophy"),
         (["--fatigue"], "--fatigue"),
         (["--backend", "ray"], "--backend ray"),
@@ -214,6 +215,33 @@ def test_bad_flags_are_one_line_errors(tmp_path, capfd, words, needle):
     line = cli_refuses(capfd, "study", "--task", "crawl", *words, "--out", tmp_path / "S")
     assert needle in line
     assert not (tmp_path / "S").exists()
+
+
+def test_agents_in_parallel_processes_with_several_worms_each_give_the_same_records(study, tmp_path):
+    """--workers 2: the agents run in two processes at once, each exactly as a run of its own; with
+    --num-envs 2 each agent learns from two worms and its episodes count over both."""
+    out, _ = study
+    par = tmp_path / "P"
+    run_crawl_study(par, seeds=2, episodes=4, progress=False, workers=2, **SHORT)
+    for name in NAMES:
+        assert _csv(par / "agents" / name) == _csv(out / "agents" / name), name
+    wide = tmp_path / "W"
+    summary = run_crawl_study(wide, seeds=1, modes="adaptive", episodes=4, num_envs=2, progress=False, **SHORT)
+    run = json.loads((wide / "agents" / "adaptive-seed101" / "run.json").read_text())
+    assert run["num_envs"] == 2 and summary["agents"][0]["episodes"] == 4
+    assert sorted({int(r) for r in _envs(wide / "agents" / "adaptive-seed101")}) == [0, 1]
+    with pytest.raises(ValueError, match="num_envs"):
+        run_crawl_study(tmp_path / "X", num_envs=0, progress=False)
+
+
+def _envs(run: Path) -> list[str]:
+    with open(run / "episodes.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    return [r[rows[0].index("env")] for r in rows[1:]]
+
+
+def test_reach_study_refuses_num_envs(tmp_path, capfd):
+    assert "--num-envs" in cli_refuses(capfd, "study", "--num-envs", "2", "--out", tmp_path / "S")
 
 
 def test_a_study_folder_is_not_mixed_up(study, tmp_path, capfd):

@@ -232,8 +232,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["reach", "crawl"],
         help="reach: the paper's study, corners x modes x seeds in one batched lockstep simulation (default); "
         "crawl: modes x seeds on the crawl task (warpworm/LatticeWormCrawl-v0), each agent its own run "
-        "(warpworm train --task crawl, one after another, in OUT/agents/<adaptive|fixed>-seed<s>/); corners "
-        "do not apply, and the reach-only flags (--corners, --workers, --atrophy, --fatigue, --worm-config, "
+        "(warpworm train --task crawl, one after another or --workers at a time, with --num-envs worms each, in "
+        "OUT/agents/<adaptive|fixed>-seed<s>/); corners "
+        "do not apply, and the reach-only flags (--corners, --atrophy, --fatigue, --worm-config, "
         "--reward-distance-unit, --backend, --ray-address, --shards) are refused. Defaults: 3 seeds from 101, "
         "both modes, 3,000 episodes; OUT/results.md, summary.json, distance_per_episode.png, ceilings.png. "
         "A --resume of a crawl study needs no --task",
@@ -271,7 +272,17 @@ def build_parser() -> argparse.ArgumentParser:
         "study's CUDA device with --device cuda:N); crawl: each agent's run's learner, as warpworm train --learner",
     )
     st.add_argument(
-        "--workers", type=int, default=None, help="agent processes of the sb3 learner (default 0: one per core)"
+        "--workers",
+        type=int,
+        default=None,
+        help="agent processes of the sb3 learner (default 0: one per core); crawl: agent runs at the same "
+        "time, each in its own process (default 1)",
+    )
+    st.add_argument(
+        "--num-envs",
+        type=int,
+        default=None,
+        help="crawl: worms per agent, each with its own muscles, one PPO learning from all (default 1)",
     )
     st.add_argument(
         "--checkpoint-every", type=int, default=None, help="episodes between checkpoints (even; default 500)"
@@ -1211,6 +1222,8 @@ def _check_study(args) -> None:
     args.task = crawl.cli_task(args)  # --task, or a --resume's study.json
     if args.task == "crawl":
         return crawl.check_cli_args(args)
+    if args.num_envs is not None:
+        raise ValueError("--num-envs: worms per agent of the crawl study (--task crawl); a reach study has one each")
     if args.corners is not None:
         _corner_list(args.corners)
     _at_least(args.seeds, 1, "--seeds")

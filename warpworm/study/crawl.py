@@ -66,9 +66,19 @@ MODES = {"both": [True, False], "adaptive": [True], "fixed": [False]}
 COLOURS = {True: "#d62728", False: "#1f77b4"}
 FILES = ("results.md", "summary.json", "distance_per_episode.png", "ceilings.png")
 
-EXPERIMENT = ("seeds", "base_seed", "adaptive", "dtype", "learner", "episode_duration", "control_steps", "n_steps")
+EXPERIMENT = (
+    "seeds",
+    "base_seed",
+    "adaptive",
+    "dtype",
+    "learner",
+    "episode_duration",
+    "control_steps",
+    "n_steps",
+    "num_envs",
+)
 """Settings of a crawl study that a resume keeps."""
-CHANGEABLE = ("episodes", "device", "checkpoint_every")
+CHANGEABLE = ("episodes", "device", "checkpoint_every", "workers")
 """Settings of a crawl study that a resume may change."""
 _FLAGS = dict(
     seeds="--seeds",
@@ -82,10 +92,11 @@ _FLAGS = dict(
     episodes="--episodes",
     device="--device",
     checkpoint_every="--checkpoint-every",
+    num_envs="--num-envs",
+    workers="--workers",
 )
 REACH_ONLY = dict(
     corners="--corners",
-    workers="--workers",
     atrophy="--atrophy/--no-atrophy",
     fatigue="--fatigue/--no-fatigue",
     worm_config="--worm-config",
@@ -133,6 +144,11 @@ class CrawlStudyConfig:
     control_steps: int | None = None
     n_steps: int | None = None
     checkpoint_every: int = 500
+    num_envs: int = 1
+    """Worms per agent, each with its own muscles (adaptation per worm); the agent's PPO learns from
+    all of them, and its episodes count over all (as ``warpworm train --num-envs``)."""
+    workers: int = 1
+    """Agent runs at the same time, each in its own process (1: one after another here)."""
 
     def __post_init__(self) -> None:
         from ..training import TASK_DEFAULTS
@@ -144,7 +160,7 @@ class CrawlStudyConfig:
     def validate(self) -> "CrawlStudyConfig":
         from ..training import LEARNERS
 
-        for name in ("seeds", "episodes", "checkpoint_every"):
+        for name in ("seeds", "episodes", "checkpoint_every", "num_envs", "workers"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.base_seed < 0:
@@ -177,7 +193,7 @@ class CrawlStudyConfig:
             adaptive=bool(agent["adaptive"]),
             seed=int(agent["seed"]),
             episodes=int(self.episodes),
-            num_envs=1,
+            num_envs=int(self.num_envs),
             device=self.device,
             dtype=self.dtype,
             learner=self.learner,
@@ -300,6 +316,8 @@ def run_crawl_study(
     control_steps: int | None = None,
     n_steps: int | None = None,
     checkpoint_every: int | None = None,
+    num_envs: int | None = None,
+    workers: int | None = None,
 ) -> dict:
     """Run (or ``resume``) a crawl study in ``out``; returns its summary (also ``OUT/summary.json``).
 
@@ -310,7 +328,8 @@ def run_crawl_study(
     given for an experiment-defining setting must equal the stored one. ``modes``: ``"both"``,
     ``"adaptive"``, ``"fixed"`` or a list of booleans. ``episode_duration``, ``control_steps``,
     ``n_steps``, ``checkpoint_every``: the runs' :class:`~warpworm.training.RunConfig` settings
-    (short episodes for tests). Holds ``out``'s writer lock throughout
+    (short episodes for tests). ``num_envs``: worms per agent (default 1); ``workers``: agent runs
+    at the same time, each in its own process (default 1: one after another). Holds ``out``'s writer lock throughout
     (:func:`warpworm.rundir.writer_lock`); ``progress``: a bar over the agents plus each run's own."""
     out = Path(out)
     given = dict(
@@ -325,6 +344,8 @@ def run_crawl_study(
         control_steps=control_steps,
         n_steps=n_steps,
         checkpoint_every=checkpoint_every,
+        num_envs=num_envs,
+        workers=workers,
     )
     given = {k: v for k, v in given.items() if v is not None}
     if resume:
@@ -365,25 +386,40 @@ def _run_locked(out: Path, given: dict, resume: bool, progress: bool) -> dict:
 
         bar = tqdm(total=len(agents), initial=len(finished), unit="agent", desc=f"crawl study ({len(agents)} agents)")
     ran = []
+
+    def done(a: dict, s: dict) -> None:
+        ran.append(dict(name=a["name"], resumed=status[a["name"]] == "interrupted", wall_s=s["wall_s"]))
+        if bar is not None:
+            bar.update(1)
+        else:
+            end = s.get("last100_mean_distance_mm")
+            print(
+                f"crawl study: agent {a['agent'] + 1}/{len(agents)} {a['name']}: {s['episodes']} episodes in "
+                f"{s['wall_s']:.0f} s; distance per episode, last {END_EPISODES}: "
+                + (f"{end:.3f} mm" if end is not None else "-"),
+                flush=True,
+            )
+
+    todo = [a for a in agents if status[a["name"]] != "finished"]
     try:
-        for a in agents:
-            if status[a["name"]] == "finished":
-                continue
-            run_dir = out / a["run"]
-            if bar is not None:
-                bar.set_postfix_str(a["name"])
-            s = train(cfg.run_config(a), run_dir, resume=status[a["name"]] == "interrupted", progress=progress)
-            ran.append(dict(name=a["name"], resumed=status[a["name"]] == "interrupted", wall_s=s["wall_s"]))
-            if bar is not None:
-                bar.update(1)
-            else:
-                end = s.get("last100_mean_distance_mm")
-                print(
-                    f"crawl study: agent {a['agent'] + 1}/{len(agents)} {a['name']}: {s['episodes']} episodes in "
-                    f"{s['wall_s']:.0f} s; distance per episode, last {END_EPISODES}: "
-                    + (f"{end:.3f} mm" if end is not None else "-"),
-                    flush=True,
-                )
+        if cfg.workers > 1 and len(todo) > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            ctx = multiprocessing.get_context("spawn")  # a fresh Warp (and CUDA context) per process
+            with ProcessPoolExecutor(max_workers=min(cfg.workers, len(todo)), mp_context=ctx) as pool:
+                futures = {
+                    pool.submit(_train_agent, cfg.run_config(a), out / a["run"], status[a["name"]] == "interrupted"): a
+                    for a in todo
+                }
+                for f in as_completed(futures):
+                    done(futures[f], f.result())
+        else:
+            for a in todo:
+                if bar is not None:
+                    bar.set_postfix_str(a["name"])
+                resumed = status[a["name"]] == "interrupted"
+                done(a, train(cfg.run_config(a), out / a["run"], resume=resumed, progress=progress))
     finally:
         if bar is not None:
             bar.close()
@@ -408,6 +444,13 @@ def _run_locked(out: Path, given: dict, resume: bool, progress: bool) -> dict:
     except OSError as err:
         raise _write_failed(err, out) from err
     return summary
+
+
+def _train_agent(run_cfg, run_dir: Path, resume: bool) -> dict:
+    """One agent's run in a worker process (no progress bar: several run at once)."""
+    from ..training import train
+
+    return train(run_cfg, run_dir, resume=resume, progress=False)
 
 
 def _study_record(cfg: CrawlStudyConfig, agents: list[dict]) -> dict:
@@ -725,6 +768,8 @@ def _given(args) -> dict:
             learner=args.learner,
             episode_duration=args.episode_duration,
             checkpoint_every=args.checkpoint_every,
+            num_envs=getattr(args, "num_envs", None),
+            workers=args.workers,
         ).items()
         if v is not None
     }
@@ -747,6 +792,8 @@ def check_cli_args(args) -> None:
     _at_least(args.first_seed, 0, "--first-seed")
     _at_least(args.episodes, 1, "--episodes")
     _at_least(args.checkpoint_every, 1, "--checkpoint-every")
+    _at_least(getattr(args, "num_envs", None), 1, "--num-envs")
+    _at_least(args.workers, 1, "--workers")
     _positive(args.episode_duration, "--episode-duration")
     if args.resume:
         _check_folder(args.out, "study")
@@ -775,6 +822,8 @@ def run_from_cli(args) -> int:
         learner=given.get("learner"),
         episode_duration=given.get("episode_duration"),
         checkpoint_every=given.get("checkpoint_every"),
+        num_envs=given.get("num_envs"),
+        workers=given.get("workers"),
         progress=not args.no_progress,
         resume=args.resume,
     )
