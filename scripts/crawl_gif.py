@@ -63,8 +63,18 @@ def _parser() -> argparse.ArgumentParser:
         choices=("float32", "float64"),
         help="precision of the baselines (default: the run's, else float32)",
     )
-    p.add_argument("--period", type=float, default=0.5, help="peristalsis: the wave's period [s] (default 0.5)")
-    p.add_argument("--wavelength", type=float, default=7.0, help="peristalsis: the wave's length [levels] (default 7)")
+    p.add_argument(
+        "--period",
+        type=float,
+        default=0.4,
+        help="peristalsis: the wave's period [s] (default 0.4: the best of crawl_baselines.py's grid at K = 10)",
+    )
+    p.add_argument(
+        "--wavelength",
+        type=float,
+        default=10.0,
+        help="peristalsis: the wave's length [levels] (default 10: the same grid's best)",
+    )
     p.add_argument(
         "--duty", type=float, default=0.5, help="peristalsis: fraction of a cycle a ring is on (default 0.5)"
     )
