@@ -61,3 +61,13 @@ def test_eval_and_the_command_line(tiny_run, tmp_path, capfd):
     assert "the crawl task has no targets" in cli_refuses(capfd, "train", "--task", "crawl", "--corner", "3")
     line = cli_refuses(capfd, "train", "--resume", "--task", "reach", "--out", run)
     assert "--task reach (the run has --task crawl)" in line
+
+
+def test_a_crawl_run_records_to_rerun_and_usd(tiny_run, tmp_path):
+    """``warpworm record --run`` on a crawl run: the worm on its plane, the junction centroid as the
+    marker and its start as the target, so the recorded distance is how far it moved."""
+    from warpworm.recording.record import record
+
+    run, _ = tiny_run
+    res = record(run, None, rrd=tmp_path / "c.rrd", usd=tmp_path / "c.usdc", include=[0], frame_stride=50)
+    assert res["worms"] == 1 and (tmp_path / "c.rrd").stat().st_size > 0 and (tmp_path / "c.usdc").is_file()

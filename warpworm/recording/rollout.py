@@ -224,7 +224,10 @@ def record_rollout(
     progress: bool = False,
 ) -> Trajectory:
     """Run ``episodes`` episodes of ``env`` with ``policy(obs) -> actions (num_envs, M)`` and
-    sample the worms ``worms`` (default all) every ``frame_stride`` substeps."""
+    sample the worms ``worms`` (default all) every ``frame_stride`` substeps. For the reaching task
+    the trajectory's terminus and target are the worm's; for an env without targets (the crawl
+    task) they are the junction centroid and its position at the episode's start, so the
+    recorded distance is how far the worm has moved."""
     if not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     worms = list(range(env.num_envs)) if worms is None else [int(w) for w in worms]
@@ -239,10 +242,18 @@ def record_rollout(
         plane=plane_of(worm.model),
     )
     clock = dict(t0=0.0, episode=0, action=np.zeros((env.num_envs, env.muscle_count)))
+    has_targets = hasattr(env, "targets")
+    if has_targets:
+        marker = worm.terminus_point
+    else:
+        from ..crawl import junction_centroid
+
+        def marker(x):
+            return junction_centroid(worm, x)
 
     def sample(e, t):
         x = e.state.positions()[worms]
-        term = worm.terminus_point(x)
+        term = marker(x)
         traj.time.append(clock["t0"] + t)
         traj.episode.append(clock["episode"])
         traj.positions.append(np.array(x, dtype=np.float32))
@@ -252,7 +263,7 @@ def record_rollout(
         if e.fatigue is not None:
             traj.capacity.append(np.array(e.state.muscle_capacities()[worms], dtype=np.float64))
         traj.terminus.append(term)
-        traj.distance.append(np.linalg.norm(term - e.targets[worms], axis=1))
+        traj.distance.append(np.linalg.norm(term - clock["target"], axis=1))
 
     obs, _ = env.reset(options={"keep_muscles": True})
     bar = None
@@ -262,7 +273,8 @@ def record_rollout(
         bar = tqdm(total=episodes, unit="episode", desc="recording")
     for ep in range(episodes):
         clock["episode"] = ep
-        traj.targets.append(env.targets[worms].copy())
+        clock["target"] = env.targets[worms].copy() if has_targets else marker(env.state.positions()[worms])
+        traj.targets.append(clock["target"])
         sample(env, 0.0)
         reward = final = unstable = None
         for _ in range(env.control_steps):
