@@ -91,3 +91,15 @@ def test_heading_and_frame():
     F = worm_frame(h[0])
     assert F @ F.T == pytest.approx(np.eye(3), abs=1e-12)
     assert F[2] == pytest.approx([0, 0, 1]) and np.cross(F[0], F[1]) == pytest.approx(F[2])
+
+
+def test_a_crawl_config_writes_and_reads_back_as_toml(tmp_path):
+    """warpworm's config writer (the co-design's) keeps the crawler's fields, and a reach config's
+    file has none of them."""
+    from warpworm.codesign.design import config_toml
+    from warpworm.worm import LatticeWormConfig
+
+    assert "[ground]" not in config_toml(LatticeWormConfig.from_toml())
+    path = tmp_path / "crawl.toml"
+    path.write_text(config_toml(crawl_config()))
+    assert LatticeWormConfig.from_toml(path) == crawl_config()

@@ -130,6 +130,20 @@ def _entry(key: str, value, unit: str, source: str, note: str) -> str:
     return f"{key} = {{ " + ", ".join(parts) + " }"
 
 
+_CRAWL_FIELDS = {
+    "lying": ("pose", "lying"),
+    "ground": ("ground", "plane"),
+    "ground_stiffness": ("ground", "stiffness"),
+    "ground_damping": ("ground", "damping"),
+    "ground_kinetic_friction": ("ground", "kinetic_friction"),
+    "ground_static_friction": ("ground", "static_friction"),
+    "ground_slip_velocity_tol": ("ground", "slip_velocity_tol"),
+    "ground_friction_heading": ("ground", "friction_heading"),
+    "settle_time": ("pose", "settle_time"),
+}
+"""The crawler's config fields: (TOML table, key), as ``assets/lattice_worm_crawl.toml`` writes them."""
+
+
 def config_toml(config: LatticeWormConfig, *, header: str = "", layout_note: str = "") -> str:
     """``config`` as TOML in the format of ``assets/lattice_worm.toml``: the bundled file's tables
     and entries in its order, each ``{ value, unit, source, note }`` (unit, source and note from
@@ -159,6 +173,20 @@ def config_toml(config: LatticeWormConfig, *, header: str = "", layout_note: str
                 _entry("clamp_base", config.clamp_base, "-", "ours", "clamp every helix's base node and element")
             )
             written.add("clamp_base")
+    # the crawler's fields (assets/lattice_worm_crawl.toml's [pose], [ground] and settle_time), written
+    # only where they differ from the upright worm's defaults, so a reach design's file is unchanged
+    extra = {}
+    for f in fields(config):
+        if f.name in written or f.name not in _CRAWL_FIELDS:
+            continue
+        written.add(f.name)
+        if getattr(config, f.name) != f.default:
+            extra.setdefault(_CRAWL_FIELDS[f.name][0], []).append(f.name)
+    for section, names in extra.items():
+        lines += ["", f"[{section}]"]
+        for name in names:
+            unit, source, note = config.sources.get(name, ("", "ours", ""))
+            lines.append(_entry(_CRAWL_FIELDS[name][1], getattr(config, name), unit, source, note))
     left = {f.name for f in fields(config)} - written
     if left:
         raise ValueError(f"config fields with no place in the TOML layout: {sorted(left)}")
