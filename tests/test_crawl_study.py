@@ -240,6 +240,13 @@ def _envs(run: Path) -> list[str]:
     return [r[rows[0].index("env")] for r in rows[1:]]
 
 
+def test_figures_and_progress_name_what_a_crawl_study_has(study, capfd):
+    out, _ = study
+    for command in ("figures", "progress"):
+        line = cli_refuses(capfd, command, out)
+        assert "is a crawl study" in line and "results.md" in line and "agents/" in line
+
+
 def test_reach_study_refuses_num_envs(tmp_path, capfd):
     assert "--num-envs" in cli_refuses(capfd, "study", "--num-envs", "2", "--out", tmp_path / "S")
 

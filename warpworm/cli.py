@@ -1277,9 +1277,23 @@ def _study_info(run: str) -> dict:
     return json.loads((p / "study.json").read_text())
 
 
+def _not_a_crawl_study(run, command: str) -> None:
+    """``warpworm figures`` and ``progress`` read the reach study's result parts: refuse a crawl
+    study with what it has instead."""
+    from .study import crawl
+
+    if crawl.is_crawl_study(run):
+        raise ValueError(
+            f"{run} is a crawl study (warpworm study --task crawl): {command} reads reach studies; the crawl "
+            f"study writes its own {', '.join(crawl.FILES)} in {run}, and each agent's run folder in {run}/agents/ "
+            "has its episodes.csv"
+        )
+
+
 def _check_figures(args) -> None:
     from .study.runner import result_parts
 
+    _not_a_crawl_study(args.run, "warpworm figures")
     info = _study_info(args.run)
     if not result_parts(args.run):
         raise FileNotFoundError(
@@ -1341,6 +1355,7 @@ def _progress_logs(run: str) -> list[Path]:
 
 
 def _check_progress(args) -> None:
+    _not_a_crawl_study(args.run, "warpworm progress")
     _progress_logs(args.run)
 
 
