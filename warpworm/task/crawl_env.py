@@ -70,7 +70,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import warp as wp
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import AutoresetMode
 
 from ..crawl import UP, body_heading, build_crawling_worm, crawl_solver, junction_centroid, worm_frame
 from ..fatigue import MuscleFatigue
@@ -80,7 +80,7 @@ from .adaptation import Adaptation
 from .observation import CrawlObservationLayout
 from .reward import UNSTABLE_REWARD
 from .single_env import WormReachEnv
-from .vector_env import WormReachVectorEnv
+from .vector_env import BatchedWormEnv
 
 DEFAULT_CONTROL_STEPS = 10
 """K, actions per episode: with T = 1 s each is held 0.1 s, so a peristaltic cycle of 0.2-0.5 s
@@ -154,7 +154,7 @@ def _signed_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.arctan2(np.cross(a, b) @ UP, np.sum(a * b, axis=-1))
 
 
-class WormCrawlVectorEnv(VectorEnv):
+class WormCrawlVectorEnv(BatchedWormEnv):
     """The crawling task over ``num_envs`` crawling worms in one batched simulation (module docstring).
 
     Args:
@@ -189,16 +189,6 @@ class WormCrawlVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
-
-    # The reach env's muscle, stepping and save/restore machinery, shared as it is: these use only
-    # attributes both envs set up alike (ceilings, capacity, the episode's force and use records,
-    # state, control, solver).
-    _upload_ceilings = WormReachVectorEnv._upload_ceilings
-    _simulate_action = WormReachVectorEnv._simulate_action
-    step_recorded = WormReachVectorEnv.step_recorded
-    get_state = WormReachVectorEnv.get_state
-    set_state = WormReachVectorEnv.set_state
-    close = WormReachVectorEnv.close
 
     def __init__(
         self,
@@ -296,7 +286,7 @@ class WormCrawlVectorEnv(VectorEnv):
     def _reset_worlds(self, mask: np.ndarray, *, rest: bool = True) -> None:
         """The reach env's masked reset (worlds back to the start pose, the episode's records cleared,
         the rest between episodes under fatigue), then this task's episode records."""
-        WormReachVectorEnv._reset_worlds(self, mask, rest=rest)
+        super()._reset_worlds(mask, rest=rest)
         self._episode_reward[mask] = 0.0
         self.initial_heading[mask] = self._start_heading
         self._episode_start[mask] = self._start_centroid

@@ -66,7 +66,106 @@ def _per_env(value, n: int, name: str) -> list:
     return [value] * n
 
 
-class WormReachVectorEnv(VectorEnv):
+class BatchedWormEnv(VectorEnv):
+    """What the lattice-worm tasks share, over ``num_envs`` worms in one batched simulation: the
+    ceilings' upload, the masked reset (worlds back to the model's start pose, the episode's muscle
+    records cleared, the rest between episodes under fatigue), an action's substeps with optional
+    frame sampling, and the save/restore of the task state that outlives episodes. A subclass sets
+    up ``worm``, ``solver``, ``state``, ``control``, ``ceilings``, ``prev_action``,
+    ``episodes_done``, ``adaptive``, ``fatigue`` and the per-episode records these read."""
+
+    def _upload_ceilings(self) -> None:
+        if self._ceilings_on_device is None or not np.array_equal(self._ceilings_on_device, self.ceilings):
+            self.control.set_force_ceilings(self.ceilings)
+            self._ceilings_on_device = self.ceilings.copy()
+
+    def _reset_worlds(self, mask: np.ndarray, *, rest: bool = True) -> None:
+        if mask.any():
+            upload(self._reset_mask, mask.astype(np.int32))
+            self.worm.model.reset_worlds(self.state, self._reset_mask)
+            if self.fatigue is not None and rest:  # the rest between two episodes
+                scalar = self.worm.model.types.scalar
+                wp.launch(
+                    self._fatigue_kernels.rest_capacity,
+                    dim=(self.num_envs, self.muscle_count),
+                    device=self.device,
+                    inputs=[
+                        self._reset_mask,
+                        scalar(self.fatigue.rest_interval),
+                        scalar(1.0 / self.fatigue.recovery_time),
+                        self.state.muscle_capacity,
+                    ],
+                )
+                self.capacity = self.state.muscle_capacities().astype(np.float64)
+        self._step_in_episode[mask] = 0
+        self._episode_force[mask] = 0.0
+        self._episode_use[mask] = 0.0
+
+    def _simulate_action(self) -> None:
+        hook = getattr(self, "_frame_hook", None)
+        if hook is None:
+            self.solver.step(self.state, self.control, self.substeps_per_action)
+            return
+        stride, on_frame = hook
+        done = 0
+        while done < self.substeps_per_action:
+            k = min(stride, self.substeps_per_action - done)
+            self.solver.step(self.state, self.control, k)
+            done += k
+            on_frame(self, done * self.solver.dt)
+
+    def step_recorded(self, actions, frame_stride: int, on_frame):
+        """:meth:`step`, calling ``on_frame(env, t)`` every ``frame_stride`` substeps during the
+        action (t [s] since the action began; ``env.state`` holds that moment). The physics is
+        the same as :meth:`step`'s up to rounding (the substeps run in shorter launches)."""
+        if not isinstance(frame_stride, (int, np.integer)) or frame_stride < 1:
+            raise ValueError(f"frame_stride must be an integer >= 1 substeps, got {frame_stride!r}")
+        self._frame_hook = (int(frame_stride), on_frame)
+        try:
+            return self.step(actions)
+        finally:
+            self._frame_hook = None
+
+    def get_state(self) -> dict:
+        """The task state that outlives episodes: ceilings [Pa], previous action, episode counts
+        and, with fatigue on, the muscles' capacities."""
+        state = dict(
+            ceilings=self.ceilings.copy(),
+            prev_action=self.prev_action.copy(),
+            episodes_done=self.episodes_done.copy(),
+            adaptive=self.adaptive.copy(),
+        )
+        if self.fatigue is not None:
+            state["capacity"] = self.state.muscle_capacities().astype(np.float64)
+        return state
+
+    def set_state(self, state: dict) -> None:
+        """Restore what :meth:`get_state` returned (shapes are checked); call ``reset()`` after. With
+        fatigue on, the capacities are those the next episode starts with (:meth:`get_state` after
+        an episode holds them after the rest): the ``reset()`` that follows does not rest them again."""
+        lam = np.asarray(state["ceilings"], dtype=np.float64)
+        if lam.shape != self.ceilings.shape or not np.all(np.isfinite(lam)) or np.any(lam < 0):
+            raise ValueError(f"ceilings: expected {self.ceilings.shape} finite values >= 0 Pa, got {lam.shape}")
+        act = np.asarray(state.get("prev_action", np.zeros_like(lam)), dtype=np.float64)
+        if act.shape != self.prev_action.shape:
+            raise ValueError(f"prev_action: expected shape {self.prev_action.shape}, got {act.shape}")
+        self.ceilings = lam.copy()
+        self.prev_action = np.clip(act, 0.0, 1.0)
+        if "episodes_done" in state:
+            self.episodes_done = np.asarray(state["episodes_done"], dtype=np.int64).copy()
+        if self.fatigue is not None and "capacity" in state:
+            cap = np.asarray(state["capacity"], dtype=np.float64)
+            if cap.shape != self.ceilings.shape or not np.all((cap > 0) & (cap <= 1)):
+                raise ValueError(f"capacity: expected {self.ceilings.shape} values in (0, 1], got {cap.shape}")
+            upload(self.state.muscle_capacity, cap)
+            self.capacity = self.state.muscle_capacities().astype(np.float64)
+            self._capacity_restored = True
+
+    def close(self, **kwargs) -> None:
+        pass
+
+
+class WormReachVectorEnv(BatchedWormEnv):
     """The reaching task over ``num_envs`` worms in one batched simulation (module docstring).
 
     Args:
@@ -196,33 +295,6 @@ class WormReachVectorEnv(VectorEnv):
             else:
                 self.targets[i] = spec
 
-    def _upload_ceilings(self) -> None:
-        if self._ceilings_on_device is None or not np.array_equal(self._ceilings_on_device, self.ceilings):
-            self.control.set_force_ceilings(self.ceilings)
-            self._ceilings_on_device = self.ceilings.copy()
-
-    def _reset_worlds(self, mask: np.ndarray, *, rest: bool = True) -> None:
-        if mask.any():
-            upload(self._reset_mask, mask.astype(np.int32))
-            self.worm.model.reset_worlds(self.state, self._reset_mask)
-            if self.fatigue is not None and rest:  # the rest between two episodes
-                scalar = self.worm.model.types.scalar
-                wp.launch(
-                    self._fatigue_kernels.rest_capacity,
-                    dim=(self.num_envs, self.muscle_count),
-                    device=self.device,
-                    inputs=[
-                        self._reset_mask,
-                        scalar(self.fatigue.rest_interval),
-                        scalar(1.0 / self.fatigue.recovery_time),
-                        self.state.muscle_capacity,
-                    ],
-                )
-                self.capacity = self.state.muscle_capacities().astype(np.float64)
-        self._step_in_episode[mask] = 0
-        self._episode_force[mask] = 0.0
-        self._episode_use[mask] = 0.0
-
     def _read(self):
         """One device-to-host copy: junction x, v; strain record; non-finite flag."""
         wp.launch(
@@ -345,69 +417,5 @@ class WormReachVectorEnv(VectorEnv):
             self._observe(ongoing, jx, jv)
         return self._obs.copy(), rewards, ended.copy(), np.zeros(self.num_envs, bool), infos
 
-    def _simulate_action(self) -> None:
-        hook = getattr(self, "_frame_hook", None)
-        if hook is None:
-            self.solver.step(self.state, self.control, self.substeps_per_action)
-            return
-        stride, on_frame = hook
-        done = 0
-        while done < self.substeps_per_action:
-            k = min(stride, self.substeps_per_action - done)
-            self.solver.step(self.state, self.control, k)
-            done += k
-            on_frame(self, done * self.solver.dt)
 
-    def step_recorded(self, actions, frame_stride: int, on_frame):
-        """:meth:`step`, calling ``on_frame(env, t)`` every ``frame_stride`` substeps during the
-        action (t [s] since the action began; ``env.state`` holds that moment). The physics is
-        the same as :meth:`step`'s up to rounding (the substeps run in shorter launches)."""
-        if not isinstance(frame_stride, (int, np.integer)) or frame_stride < 1:
-            raise ValueError(f"frame_stride must be an integer >= 1 substeps, got {frame_stride!r}")
-        self._frame_hook = (int(frame_stride), on_frame)
-        try:
-            return self.step(actions)
-        finally:
-            self._frame_hook = None
-
-    # ------------------------------------------------------- save / restore
-    def get_state(self) -> dict:
-        """The task state that outlives episodes: ceilings [Pa], previous action, episode counts
-        and, with fatigue on, the muscles' capacities."""
-        state = dict(
-            ceilings=self.ceilings.copy(),
-            prev_action=self.prev_action.copy(),
-            episodes_done=self.episodes_done.copy(),
-            adaptive=self.adaptive.copy(),
-        )
-        if self.fatigue is not None:
-            state["capacity"] = self.state.muscle_capacities().astype(np.float64)
-        return state
-
-    def set_state(self, state: dict) -> None:
-        """Restore what :meth:`get_state` returned (shapes are checked); call ``reset()`` after. With
-        fatigue on, the capacities are those the next episode starts with (:meth:`get_state` after
-        an episode holds them after the rest): the ``reset()`` that follows does not rest them again."""
-        lam = np.asarray(state["ceilings"], dtype=np.float64)
-        if lam.shape != self.ceilings.shape or not np.all(np.isfinite(lam)) or np.any(lam < 0):
-            raise ValueError(f"ceilings: expected {self.ceilings.shape} finite values >= 0 Pa, got {lam.shape}")
-        act = np.asarray(state.get("prev_action", np.zeros_like(lam)), dtype=np.float64)
-        if act.shape != self.prev_action.shape:
-            raise ValueError(f"prev_action: expected shape {self.prev_action.shape}, got {act.shape}")
-        self.ceilings = lam.copy()
-        self.prev_action = np.clip(act, 0.0, 1.0)
-        if "episodes_done" in state:
-            self.episodes_done = np.asarray(state["episodes_done"], dtype=np.int64).copy()
-        if self.fatigue is not None and "capacity" in state:
-            cap = np.asarray(state["capacity"], dtype=np.float64)
-            if cap.shape != self.ceilings.shape or not np.all((cap > 0) & (cap <= 1)):
-                raise ValueError(f"capacity: expected {self.ceilings.shape} values in (0, 1], got {cap.shape}")
-            upload(self.state.muscle_capacity, cap)
-            self.capacity = self.state.muscle_capacities().astype(np.float64)
-            self._capacity_restored = True
-
-    def close(self, **kwargs) -> None:
-        pass
-
-
-__all__ = ["WormReachVectorEnv"]
+__all__ = ["BatchedWormEnv", "WormReachVectorEnv"]
