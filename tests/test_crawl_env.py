@@ -295,7 +295,6 @@ def test_an_open_loop_gait_crawls_forward_and_rest_stays_put():
 
 
 def test_sb3_adapter_learns_a_few_steps():
-    pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
 
     from warpworm.task.sb3 import SB3WormVecEnv
