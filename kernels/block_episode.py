@@ -78,6 +78,7 @@ from .integrate import integrate_kernels
 from .joints import joint_kernels
 from .linalg import linalg_funcs
 from .model_arrays import model_structs
+from .phase_clocks import PHASE_CLOCK_SLOTS, add_cycles, clock_cycles
 from .rod import rod_kernels
 from .shared_write import shared_write_funcs
 from .torques import torque_kernels
@@ -146,6 +147,7 @@ def block_episode_kernel(
     torques: bool = False,
     plane: bool = False,
     plane_static: bool = False,
+    phase_clocks: bool = False,
 ):
     """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
     compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
@@ -160,13 +162,15 @@ def block_episode_kernel(
     plane's contact and kinetic friction (:mod:`.contact`: two phases after the loads, the
     elements' contact forces, then each node's external force with them), ``plane_static`` its
     static friction (two more: the static forces, then the nodes again); without them the kernel is
-    unchanged."""
+    unchanged. ``phase_clocks``: compile in the cycle counts per warp and phase (:mod:`.phase_clocks`),
+    added to the kernel's last argument ``clocks`` (worlds x warps x slots); without it ``clocks`` is
+    not touched."""
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
     element_and_voronoi_loads = rod.element_and_voronoi_loads
     pair_load, spring_couples = joints.pair_load, joints.spring_couples
-    element_drift = integ.element_drift
+    rod_node_drift, rod_element_drift = integ.rod_node_drift, integ.rod_element_drift
     capacity_after = fatigue_kernels(dtype).capacity_after
     tq = torque_kernels(dtype)
     load_time, muscle_torque_couple = tq.load_time, tq.muscle_torque_couple
@@ -174,14 +178,20 @@ def block_episode_kernel(
     with_plane = bool(plane)
     with_static = with_plane and bool(plane_static)
     with_couple_tile = with_torques or with_plane
+    with_clocks = bool(phase_clocks)
+    slot = {name: wp.constant(i) for i, name in enumerate(PHASE_CLOCK_SLOTS)}
+    SLOT_ELEMENTS, SLOT_PAIRS, SLOT_SPRINGS = slot["elements"], slot["pairs"], slot["springs"]
+    SLOT_LOADS_BARRIER, SLOT_PLANE, SLOT_KICK = slot["loads barrier"], slot["plane"], slot["kick"]
+    SLOT_FATIGUE, SLOT_KICK_BARRIER = slot["fatigue"], slot["kick barrier"]
     structs = model_structs(dtype)
     RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
     with_pairs, with_springs = pair_count > 0, spring_count > 0
-    element_kick = integ.element_kicks[(with_pairs, with_springs)]
+    node_kick = integ.node_kicks[(with_pairs, with_springs)]
+    frame_kick = integ.frame_kicks[(with_pairs, with_springs)]
     contact = contact_kernels(dtype)
     element_contact = contact.element_contact[(with_pairs, with_springs)]
     element_static = contact.element_static[(with_pairs, with_springs)]
-    node_with_contact = contact.node_with_contact
+    node_force_with_contact = contact.node_force_with_contact
     shared = shared_write_funcs(dtype)
     tile_write, block_barrier = shared.tile_write, shared.block_barrier
 
@@ -190,7 +200,7 @@ def block_episode_kernel(
     has_muscles = muscles > 0
     with_fatigue = bool(fatigue) and has_muscles
     N_count, E_count, P_count, S_count, M_count = nodes, elements, pair_count, spring_count, muscles
-    load_count = max(elements, pair_count, spring_count)
+    load_count = max(elements, spring_count)
 
     kernel_options = dict(enable_backward=False, module="unique")
     if kernel_launch_bounds_supported():  # registers capped for the block size (and blocks per SM)
@@ -231,6 +241,7 @@ def block_episode_kernel(
         static_mu: vec3,
         slip_tol: scalar,
         friction: wp.int32,
+        clocks: wp.array3d(dtype=wp.int64),
     ):
         w, lane = wp.tid()
         stride = wp.block_dim()
@@ -289,27 +300,34 @@ def block_episode_kernel(
         act_w = activation[w]
         ceiling_w = force_ceiling[w]
         elem_trips = (E_count + stride - 1) // stride
+        node_trips = (N_count + stride - 1) // stride
+        pair_trips = (P_count + stride - 1) // stride
         muscle_trips = (M_count + stride - 1) // stride
         load_trips = (load_count + stride - 1) // stride
 
         block_barrier()  # the drift reads nodes that other threads loaded
 
-        # opening half drift: x += dt/2 v, Q <- exp(-dt/2 [omega]x) Q, clamps restored
+        # opening half drift: x += dt/2 v, Q <- exp(-dt/2 [omega]x) Q, clamps restored (each thread
+        # its own nodes and elements; a lane past the last one reads nothing that another lane writes)
+        for it in range(node_trips):
+            n = wp.min(lane + it * stride, N_count - 1)
+            on_node = lane + it * stride < N_count
+            x_new = zero
+            if on_node:
+                x_new = rod_node_drift(rods, n, half_dt, xs, vs)
+            tile_write(xs, n, x_new, on_node)
         for it in range(elem_trips):
             j = wp.min(lane + it * stride, E_count - 1)
             valid = lane + it * stride < E_count
-            n = rods.elem_node0[j]
-            last = rods.elem_vor_next[j] < 0
-            x_start = zero
-            x_end = zero
-            Q_new = rods.Q_rest[j]
-            if valid:  # a lane past the last element reads nothing that another lane writes
-                x_start, x_end, Q_new = element_drift(rods, j, half_dt, xs, vs, Qs, oms)
-            tile_write(xs, n, x_start, valid)
-            tile_write(xs, n + 1, x_end, valid and last)
+            Q_new = Qs[j]
+            if valid:
+                Q_new = rod_element_drift(rods, j, half_dt, Qs, oms)
             tile_write(Qs, j, Q_new, valid)
         block_barrier()  # the loads read the neighbours' drifted nodes
 
+        t_clock = wp.int64(0)
+        if wp.static(with_clocks):
+            t_clock = clock_cycles()
         for step in range(num_substeps):
             drift = dt
             if step == num_substeps - 1:
@@ -320,7 +338,14 @@ def block_episode_kernel(
                 i = lane + it * stride
                 on_elem = i < E_count
                 j = wp.min(i, E_count - 1)
-                stress, couple, e, k, bend, twist = element_and_voronoi_loads(rods, j, xs, vs, Qs, oms)
+                stress = zero
+                couple = zero
+                e = scalar(0.0)
+                k = int(-1)
+                bend = zero
+                twist = zero
+                if on_elem:  # a whole warp past the last element (the pairs' lanes) skips them
+                    stress, couple, e, k, bend, twist = element_and_voronoi_loads(rods, j, xs, vs, Qs, oms)
                 tile_write(stress_t, j, stress, on_elem)
                 tile_write(couple_t, j, couple, on_elem)
                 tile_write(dil_t, j, e, on_elem)
@@ -332,19 +357,8 @@ def block_episode_kernel(
                         rods, j, Qs, t_load, torque_amplitude[w], torque_wave_number[w]
                     )
                     tile_write(couple_ext_t, j, c_ext, on_elem)
-                if wp.static(with_pairs):
-                    on_pair = i < P_count
-                    p = wp.min(i, P_count - 1)
-                    f_pair = zero
-                    m = int(-1)
-                    s_new = scalar(0.0)
-                    if on_pair:
-                        if wp.static(with_fatigue):
-                            f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, cap_t)
-                        else:  # the capacity is not read: the device row stands in
-                            f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, capacity[w])
-                    tile_write(pair_t, p, f_pair, on_pair)
-                    tile_write(strain, wp.max(m, 0), s_new, m >= 0)
+                if wp.static(with_clocks):
+                    t_clock = add_cycles(clocks, w, lane, SLOT_ELEMENTS, t_clock)
                 if wp.static(with_springs):
                     on_spring = i < S_count
                     q = wp.min(i, S_count - 1)
@@ -364,9 +378,33 @@ def block_episode_kernel(
                         )
                     tile_write(spring_a_t, q, ca, on_spring)
                     tile_write(spring_b_t, q, cb, on_spring)
+                if wp.static(with_clocks):
+                    t_clock = add_cycles(clocks, w, lane, SLOT_SPRINGS, t_clock)
+            # the node pairs (joints, muscles): pair p on lane p, after its element (a warp of pairs
+            # on lanes of their own, where the block has them, measured slower: it runs its trips
+            # one after another while the element warps wait at the barrier)
+            if wp.static(with_pairs):
+                for it in range(pair_trips):
+                    i = lane + it * stride
+                    on_pair = i < P_count
+                    p = wp.min(i, P_count - 1)
+                    f_pair = zero
+                    m = int(-1)
+                    s_new = scalar(0.0)
+                    if on_pair:
+                        if wp.static(with_fatigue):
+                            f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, cap_t)
+                        else:  # the capacity is not read: the device row stands in
+                            f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, capacity[w])
+                    tile_write(pair_t, p, f_pair, on_pair)
+                    tile_write(strain, wp.max(m, 0), s_new, m >= 0)
+            if wp.static(with_clocks):
+                t_clock = add_cycles(clocks, w, lane, SLOT_PAIRS, t_clock)
             # the next phases read the intermediates at other threads' indices, and the kick
             # overwrites the state the loads read at other threads' indices
             block_barrier()
+            if wp.static(with_clocks):
+                t_clock = add_cycles(clocks, w, lane, SLOT_LOADS_BARRIER, t_clock)
 
             if wp.static(with_plane):
                 # the plane's contact (after every other load: it reads each node's total force)
@@ -411,14 +449,10 @@ def block_episode_kernel(
                 # nodes and frames the contact read at the neighbours
                 block_barrier()
                 # each node's external force with half of each adjacent element's contact force
-                for it in range(elem_trips):
-                    j = wp.min(lane + it * stride, E_count - 1)
-                    valid = lane + it * stride < E_count
-                    n = rods.elem_node0[j]
-                    last = rods.elem_vor_next[j] < 0
-                    f_n, f_end = node_with_contact(rods, j, node_force_ext[w], contact_t)
-                    tile_write(force_t, n, f_n, valid)
-                    tile_write(force_t, n + 1, f_end, valid and last)
+                for it in range(node_trips):
+                    n = wp.min(lane + it * stride, N_count - 1)
+                    on_node = lane + it * stride < N_count
+                    tile_write(force_t, n, node_force_with_contact(rods, n, node_force_ext[w], contact_t), on_node)
                 # without static friction the kick follows with no barrier: it reads only the
                 # forces of the nodes its own thread has just written
                 if wp.static(with_static):
@@ -466,106 +500,72 @@ def block_episode_kernel(
                     # nodes and frames it read there
                     block_barrier()
                     # each thread reads and writes only its own nodes (in place), then kicks them
-                    for it in range(elem_trips):
-                        j = wp.min(lane + it * stride, E_count - 1)
-                        valid = lane + it * stride < E_count
-                        n = rods.elem_node0[j]
-                        last = rods.elem_vor_next[j] < 0
-                        f_n, f_end = node_with_contact(rods, j, force_t, contact_t)
-                        tile_write(force_t, n, f_n, valid)
-                        tile_write(force_t, n + 1, f_end, valid and last)
+                    for it in range(node_trips):
+                        n = wp.min(lane + it * stride, N_count - 1)
+                        on_node = lane + it * stride < N_count
+                        tile_write(force_t, n, node_force_with_contact(rods, n, force_t, contact_t), on_node)
 
-            # kick, clamp, damp, drift: each thread reads and writes only its own nodes/element
+            if wp.static(with_clocks and with_plane):
+                t_clock = add_cycles(clocks, w, lane, SLOT_PLANE, t_clock)
+            # kick, clamp, damp, drift: each thread reads and writes only its own nodes and elements
+            # (two calls, not one on an alias: binding a tile to a new name made Warp request more
+            # shared memory); a lane past the last node or element reads nothing another lane writes
+            for it in range(node_trips):
+                n = wp.min(lane + it * stride, N_count - 1)
+                on_node = lane + it * stride < N_count
+                v_new = zero
+                x_new = zero
+                if on_node:
+                    if wp.static(with_plane):  # the nodes' forces with the plane's
+                        v_new, x_new = node_kick(rods, pairs, n, dt, drift, force_t, xs, vs, stress_t, pair_t)
+                    else:
+                        v_new, x_new = node_kick(rods, pairs, n, dt, drift, node_force_ext[w], xs, vs, stress_t, pair_t)
+                tile_write(vs, n, v_new, on_node)
+                tile_write(xs, n, x_new, on_node)
             for it in range(elem_trips):
                 j = wp.min(lane + it * stride, E_count - 1)
                 valid = lane + it * stride < E_count
-                n = rods.elem_node0[j]
-                last = rods.elem_vor_next[j] < 0
-                v_start = zero
-                x_start = zero
-                v_end = zero
-                x_end = zero
                 om_new = zero
-                Q_new = rods.Q_rest[j]
-                # two calls, not one on an alias: binding the tile to a new name made Warp request more shared memory
-                if wp.static(with_plane):  # the nodes' forces with the plane's, the couples with its friction's
-                    if valid:
-                        v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
+                Q_new = Qs[j]
+                if valid:
+                    if wp.static(with_couple_tile):  # this substep's couples: muscle torques, the plane's friction
+                        om_new, Q_new = frame_kick(
                             rods,
-                            pairs,
                             springs,
                             j,
                             dt,
                             drift,
-                            force_t,
                             couple_ext_t,
-                            xs,
-                            vs,
                             Qs,
                             oms,
-                            stress_t,
                             couple_t,
                             dil_t,
                             bend_t,
                             twist_t,
-                            pair_t,
                             spring_a_t,
                             spring_b_t,
                         )
-                elif wp.static(with_torques):  # this substep's external couples, muscle torques included
-                    if valid:
-                        v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
+                    else:
+                        om_new, Q_new = frame_kick(
                             rods,
-                            pairs,
                             springs,
                             j,
                             dt,
                             drift,
-                            node_force_ext[w],
-                            couple_ext_t,
-                            xs,
-                            vs,
-                            Qs,
-                            oms,
-                            stress_t,
-                            couple_t,
-                            dil_t,
-                            bend_t,
-                            twist_t,
-                            pair_t,
-                            spring_a_t,
-                            spring_b_t,
-                        )
-                else:
-                    if valid:  # a lane past the last element reads nothing that another lane writes
-                        v_start, x_start, v_end, x_end, om_new, Q_new = element_kick(
-                            rods,
-                            pairs,
-                            springs,
-                            j,
-                            dt,
-                            drift,
-                            node_force_ext[w],
                             elem_couple_ext[w],
-                            xs,
-                            vs,
                             Qs,
                             oms,
-                            stress_t,
                             couple_t,
                             dil_t,
                             bend_t,
                             twist_t,
-                            pair_t,
                             spring_a_t,
                             spring_b_t,
                         )
-                tile_write(vs, n, v_start, valid)
-                tile_write(xs, n, x_start, valid)
-                tile_write(vs, n + 1, v_end, valid and last)
-                tile_write(xs, n + 1, x_end, valid and last)
                 tile_write(oms, j, om_new, valid)
                 tile_write(Qs, j, Q_new, valid)
+            if wp.static(with_clocks):
+                t_clock = add_cycles(clocks, w, lane, SLOT_KICK, t_clock)
 
             # the muscles' capacities, one substep on: each thread reads and writes its own muscles, which
             # only the loads read (before the barrier behind them), so no barrier of their own
@@ -579,9 +579,13 @@ def block_episode_kernel(
                             cap_t[mi], act_w[mi], pairs.inv_fatigue_time, pairs.inv_recovery_time, dt
                         )
                     tile_write(cap_t, mi, c_new, on_muscle)
+                if wp.static(with_clocks):
+                    t_clock = add_cycles(clocks, w, lane, SLOT_FATIGUE, t_clock)
             # the state and capacities before the next loads (or the store), the intermediates
             # free to be overwritten
             block_barrier()
+            if wp.static(with_clocks):
+                t_clock = add_cycles(clocks, w, lane, SLOT_KICK_BARRIER, t_clock)
 
         # sticky non-finite flag of the world (as ``flag_nonfinite``)
         for it in range(elem_trips):

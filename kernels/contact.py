@@ -678,6 +678,18 @@ def contact_kernels(dtype) -> SimpleNamespace:
             f_end = node_force[n + 1] + scalar(0.5) * contact[j]
         return f + scalar(0.5) * contact[j], f_end
 
+    @wp.func
+    def node_force_with_contact(rods: RodArrays, n: wp.int32, node_force: Any, contact: Any):
+        """Node n's force plus half of each adjacent element's contact force, the element it ends
+        first, then the one it starts: :func:`node_with_contact` of one node (the same sums in the
+        same order), for a thread that owns the node. ``node_force``, ``contact``: one world's rows."""
+        f = node_force[n]
+        if rods.node_elem_prev[n] >= 0:
+            f = f + scalar(0.5) * contact[rods.node_elem_prev[n]]
+        if rods.node_elem_next[n] >= 0:
+            f = f + scalar(0.5) * contact[rods.node_elem_next[n]]
+        return f
+
     @wp.kernel(enable_backward=False, module=la.module)
     def add_contact_to_nodes(
         rods: RodArrays,
@@ -720,6 +732,7 @@ def contact_kernels(dtype) -> SimpleNamespace:
         element_static={key: kernels[3] for key, kernels in variants.items()},
         rod_substeps_on_plane={key: kernels[4] for key, kernels in variants.items()},
         node_with_contact=node_with_contact,
+        node_force_with_contact=node_force_with_contact,
         add_static_to_nodes=add_static_to_nodes,
         static_friction=static_friction,
         add_contact_to_nodes=add_contact_to_nodes,

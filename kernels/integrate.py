@@ -21,6 +21,7 @@ from typing import Any
 
 import warp as wp
 
+from .array_entry import array_entry_funcs
 from .linalg import linalg_funcs
 from .model_arrays import model_structs
 from .rod import rod_kernels
@@ -32,6 +33,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rotate, exp_near0 = la.rotate, la.exp_near0
+    entry = array_entry_funcs(dtype).entry
     rod = rod_kernels(dtype)
     structs = model_structs(dtype)
     RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
@@ -41,28 +43,38 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     def drift_node(x_rest: wp.array(dtype=vec3), n: wp.int32, x: vec3, v: vec3, h: scalar, clamped: wp.int32):
         """x + h v, or the clamped rest position (read only for clamped nodes)."""
         if clamped != 0:
-            return x_rest[n]
+            return entry(x_rest, n)
         return x + h * v
 
     @wp.func
     def drift_element(Q_rest: wp.array(dtype=mat33), j: wp.int32, Q: mat33, om: vec3, h: scalar, clamped: wp.int32):
         """exp(-h [om]x) Q, or the clamped rest frame (read only for clamped elements)."""
         if clamped != 0:
-            return Q_rest[j]
+            return entry(Q_rest, j)
         return rotate(Q, om, h)
+
+    @wp.func
+    def rod_node_drift(rods: RodArrays, n: wp.int32, h: scalar, x: Any, v: Any):
+        """x += h v at node n, its clamp restored: the new position. ``x``, ``v``: one world's rows."""
+        return drift_node(rods.x_rest, n, x[n], v[n], h, entry(rods.node_clamped, n))
+
+    @wp.func
+    def rod_element_drift(rods: RodArrays, j: wp.int32, h: scalar, Q: Any, omega: Any):
+        """Q <- exp(-h [omega]x) Q of element j, its clamp restored: the new frame. ``Q``, ``omega``:
+        one world's rows."""
+        return drift_element(rods.Q_rest, j, Q[j], omega[j], h, entry(rods.elem_clamped, j))
 
     @wp.func
     def element_drift(rods: RodArrays, j: wp.int32, h: scalar, x: Any, v: Any, Q: Any, omega: Any):
         """x += h v at element j's start node (and end node, for a rod's last element) and
         Q <- exp(-h [omega]x) Q, clamps restored: returns (x_start, x_end, Q), x_end zero unless the
         element is its rod's last. ``x``, ``v``, ``Q``, ``omega``: one world's rows."""
-        n = rods.elem_node0[j]
-        x_start = drift_node(rods.x_rest, n, x[n], v[n], h, rods.node_clamped[n])
+        n = entry(rods.elem_node0, j)
+        x_start = rod_node_drift(rods, n, h, x, v)
         x_end = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-        if rods.elem_vor_next[j] < 0:
-            x_end = drift_node(rods.x_rest, n + 1, x[n + 1], v[n + 1], h, rods.node_clamped[n + 1])
-        Q_new = drift_element(rods.Q_rest, j, Q[j], omega[j], h, rods.elem_clamped[j])
-        return x_start, x_end, Q_new
+        if entry(rods.elem_vor_next, j) < 0:
+            x_end = rod_node_drift(rods, n + 1, h, x, v)
+        return x_start, x_end, rod_element_drift(rods, j, h, Q, omega)
 
     @wp.kernel(enable_backward=False, module=la.module)
     def kinematic_half_step(
@@ -89,12 +101,12 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         """Sum of the pair forces on node ``n``: +F for items ``2p`` (node a), -F for ``2p + 1``.
         ``pair_force`` is one world's row of pair forces: an array view or a shared-memory tile."""
         f = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-        for i in range(offsets[n], offsets[n + 1]):
-            item = items[i]
-            if item % 2 == 0:
-                f = f + pair_force[item // 2]
-            else:
-                f = f - pair_force[item // 2]
+        for i in range(entry(offsets, n), entry(offsets, n + 1)):
+            item = entry(items, i)
+            # f + F or f - F as f + (+-1) F: the same sum to the last bit (a product with +-1 is
+            # exact), without a branch; items are >= 0, so the shift and the mask are // 2 and % 2
+            sign = scalar(1.0) - scalar(2.0) * scalar(item & 1)
+            f = f + sign * pair_force[item >> 1]
         return f
 
     @wp.func
@@ -104,12 +116,12 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         """Sum of the element-pair couples on element ``j`` (items ``2s`` side a, ``2s + 1`` side b);
         ``couple_a``/``couple_b`` are one world's rows (array views or shared-memory tiles)."""
         c = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-        for i in range(offsets[j], offsets[j + 1]):
-            item = items[i]
-            if item % 2 == 0:
-                c = c + couple_a[item // 2]
+        for i in range(entry(offsets, j), entry(offsets, j + 1)):
+            item = entry(items, i)
+            if item & 1 == 0:  # items are >= 0: the mask and the shift are % 2 and // 2
+                c = c + couple_a[item >> 1]
             else:
-                c = c + couple_b[item // 2]
+                c = c + couple_b[item >> 1]
         return c
 
     @wp.func
@@ -117,7 +129,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         f: vec3,
         v: vec3,
         x: vec3,
-        mass: scalar,
+        inv_mass: scalar,
         damp: scalar,
         dt: scalar,
         h: scalar,
@@ -125,8 +137,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         x_rest: wp.array(dtype=vec3),
         n: wp.int32,
     ):
-        """Return the new (v, x) of one node: kick, clamp, damp, drift, clamp."""
-        v_new = v + dt * (f * (scalar(1.0) / mass))
+        """Return the new (v, x) of one node (``inv_mass``: 1 / its mass [1/kg]): kick, clamp, damp,
+        drift, clamp."""
+        v_new = v + dt * (f * inv_mass)
         if clamped != 0:
             v_new = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         v_new = v_new * damp
@@ -158,7 +171,16 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     def kick_rod_node(rods: RodArrays, n: wp.int32, f: vec3, v: vec3, x: vec3, dt: scalar, h: scalar):
         """:func:`kick_node` of node n with the model's mass, damping and clamp."""
         v_new, x_new = kick_node(
-            f, v, x, rods.node_mass[n], rods.node_damp_factor[n], dt, h, rods.node_clamped[n], rods.x_rest, n
+            f,
+            v,
+            x,
+            entry(rods.inv_node_mass, n),
+            entry(rods.node_damp_factor, n),
+            dt,
+            h,
+            entry(rods.node_clamped, n),
+            rods.x_rest,
+            n,
         )
         return v_new, x_new
 
@@ -166,7 +188,17 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     def kick_rod_element(rods: RodArrays, j: wp.int32, c: vec3, om: vec3, e: scalar, Q: mat33, dt: scalar, h: scalar):
         """:func:`kick_element` of element j with the model's inertia, damping and clamp."""
         om_new, Q_new = kick_element(
-            c, om, e, rods.inv_inertia_diag[j], rods.elem_damp_rate[j], dt, h, rods.elem_clamped[j], Q, rods.Q_rest, j
+            c,
+            om,
+            e,
+            entry(rods.inv_inertia_diag, j),
+            entry(rods.elem_damp_rate, j),
+            dt,
+            h,
+            entry(rods.elem_clamped, j),
+            Q,
+            rods.Q_rest,
+            j,
         )
         return om_new, Q_new
 
@@ -268,8 +300,8 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             gathered from one world's rows (``bend``, ``twist``, ``spring_a``, ``spring_b``: array
             views or shared tiles); ``couple_j`` its own couple, ``couple_ext_j`` its external one."""
             zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-            vp = rods.elem_vor_prev[j]
-            vn = rods.elem_vor_next[j]
+            vp = entry(rods.elem_vor_prev, j)
+            vn = entry(rods.elem_vor_next, j)
             bend_next = zero
             twist_next = zero
             bend_prev = zero
@@ -294,6 +326,76 @@ def integrate_kernels(dtype) -> SimpleNamespace:
                 spring_b,
                 j,
             )
+
+        @wp.func
+        def node_force(
+            rods: RodArrays,
+            pairs: PairArrays,
+            n: wp.int32,
+            force_ext: Any,
+            stress: Any,
+            pair_force: Any,
+        ):
+            """The total force on node n: :func:`start_force` where it starts an element (with the
+            stress of the element it ends, if any), else :func:`end_force` (a rod's end node) -- the
+            same sums in the same order, ((stress + external) + pairs) - previous stress and
+            (external - stress) + pairs, with the pairs gathered once for either kind of node (a
+            warp that holds both kinds runs one gather, not one per kind). ``force_ext``,
+            ``stress``, ``pair_force``: one world's rows."""
+            j = entry(rods.node_elem_next, n)
+            jp = entry(rods.node_elem_prev, n)
+            s_prev = stress[wp.max(jp, 0)]  # read only where jp >= 0
+            f = force_ext[n] - s_prev
+            if j >= 0:
+                f = stress[j] + force_ext[n]
+            if wp.static(with_pairs):
+                f = f + gathered_pair_force(pairs.node_pair_offsets, pairs.node_pair_items, pair_force, n)
+            if j >= 0 and jp >= 0:
+                f = f - s_prev
+            return f
+
+        @wp.func
+        def node_kick(
+            rods: RodArrays,
+            pairs: PairArrays,
+            n: wp.int32,
+            dt: scalar,
+            h: scalar,
+            force_ext: Any,
+            x: Any,
+            v: Any,
+            stress: Any,
+            pair_force: Any,
+        ):
+            """Kick, clamp, damp and drift (by h) of node n under :func:`node_force`: the new (v, x).
+            The arguments after h are one world's rows (array views or shared tiles)."""
+            f = node_force(rods, pairs, n, force_ext, stress, pair_force)
+            v_new, x_new = kick_rod_node(rods, n, f, v[n], x[n], dt, h)
+            return v_new, x_new
+
+        @wp.func
+        def frame_kick(
+            rods: RodArrays,
+            springs: SpringArrays,
+            j: wp.int32,
+            dt: scalar,
+            h: scalar,
+            couple_ext: Any,
+            Q: Any,
+            omega: Any,
+            couple: Any,
+            dilatation: Any,
+            bend: Any,
+            twist: Any,
+            spring_a: Any,
+            spring_b: Any,
+        ):
+            """Kick, clamp, damp and drift (by h) of element j's frame under its total couple
+            c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external (+
+            springs): the new (omega, Q). The arguments after h are one world's rows."""
+            c = element_couple(rods, springs, j, couple[j], couple_ext[j], bend, twist, spring_a, spring_b)
+            om_new, Q_new = kick_rod_element(rods, j, c, omega[j], dilatation[j], Q[j], dt, h)
+            return om_new, Q_new
 
         @wp.func
         def element_kick(
@@ -322,30 +424,16 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             of a rod, its end node. Every argument after h is one world's row (an array view in the
             passes, a shared tile in the episode kernel). Returns the new (v, x) of the start node,
             (v, x) of the end node (zeros unless the element is its rod's last) and (omega, Q)."""
-            vp = rods.elem_vor_prev[j]
-            vn = rods.elem_vor_next[j]
-            n = rods.elem_node0[j]
+            n = entry(rods.elem_node0, j)
             zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-
-            # nodes: f = Delta[Q^T n / e] + external + joints/muscles
-            s = stress[j]
-            s_prev = zero
-            if vp >= 0:
-                s_prev = stress[j - 1]
-            f = start_force(
-                force_ext[n], s, s_prev, vp >= 0, pairs.node_pair_offsets, pairs.node_pair_items, pair_force, n
-            )
-            v_start, x_start = kick_rod_node(rods, n, f, v[n], x[n], dt, h)
+            v_start, x_start = node_kick(rods, pairs, n, dt, h, force_ext, x, v, stress, pair_force)
             v_end = zero
             x_end = zero
-            if vn < 0:
-                m = n + 1
-                f_end = end_force(force_ext[m], s, pairs.node_pair_offsets, pairs.node_pair_items, pair_force, m)
-                v_end, x_end = kick_rod_node(rods, m, f_end, v[m], x[m], dt, h)
-
-            # element: c = Delta[tau / eps^3] + A[(kappa x tau) D_hat / eps^3] + element couple + external
-            c = element_couple(rods, springs, j, couple[j], couple_ext[j], bend, twist, spring_a, spring_b)
-            om_new, Q_new = kick_rod_element(rods, j, c, omega[j], dilatation[j], Q[j], dt, h)
+            if entry(rods.elem_vor_next, j) < 0:
+                v_end, x_end = node_kick(rods, pairs, n + 1, dt, h, force_ext, x, v, stress, pair_force)
+            om_new, Q_new = frame_kick(
+                rods, springs, j, dt, h, couple_ext, Q, omega, couple, dilatation, bend, twist, spring_a, spring_b
+            )
             return v_start, x_start, v_end, x_end, om_new, Q_new
 
         @wp.kernel(enable_backward=False, module=la.module)
@@ -548,7 +636,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             v[w, m] = v_new
             x[w, m] = x_new
 
-        return dynamic_step, rod_substep, element_kick, start_force, end_force, element_couple
+        return dynamic_step, rod_substep, element_kick, start_force, end_force, element_couple, node_kick, frame_kick
 
     variants = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
     dynamic_steps = {key: kernels[0] for key, kernels in variants.items()}
@@ -556,6 +644,10 @@ def integrate_kernels(dtype) -> SimpleNamespace:
     #: per (with_pairs, with_springs): the kick of one element and its nodes, shared with the
     #: one-launch episode kernel (:mod:`.block_episode`)
     element_kicks = {key: kernels[2] for key, kernels in variants.items()}
+    #: per (with_pairs, with_springs): the kick of one node, and of one element's frame (the parts of
+    #: ``element_kicks``), for the episode kernel's threads that own a node and an element apart
+    node_kicks = {key: kernels[6] for key, kernels in variants.items()}
+    frame_kicks = {key: kernels[7] for key, kernels in variants.items()}
     #: per with_pairs: the total force on an element's start node and on a rod's end node (internal +
     #: external + joints/muscles), shared with the plane contact (:mod:`.contact`)
     node_forces = {p: (variants[(p, False)][3], variants[(p, False)][4]) for p in (False, True)}
@@ -570,5 +662,9 @@ def integrate_kernels(dtype) -> SimpleNamespace:
         dynamic_step=dynamic_steps[(True, True)],
         rod_substeps=rod_substeps,
         element_kicks=element_kicks,
+        node_kicks=node_kicks,
+        frame_kicks=frame_kicks,
         element_drift=element_drift,
+        rod_node_drift=rod_node_drift,
+        rod_element_drift=rod_element_drift,
     )

@@ -35,6 +35,7 @@ from typing import Any
 
 import warp as wp
 
+from .array_entry import array_entry_funcs
 from .fatigue import fatigue_kernels
 from .linalg import linalg_funcs
 from .model_arrays import model_structs
@@ -47,6 +48,7 @@ def joint_kernels(dtype) -> SimpleNamespace:
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     inv_rotate = la.inv_rotate
     capacity_after = fatigue_kernels(dtype).capacity_after
+    entry = array_entry_funcs(dtype).entry
     structs = model_structs(dtype)
     PairArrays, SpringArrays = structs.PairArrays, structs.SpringArrays
 
@@ -95,16 +97,16 @@ def joint_kernels(dtype) -> SimpleNamespace:
         muscle, the muscle's new strain record max(old, chord strain). Returns (force, m, record):
         m is the muscle whose record to store, or -1. The arguments after p are one world's rows;
         ``capacity`` (the muscles' capacities at the substep's start) is read only with fatigue on."""
-        a = pairs.pair_node_a[p]
-        b = pairs.pair_node_b[p]
-        m = pairs.pair_muscle[p]
+        a = entry(pairs.pair_node_a, p)
+        b = entry(pairs.pair_node_b, p)
+        m = entry(pairs.pair_muscle, p)
         act = scalar(0.0)
         ceiling = scalar(0.0)
         area = scalar(0.0)
         if m >= 0:
             act = activation[m]
             ceiling = force_ceiling[m]
-            area = pairs.muscle_area[m]
+            area = entry(pairs.muscle_area, m)
             if pairs.fatigue_on != 0:  # the capacity at the substep's midpoint, where the loads are taken
                 act = act * capacity_after(
                     capacity[m], act, pairs.inv_fatigue_time, pairs.inv_recovery_time, scalar(0.5) * pairs.fatigue_dt
@@ -114,9 +116,9 @@ def joint_kernels(dtype) -> SimpleNamespace:
             x[b],
             v[a],
             v[b],
-            pairs.pair_stiffness[p],
-            pairs.pair_damping[p],
-            pairs.pair_rest_offset[p],
+            entry(pairs.pair_stiffness, p),
+            entry(pairs.pair_damping, p),
+            entry(pairs.pair_rest_offset, p),
             m,
             act,
             ceiling,
@@ -125,9 +127,11 @@ def joint_kernels(dtype) -> SimpleNamespace:
         recorded = int(-1)
         record = scalar(0.0)
         if m >= 0:
-            if pairs.muscle_first_pair[m] == p:
+            if entry(pairs.muscle_first_pair, m) == p:
                 strain = chord_strain(
-                    x[pairs.muscle_node_first[m]], x[pairs.muscle_node_last[m]], pairs.muscle_rest_length[m]
+                    x[entry(pairs.muscle_node_first, m)],
+                    x[entry(pairs.muscle_node_last, m)],
+                    entry(pairs.muscle_rest_length, m),
                 )
                 recorded = m
                 record = wp.max(muscle_strain_max[m], strain)

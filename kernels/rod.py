@@ -20,7 +20,9 @@ Formulas (hats are rest values):
     tau = B (kappa - kappa_hat)                                          [N m, local]
     Voronoi bend couple  tau / eps^3,  Voronoi twist couple  (kappa x tau) D_hat / eps^3
 
-(in the kernels each division by l, l_hat, e or D_hat is one reciprocal, multiplied in)
+(in the kernels each division by l, l_hat, e or D_hat is one reciprocal, multiplied in; those of
+the rest values, 1 / l_hat and 1 / D_hat, are the model's arrays ``inv_rest_len`` and
+``inv_rest_vor_len``, divided once in the model's precision, so the same values as a division here)
 
 The node force is the two-point difference of the element stress and the element couple adds
 the two-point difference of the bend couple and the trapezoidal average of the twist couple;
@@ -34,6 +36,7 @@ from typing import Any
 
 import warp as wp
 
+from .array_entry import array_entry_funcs
 from .linalg import linalg_funcs
 from .model_arrays import model_structs
 
@@ -49,6 +52,7 @@ def rod_kernels(dtype) -> SimpleNamespace:
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     inv_rotate = la.inv_rotate
     RodArrays = model_structs(dtype).RodArrays
+    entry = array_entry_funcs(dtype).entry
 
     @wp.func
     def segment_length(xa: vec3, xb: vec3):
@@ -56,14 +60,14 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return wp.length(xb - xa) + scalar(LENGTH_EPS)
 
     @wp.func
-    def element_geometry(xa: vec3, xb: vec3, Q: mat33, rest_len: scalar):
-        """Return (l, t, e, sigma, 1 / l, 1 / l_hat) of one element (reciprocals multiplied in:
-        one state-dependent division)."""
+    def element_geometry(xa: vec3, xb: vec3, Q: mat33, inv_rest_len: scalar):
+        """Return (l, t, e, sigma, 1 / l, 1 / l_hat) of one element from its rest length's
+        reciprocal (reciprocals multiplied in: one state-dependent division)."""
         dx = xb - xa
         l = segment_length(xa, xb)
         inv_l = scalar(1.0) / l
         t = dx * inv_l
-        inv_lh = scalar(1.0) / rest_len
+        inv_lh = inv_rest_len
         e = l * inv_lh
         sigma = e * (Q * t) - vec3(scalar(0.0), scalar(0.0), scalar(1.0))
         return l, t, e, sigma, inv_l, inv_lh
@@ -77,13 +81,15 @@ def rod_kernels(dtype) -> SimpleNamespace:
         Qj: mat33,
         om: vec3,
         lh: scalar,
+        inv_lh: scalar,
         shear: vec3,
         sigma_hat: vec3,
         inertia: vec3,
     ):
         """One element from its node positions/velocities, directors and angular velocity:
-        returns (stress Q^T n / e (lab), element-local couple, dilatation e, length l)."""
-        l, t, e, sigma, inv_l, inv_lh = element_geometry(xa, xb, Qj, lh)
+        returns (stress Q^T n / e (lab), element-local couple, dilatation e, length l). ``lh``: the
+        rest length l_hat [m], ``inv_lh`` its reciprocal."""
+        l, t, e, sigma, inv_l, inv_lh = element_geometry(xa, xb, Qj, inv_lh)
         inv_e = lh * inv_l
         n = wp.cw_mul(shear, sigma - sigma_hat)
         e_dot = wp.dot(xb - xa, vb - va) * (inv_l * inv_lh)
@@ -95,7 +101,17 @@ def rod_kernels(dtype) -> SimpleNamespace:
     def rod_element_loads(rods: RodArrays, j: wp.int32, xa: vec3, xb: vec3, va: vec3, vb: vec3, Qj: mat33, om: vec3):
         """:func:`element_load_values` of element j with the model's rest values and stiffness."""
         stress, couple, e, l = element_load_values(
-            xa, xb, va, vb, Qj, om, rods.rest_len[j], rods.shear_diag[j], rods.rest_sigma[j], rods.inertia_diag[j]
+            xa,
+            xb,
+            va,
+            vb,
+            Qj,
+            om,
+            entry(rods.rest_len, j),
+            entry(rods.inv_rest_len, j),
+            entry(rods.shear_diag, j),
+            entry(rods.rest_sigma, j),
+            entry(rods.inertia_diag, j),
         )
         return stress, couple, e, l
 
@@ -129,10 +145,12 @@ def rod_kernels(dtype) -> SimpleNamespace:
         return inv_rotate(Qa, Qb) * inv_dh
 
     @wp.func
-    def voronoi_load_values(Qa: mat33, Qb: mat33, l_a: scalar, l_b: scalar, dh: scalar, bend: vec3, kappa_hat: vec3):
-        """The Voronoi point between two elements (directors Qa, Qb, lengths l_a, l_b): returns
-        (tau / eps^3, (kappa x tau) D_hat / eps^3), both in the local frame."""
-        inv_dh = scalar(1.0) / dh
+    def voronoi_load_values(
+        Qa: mat33, Qb: mat33, l_a: scalar, l_b: scalar, dh: scalar, inv_dh: scalar, bend: vec3, kappa_hat: vec3
+    ):
+        """The Voronoi point between two elements (directors Qa, Qb, lengths l_a, l_b; rest Voronoi
+        length dh [m], inv_dh its reciprocal): returns (tau / eps^3, (kappa x tau) D_hat / eps^3), both
+        in the local frame."""
         kappa = curvature(Qa, Qb, inv_dh)
         eps = scalar(0.5) * (l_a + l_b) * inv_dh
         tau = wp.cw_mul(bend, kappa - kappa_hat)
@@ -142,7 +160,16 @@ def rod_kernels(dtype) -> SimpleNamespace:
     @wp.func
     def rod_voronoi_loads(rods: RodArrays, k: wp.int32, Qa: mat33, Qb: mat33, l_a: scalar, l_b: scalar):
         """:func:`voronoi_load_values` of Voronoi point k with the model's rest values and stiffness."""
-        bend, twist = voronoi_load_values(Qa, Qb, l_a, l_b, rods.rest_vor_len[k], rods.bend_diag[k], rods.rest_kappa[k])
+        bend, twist = voronoi_load_values(
+            Qa,
+            Qb,
+            l_a,
+            l_b,
+            entry(rods.rest_vor_len, k),
+            entry(rods.inv_rest_vor_len, k),
+            entry(rods.bend_diag, k),
+            entry(rods.rest_kappa, k),
+        )
         return bend, twist
 
     @wp.func
@@ -151,9 +178,9 @@ def rod_kernels(dtype) -> SimpleNamespace:
         between them (the successor's length recomputed from its nodes): returns (stress, couple,
         dilatation, k, bend, twist), k = -1 and zero couples without a successor. ``x``, ``v``,
         ``Q``, ``omega`` are one world's rows (array views or shared tiles)."""
-        n0 = rods.elem_node0[j]
+        n0 = entry(rods.elem_node0, j)
         stress, couple, e, l = rod_element_loads(rods, j, x[n0], x[n0 + 1], v[n0], v[n0 + 1], Q[j], omega[j])
-        k = rods.elem_vor_next[j]
+        k = entry(rods.elem_vor_next, j)
         bend = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         twist = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         if k >= 0:
@@ -182,7 +209,7 @@ def rod_kernels(dtype) -> SimpleNamespace:
     @wp.kernel(enable_backward=False, module=la.module)
     def element_strains(
         elem_node0: wp.array(dtype=wp.int32),
-        rest_len: wp.array(dtype=scalar),
+        inv_rest_len: wp.array(dtype=scalar),
         x: wp.array2d(dtype=vec3),
         Q: wp.array2d(dtype=mat33),
         sigma_out: wp.array2d(dtype=vec3),
@@ -191,21 +218,21 @@ def rod_kernels(dtype) -> SimpleNamespace:
         """Shear/stretch strain sigma = e Q t - d3 and length l of every element."""
         w, j = wp.tid()
         n0 = elem_node0[j]
-        l, t, e, sigma, inv_l, inv_lh = element_geometry(x[w, n0], x[w, n0 + 1], Q[w, j], rest_len[j])
+        l, t, e, sigma, inv_l, inv_lh = element_geometry(x[w, n0], x[w, n0 + 1], Q[w, j], inv_rest_len[j])
         sigma_out[w, j] = sigma
         length_out[w, j] = l
 
     @wp.kernel(enable_backward=False, module=la.module)
     def voronoi_strains(
         vor_elem: wp.array(dtype=wp.int32),
-        rest_vor_len: wp.array(dtype=scalar),
+        inv_rest_vor_len: wp.array(dtype=scalar),
         Q: wp.array2d(dtype=mat33),
         kappa_out: wp.array2d(dtype=vec3),
     ):
         """Curvature/twist kappa [1/m] at every Voronoi point."""
         w, k = wp.tid()
         j = vor_elem[k]
-        kappa_out[w, k] = curvature(Q[w, j], Q[w, j + 1], scalar(1.0) / rest_vor_len[k])
+        kappa_out[w, k] = curvature(Q[w, j], Q[w, j + 1], inv_rest_vor_len[k])
 
     return SimpleNamespace(
         element_load=element_load,

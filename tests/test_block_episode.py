@@ -184,7 +184,7 @@ def test_the_default_path_and_its_reason(device):
     else:  # the worm fits an H100's (and a V100's) shared memory in float32
         assert solver.path == "episode" and "fit shared memory" in solver.path_reason
     assert worm.solver(path="passes").path == "passes" and worm.solver(path="passes").path_reason == "requested"
-    assert worm.solver(path="episode").block_dim == episode_block_dim(worm.model) == 576
+    assert worm.solver(path="episode").block_dim == episode_block_dim(worm.model) == 640  # one per node
     for old in (dict(per_rod=True), dict(fused_loads=False)):  # one switch: path
         with pytest.raises(TypeError):
             worm.solver(**old)
@@ -213,12 +213,14 @@ def test_a_model_too_large_for_shared_memory_is_refused_with_the_reason():
 # Warp's cooperative CPU blocks came after 1.17 (the oldest Warp supported): the test exists where they do.
 if hasattr(wp.config, "enable_cpu_blocks"):
 
-    @pytest.mark.parametrize("block_dim", [128, 576])
+    @pytest.mark.parametrize("block_dim", [128, 576, 640])
     def test_the_episode_kernel_with_cooperating_cpu_lanes_equals_the_passes(dtype, block_dim):
         """Warp's cooperative CPU blocks (``wp.config.enable_cpu_blocks``) run a block as ``block_dim``
         lanes that switch only at barriers, as GPU threads would interleave: the episode kernel must
-        still give the passes' result to the last bit, with one element per lane (576) and with several
-        (128 lanes for 564 elements), joints, muscles, per-world ceilings and external loads included."""
+        still give the passes' result to the last bit, with one node per lane (640, the default), with
+        one element per lane and a second trip for the last 42 nodes (576), and with several of each
+        per lane (128 lanes for 618 nodes and 564 elements), joints, muscles, per-world ceilings and
+        external loads included."""
         previous = wp.config.enable_cpu_blocks
         wp.config.enable_cpu_blocks = True
         try:
@@ -254,5 +256,5 @@ def test_the_episode_kernels_resources_are_read_from_the_driver(device):
             episode_kernel_resources(solver)
         return
     r = episode_kernel_resources(solver)
-    assert 0 < r["registers_per_thread"] <= 255 and r["blocks_per_sm"] >= 1 and r["block_dim"] == 576
+    assert 0 < r["registers_per_thread"] <= 255 and r["blocks_per_sm"] >= 1 and r["block_dim"] == 640
     assert r["shared_bytes_per_block"] >= episode_shared_bytes(worm.model) - 4096

@@ -190,6 +190,7 @@ if hasattr(wp.config, "enable_cpu_blocks"):
             ("plane_static", 16, 300),
             ("snake", 16, 300),
             ("worm_fatigue", 128, 100),
+            ("worm_fatigue", 640, 100),
         ],
     )
     def test_the_phases_with_cooperating_cpu_lanes_equal_the_passes(variant, block_dim, substeps):
@@ -198,7 +199,8 @@ if hasattr(wp.config, "enable_cpu_blocks"):
         and muscle torques at one element per lane (64) and at several (16 lanes for 50 elements,
         where element 16's lane runs before element 15's), the continuum snake (its node phase and
         kick sharing one barrier) at 16 lanes, and the worm with fatigue (its capacities advanced in
-        the kick's phase) at 128 lanes, equal the passes to the last bit."""
+        the kick's phase) at 128 lanes and at 640 (a lane per node),
+        equal the passes to the last bit."""
         previous = wp.config.enable_cpu_blocks
         wp.config.enable_cpu_blocks = True
         try:

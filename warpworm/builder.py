@@ -760,9 +760,35 @@ def _upload(host: SimpleNamespace, scalar, device: str) -> SimpleNamespace:
     out = {
         a.name: _device_array(getattr(host, a.name), a, scalar, device) for a in model_arrays(source="rods") if a.device
     }
-    (inv,) = model_arrays(source="derived")
-    out[inv.name] = _device_array(1.0 / host.inertia_diag, inv, scalar, device)
+    derived = _derived_arrays(host, np.float64 if scalar == wp.float64 else np.float32)
+    for a in model_arrays(source="derived"):
+        out[a.name] = _device_array(derived[a.name], a, scalar, device)
     return SimpleNamespace(**out)
+
+
+def _derived_arrays(host: SimpleNamespace, np_dtype) -> dict[str, np.ndarray]:
+    """The ``"derived"`` entries of the model arrays, from the packed rod arrays: the inverse
+    inertia; the reciprocals of the rest lengths and node masses, divided in the model's precision
+    ``np_dtype`` (so each is the value an IEEE division in the kernels would give, on every device);
+    and for every node the element it starts and the element it ends (-1: none)."""
+
+    def reciprocal(values):
+        return np_dtype(1.0) / np.asarray(values).astype(np_dtype)
+
+    nodes = len(host.node_mass)
+    elements = np.arange(len(host.elem_node0), dtype=np.int32)
+    node_elem_next = np.full(nodes, -1, dtype=np.int32)
+    node_elem_prev = np.full(nodes, -1, dtype=np.int32)
+    node_elem_next[host.elem_node0] = elements
+    node_elem_prev[host.elem_node0 + 1] = elements
+    return dict(
+        inv_inertia_diag=1.0 / host.inertia_diag,
+        inv_rest_len=reciprocal(host.rest_len),
+        inv_rest_vor_len=reciprocal(host.rest_vor_len),
+        inv_node_mass=reciprocal(host.node_mass),
+        node_elem_next=node_elem_next,
+        node_elem_prev=node_elem_prev,
+    )
 
 
 def _upload_connections(arrays: SimpleNamespace, conn: dict, scalar, device: str) -> None:

@@ -412,14 +412,14 @@ def compute_strains(model: Model, x: wp.array, Q: wp.array) -> tuple[np.ndarray,
     wp.launch(
         k.element_strains,
         dim=(worlds, model.element_count),
-        inputs=[a.elem_node0, a.rest_len, x, Q, sigma, length],
+        inputs=[a.elem_node0, a.inv_rest_len, x, Q, sigma, length],
         device=model.device,
     )
     if model.voronoi_count:
         wp.launch(
             k.voronoi_strains,
             dim=(worlds, model.voronoi_count),
-            inputs=[a.vor_elem, a.rest_vor_len, Q, kappa],
+            inputs=[a.vor_elem, a.inv_rest_vor_len, Q, kappa],
             device=model.device,
         )
     return sigma.numpy(), kappa.numpy()[:, : model.voronoi_count], length.numpy()

@@ -43,6 +43,7 @@ from .fatigue import MuscleFatigue
 from .kernels import all_kernels
 from .kernels.block_episode import block_episode_kernel, block_episode_shared_bytes
 from .kernels.model_arrays import STRUCTS, model_arrays, model_structs
+from .kernels.phase_clocks import PHASE_CLOCK_SLOTS
 from .model import Control, Model, State
 
 #: the ways :class:`RodSolver` can run a substep (see its docstring)
@@ -59,9 +60,10 @@ STABILITY_MARGIN_FRACTION = 0.5
 
 
 def episode_block_dim(model: Model) -> int:
-    """Threads per block of the episode kernel: one per element (or node pair, or spring, whichever
-    is most), rounded up to whole warps of 32, at most :data:`MAX_BLOCK_DIM` (larger models loop)."""
-    work = max(model.element_count, model.pair_count, model.spring_count, 1)
+    """Threads per block of the episode kernel: one per node (or element, node pair or spring,
+    whichever is most), rounded up to whole warps of 32, at most :data:`MAX_BLOCK_DIM` (larger models
+    loop). A thread kicks its node and its element (:mod:`warpworm.kernels.block_episode`)."""
+    work = max(model.node_count, model.element_count, model.pair_count, model.spring_count, 1)
     return min(MAX_BLOCK_DIM, (work + 31) // 32 * 32)
 
 
@@ -213,6 +215,11 @@ class RodSolver:
         fatigue: a :class:`~warpworm.fatigue.MuscleFatigue` to scale every muscle's tension by its
             capacity ``state.muscle_capacity`` and advance the capacity every substep (all paths,
             the same law); None (default): no fatigue, the capacity is neither read nor changed.
+        phase_clocks: compile the episode kernel with its cycle counters (a profiling aid,
+            :mod:`warpworm.kernels.phase_clocks`): every call adds each warp's clock cycles per part
+            of a substep to :attr:`phase_cycles` (worlds x warps x
+            :data:`~warpworm.kernels.phase_clocks.PHASE_CLOCK_SLOTS`, int64; zeros on the CPU).
+            Off (default): the kernel has no counters.
     """
 
     def __init__(
@@ -226,6 +233,7 @@ class RodSolver:
         block_dim: int | None = None,
         fatigue: MuscleFatigue | None = None,
         blocks_per_sm: int = 1,
+        phase_clocks: bool = False,
     ):
         if fatigue is not None and not isinstance(fatigue, MuscleFatigue):
             raise TypeError(f"fatigue must be a warpworm.MuscleFatigue or None, got {type(fatigue).__name__}")
@@ -272,7 +280,11 @@ class RodSolver:
                 model.has_muscle_torques,
                 model.plane is not None,
                 model.plane is not None and model.plane.has_static_friction,
+                bool(phase_clocks),
             )
+        warps = (self.block_dim + 31) // 32
+        clock_shape = (model.num_worlds, warps, len(PHASE_CLOCK_SLOTS)) if phase_clocks else (1, 1, 1)
+        self.phase_cycles = wp.zeros(clock_shape, dtype=wp.int64, device=model.device)
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
@@ -733,6 +745,7 @@ class RodSolver:
                 control.torque_amplitude,
                 control.torque_wave_number,
                 *self._plane_arguments(),
+                self.phase_cycles,
             ],
         )
 
