@@ -196,6 +196,7 @@ def block_episode_kernel(
     tile_write, block_barrier = shared.tile_write, shared.block_barrier
 
     N, E, V = wp.constant(nodes), wp.constant(elements), wp.constant(max(voronoi, 1))
+    BLOCK_DIM = wp.constant(block_dim)
     P, S, M = wp.constant(max(pair_count, 1)), wp.constant(max(spring_count, 1)), wp.constant(max(muscles, 1))
     has_muscles = muscles > 0
     with_fatigue = bool(fatigue) and has_muscles
@@ -242,6 +243,7 @@ def block_episode_kernel(
         slip_tol: scalar,
         friction: wp.int32,
         clocks: wp.array3d(dtype=wp.int64),
+        pair_schedule: wp.array2d(dtype=wp.int32),
     ):
         w, lane = wp.tid()
         stride = wp.block_dim()
@@ -301,7 +303,12 @@ def block_episode_kernel(
         ceiling_w = force_ceiling[w]
         elem_trips = (E_count + stride - 1) // stride
         node_trips = (N_count + stride - 1) // stride
+        # the node pairs' lanes: the solver's schedule (warpworm.episode_layout) where the block runs
+        # as compiled, else pair p on lane p % stride (a CPU block of one lane)
+        scheduled = stride == BLOCK_DIM
         pair_trips = (P_count + stride - 1) // stride
+        if scheduled:
+            pair_trips = pair_schedule.shape[0]
         muscle_trips = (M_count + stride - 1) // stride
         load_trips = (load_count + stride - 1) // stride
 
@@ -380,24 +387,23 @@ def block_episode_kernel(
                     tile_write(spring_b_t, q, cb, on_spring)
                 if wp.static(with_clocks):
                     t_clock = add_cycles(clocks, w, lane, SLOT_SPRINGS, t_clock)
-            # the node pairs (joints, muscles): pair p on lane p, after its element (a warp of pairs
-            # on lanes of their own, where the block has them, measured slower: it runs its trips
-            # one after another while the element warps wait at the barrier)
+            # the node pairs (joints, muscles) on the lanes of the schedule: the muscles' on the
+            # warps past the elements', the joints' on element lanes, after their elements
             if wp.static(with_pairs):
                 for it in range(pair_trips):
                     i = lane + it * stride
-                    on_pair = i < P_count
-                    p = wp.min(i, P_count - 1)
-                    f_pair = zero
-                    m = int(-1)
-                    s_new = scalar(0.0)
-                    if on_pair:
+                    if scheduled:
+                        i = pair_schedule[it, lane]
+                    if i >= 0 and i < P_count:  # a warp without pairs in this trip skips it whole
+                        f_pair = zero
+                        m = int(-1)
+                        s_new = scalar(0.0)
                         if wp.static(with_fatigue):
-                            f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, cap_t)
+                            f_pair, m, s_new = pair_load(pairs, i, xs, vs, act_w, ceiling_w, strain, cap_t)
                         else:  # the capacity is not read: the device row stands in
-                            f_pair, m, s_new = pair_load(pairs, p, xs, vs, act_w, ceiling_w, strain, capacity[w])
-                    tile_write(pair_t, p, f_pair, on_pair)
-                    tile_write(strain, wp.max(m, 0), s_new, m >= 0)
+                            f_pair, m, s_new = pair_load(pairs, i, xs, vs, act_w, ceiling_w, strain, capacity[w])
+                        tile_write(pair_t, i, f_pair, True)
+                        tile_write(strain, wp.max(m, 0), s_new, m >= 0)
             if wp.static(with_clocks):
                 t_clock = add_cycles(clocks, w, lane, SLOT_PAIRS, t_clock)
             # the next phases read the intermediates at other threads' indices, and the kick

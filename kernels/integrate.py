@@ -105,7 +105,7 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             item = entry(items, i)
             # f + F or f - F as f + (+-1) F: the same sum to the last bit (a product with +-1 is
             # exact), without a branch; items are >= 0, so the shift and the mask are // 2 and % 2
-            sign = scalar(1.0) - scalar(2.0) * scalar(item & 1)
+            sign = wp.where(item & 1 == 0, scalar(1.0), scalar(-1.0))
             f = f + sign * pair_force[item >> 1]
         return f
 

@@ -258,3 +258,30 @@ def test_the_episode_kernels_resources_are_read_from_the_driver(device):
     r = episode_kernel_resources(solver)
     assert 0 < r["registers_per_thread"] <= 255 and r["blocks_per_sm"] >= 1 and r["block_dim"] == 640
     assert r["shared_bytes_per_block"] >= episode_shared_bytes(worm.model) - 4096
+
+
+def test_the_pair_schedule_puts_every_pair_on_one_lane_and_the_muscles_on_spare_warps():
+    """The episode kernel's node-pair lanes (``warpworm.episode_layout.pair_schedule``): every pair
+    once; the worm's 84 muscle pairs on the two warps past its 564 elements (lanes 576-639, two
+    trips) and its 126 joints on lanes 0-125; without spare warps (576 lanes, or not asked for, as
+    in float64) or muscles, pair p on lane p % block_dim of trip p // block_dim."""
+    from warpworm.episode_layout import pair_schedule
+
+    worm = build_lattice_worm(num_worlds=1, dtype="float32", device="cpu")
+    m = worm.model
+    muscle = m.host.pair_muscle[: m.pair_count]
+    s = pair_schedule(muscle, m.element_count, 640)
+    assert s.shape == (2, 640) and s.dtype == np.int32
+    assert sorted(s[s >= 0].tolist()) == list(range(m.pair_count))
+    lanes = np.nonzero(s >= 0)[1]
+    on_spare = lanes >= 576
+    assert (muscle[s[s >= 0]] >= 0).tolist() == on_spare.tolist()
+    assert int((muscle >= 0).sum()) == 84 and s[0, 576:640].min() >= 0 and (s[1, 576:640] >= 0).sum() == 20
+    plain = pair_schedule(muscle, m.element_count, 576)
+    assert plain.shape == (1, 576) and plain[0, :210].tolist() == list(range(210)) and (plain[0, 210:] == -1).all()
+    unspared = pair_schedule(muscle, m.element_count, 640, spare_warps=False)
+    assert unspared.shape == (1, 640) and unspared[0, :210].tolist() == list(range(210))
+    joints_only = pair_schedule(np.full(300, -1), 564, 128)
+    assert joints_only.shape == (3, 128) and joints_only[2, 300 - 256 - 1] == 299 and joints_only[2, 44:].max() == -1
+    with pytest.raises(ValueError, match="pair_muscle"):
+        pair_schedule(np.zeros((2, 2)), 564, 640)

@@ -1,0 +1,59 @@
+"""Which lane of the episode kernel's block computes which node pair.
+
+The episode kernel (:mod:`warpworm.kernels.block_episode`) gives thread t node t and element t. In
+its loads phase every element warp computes its elements' loads; a node pair then lengthens the
+phase of the warp that computes it, and every other warp waits for that warp at the barrier
+behind the phase. A muscle pair costs about twice a joint (its tension's length and, for a muscle's
+first pair, the chord strain). The lattice worm's block has two warps past its 564 elements (640
+threads for 618 nodes) that compute no element: measured per warp and phase on an NVIDIA H100,
+the muscle pairs after their elements made the slowest warps of the phase (docs/performance.md).
+
+:func:`pair_schedule` puts the muscle pairs on those spare warps, trip after trip, and the other
+pairs on the element lanes from lane 0; without spare warps (or without muscles) pair p sits on
+lane p % block_dim, trip p // block_dim, as the kernel does without a schedule. Every assignment
+gives the same forces to the last bit: each pair is computed alone.
+
+The solver asks for the spare warps in float32 only. Measured on the H100 (the same run, 80 and
+4,096 worlds): float32 3.90 / 124.5 us per substep with them against 4.10 / 128.3 without; float64
+9.48 / 296.5 against 8.60 / 274.4, where the spare warps' two trips of double-precision muscle
+pairs (square roots and divisions) outlast the element warps' phase they were to overlap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: a warp's lanes
+WARP = 32
+
+
+def pair_schedule(
+    pair_muscle: np.ndarray, element_count: int, block_dim: int, *, spare_warps: bool = True
+) -> np.ndarray:
+    """``schedule[trip, lane]``: the node pair that lane ``lane`` computes in trip ``trip`` of the
+    loads phase, or -1; ``pair_muscle[p]`` is pair p's muscle (-1: a joint). int32, at least one
+    trip. With ``spare_warps``, muscle pairs go to the whole warps past the elements' (lanes from
+    ``ceil(element_count / 32) * 32``) where there are any, the others to lanes 0, 1, ...; without,
+    pair p to lane p % block_dim of trip p // block_dim."""
+    pair_muscle = np.asarray(pair_muscle)
+    if pair_muscle.ndim != 1:
+        raise ValueError(f"pair_muscle must be one muscle index (or -1) per pair, got shape {pair_muscle.shape}")
+    if element_count < 0 or block_dim < 1:
+        raise ValueError(f"need element_count >= 0 and block_dim >= 1, got {element_count} and {block_dim}")
+    pairs = np.arange(len(pair_muscle), dtype=np.int32)
+    spare0 = -(-element_count // WARP) * WARP
+    spare = block_dim - spare0
+    muscles, joints = pairs[pair_muscle >= 0], pairs[pair_muscle < 0]
+    if not spare_warps or spare < WARP or len(muscles) == 0:
+        groups = [(pairs, 0, block_dim)]
+    else:
+        groups = [(muscles, spare0, spare), (joints, 0, spare0)]
+    trips = max([1] + [-(-len(g) // width) for g, _, width in groups])
+    schedule = np.full((trips, block_dim), -1, dtype=np.int32)
+    for group, first_lane, width in groups:
+        k = np.arange(len(group))
+        schedule[k // width, first_lane + k % width] = group
+    return schedule
+
+
+__all__ = ["pair_schedule"]
