@@ -12,6 +12,8 @@ worlds, positions within 1e-12 m (float64) / 1e-6 m (float32). The bounds on the
 follow from the position bound (see ``_bounds``).
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import warp as wp
@@ -285,3 +287,40 @@ def test_the_pair_schedule_puts_every_pair_on_one_lane_and_the_muscles_on_spare_
     assert joints_only.shape == (3, 128) and joints_only[2, 300 - 256 - 1] == 299 and joints_only[2, 44:].max() == -1
     with pytest.raises(ValueError, match="pair_muscle"):
         pair_schedule(np.zeros((2, 2)), 564, 640)
+
+
+def test_the_phase_clocks_build_changes_no_result_and_counts_per_warp_and_part():
+    """``RodSolver(phase_clocks=True)`` compiles the episode kernel with its cycle counters: the
+    state after a call equals the kernel without them to the last bit, and ``phase_cycles`` holds
+    one row per world and warp with a slot per part of a substep (zeros on the CPU, where the
+    counter reads 0); without them it is a one-entry placeholder. The profiling script's table
+    averages a call's counts over worlds and substeps and keeps only the parts that ran."""
+    import importlib.util
+
+    from warpworm.kernels.phase_clocks import PHASE_CLOCK_SLOTS
+
+    out = {}
+    for clocks in (False, True):
+        worm = build_lattice_worm(num_worlds=2, dtype="float32", device="cpu")
+        m = worm.model
+        state, control = m.state(), m.control()
+        control.set_activations(np.random.default_rng(3).uniform(0.0, 1.0, (2, m.muscle_count)))
+        solver = worm.solver(path="episode", phase_clocks=clocks, use_graph=False)
+        solver.step(state, control, 20)
+        out[clocks] = _state_arrays(state)
+        shape = (2, 20, len(PHASE_CLOCK_SLOTS)) if clocks else (1, 1, 1)
+        assert solver.phase_cycles.shape == shape and not solver.phase_cycles.numpy().any()
+    for name in out[False]:
+        np.testing.assert_array_equal(out[True][name], out[False][name], err_msg=name)
+
+    script = Path(__file__).resolve().parent.parent / "scripts" / "profile_episode.py"
+    spec = importlib.util.spec_from_file_location("profile_episode", script)
+    profile = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(profile)
+    cycles = np.zeros((2, 3, len(PHASE_CLOCK_SLOTS)), dtype=np.int64)
+    cycles[:, :, 0] = [[100, 200, 300], [300, 400, 500]]  # elements: 2 worlds x 3 warps, 10 substeps
+    cycles[:, :, 5] = 50  # kick
+    table = profile.phase_table(cycles, substeps=10)
+    assert table["slots"] == ["elements", "kick"]
+    assert table["per_warp"] == [[20.0, 5.0], [30.0, 5.0], [40.0, 5.0]]
+    assert table["mean"] == [30.0, 5.0] and table["slowest"] == [40.0, 5.0] and table["total"] == [25.0, 35.0, 45.0]
