@@ -5,7 +5,7 @@ and scales the index by the array's runtime stride: per read, the array's shape,
 pointer come from the kernel's parameter space and three integer instructions precede the load.
 The substep's phases read the model's arrays (rest values, stiffnesses, masses, topology) tens of
 times per thread and substep; in the one-launch episode kernel those reads' constant loads and
-index arithmetic were a fifth of the instructions it ran (Nsight Compute's per-instruction
+index arithmetic were a large share of the instructions it ran (Nsight Compute's per-instruction
 counts, docs/performance.md).
 
 :func:`array_entry_funcs` ``(dtype).entry(arr, i)`` is ``arr.data[i]``: the same value as ``arr[i]``

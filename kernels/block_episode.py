@@ -11,50 +11,55 @@ barriers between the phases, and writes the state back once:
 elements and muscles t, t + block_dim, ...; one barrier after the load), not ``wp.tile_load`` /
 ``wp.tile_store``: those unroll their copy paths over the block and precompute each thread's
 offsets, which the compiler kept live from the load across the substep loop to the store (in float32
-the worm's kernel, at the 96 registers its 576 threads allow, spilled them: a 312-byte stack frame on
+the worm's kernel, at the 96 registers its block allows, spilled them: a 312-byte stack frame on
 sm_90, 48 bytes without). The intermediates' tiles are ``wp.tile_empty``: each substep writes every
 entry its phases read before they read it. One block per world, so no grid-stride loop (Warp's
 ``grid_stride=False``, where this Warp takes it). The phases, and why their barriers suffice:
 
-- *half drift* (opening): thread j drifts element j's frame and its own nodes (its start node, and
-  the end node for a rod's last element), reading only the state it writes. One barrier after: the
-  loads read the neighbours' nodes.
+- *half drift* (opening): thread t drifts node t and element t's frame, reading only the state it
+  writes. One barrier after: the loads read the neighbours' nodes.
 - *loads*: thread i computes element i (stress, couple, dilatation) and, where element i has a
   successor in its rod, the Voronoi point between them (the successor's length recomputed from
-  its nodes, as the fused pass does), with muscle torques element i's external couple, node pair i
-  (joint spring-damper + muscle tension, and the strain record of the muscle's first pair) and
-  rotational spring i. They read the state (and, with fatigue, the capacities) at any index and
-  write only the intermediates, which no load reads; the strain record of muscle m is read and
-  written by the thread of its first pair alone. One barrier after: the next phases read the
-  intermediates at other threads' indices, and the kick overwrites the state read here.
+  its nodes, as the fused pass does), with muscle torques element i's external couple, and
+  rotational spring i; then the node pairs (joint spring-damper + muscle tension, and the strain
+  record of the muscle's first pair) on the lanes of the solver's schedule
+  (:func:`warpworm.episode_layout.pair_schedule`: in float32 the muscle pairs on the warps past the
+  elements'; pair p on lane p where the block runs as one lane). They read the state (and, with
+  fatigue, the capacities) at any index and write only the intermediates, which no load reads; the
+  strain record of muscle m is read and written by the thread of its first pair alone. One
+  barrier after: the next phases read the intermediates at other threads' indices, and the kick
+  overwrites the state read here.
 - *contact* (ground plane): thread j's element contact force and couple (and the response the
   static friction is bounded by) from the loads (the neighbouring elements' stresses, the pair
   forces) and the state; it reads the external couple of element j only, which it writes. One
   barrier after: the nodes read the previous element's contact force, and the kick overwrites the
   state read here at the next element's nodes.
-- *nodes*: thread j's own nodes' external forces plus half of each adjacent element's contact
-  force. Without static friction the kick follows with no barrier: it reads only the forces of
-  the nodes its own thread has just written. With static friction, a barrier: the static phase
-  reads the next element's start node.
+- *nodes*: thread t's node's external force plus half of each adjacent element's contact force.
+  Without static friction the kick follows with no barrier: it reads only the force of the node
+  its own thread has just written. With static friction, a barrier: the static phase reads
+  element j's nodes, which other threads own.
 - *static* friction: thread j's static force and couple from the total forces and couples;
   writes element j's contact force and couple only (the contact force is read by no static
   thread). A barrier after: the second node phase reads the previous element's static force,
   overwrites the node forces read here, and the kick the state read here.
-- *nodes* again: thread j's own nodes' forces updated in place (each thread reads and writes only
-  its own nodes), then the kick with no barrier, as above.
-- *kick*: thread j gathers the loads of element j's start node (and end node, for the last element
-  of a rod) and of element j, kicks, clamps, damps and drifts them; with fatigue, then thread m
-  advances muscle m's capacity. Each thread reads only the state (and capacity) it writes, so the
-  phase needs no barrier before its writes. One barrier after: the next substep's loads (or the
-  check and store) read the state at every index, and overwrite the intermediates read here.
+- *nodes* again: thread t's node's force updated in place (each thread reads and writes only its
+  own node), then the kick with no barrier, as above.
+- *kick*: thread t gathers the loads of node t (the stresses of the elements it starts and ends,
+  its pairs, its external force) and kicks, clamps, damps and drifts it, then does the same for
+  element t's frame (:func:`.integrate.integrate_kernels`' ``node_kicks`` and ``frame_kicks``, the
+  parts of the passes' ``element_kick``); with fatigue, then thread m advances muscle m's
+  capacity. Each thread reads only the state (and capacity) it writes, so the phase needs no
+  barrier before its writes. One barrier after: the next substep's loads (or the check and store)
+  read the state at every index, and overwrite the intermediates read here.
 
 That is 2 barriers per substep (the reach worm, with or without fatigue), 3 with a ground plane,
 5 with its static friction; ``tests/test_episode_barriers.py`` counts them in the compiled PTX.
 
-Blocks are narrower than a world when the model has more than 1,024 elements: each thread then
-takes elements i, i + block_dim, ... in every phase alike (the same thread owns the same element,
-nodes and pair in all of them; the trip count is uniform over the block, so every thread reaches
-every barrier). The arithmetic is the same ``@wp.func`` bodies as the passes, in the same order per
+The block has a thread per node (:func:`warpworm.solver.episode_block_dim`). Blocks are narrower
+than a world when the model has more than 1,024 nodes: each thread then takes nodes t,
+t + block_dim, ... and elements t, t + block_dim, ... in every phase alike (the same thread owns
+the same node and element in all of them; the trip counts are uniform over the block, so every
+thread reaches every barrier). The arithmetic is the same ``@wp.func`` bodies as the passes, in the same order per
 node and element, so the result equals the passes' result up to the compiler's contraction of
 multiply-adds (bitwise on the CPU, where the same kernel runs a single lane per block and walks the
 elements in order, and with Warp's cooperative CPU blocks, whose lanes switch at the barriers).

@@ -3,20 +3,20 @@
 The episode kernel (:mod:`warpworm.kernels.block_episode`) gives thread t node t and element t. In
 its loads phase every element warp computes its elements' loads; a node pair then lengthens the
 phase of the warp that computes it, and every other warp waits for that warp at the barrier
-behind the phase. A muscle pair costs about twice a joint (its tension's length and, for a muscle's
-first pair, the chord strain). The lattice worm's block has two warps past its 564 elements (640
-threads for 618 nodes) that compute no element: measured per warp and phase on an NVIDIA H100,
-the muscle pairs after their elements made the slowest warps of the phase (docs/performance.md).
+behind the phase. A muscle pair costs more than a joint (its tension's direction and, for a
+muscle's first pair, the chord strain). A block with more nodes than elements has warps past the
+elements' that compute no element (the lattice worm's: two), and the kernel's phase clocks showed
+the warps with muscle pairs after their elements as the phase's slowest (docs/performance.md).
 
 :func:`pair_schedule` puts the muscle pairs on those spare warps, trip after trip, and the other
 pairs on the element lanes from lane 0; without spare warps (or without muscles) pair p sits on
 lane p % block_dim, trip p // block_dim, as the kernel does without a schedule. Every assignment
 gives the same forces to the last bit: each pair is computed alone.
 
-The solver asks for the spare warps in float32 only. Measured on the H100 (the same run, 80 and
-4,096 worlds): float32 3.90 / 124.5 us per substep with them against 4.10 / 128.3 without; float64
-9.48 / 296.5 against 8.60 / 274.4, where the spare warps' two trips of double-precision muscle
-pairs (square roots and divisions) outlast the element warps' phase they were to overlap.
+The solver asks for the spare warps in float32 only: there the worm's episode was measured faster
+with them, in float64 slower, where the spare warps' two trips of double-precision muscle pairs
+(square roots and divisions) outlast the element warps' phase they were to overlap
+(docs/performance.md).
 """
 
 from __future__ import annotations
