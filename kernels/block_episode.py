@@ -324,17 +324,12 @@ def block_episode_kernel(
         for it in range(node_trips):
             n = wp.min(lane + it * stride, N_count - 1)
             on_node = lane + it * stride < N_count
-            x_new = zero
             if on_node:
-                x_new = rod_node_drift(rods, n, half_dt, xs, vs)
-            tile_write(xs, n, x_new, on_node)
+                tile_write(xs, n, rod_node_drift(rods, n, half_dt, xs, vs), True)
         for it in range(elem_trips):
             j = wp.min(lane + it * stride, E_count - 1)
-            valid = lane + it * stride < E_count
-            Q_new = Qs[j]
-            if valid:
-                Q_new = rod_element_drift(rods, j, half_dt, Qs, oms)
-            tile_write(Qs, j, Q_new, valid)
+            if lane + it * stride < E_count:
+                tile_write(Qs, j, rod_element_drift(rods, j, half_dt, Qs, oms), True)
         block_barrier()  # the loads read the neighbours' drifted nodes
 
         t_clock = wp.int64(0)
@@ -350,19 +345,15 @@ def block_episode_kernel(
                 i = lane + it * stride
                 on_elem = i < E_count
                 j = wp.min(i, E_count - 1)
-                stress = zero
-                couple = zero
-                e = scalar(0.0)
-                k = int(-1)
-                bend = zero
-                twist = zero
-                if on_elem:  # a whole warp past the last element (the pairs' lanes) skips them
+                # the writes inside the branch: a lane past the last element (a whole warp of them
+                # skips) writes nothing, and a lane that computes needs no select of defaults
+                if on_elem:
                     stress, couple, e, k, bend, twist = element_and_voronoi_loads(rods, j, xs, vs, Qs, oms)
-                tile_write(stress_t, j, stress, on_elem)
-                tile_write(couple_t, j, couple, on_elem)
-                tile_write(dil_t, j, e, on_elem)
-                tile_write(bend_t, wp.max(k, 0), bend, on_elem and k >= 0)
-                tile_write(twist_t, wp.max(k, 0), twist, on_elem and k >= 0)
+                    tile_write(stress_t, j, stress, True)
+                    tile_write(couple_t, j, couple, True)
+                    tile_write(dil_t, j, e, True)
+                    tile_write(bend_t, wp.max(k, 0), bend, k >= 0)
+                    tile_write(twist_t, wp.max(k, 0), twist, k >= 0)
                 if wp.static(with_torques):
                     t_load = load_time(time_w, step, dt)
                     c_ext = elem_couple_ext[w, j] + muscle_torque_couple(
@@ -524,21 +515,17 @@ def block_episode_kernel(
             for it in range(node_trips):
                 n = wp.min(lane + it * stride, N_count - 1)
                 on_node = lane + it * stride < N_count
-                v_new = zero
-                x_new = zero
-                if on_node:
+                if on_node:  # the writes inside the branch: no select of defaults
                     if wp.static(with_plane):  # the nodes' forces with the plane's
                         v_new, x_new = node_kick(rods, pairs, n, dt, drift, force_t, xs, vs, stress_t, pair_t)
                     else:
                         v_new, x_new = node_kick(rods, pairs, n, dt, drift, node_force_ext[w], xs, vs, stress_t, pair_t)
-                tile_write(vs, n, v_new, on_node)
-                tile_write(xs, n, x_new, on_node)
+                    tile_write(vs, n, v_new, True)
+                    tile_write(xs, n, x_new, True)
             for it in range(elem_trips):
                 j = wp.min(lane + it * stride, E_count - 1)
                 valid = lane + it * stride < E_count
-                om_new = zero
-                Q_new = Qs[j]
-                if valid:
+                if valid:  # the writes inside the branch: no select of defaults
                     if wp.static(with_couple_tile):  # this substep's couples: muscle torques, the plane's friction
                         om_new, Q_new = frame_kick(
                             rods,
@@ -573,8 +560,8 @@ def block_episode_kernel(
                             spring_a_t,
                             spring_b_t,
                         )
-                tile_write(oms, j, om_new, valid)
-                tile_write(Qs, j, Q_new, valid)
+                    tile_write(oms, j, om_new, True)
+                    tile_write(Qs, j, Q_new, True)
             if wp.static(with_clocks):
                 t_clock = add_cycles(clocks, w, lane, SLOT_KICK, t_clock)
 
