@@ -29,6 +29,7 @@ from typing import Any
 
 import warp as wp
 
+from .array_entry import array_entry_funcs
 from .integrate import integrate_kernels
 from .linalg import linalg_funcs
 from .model_arrays import model_structs
@@ -47,6 +48,7 @@ def contact_kernels(dtype) -> SimpleNamespace:
     RodArrays, PairArrays, SpringArrays = structs.RodArrays, structs.PairArrays, structs.SpringArrays
     segment_length = rod_kernels(dtype).segment_length
     node_forces = integrate_kernels(dtype).node_forces
+    entry = array_entry_funcs(dtype).entry
     element_couples = integrate_kernels(dtype).element_couples
     element_kicks = integrate_kernels(dtype).element_kicks
     element_and_voronoi_loads = rod_kernels(dtype).element_and_voronoi_loads
@@ -212,7 +214,7 @@ def contact_kernels(dtype) -> SimpleNamespace:
         return f_axial, f_rolling, Qj * wp.cross(-normal * radius, f_rolling)
 
     def make(with_pairs: bool, with_springs: bool):
-        start_force, end_force = node_forces[with_pairs]
+        node_force = node_forces[with_pairs]
         element_couple = element_couples[(with_pairs, with_springs)]
 
         @wp.func
@@ -227,21 +229,10 @@ def contact_kernels(dtype) -> SimpleNamespace:
             """Element j's total force [N]: PyElastica's ``_node_to_element_mass_or_force`` of its
             nodes' internal + external + joint/muscle forces (``force_ext``, ``stress``,
             ``pair_force``: one world's rows)."""
-            zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-            n = rods.elem_node0[j]
-            vp = rods.elem_vor_prev[j]
-            vn = rods.elem_vor_next[j]
-            s_prev = zero
-            if vp >= 0:
-                s_prev = stress[j - 1]
-            offsets, items = pairs.node_pair_offsets, pairs.node_pair_items
-            f_a = start_force(force_ext[n], stress[j], s_prev, vp >= 0, offsets, items, pair_force, n)
-            f_b = zero
-            if vn >= 0:
-                f_b = start_force(force_ext[n + 1], stress[j + 1], stress[j], True, offsets, items, pair_force, n + 1)
-            else:
-                f_b = end_force(force_ext[n + 1], stress[j], offsets, items, pair_force, n + 1)
-            return element_total_force(f_a, f_b, vp < 0, vn < 0)
+            n = entry(rods.elem_node0, j)
+            f_a = node_force(rods, pairs, n, force_ext, stress, pair_force)
+            f_b = node_force(rods, pairs, n + 1, force_ext, stress, pair_force)
+            return element_total_force(f_a, f_b, entry(rods.elem_vor_prev, j) < 0, entry(rods.elem_vor_next, j) < 0)
 
         @wp.func
         def element_contact(
@@ -664,31 +655,28 @@ def contact_kernels(dtype) -> SimpleNamespace:
         return plane_contact_forces, plane_static_friction, element_contact, element_static, rod_substep_on_plane
 
     @wp.func
-    def node_with_contact(rods: RodArrays, j: wp.int32, node_force: Any, contact: Any):
-        """Element j's start node's force plus half of each adjacent element's contact force (the
-        element before first, then its own: PyElastica's ``_elements_to_nodes_inplace``), and its
-        rod's end node's, for the last element (zero otherwise). ``node_force``, ``contact``: one
-        world's rows."""
-        n = rods.elem_node0[j]
-        f = node_force[n]
-        if rods.elem_vor_prev[j] >= 0:
-            f = f + scalar(0.5) * contact[j - 1]
-        f_end = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-        if rods.elem_vor_next[j] < 0:
-            f_end = node_force[n + 1] + scalar(0.5) * contact[j]
-        return f + scalar(0.5) * contact[j], f_end
-
-    @wp.func
     def node_force_with_contact(rods: RodArrays, n: wp.int32, node_force: Any, contact: Any):
         """Node n's force plus half of each adjacent element's contact force, the element it ends
-        first, then the one it starts: :func:`node_with_contact` of one node (the same sums in the
-        same order), for a thread that owns the node. ``node_force``, ``contact``: one world's rows."""
+        first, then the one it starts (PyElastica's ``_elements_to_nodes_inplace``).
+        ``node_force``, ``contact``: one world's rows."""
+        j_prev = entry(rods.node_elem_prev, n)
+        j_next = entry(rods.node_elem_next, n)
         f = node_force[n]
-        if rods.node_elem_prev[n] >= 0:
-            f = f + scalar(0.5) * contact[rods.node_elem_prev[n]]
-        if rods.node_elem_next[n] >= 0:
-            f = f + scalar(0.5) * contact[rods.node_elem_next[n]]
+        if j_prev >= 0:
+            f = f + scalar(0.5) * contact[j_prev]
+        if j_next >= 0:
+            f = f + scalar(0.5) * contact[j_next]
         return f
+
+    @wp.func
+    def node_with_contact(rods: RodArrays, j: wp.int32, node_force: Any, contact: Any):
+        """:func:`node_force_with_contact` of element j's start node, and of its rod's end node for the
+        last element (zero otherwise): the passes' thread per element."""
+        n = entry(rods.elem_node0, j)
+        f_end = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        if entry(rods.elem_vor_next, j) < 0:
+            f_end = node_force_with_contact(rods, n + 1, node_force, contact)
+        return node_force_with_contact(rods, n, node_force, contact), f_end
 
     @wp.kernel(enable_backward=False, module=la.module)
     def add_contact_to_nodes(

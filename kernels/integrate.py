@@ -636,24 +636,24 @@ def integrate_kernels(dtype) -> SimpleNamespace:
             v[w, m] = v_new
             x[w, m] = x_new
 
-        return dynamic_step, rod_substep, element_kick, start_force, end_force, element_couple, node_kick, frame_kick
+        return dynamic_step, rod_substep, element_kick, node_force, element_couple, node_kick, frame_kick
 
     variants = {(p, q): make_dynamic_step(p, q) for p in (False, True) for q in (False, True)}
     dynamic_steps = {key: kernels[0] for key, kernels in variants.items()}
     rod_substeps = {key: kernels[1] for key, kernels in variants.items()}
-    #: per (with_pairs, with_springs): the kick of one element and its nodes, shared with the
-    #: one-launch episode kernel (:mod:`.block_episode`)
+    #: per (with_pairs, with_springs): the kick of one element and its nodes (the passes' thread per
+    #: element), shared with the plane's passes (:mod:`.contact`)
     element_kicks = {key: kernels[2] for key, kernels in variants.items()}
     #: per (with_pairs, with_springs): the kick of one node, and of one element's frame (the parts of
     #: ``element_kicks``), for the episode kernel's threads that own a node and an element apart
-    node_kicks = {key: kernels[6] for key, kernels in variants.items()}
-    frame_kicks = {key: kernels[7] for key, kernels in variants.items()}
-    #: per with_pairs: the total force on an element's start node and on a rod's end node (internal +
-    #: external + joints/muscles), shared with the plane contact (:mod:`.contact`)
-    node_forces = {p: (variants[(p, False)][3], variants[(p, False)][4]) for p in (False, True)}
+    node_kicks = {key: kernels[5] for key, kernels in variants.items()}
+    frame_kicks = {key: kernels[6] for key, kernels in variants.items()}
+    #: per with_pairs: the total force on a node (internal + external + joints/muscles), shared with
+    #: the plane contact (:mod:`.contact`)
+    node_forces = {p: variants[(p, False)][3] for p in (False, True)}
     #: per (with_pairs, with_springs): the total couple on an element (internal + external + springs),
     #: shared by the kick and the plane's static rolling friction (:mod:`.contact`)
-    element_couples = {key: kernels[5] for key, kernels in variants.items()}
+    element_couples = {key: kernels[4] for key, kernels in variants.items()}
     return SimpleNamespace(
         node_forces=node_forces,
         element_couples=element_couples,
