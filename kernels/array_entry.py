@@ -11,15 +11,13 @@ counts, docs/performance.md).
 :func:`array_entry_funcs` ``(dtype).entry(arr, i)`` is ``arr.data[i]``: the same value as ``arr[i]``
 for the contiguous 1-D arrays the model packs (:mod:`warpworm.builder` uploads every model array
 contiguous) and an index ``0 <= i < len(arr)``, which every model index is; no wrap, no stride.
-Overloaded for int32 and the precision's scalar, 3-vector and 3x3-matrix arrays, and for 1-D
-shared tiles of those (Warp's tile index wraps a negative index too; ``entry`` reads the shared
-memory at ``i``), so that a ``@wp.func`` given one world's rows -- array views in the passes, shared
-tiles in the episode kernel -- reads both the same way.
+Overloaded for int32 and the precision's scalar, 3-vector and 3x3-matrix arrays. It takes arrays
+only: a ``wp.func_native`` overload for a shared tile of any shape (``shape=Any``) returns no value
+in Warp's code generation, so one world's rows that may be shared tiles are still read as ``t[i]``.
 """
 
 import functools
 from types import SimpleNamespace
-from typing import Any
 
 import warp as wp
 
@@ -27,9 +25,6 @@ from .linalg import linalg_funcs
 
 #: ``arr[i]`` of a contiguous 1-D array with 0 <= i < len(arr): the element at the data pointer + i
 _ENTRY = "return arr.data[i];\n"
-#: ``t[i]`` of a 1-D shared tile: the element at linear index i of its shared memory (the address
-#: ``wp.tile_scatter_masked`` stores to, kernels/shared_write.py)
-_TILE_ENTRY = "return t.data(wp::tile_coord(i));\n"
 
 
 @functools.cache
@@ -57,21 +52,6 @@ def array_entry_funcs(dtype) -> SimpleNamespace:
     @wp.func_native(_ENTRY)
     def entry(arr: wp.array(dtype=mat33), i: wp.int32) -> mat33:  # noqa: F811
         """``arr[i]`` of a contiguous array of 3x3 matrices, 0 <= i < len(arr)."""
-        ...
-
-    @wp.func_native(_TILE_ENTRY)
-    def entry(t: wp.tile(dtype=scalar, shape=Any), i: wp.int32) -> scalar:  # noqa: F811
-        """``t[i]`` of a 1-D shared tile of scalars, 0 <= i < len(t)."""
-        ...
-
-    @wp.func_native(_TILE_ENTRY)
-    def entry(t: wp.tile(dtype=vec3, shape=Any), i: wp.int32) -> vec3:  # noqa: F811
-        """``t[i]`` of a 1-D shared tile of 3-vectors, 0 <= i < len(t)."""
-        ...
-
-    @wp.func_native(_TILE_ENTRY)
-    def entry(t: wp.tile(dtype=mat33, shape=Any), i: wp.int32) -> mat33:  # noqa: F811
-        """``t[i]`` of a 1-D shared tile of 3x3 matrices, 0 <= i < len(t)."""
         ...
 
     return SimpleNamespace(entry=entry)

@@ -286,14 +286,15 @@ class RodSolver:
         warps = (self.block_dim + 31) // 32
         clock_shape = (model.num_worlds, warps, len(PHASE_CLOCK_SLOTS)) if phase_clocks else (1, 1, 1)
         self.phase_cycles = wp.zeros(clock_shape, dtype=wp.int64, device=model.device)
-        # the muscle pairs on the warps past the elements' in float32, where that was measured faster
-        schedule = pair_schedule(
-            model.host.pair_muscle[: model.pair_count],
-            model.element_count,
-            self.block_dim,
-            spare_warps=model.dtype == wp.float32,
-        )
-        self._pair_schedule = wp.array(schedule, dtype=wp.int32, device=model.device)
+        self._pair_schedule = None  # the episode kernel's node-pair lanes
+        if self.path == "episode":  # the muscle pairs on the warps past the elements' in float32, measured faster
+            schedule = pair_schedule(
+                model.host.pair_muscle[: model.pair_count],
+                model.element_count,
+                self.block_dim,
+                spare_warps=model.dtype == wp.float32,
+            )
+            self._pair_schedule = wp.array(schedule, dtype=wp.int32, device=model.device)
         t = model.types
         kernels = all_kernels(model.dtype)
         self._rod, self._int, self._obs = kernels.rod, kernels.integrate, kernels.observe
