@@ -78,8 +78,7 @@ _EDGE = 1e-9
 def hold_substeps(hold_s: float, dt: float) -> int:
     """Substeps of ``dt`` [s] in one action held for ``hold_s`` [s]; ValueError unless ``hold_s`` is
     a positive whole number of substeps (to 1e-6 of one)."""
-    if not (isinstance(hold_s, (int, float, np.floating)) and math.isfinite(hold_s) and hold_s > 0):
-        raise ValueError(f"hold_s must be a positive number of seconds, got {hold_s!r}")
+    _check_seconds("hold_s", hold_s)
     n = hold_s / dt
     if round(n) < 1 or abs(n - round(n)) > 1e-6:
         raise ValueError(f"hold_s = {hold_s!r} s must be a whole number (>= 1) of substeps of dt = {dt!r} s")
@@ -90,6 +89,12 @@ def _check_actions(K) -> int:
     if isinstance(K, bool) or not isinstance(K, (int, np.integer)) or K < 1:
         raise ValueError(f"K (actions per episode) must be an integer >= 1, got {K!r}")
     return int(K)
+
+
+def _check_seconds(name: str, value) -> float:
+    if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive number of seconds, got {value!r}")
+    return float(value)
 
 
 def _check_count(name: str, value, minimum: int = 1) -> int:
@@ -217,10 +222,8 @@ def ring_wave(
     edge (the interval is closed at 0, open at duty)."""
     K = _check_actions(K)
     levels = _check_count("levels", levels)
-    if not (isinstance(hold_s, (int, float, np.floating)) and math.isfinite(hold_s) and hold_s > 0):
-        raise ValueError(f"hold_s must be a positive number of seconds, got {hold_s!r}")
-    if not (isinstance(period_s, (int, float, np.floating)) and math.isfinite(period_s) and period_s > 0):
-        raise ValueError(f"period_s must be a positive number of seconds, got {period_s!r}")
+    _check_seconds("hold_s", hold_s)
+    _check_seconds("period_s", period_s)
     lam = float(wavelength_levels)
     if math.isnan(lam) or lam <= 0:
         raise ValueError(f"wavelength_levels must be > 0 levels (inf: the standing wave), got {wavelength_levels!r}")
