@@ -92,7 +92,8 @@ from .torques import torque_kernels
 _TILE_ALIGN = 16
 #: static shared memory of the compiled kernel on top of its tiles (Warp's allocator base, the block
 #: reduction's partials, the runtime's own; read from the compiled cubins of the worm's kernel with
-#: ``scripts/kernel_registers.py``: 2,304 bytes for sm_70, 3,328 for sm_90), rounded up
+#: ``scripts/kernel_registers.py``: 4 bytes per thread on sm_70, 1,024 + 4 per thread on sm_90, so
+#: 3,968 bytes at the float32 worm's 736 threads), rounded up; it covers blocks up to 768 threads
 STATIC_SHARED_BYTES = 4096
 
 
@@ -153,6 +154,7 @@ def block_episode_kernel(
     plane: bool = False,
     plane_static: bool = False,
     phase_clocks: bool = False,
+    constant_trips: bool = False,
 ):
     """The one-launch ``step(k)`` kernel for a model of these sizes (per world) and precision,
     compiled for blocks of ``block_dim`` threads. Launch with ``wp.launch_tiled(..., dim=(worlds,),
@@ -169,7 +171,10 @@ def block_episode_kernel(
     static friction (two more: the static forces, then the nodes again); without them the kernel is
     unchanged. ``phase_clocks``: compile in the cycle counts per warp and phase (:mod:`.phase_clocks`),
     added to the kernel's last argument ``clocks`` (worlds x warps x slots); without it ``clocks`` is
-    not touched."""
+    not touched. ``constant_trips``: the threads per block read as the compiled constant
+    (:func:`.shared_write.block_threads`), so the loops over a thread's nodes, elements and pairs
+    have trip counts the compiler resolves; without it they are read at run time
+    (``wp.block_dim()``), the same value."""
     la = linalg_funcs(dtype)
     scalar, vec3, mat33 = la.scalar, la.vec3, la.mat33
     rod, joints, integ = rod_kernels(dtype), joint_kernels(dtype), integrate_kernels(dtype)
@@ -184,6 +189,7 @@ def block_episode_kernel(
     with_static = with_plane and bool(plane_static)
     with_couple_tile = with_torques or with_plane
     with_clocks = bool(phase_clocks)
+    with_constant_trips = bool(constant_trips)
     slot = {name: wp.constant(i) for i, name in enumerate(PHASE_CLOCK_SLOTS)}
     SLOT_ELEMENTS, SLOT_PAIRS, SLOT_SPRINGS = slot["elements"], slot["pairs"], slot["springs"]
     SLOT_LOADS_BARRIER, SLOT_PLANE, SLOT_KICK = slot["loads barrier"], slot["plane"], slot["kick"]
@@ -198,7 +204,8 @@ def block_episode_kernel(
     element_static = contact.element_static[(with_pairs, with_springs)]
     node_force_with_contact = contact.node_force_with_contact
     shared = shared_write_funcs(dtype)
-    tile_write, block_barrier = shared.tile_write, shared.block_barrier
+    tile_write, block_barrier, block_threads = shared.tile_write, shared.block_barrier, shared.block_threads
+    fresh_index = shared.fresh_index
 
     N, E, V = wp.constant(nodes), wp.constant(elements), wp.constant(max(voronoi, 1))
     BLOCK_DIM = wp.constant(block_dim)
@@ -252,6 +259,8 @@ def block_episode_kernel(
     ):
         w, lane = wp.tid()
         stride = wp.block_dim()
+        if wp.static(with_constant_trips):  # a constant: the trip counts below are the compiler's to resolve
+            stride = block_threads()
         zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
 
         # the world's state, loaded once: thread t copies nodes, elements and muscles t, t + stride, ...
@@ -312,8 +321,12 @@ def block_episode_kernel(
         # as compiled, else pair p on lane p % stride (a CPU block of one lane)
         scheduled = stride == BLOCK_DIM
         pair_trips = (P_count + stride - 1) // stride
+        first_pair = int(-1)  # the lane's pair in the first trip, read once for all substeps
         if scheduled:
             pair_trips = pair_schedule.shape[0]
+            first_pair = pair_schedule[0, lane]
+            if first_pair < 0:  # the schedule fills a trip before the next: no pair in any trip
+                pair_trips = 0
         muscle_trips = (M_count + stride - 1) // stride
         load_trips = (load_count + stride - 1) // stride
 
@@ -384,12 +397,15 @@ def block_episode_kernel(
                 if wp.static(with_clocks):
                     t_clock = add_cycles(clocks, w, lane, SLOT_SPRINGS, t_clock)
             # the node pairs (joints, muscles) on the lanes of the schedule: the muscles' on the
-            # warps past the elements', the joints' on element lanes, after their elements
+            # warps past the elements' (and the joints' past those, or on element lanes after their
+            # elements); a lane without pairs skips the loop
             if wp.static(with_pairs):
                 for it in range(pair_trips):
                     i = lane + it * stride
                     if scheduled:
-                        i = pair_schedule[it, lane]
+                        i = first_pair
+                        if it > 0:
+                            i = pair_schedule[it, lane]
                     if i >= 0 and i < P_count:  # a warp without pairs in this trip skips it whole
                         f_pair = zero
                         m = int(-1)
@@ -585,6 +601,10 @@ def block_episode_kernel(
             if wp.static(with_clocks):
                 t_clock = add_cycles(clocks, w, lane, SLOT_KICK_BARRIER, t_clock)
 
+        # the world and lane anew: the store's addresses are computed here, not kept live (or
+        # spilled) across the substep loop from the load's
+        w = fresh_index(w)
+        lane = fresh_index(lane)
         # sticky non-finite flag of the world (as ``flag_nonfinite``)
         for it in range(elem_trips):
             if lane + it * stride < E_count:

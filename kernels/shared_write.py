@@ -33,12 +33,41 @@ from .linalg import linalg_funcs
 _WRITE = "if (mask) t.data(wp::tile_coord(i)) = value;\n"
 #: Warp's block barrier: ``__syncthreads()`` on CUDA, the next lane (or nothing) on the CPU
 _BARRIER = "WP_TILE_SYNC();\n"
+#: the block size the module was compiled for (Warp compiles a module per block size)
+_BLOCK_THREADS = "return WP_TILE_BLOCK_DIM;\n"
+#: the same integer, through a volatile move the CUDA compiler cannot see through
+_FRESH_INDEX = """#if defined(__CUDA_ARCH__)
+int fresh;
+asm volatile("mov.b32 %0, %1;" : "=r"(fresh) : "r"(i));
+return fresh;
+#else
+return i;
+#endif
+"""
 
 
 @wp.func_native(_BARRIER)
 def block_barrier():
     """Wait until every thread of the block has reached this barrier: their shared-memory writes
     before it are then visible to every thread after it (``__syncthreads()`` on CUDA)."""
+    ...
+
+
+@wp.func_native(_BLOCK_THREADS)
+def block_threads() -> wp.int32:
+    """The threads of a block as compiled: ``wp.block_dim()`` for a kernel launched with
+    ``wp.launch_tiled`` (Warp builds a module per block size: ``blockDim.x`` on CUDA; on the CPU 1,
+    or the cooperative block's lanes), but a compile-time constant, so loops over a block's share
+    of nodes and elements have constant trip counts the compiler resolves."""
+    ...
+
+
+@wp.func_native(_FRESH_INDEX)
+def fresh_index(i: wp.int32) -> wp.int32:
+    """``i``, through a move the CUDA compiler cannot see through: addresses computed from it are
+    computed anew where it is called, not kept (or spilled) from an earlier use of ``i`` -- the
+    episode kernel's store after its substep loop reuses none of the load's addresses from before
+    it. On the CPU ``i`` itself."""
     ...
 
 
@@ -64,7 +93,9 @@ def shared_write_funcs(dtype) -> SimpleNamespace:
         """``t[i] = value`` where ``mask`` (a shared tile of 3x3 matrices), no barrier."""
         ...
 
-    return SimpleNamespace(tile_write=tile_write, block_barrier=block_barrier)
+    return SimpleNamespace(
+        tile_write=tile_write, block_barrier=block_barrier, block_threads=block_threads, fresh_index=fresh_index
+    )
 
 
-__all__ = ["block_barrier", "shared_write_funcs"]
+__all__ = ["block_barrier", "block_threads", "fresh_index", "shared_write_funcs"]

@@ -186,7 +186,11 @@ def test_the_default_path_and_its_reason(device):
     else:  # the worm fits an H100's (and a V100's) shared memory in float32
         assert solver.path == "episode" and "fit shared memory" in solver.path_reason
     assert worm.solver(path="passes").path == "passes" and worm.solver(path="passes").path_reason == "requested"
-    assert worm.solver(path="episode").block_dim == episode_block_dim(worm.model) == 640  # one per node
+    # a thread per node (618); in float32 more: the elements' 18 warps, 3 for the 84 muscle pairs
+    # and 2 for the 126 joints
+    assert worm.solver(path="episode").block_dim == episode_block_dim(worm.model) == 736
+    worm64 = build_lattice_worm(num_worlds=1, dtype="float64", device=device)
+    assert episode_block_dim(worm64.model) == 640
     for old in (dict(per_rod=True), dict(fused_loads=False)):  # one switch: path
         with pytest.raises(TypeError):
             worm.solver(**old)
@@ -258,16 +262,18 @@ def test_the_episode_kernels_resources_are_read_from_the_driver(device):
             episode_kernel_resources(solver)
         return
     r = episode_kernel_resources(solver)
-    assert 0 < r["registers_per_thread"] <= 255 and r["blocks_per_sm"] >= 1 and r["block_dim"] == 640
+    assert 0 < r["registers_per_thread"] <= 255 and r["blocks_per_sm"] >= 1 and r["block_dim"] == 736
     assert r["shared_bytes_per_block"] >= episode_shared_bytes(worm.model) - 4096
 
 
 def test_the_pair_schedule_puts_every_pair_on_one_lane_and_the_muscles_on_spare_warps():
     """The episode kernel's node-pair lanes (``warpworm.episode_layout.pair_schedule``): every pair
-    once; the worm's 84 muscle pairs on the two warps past its 564 elements (lanes 576-639, two
-    trips) and its 126 joints on lanes 0-125; without spare warps (576 lanes, or not asked for, as
-    in float64) or muscles, pair p on lane p % block_dim of trip p // block_dim."""
-    from warpworm.episode_layout import pair_schedule
+    once; in the solver's 736 lanes the worm's 84 muscle pairs on the three warps past its 564
+    elements (lanes 576-671, one trip) and its 126 joints on the two after (lanes 672-735, two
+    trips); in 640 lanes the muscle pairs on the two spare warps (two trips) and the joints on lanes
+    0-125; without spare warps (576 lanes, or not asked for, as in float64) or muscles, pair p on
+    lane p % block_dim of trip p // block_dim. A lane empty in trip 0 is empty in every trip."""
+    from warpworm.episode_layout import pair_schedule, spare_pair_lanes
 
     worm = build_lattice_worm(num_worlds=1, dtype="float32", device="cpu")
     m = worm.model
@@ -279,6 +285,14 @@ def test_the_pair_schedule_puts_every_pair_on_one_lane_and_the_muscles_on_spare_
     on_spare = lanes >= 576
     assert (muscle[s[s >= 0]] >= 0).tolist() == on_spare.tolist()
     assert int((muscle >= 0).sum()) == 84 and s[0, 576:640].min() >= 0 and (s[1, 576:640] >= 0).sum() == 20
+    assert spare_pair_lanes(muscle) == 160 and spare_pair_lanes(np.full(5, -1)) == 0
+    full = pair_schedule(muscle, m.element_count, 736)
+    assert full.shape == (2, 736) and sorted(full[full >= 0].tolist()) == list(range(m.pair_count))
+    assert (full[:, :576] == -1).all() and (full[1, :672] == -1).all()  # no pair on an element lane
+    assert (muscle[full[0, 576:660]] >= 0).all() and (full[0, 660:672] == -1).all()
+    assert (muscle[full[:, 672:][full[:, 672:] >= 0]] < 0).all() and (full[1, 672:] >= 0).sum() == 126 - 64
+    for sched in (s, full):  # the kernel skips the pair loop on a lane without a pair in trip 0
+        assert (sched[:, sched[0] < 0] == -1).all()
     plain = pair_schedule(muscle, m.element_count, 576)
     assert plain.shape == (1, 576) and plain[0, :210].tolist() == list(range(210)) and (plain[0, 210:] == -1).all()
     unspared = pair_schedule(muscle, m.element_count, 640, spare_warps=False)
@@ -308,7 +322,7 @@ def test_the_phase_clocks_build_changes_no_result_and_counts_per_warp_and_part()
         solver = worm.solver(path="episode", phase_clocks=clocks, use_graph=False)
         solver.step(state, control, 20)
         out[clocks] = _state_arrays(state)
-        shape = (2, 20, len(PHASE_CLOCK_SLOTS)) if clocks else (1, 1, 1)
+        shape = (2, solver.block_dim // 32, len(PHASE_CLOCK_SLOTS)) if clocks else (1, 1, 1)
         assert solver.phase_cycles.shape == shape and not solver.phase_cycles.numpy().any()
     for name in out[False]:
         np.testing.assert_array_equal(out[True][name], out[False][name], err_msg=name)

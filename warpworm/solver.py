@@ -39,7 +39,7 @@ import warnings
 import numpy as np
 import warp as wp
 
-from .episode_layout import pair_schedule
+from .episode_layout import pair_schedule, spare_pair_lanes, whole_warps
 from .fatigue import MuscleFatigue
 from .kernels import all_kernels
 from .kernels.block_episode import block_episode_kernel, block_episode_shared_bytes
@@ -60,12 +60,25 @@ STABILITY_LIMIT_FRACTION = 0.9
 STABILITY_MARGIN_FRACTION = 0.5
 
 
+def spare_pair_warps(model: Model) -> bool:
+    """Whether the episode kernel computes the muscle pairs on warps of their own, past the
+    elements' (:func:`warpworm.episode_layout.pair_schedule`): in float32, where that was measured
+    faster; in float64 the pairs sit on lanes 0, 1, ... (docs/performance.md)."""
+    return model.dtype == wp.float32 and model.muscle_count > 0
+
+
 def episode_block_dim(model: Model) -> int:
     """Threads per block of the episode kernel: one per node (or element, node pair or spring,
-    whichever is most), rounded up to whole warps of 32, at most :data:`MAX_BLOCK_DIM` (larger models
-    loop). A thread kicks its node and its element (:mod:`warpworm.kernels.block_episode`)."""
+    whichever is most), rounded up to whole warps of 32; with :func:`spare_pair_warps`, at least the
+    elements' warps plus the spare warps that take the node pairs off them
+    (:func:`warpworm.episode_layout.spare_pair_lanes`). At most :data:`MAX_BLOCK_DIM` (larger
+    models loop). A thread kicks its node and its element (:mod:`warpworm.kernels.block_episode`)."""
     work = max(model.node_count, model.element_count, model.pair_count, model.spring_count, 1)
-    return min(MAX_BLOCK_DIM, (work + 31) // 32 * 32)
+    block = whole_warps(work)
+    if spare_pair_warps(model):
+        spare = spare_pair_lanes(model.host.pair_muscle[: model.pair_count])
+        block = max(block, whole_warps(model.element_count) + spare)
+    return min(MAX_BLOCK_DIM, block)
 
 
 def episode_shared_bytes(model: Model, *, fatigue: bool = False) -> int:
@@ -282,6 +295,9 @@ class RodSolver:
                 model.plane is not None,
                 model.plane is not None and model.plane.has_static_friction,
                 bool(phase_clocks),
+                # constant trip counts in float32 (measured faster); float64's kernel keeps more
+                # of its values on the stack with them (docs/performance.md)
+                constant_trips=model.dtype == wp.float32,
             )
         warps = (self.block_dim + 31) // 32
         clock_shape = (model.num_worlds, warps, len(PHASE_CLOCK_SLOTS)) if phase_clocks else (1, 1, 1)
@@ -292,7 +308,7 @@ class RodSolver:
                 model.host.pair_muscle[: model.pair_count],
                 model.element_count,
                 self.block_dim,
-                spare_warps=model.dtype == wp.float32,
+                spare_warps=spare_pair_warps(model),
             )
             self._pair_schedule = wp.array(schedule, dtype=wp.int32, device=model.device)
         t = model.types
