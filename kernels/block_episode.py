@@ -23,8 +23,9 @@ entry its phases read before they read it. One block per world, so no grid-strid
   its nodes, as the fused pass does), with muscle torques element i's external couple, and
   rotational spring i; then the node pairs (joint spring-damper + muscle tension, and the strain
   record of the muscle's first pair) on the lanes of the solver's schedule
-  (:func:`warpworm.episode_layout.pair_schedule`: in float32 the muscle pairs on the warps past the
-  elements'; pair p on lane p where the block runs as one lane). They read the state (and, with
+  (:func:`warpworm.episode_layout.pair_schedule`: in float32 the muscle pairs and then the joints
+  on warps of their own past the elements'; pair p on lane p where the block runs as one lane).
+  They read the state (and, with
   fatigue, the capacities) at any index and write only the intermediates, which no load reads; the
   strain record of muscle m is read and written by the thread of its first pair alone. One
   barrier after: the next phases read the intermediates at other threads' indices, and the kick
@@ -55,7 +56,8 @@ entry its phases read before they read it. One block per world, so no grid-strid
 That is 2 barriers per substep (the reach worm, with or without fatigue), 3 with a ground plane,
 5 with its static friction; ``tests/test_episode_barriers.py`` counts them in the compiled PTX.
 
-The block has a thread per node (:func:`warpworm.solver.episode_block_dim`). Blocks are narrower
+The block has a thread per node, and in float32 at least the elements' warps plus the node pairs'
+(:func:`warpworm.solver.episode_block_dim`). Blocks are narrower
 than a world when the model has more than 1,024 nodes: each thread then takes nodes t,
 t + block_dim, ... and elements t, t + block_dim, ... in every phase alike (the same thread owns
 the same node and element in all of them; the trip counts are uniform over the block, so every

@@ -219,14 +219,16 @@ def test_a_model_too_large_for_shared_memory_is_refused_with_the_reason():
 # Warp's cooperative CPU blocks came after 1.17 (the oldest Warp supported): the test exists where they do.
 if hasattr(wp.config, "enable_cpu_blocks"):
 
-    @pytest.mark.parametrize("block_dim", [128, 576, 640])
+    @pytest.mark.parametrize("block_dim", [128, 576, 640, 736])
     def test_the_episode_kernel_with_cooperating_cpu_lanes_equals_the_passes(dtype, block_dim):
         """Warp's cooperative CPU blocks (``wp.config.enable_cpu_blocks``) run a block as ``block_dim``
         lanes that switch only at barriers, as GPU threads would interleave: the episode kernel must
-        still give the passes' result to the last bit, with one node per lane (640, the default), with
-        one element per lane and a second trip for the last 42 nodes (576), and with several of each
-        per lane (128 lanes for 618 nodes and 564 elements), joints, muscles, per-world ceilings and
-        external loads included."""
+        still give the passes' result to the last bit, with one node per lane and the node pairs on
+        warps of their own in float32 (736, the float32 default: muscle pairs on 3 warps, joints on
+        2 in two trips), one node per lane (640, the float64 default; in float32 the muscle pairs on
+        its 2 spare warps in two trips), with one element per lane and a second trip for the last 42
+        nodes (576), and with several of each per lane (128 lanes for 618 nodes and 564 elements),
+        joints, muscles, per-world ceilings and external loads included."""
         previous = wp.config.enable_cpu_blocks
         wp.config.enable_cpu_blocks = True
         try:

@@ -4,19 +4,21 @@ The episode kernel (:mod:`warpworm.kernels.block_episode`) gives thread t node t
 its loads phase every element warp computes its elements' loads; a node pair then lengthens the
 phase of the warp that computes it, and every other warp waits for that warp at the barrier
 behind the phase. A muscle pair costs more than a joint (its tension's direction and, for a
-muscle's first pair, the chord strain). A block with more nodes than elements has warps past the
-elements' that compute no element (the lattice worm's: two), and the kernel's phase clocks showed
-the warps with muscle pairs after their elements as the phase's slowest (docs/performance.md).
+muscle's first pair, the chord strain).
 
-:func:`pair_schedule` puts the muscle pairs on those spare warps, trip after trip, and the other
-pairs on the element lanes from lane 0; without spare warps (or without muscles) pair p sits on
-lane p % block_dim, trip p // block_dim, as the kernel does without a schedule. Every assignment
-gives the same forces to the last bit: each pair is computed alone.
+:func:`pair_schedule` puts the muscle pairs on spare warps past the elements', and the joints on
+the spare warps past those where any are left, else on the element lanes from lane 0; without
+spare warps (or without muscles) pair p sits on lane p % block_dim, trip p // block_dim, as the
+kernel does without a schedule. :func:`spare_pair_lanes` is how many spare lanes take every pair
+off the element warps: one trip of muscle pairs, :data:`JOINT_TRIPS` of joints. For the lattice
+worm's 564 elements, 84 muscle pairs and 126 joints that is 18 element warps, 3 muscle warps and
+2 joint warps: 736 threads (the solver's float32 block). Every assignment gives the same forces
+to the last bit: each pair is computed alone.
 
-The solver asks for the spare warps in float32 only: there the worm's episode was measured faster
-with them, in float64 slower, where the spare warps' two trips of double-precision muscle pairs
-(square roots and divisions) outlast the element warps' phase they were to overlap
-(docs/performance.md).
+The solver asks for the spare warps in float32 only (docs/performance.md): there the worm's
+episode was measured fastest with them; in float64 the block stays at a thread per node (640)
+with the pairs on lanes 0, 1, ..., as measured faster than the spare warps of that block, whose
+two trips of double-precision muscle pairs outlasted the element warps' phase.
 """
 
 from __future__ import annotations
