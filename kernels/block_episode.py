@@ -95,8 +95,19 @@ _TILE_ALIGN = 16
 #: static shared memory of the compiled kernel on top of its tiles (Warp's allocator base, the block
 #: reduction's partials, the runtime's own; read from the compiled cubins of the worm's kernel with
 #: ``scripts/kernel_registers.py``: 4 bytes per thread on sm_70, 1,024 + 4 per thread on sm_90, so
-#: 3,968 bytes at the float32 worm's 736 threads), rounded up; it covers blocks up to 768 threads
+#: 3,968 bytes at the float32 worm's 736 threads), rounded up: enough for blocks up to 768 threads
+#: (:func:`static_shared_bytes` grows it past those)
 STATIC_SHARED_BYTES = 4096
+#: per thread of the block, on top of the base, in the compiled kernels' static shared memory
+_STATIC_SHARED_BASE, _STATIC_SHARED_PER_THREAD = 1024, 4
+
+
+def static_shared_bytes(block_dim: int = 0) -> int:
+    """The static shared memory [bytes] reserved for a block of ``block_dim`` threads:
+    :data:`STATIC_SHARED_BYTES`, or 1,024 + 4 per thread (sm_90's, the larger) rounded up to 256
+    bytes where that is more (blocks of more than 768 threads)."""
+    need = _STATIC_SHARED_BASE + _STATIC_SHARED_PER_THREAD * max(0, int(block_dim))
+    return max(STATIC_SHARED_BYTES, (need + 255) // 256 * 256)
 
 
 def _tile_bytes(count: int, item_bytes: int) -> int:
@@ -116,6 +127,7 @@ def block_episode_shared_bytes(
     torques: bool = False,
     plane: bool = False,
     plane_static: bool = False,
+    block_dim: int = 0,
 ) -> int:
     """Shared memory [bytes] one block of the episode kernel requests: the state tiles (x, v on
     nodes; Q, omega on elements; the muscle strain record and, with ``fatigue``, the capacities)
@@ -123,7 +135,8 @@ def block_episode_shared_bytes(
     pair forces; spring couples; with ``torques``, each element's external couple with its muscle
     torque; with a ``plane``, each element's contact force, each node's external force with it and,
     without torques, the external couples with the friction's; with ``plane_static``, the plane's
-    response per element), each padded to 16 bytes, plus Warp's static reservation."""
+    response per element), each padded to 16 bytes, plus Warp's static reservation for a block of
+    ``block_dim`` threads (:func:`static_shared_bytes`)."""
     v3, m33, s = 3 * scalar_bytes, 9 * scalar_bytes, scalar_bytes
     tiles = [(nodes, v3), (nodes, v3), (elements, m33), (elements, v3), (muscles, s)] + [(muscles, s)] * bool(fatigue)
     tiles += [
@@ -137,7 +150,7 @@ def block_episode_shared_bytes(
         (springs, v3),
     ] + [(elements, v3)] * bool(torques or plane)
     tiles += [(elements, v3), (nodes, v3)] * bool(plane) + [(elements, s)] * bool(plane and plane_static)
-    return sum(_tile_bytes(n, b) for n, b in tiles) + STATIC_SHARED_BYTES
+    return sum(_tile_bytes(n, b) for n, b in tiles) + static_shared_bytes(block_dim)
 
 
 @functools.cache
@@ -640,4 +653,4 @@ def block_episode_kernel(
     return block_episode
 
 
-__all__ = ["STATIC_SHARED_BYTES", "block_episode_kernel", "block_episode_shared_bytes"]
+__all__ = ["STATIC_SHARED_BYTES", "block_episode_kernel", "block_episode_shared_bytes", "static_shared_bytes"]

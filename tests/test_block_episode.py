@@ -305,6 +305,18 @@ def test_the_pair_schedule_puts_every_pair_on_one_lane_and_the_muscles_on_spare_
         pair_schedule(np.zeros((2, 2)), 564, 640)
 
 
+def test_the_static_shared_reservation_covers_the_block_size():
+    """The episode kernel's static shared memory grows by 4 B per thread (1,024 + 4 per thread on
+    sm_90, read from the cubins): the reservation is 4,096 B up to 768 threads and follows the
+    threads past them, so a model whose block grows with its pairs is not under-counted."""
+    from warpworm.kernels.block_episode import STATIC_SHARED_BYTES, block_episode_shared_bytes, static_shared_bytes
+
+    assert static_shared_bytes() == static_shared_bytes(736) == static_shared_bytes(768) == STATIC_SHARED_BYTES
+    assert static_shared_bytes(800) == 4352 and static_shared_bytes(1024) == 1024 + 4 * 1024
+    sizes = (4, 618, 564, 510, 210, 0, 42)
+    assert block_episode_shared_bytes(*sizes, block_dim=1024) - block_episode_shared_bytes(*sizes) == 1024
+
+
 def test_the_phase_clocks_build_changes_no_result_and_counts_per_warp_and_part():
     """``RodSolver(phase_clocks=True)`` compiles the episode kernel with its cycle counters: the
     state after a call equals the kernel without them to the last bit, and ``phase_cycles`` holds

@@ -97,6 +97,7 @@ def episode_shared_bytes(model: Model, *, fatigue: bool = False) -> int:
         model.has_muscle_torques,
         model.plane is not None,
         model.plane is not None and model.plane.has_static_friction,
+        block_dim=episode_block_dim(model),
     )
 
 
