@@ -16,6 +16,11 @@ the next needs one barrier per phase, not per write. Here the two halves are apa
   the block's next lane with Warp's cooperative CPU blocks (``wp.config.enable_cpu_blocks``,
   Warp >= 1.18), so the CPU runs every barrier the GPU does.
 
+Two more block-level pieces the episode kernel needs beside them: :func:`block_threads`, the
+block size as the compiled constant ``WP_TILE_BLOCK_DIM`` (``wp.block_dim()`` is ``blockDim.x``, a
+run-time value, on CUDA), and :func:`fresh_index`, an integer through a volatile move, so that
+addresses computed from it after a long loop are not kept live (or spilled) from before it.
+
 A kernel using them calls :func:`block_barrier` once at the end of each phase whose writes another
 thread reads (or whose reads another thread's next write would clobber); where a phase writes a
 tile that the same phase reads at another thread's index, it needs a barrier before the write too.

@@ -39,7 +39,7 @@ import warnings
 import numpy as np
 import warp as wp
 
-from .episode_layout import pair_schedule, spare_pair_lanes, whole_warps
+from .episode_layout import WARP, pair_schedule, spare_pair_lanes, whole_warps
 from .fatigue import MuscleFatigue
 from .kernels import all_kernels
 from .kernels.block_episode import block_episode_kernel, block_episode_shared_bytes
@@ -61,9 +61,10 @@ STABILITY_MARGIN_FRACTION = 0.5
 
 
 def spare_pair_warps(model: Model) -> bool:
-    """Whether the episode kernel computes the muscle pairs on warps of their own, past the
-    elements' (:func:`warpworm.episode_layout.pair_schedule`): in float32, where that was measured
-    faster; in float64 the pairs sit on lanes 0, 1, ... (docs/performance.md)."""
+    """Whether the episode kernel computes the node pairs on warps of their own, past the
+    elements' (:func:`warpworm.episode_layout.pair_schedule`): the muscle pairs, then the joints, in
+    float32, where that was measured faster; in float64 the pairs sit on lanes 0, 1, ...
+    (docs/performance.md)."""
     return model.dtype == wp.float32 and model.muscle_count > 0
 
 
@@ -300,11 +301,11 @@ class RodSolver:
                 # of its values on the stack with them (docs/performance.md)
                 constant_trips=model.dtype == wp.float32,
             )
-        warps = (self.block_dim + 31) // 32
+        warps = whole_warps(self.block_dim) // WARP
         clock_shape = (model.num_worlds, warps, len(PHASE_CLOCK_SLOTS)) if phase_clocks else (1, 1, 1)
         self.phase_cycles = wp.zeros(clock_shape, dtype=wp.int64, device=model.device)
         self._pair_schedule = None  # the episode kernel's node-pair lanes
-        if self.path == "episode":  # the muscle pairs on the warps past the elements' in float32, measured faster
+        if self.path == "episode":  # in float32 the node pairs on warps past the elements' (measured faster)
             schedule = pair_schedule(
                 model.host.pair_muscle[: model.pair_count],
                 model.element_count,
