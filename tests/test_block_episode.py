@@ -336,7 +336,7 @@ def test_the_phase_clocks_build_changes_no_result_and_counts_per_warp_and_part()
         solver = worm.solver(path="episode", phase_clocks=clocks, use_graph=False)
         solver.step(state, control, 20)
         out[clocks] = _state_arrays(state)
-        shape = (2, solver.block_dim // 32, len(PHASE_CLOCK_SLOTS)) if clocks else (1, 1, 1)
+        shape = (2, 23, len(PHASE_CLOCK_SLOTS)) if clocks else (1, 1, 1)  # 736 threads: 23 warps
         assert solver.phase_cycles.shape == shape and not solver.phase_cycles.numpy().any()
     for name in out[False]:
         np.testing.assert_array_equal(out[True][name], out[False][name], err_msg=name)
